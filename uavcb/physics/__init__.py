@@ -11,6 +11,7 @@ from uavcb.physics.array import (
     direction_to,
     directivity,
     directivity_quadrature,
+    pairwise_distances,
     steering_phases,
     unit_vector,
 )
@@ -52,6 +53,7 @@ __all__ = [
     "direction_to",
     "directivity",
     "directivity_quadrature",
+    "pairwise_distances",
     "elevation_angle_deg",
     "expected_coherent_power",
     "flight_energy",

@@ -27,6 +27,7 @@ import torch
 from torch import Tensor
 
 __all__ = [
+    "pairwise_distances",
     "unit_vector",
     "direction_to",
     "steering_phases",
@@ -36,6 +37,25 @@ __all__ = [
     "array_gain",
     "directivity_quadrature",
 ]
+
+
+def pairwise_distances(positions: Tensor) -> Tensor:
+    """Exact distances between every pair of points.
+
+    Computed from coordinate differences (``torch.cdist``'s matrix-product shortcut loses ~1e-7
+    relative accuracy), coordinate-major for speed.
+
+    Args:
+        positions: ``[..., N, 3]`` positions [m].
+
+    Returns:
+        ``[..., N, N]`` distances [m], zero on the diagonal.
+    """
+    x, y, z = positions.transpose(-1, -2).contiguous().unbind(dim=-2)  # each [..., N]
+    dx = x.unsqueeze(-1) - x.unsqueeze(-2)
+    dy = y.unsqueeze(-1) - y.unsqueeze(-2)
+    dz = z.unsqueeze(-1) - z.unsqueeze(-2)
+    return dx.square_().addcmul_(dy, dy).addcmul_(dz, dz).sqrt_()
 
 
 def unit_vector(theta: Tensor, phi: Tensor) -> Tensor:
@@ -130,12 +150,21 @@ def array_factor(
 
 
 def _sinc(x: Tensor) -> Tensor:
-    """Unnormalised sinc ``sin(x) / x`` with ``sinc(0) = 1`` (``torch.sinc`` is normalised)."""
-    return torch.sinc(x / math.pi)
+    """Unnormalised sinc ``sin(x) / x`` for ``x >= 0``, with ``sinc(0) = 1``.
+
+    ``torch.sinc`` is the normalised ``sin(pi x) / (pi x)`` and ~4x slower on CPU; clamping at a
+    tiny positive value gives exactly 1 at 0 (``sin(t) == t`` in floating point for tiny t).
+    """
+    x = x.clamp_min(1e-30)
+    return torch.sin(x).div_(x)
 
 
 def array_power_integral(
-    positions: Tensor, weights: Tensor, phases: Tensor, wavelength: float
+    positions: Tensor,
+    weights: Tensor,
+    phases: Tensor,
+    wavelength: float,
+    separation: Tensor | None = None,
 ) -> Tensor:
     """Closed-form ``(1 / 4 pi) integral |AF|^2 dOmega = I^T S I`` for isotropic elements.
 
@@ -144,17 +173,19 @@ def array_power_integral(
         weights: ``[..., N]`` excitation current weights.
         phases: ``[..., N]`` initial phases [rad].
         wavelength: carrier wavelength [m].
+        separation: ``[..., N, N]`` :func:`pairwise_distances` of ``positions`` [m], if known.
 
     Returns:
         ``[...]`` average radiation intensity ``U_0`` (same units as ``|AF|^2``).
     """
     k = 2.0 * math.pi / wavelength
-    # Explicit differences: torch.cdist's matrix-product shortcut loses ~1e-7 relative accuracy.
-    offsets = positions.unsqueeze(-2) - positions.unsqueeze(-3)  # [..., N, N, 3]
-    separation = torch.linalg.vector_norm(offsets, dim=-1)
-    phase_difference = phases.unsqueeze(-1) - phases.unsqueeze(-2)
-    coupling = torch.cos(phase_difference) * _sinc(k * separation)
-    return torch.einsum("...m,...mn,...n->...", weights, coupling, weights)
+    if separation is None:
+        separation = pairwise_distances(positions)
+    # cos(Psi_m - Psi_n) = cos Psi_m cos Psi_n + sin Psi_m sin Psi_n, so with
+    # c = I cos Psi and s = I sin Psi:  I^T S I = c^T sinc(k d) c + s^T sinc(k d) s.
+    in_phase = torch.stack((weights * torch.cos(phases), weights * torch.sin(phases)), dim=-1)
+    coupled = torch.matmul(_sinc(k * separation), in_phase)  # [..., N, 2]
+    return (coupled * in_phase).sum(dim=(-1, -2))
 
 
 def directivity(
@@ -164,6 +195,7 @@ def directivity(
     theta: Tensor,
     phi: Tensor,
     wavelength: float,
+    separation: Tensor | None = None,
 ) -> Tensor:
     """Directivity toward (theta, phi) for arbitrary phases: ``|AF(u0)|^2 / (I^T S I)``.
 
@@ -176,6 +208,7 @@ def directivity(
         theta: ``[...]`` polar angle of the direction [rad].
         phi: ``[...]`` azimuth of the direction [rad].
         wavelength: carrier wavelength [m].
+        separation: ``[..., N, N]`` pairwise distances [m], if known.
 
     Returns:
         ``[...]`` linear directivity (dimensionless).
@@ -184,7 +217,7 @@ def directivity(
         positions, weights, phases, theta.unsqueeze(-1), phi.unsqueeze(-1), wavelength
     ).squeeze(-1)
     intensity = peak.real.square() + peak.imag.square()
-    average = array_power_integral(positions, weights, phases, wavelength)
+    average = array_power_integral(positions, weights, phases, wavelength, separation)
     radiates = average > 0
     return torch.where(radiates, intensity / torch.where(radiates, average, 1.0), 0.0)
 
@@ -196,6 +229,7 @@ def array_gain(
     phi: Tensor,
     wavelength: float,
     efficiency: float = 1.0,
+    separation: Tensor | None = None,
 ) -> Tensor:
     """Array gain toward (theta, phi) with phases compensated toward it (paper Eq. 4 and 6).
 
@@ -208,12 +242,13 @@ def array_gain(
         phi: ``[...]`` azimuth of the target [rad].
         wavelength: carrier wavelength [m].
         efficiency: antenna array efficiency ``eta`` in ``[0, 1]``.
+        separation: ``[..., N, N]`` pairwise distances [m], if known (saves their computation).
 
     Returns:
         ``[...]`` linear gain; 0 where every weight is 0.
     """
     phases = steering_phases(positions, theta, phi, wavelength)
-    return efficiency * directivity(positions, weights, phases, theta, phi, wavelength)
+    return efficiency * directivity(positions, weights, phases, theta, phi, wavelength, separation)
 
 
 def directivity_quadrature(

@@ -1,0 +1,1 @@
+"""Non-learning references: geometric formations (LAA, RAA) and per-task optimisers."""

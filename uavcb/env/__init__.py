@@ -1,0 +1,19 @@
+"""The UVAA Markov game: a batched torch environment and its PettingZoo adapter."""
+
+from uavcb.env.core import ACTION_DIM, EnvConfig, Observation, StepResult, Task, UVAAEnv
+from uavcb.env.features import RewardConfig
+from uavcb.env.missions import MISSIONS, PAPER_MISSION, Mission, run_mission
+
+__all__ = [
+    "ACTION_DIM",
+    "MISSIONS",
+    "PAPER_MISSION",
+    "EnvConfig",
+    "Mission",
+    "Observation",
+    "RewardConfig",
+    "StepResult",
+    "Task",
+    "UVAAEnv",
+    "run_mission",
+]

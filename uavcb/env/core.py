@@ -1,0 +1,315 @@
+"""The batched UVAA Markov game (paper Sec. 4.1) on torch, for B tasks of N UAVs at once.
+
+One episode is one time slot, i.e. one task: N UAVs hover at start positions with start
+excitation weights, a BS stands on the ground far away; every agent picks where to fly and its
+excitation weight, the swarm flies there (paper Eq. 9 flight rule) and beamforms to the BS.
+
+Reset semantics: :meth:`UVAAEnv.reset` starts B new tasks, sampled from the scenario's task
+distribution or given explicitly as a :class:`Task`; :meth:`UVAAEnv.step` plays the single
+slot of every task and returns ``done = True`` for all of them, together with the observation
+of the new formation toward the same BS (what the next leg of a mission starts from, see
+:meth:`UVAAEnv.next_leg`). Stepping twice without a reset is an error.
+
+Shapes: ``B = num_envs`` tasks, ``N = num_agents`` UAVs; actions ``[B, N, 4]`` in ``[0, 1]``,
+mapped affinely to ``(x, y, z, I)`` in ``[-L/2, L/2]^2 x [H_min, H_max] x [0, 1]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, NamedTuple
+
+import torch
+from torch import Tensor
+
+from uavcb.env import features
+from uavcb.env.features import GlobalStateKind, ObservationKind, RewardConfig
+from uavcb.physics.array import array_gain, direction_to, pairwise_distances
+from uavcb.physics.channel import elevation_angle_deg, transmission_rate
+from uavcb.physics.energy import flight_energy
+from uavcb.scenario import Scenario
+
+__all__ = ["ACTION_DIM", "EnvConfig", "Task", "Observation", "StepResult", "UVAAEnv"]
+
+ACTION_DIM = 4
+"""Per-agent action (x, y, z, I), each in [0, 1]."""
+
+_MAX_RESAMPLING_ROUNDS = 1000
+
+
+@dataclass(frozen=True, kw_only=True)
+class EnvConfig:
+    """What the agents observe and how they are rewarded."""
+
+    observation: ObservationKind = "enhanced"
+    """Local observation: 'enhanced' (paper Eq. 10) or 'plain' (Cartesian, ablation)."""
+    global_state: GlobalStateKind = "agent_specific"
+    """Critic input: 'agent_specific' (HATRPO-UCB), 'ep' (environment-provided) or 'fp'."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """Reward weights and penalty."""
+    initial_weights: Literal["uniform", "ones"] = "uniform"
+    """Excitation weights at a sampled task's start: U[0, 1] per UAV or all 1 (assumption)."""
+    check_actions: bool = True
+    """Raise ValueError on non-finite actions (one host sync per step; off for speed)."""
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("observation", ("enhanced", "plain")),
+                              ("global_state", ("agent_specific", "ep", "fp")),
+                              ("initial_weights", ("uniform", "ones"))):
+            value = getattr(self, name)
+            if value not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
+
+
+class Task(NamedTuple):
+    """B explicit tasks (metres)."""
+
+    start_positions: Tensor
+    """``[B, N, 3]`` (or ``[N, 3]`` for all tasks) UAV positions at the start [m]."""
+    start_weights: Tensor
+    """``[B, N]`` (or ``[N]``) excitation weights at the start."""
+    bs_position: Tensor
+    """``[B, 3]`` (or ``[3]``) ground BS position [m]."""
+
+
+class Observation(NamedTuple):
+    """What the agents and critics see."""
+
+    obs: Tensor
+    """``[B, N, O]`` local observations."""
+    state: Tensor
+    """``[B, N, S]`` per-agent global states."""
+
+
+class StepResult(NamedTuple):
+    """Outcome of the slot."""
+
+    obs: Tensor
+    """``[B, N, O]`` observations of the new formation toward the same BS."""
+    state: Tensor
+    """``[B, N, S]`` global states of the new formation."""
+    reward: Tensor
+    """``[B, N]`` per-agent rewards (paper Eq. 14)."""
+    done: Tensor
+    """``[B]`` bool, all True (one slot per episode)."""
+    info: dict[str, Tensor]
+    """Physical outcome per task (see :meth:`UVAAEnv.step`)."""
+
+
+class UVAAEnv:
+    """Vectorised UVAA collaborative-beamforming game on one device.
+
+    Args:
+        scenario: physical scenario; ``None`` = the paper's.
+        num_envs: number B of tasks simulated at once.
+        device: torch device of every tensor.
+        seed: seed of the env's ``torch.Generator`` (task sampling); ``None`` = nondeterministic.
+        dtype: floating dtype of every tensor.
+        config: observation, global state and reward; ``None`` = HATRPO-UCB's.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario | None = None,
+        num_envs: int = 1,
+        device: torch.device | str = "cpu",
+        seed: int | None = None,
+        dtype: torch.dtype = torch.float32,
+        config: EnvConfig | None = None,
+    ) -> None:
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if not dtype.is_floating_point:
+            raise ValueError(f"dtype must be a floating dtype, got {dtype}")
+        self.scenario = Scenario() if scenario is None else scenario
+        self.config = EnvConfig() if config is None else config
+        self.num_envs = num_envs
+        self.num_agents = self.scenario.num_uavs
+        self.device = torch.device(device)
+        self.dtype = dtype
+        self.generator = torch.Generator(device=self.device)
+        if seed is None:
+            self.generator.seed()
+        else:
+            self.generator.manual_seed(seed)
+        self.observation_dim = features.observation_dim(self.config.observation, self.num_agents)
+        self.state_dim = features.state_dim(self.config.global_state, self.config.observation,
+                                            self.num_agents)
+        self._flight = self.scenario.uav.flight_kwargs()
+        low = self._tensor(self.scenario.box_low)
+        high = self._tensor(self.scenario.box_high)
+        self._box_low, self._box_span = low, high - low
+        self.reference_energy_j = float(flight_energy(low, high, **self._flight).energy_j)
+        self._task: Task | None = None
+        self._stepped = True
+
+    # ------------------------------------------------------------------ tasks
+    def _tensor(self, value: object) -> Tensor:
+        return torch.as_tensor(value, dtype=self.dtype, device=self.device)
+
+    def _uniform(self, *shape: int) -> Tensor:
+        return torch.rand(shape, generator=self.generator, dtype=self.dtype, device=self.device)
+
+    def sample_positions(self, batch: int) -> Tensor:
+        """``[batch, N, 3]`` positions uniform in the flight box with every pair >= d_min apart.
+
+        Rejection sampling: the later UAV of each violating pair is redrawn until none is left
+        (a round or two at the paper's density).
+        """
+        n = self.num_agents
+        positions = self._box_low + self._box_span * self._uniform(batch, n, 3)
+        later = torch.ones(n, n, dtype=torch.bool, device=self.device).tril(diagonal=-1)
+        pending = torch.arange(batch, device=self.device)  # tasks still to check
+        for _ in range(_MAX_RESAMPLING_ROUNDS):
+            too_close = pairwise_distances(positions[pending]) < self.scenario.d_min_m
+            redraw = (too_close & later).any(dim=-1)  # [pending, N]: later UAV of a bad pair
+            violating = redraw.any(dim=-1)
+            if not bool(violating.any()):
+                return positions
+            pending, redraw = pending[violating], redraw[violating]
+            fresh = self._box_low + self._box_span * self._uniform(len(pending), n, 3)
+            positions[pending] = torch.where(redraw.unsqueeze(-1), fresh, positions[pending])
+        raise RuntimeError(
+            f"could not place {n} UAVs at least d_min_m={self.scenario.d_min_m} apart "
+            f"in {_MAX_RESAMPLING_ROUNDS} rounds; lower num_uavs or d_min_m")
+
+    def sample_bs_positions(self, batch: int) -> Tensor:
+        """``[batch, 3]`` ground BS positions: distance and azimuth uniform in their ranges."""
+        d_low, d_high = self.scenario.bs_distance_range_m
+        a_low, a_high = self.scenario.bs_azimuth_range_rad
+        distance = d_low + (d_high - d_low) * self._uniform(batch)
+        azimuth = a_low + (a_high - a_low) * self._uniform(batch)
+        return torch.stack((distance * torch.cos(azimuth), distance * torch.sin(azimuth),
+                            torch.zeros_like(distance)), dim=-1)
+
+    def sample_tasks(self, batch: int | None = None) -> Task:
+        """B tasks from the scenario's task distribution (start, weights, BS)."""
+        batch = self.num_envs if batch is None else batch
+        positions = self.sample_positions(batch)
+        if self.config.initial_weights == "uniform":
+            weights = self._uniform(batch, self.num_agents)
+        else:
+            weights = torch.ones(batch, self.num_agents, dtype=self.dtype, device=self.device)
+        return Task(positions, weights, self.sample_bs_positions(batch))
+
+    def _validated(self, task: Task) -> Task:
+        b, n = self.num_envs, self.num_agents
+        expected = {"start_positions": (b, n, 3), "start_weights": (b, n), "bs_position": (b, 3)}
+        tensors = []
+        for name, value in zip(Task._fields, task, strict=True):
+            value = self._tensor(value)
+            shape = expected[name]
+            if value.shape == shape[1:]:
+                value = value.expand(shape)
+            if value.shape != shape:
+                raise ValueError(f"task {name} must have shape {shape} or {shape[1:]}, "
+                                 f"got {tuple(value.shape)}")
+            if not bool(torch.isfinite(value).all()):
+                raise ValueError(f"task {name} must be finite")
+            tensors.append(value)
+        return Task(*tensors)
+
+    # ------------------------------------------------------------------ game
+    def observe(self, positions: Tensor, weights: Tensor, bs_position: Tensor,
+                geo: features.Geometry | None = None) -> Observation:
+        """Observations and global states of formations toward their BS (tensors ``[B, ...]``)."""
+        geo = features.geometry(positions, bs_position, self.scenario) if geo is None else geo
+        obs = features.observe(self.config.observation, positions, weights, bs_position,
+                               self.scenario, geo)
+        state = features.global_state(self.config.global_state, obs, positions, weights, geo,
+                                      self.scenario)
+        return Observation(obs, state)
+
+    def reset(self, seed: int | None = None, task: Task | None = None) -> Observation:
+        """Start B new tasks: sampled (``task=None``) or given. ``seed`` reseeds the generator."""
+        if seed is not None:
+            self.generator.manual_seed(seed)
+        self._task = self.sample_tasks() if task is None else self._validated(task)
+        self._stepped = False
+        return self.observe(*self._task)
+
+    @property
+    def task(self) -> Task:
+        """The current tasks."""
+        if self._task is None:
+            raise RuntimeError("call reset() before using the environment")
+        return self._task
+
+    def actions_to_targets(self, actions: Tensor) -> tuple[Tensor, Tensor]:
+        """Map ``[B, N, 4]`` actions in [0, 1] to positions ``[B, N, 3]`` [m] and weights."""
+        return self._box_low + self._box_span * actions[..., :3], actions[..., 3]
+
+    def step(self, actions: Tensor) -> StepResult:
+        """Fly every swarm to its chosen formation and beamform to its BS.
+
+        Args:
+            actions: ``[B, N, 4]`` in [0, 1]; values outside are clipped (reported in
+                ``info["clipped_fraction"]``).
+
+        Returns:
+            :class:`StepResult`; ``info`` holds, per task: ``rate_bps [B]``, ``gain [B]``
+            (linear), ``energy_j [B, N]``, ``total_energy_j [B]``, ``flight_time_s [B, N]``,
+            ``bs_distance_m [B]``, ``elevation_deg [B]``, ``min_distance_m [B]``,
+            ``violated_pairs [B]``, ``positions [B, N, 3]``, ``weights [B, N]``,
+            ``clipped_fraction [B]`` and each reward term before weighting under
+            ``reward/<term>`` (see :class:`~uavcb.env.features.RewardTerms`).
+        """
+        task = self.task
+        if self._stepped:
+            raise RuntimeError("the slot was already played: call reset() or next_leg() first")
+        expected = (self.num_envs, self.num_agents, ACTION_DIM)
+        if tuple(actions.shape) != expected:
+            raise ValueError(f"actions must have shape {expected}, got {tuple(actions.shape)}")
+        actions = actions.to(device=self.device, dtype=self.dtype)
+        if self.config.check_actions and not bool(torch.isfinite(actions).all()):
+            raise ValueError("actions contain NaN or infinite values")
+        clipped = actions.clamp(0.0, 1.0)
+        clipped_fraction = (clipped != actions).to(self.dtype).mean(dim=(-1, -2))
+        positions, weights = self.actions_to_targets(clipped)
+
+        geo = features.geometry(positions, task.bs_position, self.scenario)
+        bs_theta, bs_phi, bs_distance = direction_to(geo.origin, task.bs_position)
+        gain = array_gain(positions, weights, bs_theta, bs_phi, self.scenario.channel.wavelength,
+                          self.scenario.channel.efficiency, separation=geo.pairwise)
+        height = geo.origin[..., 2] - task.bs_position[..., 2]
+        horizontal = torch.linalg.vector_norm(task.bs_position[..., :2] - geo.origin[..., :2],
+                                              dim=-1)
+        elevation = elevation_angle_deg(height, horizontal)
+        rate = transmission_rate(bs_distance, elevation, gain * self.scenario.total_tx_power_w,
+                                 **self.scenario.channel.rate_kwargs())
+        flight = flight_energy(task.start_positions, positions, **self._flight)
+        terms = features.reward_terms(gain, positions, flight.energy_j, geo, self.scenario,
+                                      self.reference_energy_j)
+        reward = features.total_reward(terms, self.config.reward)
+
+        n = self.num_agents
+        off_diagonal = ~torch.eye(n, dtype=torch.bool, device=self.device)
+        pair_distances = geo.pairwise[:, off_diagonal]
+        info = {
+            "rate_bps": rate,
+            "gain": gain,
+            "energy_j": flight.energy_j,
+            "total_energy_j": flight.energy_j.sum(dim=-1),
+            "flight_time_s": flight.time_s,
+            "bs_distance_m": bs_distance,
+            "elevation_deg": elevation,
+            "min_distance_m": pair_distances.min(dim=-1).values,
+            "violated_pairs": terms.violations.sum(dim=-1) / 2,
+            "positions": positions,
+            "weights": weights,
+            "clipped_fraction": clipped_fraction,
+            **{f"reward/{name}": value for name, value in terms._asdict().items()},
+        }
+        self._last_formation = (positions, weights)
+        self._stepped = True
+        obs, state = self.observe(positions, weights, task.bs_position, geo)
+        done = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        return StepResult(obs, state, reward, done, info)
+
+    def next_leg(self, bs_position: Tensor) -> Observation:
+        """Start the next leg of a mission: from the formation just flown, toward a new BS."""
+        if not self._stepped or self._task is None:
+            raise RuntimeError("next_leg() needs a played slot: call step() first")
+        positions, weights = self._last_formation
+        return self.reset(task=Task(positions, weights, bs_position))
+
