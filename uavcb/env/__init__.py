@@ -3,6 +3,7 @@
 from uavcb.env.core import ACTION_DIM, EnvConfig, Observation, StepResult, Task, UVAAEnv
 from uavcb.env.features import RewardConfig
 from uavcb.env.missions import MISSIONS, PAPER_MISSION, Mission, run_mission
+from uavcb.env.pettingzoo import parallel_env
 
 __all__ = [
     "ACTION_DIM",
@@ -15,5 +16,6 @@ __all__ = [
     "StepResult",
     "Task",
     "UVAAEnv",
+    "parallel_env",
     "run_mission",
 ]

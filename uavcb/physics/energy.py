@@ -8,7 +8,8 @@ specified by the paper; two models are offered (``docs/assumptions.md``):
   climbing at speed v costs ``P(v) + m g v``, descending costs ``P(v)`` (no energy recovered);
 * ``"momentum"`` — axial momentum theory: climb ``P_B + P_I v_i/v_0 + m g v`` with the climb
   induced velocity ``v_i = v_0 (sqrt((v / 2 v_0)^2 + 1) - v / 2 v_0)``; descent with the
-  windmill-brake solution for ``v >= 2 v_0`` and Leishman's empirical vortex-ring curve below,
+  windmill-brake solution for ``v >= 2 v_0`` and Leishman's empirical vortex-ring curve below
+  (normalised to the hover induced velocity at 0 m/s),
   the shaft power floored at the blade-profile power (no energy recovered).
 
 The flight rule (paper Eq. 9, ``eq:energy_comsumption_ind``): a horizontal leg at ``v_H``, then a
@@ -158,7 +159,9 @@ def descent_power(
         windmill = params.v0 * (x / 2.0 - torch.sqrt(torch.clamp(x.square() / 4.0 - 1.0, min=0.0)))
         k0, k1, k2, k3, k4 = _VORTEX_RING_COEFFS
         xc = -x
-        vortex_ring = params.v0 * (k0 + k1 * xc + k2 * xc**2 + k3 * xc**3 + k4 * xc**4)
+        # Normalised to 1 at hover: Leishman's K = 1.15 is an induced-power factor that Zeng's
+        # P_I already contains (so descent at 0 m/s costs exactly the hover power).
+        vortex_ring = params.v0 * (k0 + k1 * xc + k2 * xc**2 + k3 * xc**3 + k4 * xc**4) / k0
         induced = torch.where(x >= 2.0, windmill, vortex_ring)
         shaft = params.P_I * induced / params.v0 - mass_kg * GRAVITY * v
         return params.P_B + torch.clamp(shaft, min=0.0)

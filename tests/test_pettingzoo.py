@@ -1,0 +1,241 @@
+"""PettingZoo ``ParallelEnv`` adapter ``uavcb.env.pettingzoo``: API, spaces, seeding, outcome."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+from pettingzoo.test.state_test import test_parallel_env as pettingzoo_state_check
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from uavcb.env import EnvConfig, Task, UVAAEnv, features
+from uavcb.env.pettingzoo import UVAAParallelEnv, parallel_env
+from uavcb.scenario import Scenario
+
+pytestmark = pytest.mark.filterwarnings("error")
+
+SMALL = Scenario(num_uavs=3)
+
+
+def random_episode(env: UVAAParallelEnv, seed: int | None = None):
+    obs, infos = env.reset(seed=seed)
+    actions = {agent: env.action_space(agent).sample() for agent in env.agents}
+    return obs, infos, actions, env.step(actions)
+
+
+# ---------------------------------------------------------------------- PettingZoo's own tests
+@pytest.mark.parametrize("kwargs", [
+    {},
+    {"scenario": SMALL, "config": EnvConfig(observation="plain", global_state="ep"),
+     "render_mode": "rgb_array", "dtype": torch.float64},
+], ids=["paper", "small-plain-float64"])
+def test_pettingzoo_api_and_seed_tests(kwargs):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parallel_api_test(parallel_env(seed=0, **kwargs), num_cycles=5)
+        parallel_seed_test(lambda: parallel_env(seed=1, **kwargs), num_cycles=5)
+        pettingzoo_state_check(parallel_env(**kwargs), seed=3)
+
+
+def test_default_is_the_paper_scenario():
+    env = parallel_env()
+    assert env.possible_agents == [f"uav_{i}" for i in range(16)]
+    assert env.scenario == Scenario()
+    assert env.metadata == {"render_modes": ["rgb_array"], "name": "uavcb_uvaa_v0",
+                            "is_parallelizable": True}
+    assert str(env) == "uavcb_uvaa_v0"
+    assert env.agents == []
+    assert env.max_num_agents == 16
+
+
+def test_aec_conversion_runs():
+    aec = parallel_to_aec(parallel_env(scenario=SMALL, seed=0))
+    aec.reset(seed=0)
+    rewards = []
+    for agent in aec.agent_iter():
+        _, reward, terminated, truncated, _ = aec.last()
+        rewards.append(reward)
+        aec.step(None if terminated or truncated else aec.action_space(agent).sample())
+    assert len(rewards) == 2 * 3 and any(r != 0 for r in rewards)
+
+
+# ---------------------------------------------------------------------- spaces
+def test_spaces_built_once_with_the_feature_bounds():
+    env = parallel_env(scenario=SMALL)
+    low, high = features.observation_bounds("enhanced", 3)
+    for agent in env.possible_agents:
+        space = env.observation_space(agent)
+        assert space is env.observation_space(agent)
+        assert env.action_space(agent) is env.action_space(agent)
+        assert isinstance(space, spaces.Box) and space.dtype == np.float32
+        assert space.shape == (5 + 2 * 2 + 3,)
+        np.testing.assert_array_equal(space.low, low.numpy().astype(np.float32))
+        np.testing.assert_array_equal(space.high, high.numpy().astype(np.float32))
+        action = env.action_space(agent)
+        assert action.dtype == np.float32 and action.shape == (4,)
+        np.testing.assert_array_equal(action.low, np.zeros(4))
+        np.testing.assert_array_equal(action.high, np.ones(4))
+    # every agent has its own space objects (seeded independently)
+    assert env.action_space("uav_0") is not env.action_space("uav_1")
+    assert env.state_space.shape == (4 * 3 + 3,)
+
+
+@pytest.mark.parametrize("observation", ["enhanced", "plain"])
+def test_observations_and_states_stay_in_their_spaces(observation):
+    env = parallel_env(config=EnvConfig(observation=observation), seed=0)
+    for agent in env.possible_agents:
+        env.action_space(agent).seed(100)
+    for _ in range(30):
+        obs, _, _, (obs_after, rewards, _, _, _) = random_episode(env)
+        state_after = env.state()
+        for batch in (obs, obs_after):
+            for agent, value in batch.items():
+                assert value.dtype == np.float32
+                assert env.observation_space(agent).contains(value), (agent, value)
+        assert env.state_space.contains(state_after)
+        assert all(np.isfinite(r) for r in rewards.values())
+
+
+# ---------------------------------------------------------------------- seeding
+def run_episodes(env: UVAAParallelEnv, episodes: int, seed: int | None):
+    for i, agent in enumerate(env.possible_agents):
+        env.action_space(agent).seed(42 + i)
+    return [random_episode(env, seed if episode == 0 else None) for episode in range(episodes)]
+
+
+def assert_same(a, b) -> None:
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for key in a:
+            assert_same(a[key], b[key])
+    elif isinstance(a, tuple | list):
+        assert len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            assert_same(x, y)
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype
+        np.testing.assert_array_equal(a, b)
+    else:
+        assert type(a) is type(b) and a == b
+
+
+def test_seeded_runs_repeat_over_many_episodes():
+    first = run_episodes(parallel_env(scenario=SMALL, seed=5), 20, seed=None)
+    second = run_episodes(parallel_env(scenario=SMALL, seed=5), 20, seed=None)
+    assert_same(first, second)
+    # reset(seed=...) restarts the stream whatever the constructor seed and history were
+    env = parallel_env(scenario=SMALL, seed=99)
+    run_episodes(env, 3, seed=None)
+    assert_same(run_episodes(env, 20, seed=7),
+                run_episodes(parallel_env(scenario=SMALL), 20, seed=7))
+    # different seeds give different tasks
+    other = run_episodes(parallel_env(scenario=SMALL, seed=6), 1, seed=None)
+    assert not np.array_equal(first[0][0]["uav_0"], other[0][0]["uav_0"])
+
+
+# ---------------------------------------------------------------------- episode contract
+def test_step_contract_and_infos():
+    env = parallel_env(scenario=SMALL, seed=0)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.state()
+    obs, infos = env.reset()
+    assert env.agents == env.possible_agents and env.num_agents == 3
+    assert set(obs) == set(infos) == set(env.agents)
+    for info in infos.values():
+        assert info["start_position_m"].shape == (3,) and isinstance(info["start_weight"], float)
+    actions = {agent: env.action_space(agent).sample() for agent in env.agents}
+    obs, rewards, terminations, truncations, infos = env.step(actions)
+    assert env.agents == []
+    assert terminations == dict.fromkeys(env.possible_agents, True)
+    assert truncations == dict.fromkeys(env.possible_agents, False)
+    assert all(type(r) is float for r in rewards.values())
+    shared = ("rate_bps", "gain", "total_energy_j", "bs_distance_m", "elevation_deg",
+              "min_distance_m", "violated_pairs", "clipped_fraction", "reward/transmission")
+    own = ("energy_j", "flight_time_s", "weight", "reward/height", "reward/energy",
+           "reward/to_bs", "reward/cohesion", "reward/violations")
+    for agent, info in infos.items():
+        for key in (*shared, *own):
+            assert type(info[key]) is float, key
+        assert info["position_m"].shape == (3,)
+        for key in shared:
+            assert info[key] == infos["uav_0"][key]
+    assert sum(info["energy_j"] for info in infos.values()) == pytest.approx(
+        infos["uav_0"]["total_energy_j"], rel=1e-6)
+    assert infos["uav_1"]["weight"] == pytest.approx(float(actions["uav_1"][3]))
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(actions)
+
+
+def test_invalid_actions_and_arguments():
+    env = parallel_env(scenario=SMALL, seed=0)
+    env.reset()
+    good = {agent: np.full(4, 0.5, dtype=np.float32) for agent in env.agents}
+    with pytest.raises(ValueError, match="uav_2"):
+        env.step({k: v for k, v in good.items() if k != "uav_2"})
+    with pytest.raises(ValueError, match="uav_7"):
+        env.step({**good, "uav_7": good["uav_0"]})
+    with pytest.raises(ValueError, match=r"uav_1.*\(3,\)"):
+        env.step({**good, "uav_1": np.zeros(3)})
+    with pytest.raises(ValueError, match="NaN"):
+        env.step({**good, "uav_0": np.array([0.5, np.nan, 0.5, 0.5])})
+    _, _, _, _, infos = env.step({**good, "uav_0": np.array([1.5, 0.5, -1.0, 0.5])})
+    assert infos["uav_0"]["clipped_fraction"] == pytest.approx(2 / 12)
+    with pytest.raises(ValueError, match="render_mode"):
+        parallel_env(render_mode="human")
+    with pytest.raises(ValueError, match="Task"):
+        env.reset(options={"task": (1, 2, 3)})
+
+
+def test_matches_the_core_env_on_an_explicit_task():
+    core = UVAAEnv(SMALL, num_envs=1, seed=0)
+    task = Task(*(t[0] for t in core.sample_tasks()))  # unbatched [N, 3], [N], [3]
+    env = parallel_env(scenario=SMALL)
+    obs, infos = env.reset(options={"task": task})
+    expected = core.reset(task=task)
+    for i, agent in enumerate(env.possible_agents):
+        np.testing.assert_array_equal(obs[agent], expected.obs[0, i].numpy())
+        np.testing.assert_allclose(infos[agent]["start_position_m"], task.start_positions[i])
+    actions = torch.rand(1, 3, 4, generator=torch.Generator().manual_seed(0))
+    obs, rewards, _, _, infos = env.step({a: actions[0, i].numpy()
+                                          for i, a in enumerate(env.possible_agents)})
+    result = core.step(actions)
+    for i, agent in enumerate(env.possible_agents):
+        np.testing.assert_array_equal(obs[agent], result.obs[0, i].numpy())
+        assert rewards[agent] == result.reward[0, i].item()
+        assert infos[agent]["energy_j"] == result.info["energy_j"][0, i].item()
+        assert infos[agent]["rate_bps"] == result.info["rate_bps"][0].item()
+        np.testing.assert_allclose(infos[agent]["position_m"], result.info["positions"][0, i])
+    ep = UVAAEnv(SMALL, num_envs=1, config=EnvConfig(global_state="ep"))
+    expected_state = ep.observe(result.info["positions"], result.info["weights"],
+                                core.task.bs_position).state[0, 0]
+    np.testing.assert_array_equal(env.state(), expected_state.numpy())
+
+
+# ---------------------------------------------------------------------- rendering
+@pytest.mark.parametrize("bs", [(3000.0, -2000.0, 0.0), (10.0, 20.0, 0.0)],
+                         ids=["far", "under-the-box"])
+def test_render_rgb_array(bs):
+    env = parallel_env(scenario=Scenario(num_uavs=5), render_mode="rgb_array", seed=0)
+    obs, _ = env.reset()
+    task = env.core.task
+    env.reset(options={"task": Task(task.start_positions, task.start_weights,
+                                    torch.tensor(bs))})
+    before = env.render()
+    env.step({agent: env.action_space(agent).sample() for agent in env.agents})
+    after = env.render()
+    for image in (before, after):
+        assert image.ndim == 3 and image.shape[2] == 3 and image.dtype == np.uint8
+        assert image.shape[0] >= 200 and image.shape[1] >= 400
+        assert image.std() > 10  # not blank
+    assert before.shape == after.shape and not np.array_equal(before, after)
+
+
+def test_render_without_mode_warns_and_returns_none():
+    env = parallel_env(scenario=SMALL)
+    env.reset()
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert env.render() is None

@@ -1,0 +1,175 @@
+"""Trust-region maths of ``uavcb.algos.trust_region`` against explicit linear algebra."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import partial
+
+import pytest
+import torch
+from torch.func import functional_call
+
+from uavcb.algos.trust_region import (
+    backtracking_line_search,
+    conjugate_gradient,
+    fisher_vector_product,
+    natural_step,
+)
+from uavcb.policies import HEADS, StackedActor, agent_rows
+
+DTYPE = torch.float64
+
+
+def _spd(dim: int, low: float, high: float, seed: int) -> torch.Tensor:
+    """Random symmetric positive-definite matrix with eigenvalues spread over ``[low, high]``."""
+    generator = torch.Generator().manual_seed(seed)
+    q, _ = torch.linalg.qr(torch.randn(dim, dim, generator=generator, dtype=DTYPE))
+    eigenvalues = torch.linspace(low, high, dim, dtype=DTYPE)
+    return q @ torch.diag(eigenvalues) @ q.T
+
+
+@pytest.mark.parametrize(
+    ("low", "high", "iterations"), [(0.1, 10.0, 20), (1.0, 2.0, 10)], ids=["cond100", "cond2"]
+)
+def test_conjugate_gradient_solves_spd_system(low: float, high: float, iterations: int) -> None:
+    a = _spd(20, low, high, seed=0)
+    b = torch.randn(20, generator=torch.Generator().manual_seed(1), dtype=DTYPE)
+    x = conjugate_gradient(lambda v: a @ v, b, iterations=iterations)
+    assert torch.linalg.norm(a @ x - b) <= 1e-6 * torch.linalg.norm(b)
+
+
+def test_conjugate_gradient_of_zero_is_zero() -> None:
+    a = _spd(5, 1.0, 2.0, seed=0)
+    x = conjugate_gradient(lambda v: a @ v, torch.zeros(5, dtype=DTYPE))
+    assert torch.count_nonzero(x) == 0
+
+
+def _with_agent_row(actor: StackedActor, agent: int, flat: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Parameters of ``actor`` with agent ``agent``'s rows taken from ``flat`` (differentiably)."""
+    params, offset = {}, 0
+    for name, parameter in actor.named_parameters():
+        size = parameter[agent].numel()
+        row = flat[offset : offset + size].view_as(parameter[agent]).unsqueeze(0)
+        params[name] = torch.cat((parameter[:agent].detach(), row, parameter[agent + 1 :].detach()))
+        offset += size
+    return params
+
+
+@pytest.mark.parametrize("alone", [False, True], ids=["all_agents", "forward_agent"])
+@pytest.mark.parametrize("head", sorted(HEADS))
+def test_fisher_vector_product_equals_explicit_kl_hessian(head: str, alone: bool) -> None:
+    torch.manual_seed(0)
+    agent, damping = 1, 0.1
+    actor = StackedActor(2, 3, 2, head=head, hidden_sizes=(4,), output_gain=1.0).to(DTYPE)
+    obs = torch.randn(32, 2, 3, dtype=DTYPE)
+    old = actor(obs).detach()
+
+    def mean_kl(flat: torch.Tensor) -> torch.Tensor:
+        new = functional_call(actor, _with_agent_row(actor, agent, flat), (obs,))
+        return actor.head.kl(old, new)[:, agent].mean()
+
+    hessian = torch.autograd.functional.hessian(mean_kl, actor.flat_agent_params(agent))
+    rows = slice(agent, agent + 1)
+    if alone:
+        kl = actor.head.kl(old[:, rows], actor.forward_agent(agent, obs[:, rows])).mean()
+    else:
+        kl = actor.kl(obs, old)[:, agent].mean()
+    fvp = fisher_vector_product(
+        kl,
+        list(actor.parameters()),
+        damping,
+        flatten=partial(agent_rows, agent=agent),
+    )
+    vector = torch.randn(actor.n_agent_params, dtype=DTYPE)
+    expected = hessian @ vector + damping * vector
+    assert torch.linalg.norm(hessian @ vector) > 1e-2 * torch.linalg.norm(vector)
+    torch.testing.assert_close(fvp(vector), expected, rtol=1e-6, atol=1e-9)
+    torch.testing.assert_close(fvp(2.0 * vector), 2.0 * expected, rtol=1e-6, atol=1e-9)
+
+
+def test_natural_step_fills_the_quadratic_trust_region() -> None:
+    fisher = _spd(12, 0.5, 5.0, seed=2)
+    gradient = torch.randn(12, generator=torch.Generator().manual_seed(3), dtype=DTYPE)
+    max_kl = 1e-3
+    step = natural_step(gradient, lambda v: fisher @ v, max_kl, cg_iterations=12)
+    assert abs(0.5 * step @ fisher @ step - max_kl) < 1e-6 * max_kl
+    direction = torch.linalg.solve(fisher, gradient)
+    cosine = step @ direction / (torch.linalg.norm(step) * torch.linalg.norm(direction))
+    assert cosine > 1.0 - 1e-10
+
+
+def test_natural_step_of_zero_gradient_is_zero() -> None:
+    fisher = _spd(4, 1.0, 2.0, seed=2)
+    step = natural_step(torch.zeros(4, dtype=DTYPE), lambda v: fisher @ v, 1e-3)
+    assert torch.count_nonzero(step) == 0
+
+
+Evaluate = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
+
+
+def _quadratic_problem(
+    kl_scale: float, surrogate_scale: float
+) -> tuple[Evaluate, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Linear surrogate ``surrogate_scale g.dx`` and KL ``kl_scale dx^T F dx / 2`` around ``x0``."""
+    fisher = _spd(6, 0.5, 3.0, seed=4)
+    generator = torch.Generator().manual_seed(5)
+    x0 = torch.randn(6, generator=generator, dtype=DTYPE)
+    gradient = torch.randn(6, generator=generator, dtype=DTYPE)
+
+    def evaluate(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        dx = x - x0
+        return surrogate_scale * gradient @ dx, 0.5 * kl_scale * dx @ fisher @ dx
+
+    step = natural_step(gradient, lambda v: fisher @ v, 1e-3, cg_iterations=6)
+    return evaluate, x0, step, gradient @ step
+
+
+def test_line_search_backtracks_into_the_trust_region() -> None:
+    max_kl = 1e-3
+    evaluate, x0, step, expected = _quadratic_problem(kl_scale=3.0, surrogate_scale=1.0)
+    result = backtracking_line_search(evaluate, x0, step, expected, max_kl)
+    assert result.accepted
+    assert result.step_fraction == 0.5
+    assert result.kl <= max_kl
+    assert abs(result.kl - 0.75 * max_kl) < 1e-6 * max_kl
+    assert abs(result.improvement - 0.5 * float(expected)) < 1e-9
+    torch.testing.assert_close(result.params, x0 + 0.5 * step, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("kl_scale", "surrogate_scale"),
+    [(1e6, 1.0), (1.0, 0.3), (1.0, -1.0)],
+    ids=["kl_too_large", "improvement_below_ratio", "surrogate_decreases"],
+)
+def test_rejected_line_search_returns_the_old_parameters(
+    kl_scale: float, surrogate_scale: float
+) -> None:
+    evaluate, x0, step, expected = _quadratic_problem(kl_scale, surrogate_scale)
+    result = backtracking_line_search(evaluate, x0, step, expected, 1e-3)
+    assert not result.accepted
+    assert result.params is x0
+    assert (result.step_fraction, result.improvement, result.kl) == (0.0, 0.0, 0.0)
+
+
+def test_rejected_line_search_restores_an_actor_bit_exactly() -> None:
+    torch.manual_seed(6)
+    actor = StackedActor(3, 5, 4)
+    snapshot = [parameter.detach().clone() for parameter in actor.parameters()]
+    agent, obs = 2, torch.randn(16, 3, 5)
+    old_params = actor(obs).detach()
+    calls = []
+
+    @torch.no_grad()
+    def evaluate(flat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        calls.append(flat)
+        actor.set_flat_agent_params(agent, flat)
+        return -actor.kl(obs, old_params)[:, agent].mean(), torch.tensor(0.0)
+
+    old_flat = actor.flat_agent_params(agent)
+    step = 1e-3 * torch.randn(actor.n_agent_params)
+    result = backtracking_line_search(evaluate, old_flat, step, 1.0, 1e-2, steps=10)
+    actor.set_flat_agent_params(agent, result.params)
+    assert not result.accepted
+    assert len(calls) == 11
+    for parameter, saved in zip(actor.parameters(), snapshot, strict=True):
+        assert torch.equal(parameter, saved)

@@ -1,0 +1,76 @@
+"""What every learner exchanges with the training loop.
+
+Episodes are one slot long, so a rollout is one batch of B independent tasks: observations,
+global states, the actions taken, their log-probabilities and the per-agent rewards.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple, Protocol
+
+from torch import Tensor
+
+__all__ = ["EnvSpec", "PolicyOutput", "Rollout", "Learner"]
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """Sizes of the game a learner is built for."""
+
+    num_agents: int
+    """N agents (UAVs)."""
+    obs_dim: int
+    """O, length of one agent's observation."""
+    state_dim: int
+    """S, length of one agent's global state."""
+    action_dim: int
+    """A = 4: (x, y, z, I) in [0, 1]."""
+
+
+class PolicyOutput(NamedTuple):
+    """Actions chosen for B tasks."""
+
+    actions: Tensor
+    """``[B, N, A]`` actions (Gaussian samples may leave [0, 1]; the env clips)."""
+    log_prob: Tensor
+    """``[B, N]`` log-probability of each agent's action (zeros for deterministic policies)."""
+
+
+class Rollout(NamedTuple):
+    """One batch of one-slot episodes."""
+
+    obs: Tensor
+    """``[B, N, O]`` local observations."""
+    state: Tensor
+    """``[B, N, S]`` global states."""
+    actions: Tensor
+    """``[B, N, A]`` actions as sampled (before the env's clipping)."""
+    log_prob: Tensor
+    """``[B, N]`` log-probabilities under the behaviour policy."""
+    reward: Tensor
+    """``[B, N]`` per-agent rewards; with one-slot episodes the return equals the reward."""
+    next_obs: Tensor
+    """``[B, N, O]`` observations after the slot (terminal)."""
+    next_state: Tensor
+    """``[B, N, S]`` global states after the slot (terminal)."""
+
+
+class Learner(Protocol):
+    """The interface the training loop drives."""
+
+    def act(self, obs: Tensor, state: Tensor, deterministic: bool = False) -> PolicyOutput:
+        """Actions for observations ``[B, N, O]`` (and global states ``[B, N, S]``)."""
+        ...
+
+    def update(self, rollout: Rollout) -> dict[str, float]:
+        """One learning step on ``rollout``; returns named losses and statistics."""
+        ...
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to resume exactly (networks, optimisers, RNG)."""
+        ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`."""
+        ...

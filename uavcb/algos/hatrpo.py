@@ -1,0 +1,269 @@
+"""HATRPO and HATRPO-UCB (paper Sec. 4.2, Algorithm 1): one learner, configured.
+
+Heterogeneous-agent TRPO (Kuba et al. 2022) updates the agents one after another in a random
+order. Agent ``i_k`` maximises the surrogate weighted by the compound ratio of the agents
+already updated in this iteration (Eq. 19, 21-22: ``eq:practical_policy_update_of_HATRPO``,
+``eq:the_computation_of_gradient``, ``eq:M``)
+
+    L(theta) = E[ M_{i_{1:k-1}} pi_theta(a | o) / pi_old(a | o) A ],
+    M_{i_{1:k-1}} = prod_{j<k} pi_new_{i_j}(a_{i_j} | o_{i_j}) / pi_old_{i_j}(a_{i_j} | o_{i_j}),
+
+subject to ``KL(pi_old || pi_theta) <= delta``: a natural-gradient step ``sqrt(2 delta /
+s^T H s) s`` with ``s = H^-1 g`` by conjugate gradient (Eq. 20,
+``eq:closed_form_policy_update_of_HATRPO``), then a backtracking line search.
+
+HATRPO-UCB is this learner with a Beta policy, the enhanced observation and the agent-specific
+global state (registry preset ``hatrpo-ucb``); plain HATRPO uses a Gaussian policy and the EP
+state (preset ``hatrpo``). Each agent has its own critic on its own reward; episodes are one
+slot, so the return is the reward and ``A_i = r_i - V_i(s_i)``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import partial
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from uavcb.algos.base import EnvSpec, PolicyOutput, Rollout
+from uavcb.algos.common import (
+    OPTIMIZERS,
+    ValueNormalizer,
+    fit_critic,
+    make_optimizer,
+    normalize_per_agent,
+)
+from uavcb.algos.trust_region import (
+    backtracking_line_search,
+    fisher_vector_product,
+    flat_grad,
+    natural_step,
+)
+from uavcb.policies.actor import StackedActor
+from uavcb.policies.critic import StackedCritic
+from uavcb.policies.heads import HEADS
+from uavcb.policies.stacked import agent_rows
+
+__all__ = ["HATRPOConfig", "HATRPO"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class HATRPOConfig:
+    """HATRPO(-UCB) hyperparameters; defaults from the paper (Sec. 5.1, Table II) and HARL."""
+
+    policy: str = "beta"
+    """Action distribution: 'beta' (HATRPO-UCB) or 'gaussian' (HATRPO)."""
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    """Hidden widths of actors and critics (paper: 2 x 64 ReLU)."""
+    actor_output_gain: float = 0.01
+    """Orthogonal-init gain of the actor output layer (Table II)."""
+    gaussian_init_std: float = 0.25
+    """Initial standard deviation of the Gaussian policy (action units)."""
+    max_kl: float = 0.001
+    """KL threshold delta of the trust region (Sec. 5.1)."""
+    cg_iterations: int = 10
+    """Conjugate-gradient iterations (HARL default)."""
+    fvp_damping: float = 0.1
+    """Damping added to the Fisher-vector product (HARL default)."""
+    line_search_steps: int = 10
+    """Backtracking line-search steps (Table II)."""
+    accept_ratio: float = 0.5
+    """Accept ratio of loss improvement (Table II)."""
+    backtrack_decay: float = 0.5
+    """Step fraction decay between line-search steps (HARL default)."""
+    critic_optimizer: str = "adam"
+    """Critic optimiser: adam, sgd, adagrad or rmsprop (Fig. 9a)."""
+    critic_lr: float = 0.005
+    """Critic learning rate (Sec. 5.1)."""
+    critic_epochs: int = 5
+    """Critic passes over each batch (HARL default)."""
+    critic_minibatches: int = 1
+    """Critic minibatches per pass (HARL default)."""
+    value_clip: float = 0.2
+    """Clip parameter of the value loss (Table II)."""
+    huber_delta: float = 10.0
+    """Huber width of the value loss; 0 = squared error (HARL default 10)."""
+    max_grad_norm: float = 10.0
+    """Max norm of each critic's gradient (Table II)."""
+    value_normalization: bool = True
+    """Regress normalised value targets (HARL's ValueNorm)."""
+    normalize_advantages: bool = True
+    """Standardise advantages over the batch, per agent (HARL default)."""
+
+    def __post_init__(self) -> None:
+        if self.policy not in HEADS:
+            raise ValueError(f"policy must be one of {sorted(HEADS)}, got {self.policy!r}")
+        if self.critic_optimizer not in OPTIMIZERS:
+            raise ValueError(f"critic_optimizer must be one of {sorted(OPTIMIZERS)}, "
+                             f"got {self.critic_optimizer!r}")
+        if not self.hidden_sizes or any(int(h) < 1 for h in self.hidden_sizes):
+            raise ValueError(f"hidden_sizes must be positive widths, got {self.hidden_sizes!r}")
+        for name in ("actor_output_gain", "gaussian_init_std", "max_kl", "critic_lr",
+                     "max_grad_norm"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("cg_iterations", "line_search_steps", "critic_epochs", "critic_minibatches"):
+            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
+                raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if not 0 < self.backtrack_decay < 1:
+            raise ValueError(f"backtrack_decay must be in (0, 1), got {self.backtrack_decay!r}")
+        for name in ("fvp_damping", "accept_ratio", "value_clip", "huber_delta"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+
+
+class HATRPO:
+    """Per-agent actors and critics (stacked weights) trained by sequential trust-region steps.
+
+    Args:
+        spec: sizes of the game.
+        config: hyperparameters.
+        seed: seed of the weight initialisation and of all sampling (actions, permutations).
+        device, dtype: where and in which precision the networks live.
+    """
+
+    def __init__(self, spec: EnvSpec, config: HATRPOConfig, seed: int = 0,
+                 device: torch.device | str = "cpu", dtype: torch.dtype = torch.float32) -> None:
+        self.spec, self.config = spec, config
+        self.device = torch.device(device)
+        init = torch.Generator().manual_seed(seed)
+        head_options = {"init_std": config.gaussian_init_std} if config.policy == "gaussian" else {}
+        self.actor = StackedActor(spec.num_agents, spec.obs_dim, spec.action_dim, config.policy,
+                                  config.hidden_sizes, config.actor_output_gain,
+                                  head_options=head_options, generator=init)
+        self.critic = StackedCritic(spec.num_agents, spec.state_dim, config.hidden_sizes,
+                                    generator=init)
+        self.actor.to(device=self.device, dtype=dtype)
+        self.critic.to(device=self.device, dtype=dtype)
+        self.value_normalizer = ValueNormalizer(spec.num_agents).to(self.device)
+        self.critic_optimizer = make_optimizer(config.critic_optimizer, self.critic.parameters(),
+                                               config.critic_lr)
+        self.generator = torch.Generator(device=self.device).manual_seed(seed + 1)
+        self.last_permutation: Tensor | None = None
+        self.last_compound_ratios: list[Tensor] = []
+
+    # ------------------------------------------------------------------ acting
+    @torch.no_grad()
+    def act(self, obs: Tensor, state: Tensor, deterministic: bool = False) -> PolicyOutput:
+        """Sample (or take the mean of) each agent's policy at ``obs [B, N, O]``."""
+        if deterministic:
+            actions = self.actor.deterministic(obs)
+            return PolicyOutput(actions, torch.zeros(actions.shape[:-1], dtype=actions.dtype,
+                                                     device=actions.device))
+        actions, log_prob = self.actor.sample(obs, self.generator)
+        return PolicyOutput(actions, log_prob)
+
+    # ------------------------------------------------------------------ learning
+    def update(self, rollout: Rollout) -> dict[str, float]:
+        """One HATRPO iteration: critics' values -> advantages -> sequential actor steps -> critics.
+
+        Returns:
+            named statistics (KL, step fractions, acceptance, surrogate gains, value loss, timers).
+        """
+        cfg = self.config
+        tick = time.perf_counter()
+        with torch.no_grad():
+            values = self.critic(rollout.state)  # [B, N], normalised scale
+            if cfg.value_normalization:
+                self.value_normalizer.update(rollout.reward)
+                baseline = self.value_normalizer.denormalize(values)
+                targets = self.value_normalizer.normalize(rollout.reward)
+            else:
+                baseline, targets = values, rollout.reward
+            advantages = rollout.reward - baseline  # one slot: return = reward
+            if cfg.normalize_advantages:
+                advantages = normalize_per_agent(advantages)
+        actor_stats = self._update_actors(rollout, advantages)
+        tock = time.perf_counter()
+        critic_stats = fit_critic(
+            self.critic, self.critic_optimizer, rollout.state, targets,
+            epochs=cfg.critic_epochs, minibatches=cfg.critic_minibatches,
+            value_clip=cfg.value_clip, huber_delta=cfg.huber_delta or None,
+            max_grad_norm=cfg.max_grad_norm, generator=self.generator)
+        done = time.perf_counter()
+        return {**actor_stats, **critic_stats,
+                "timers/actor_update_s": tock - tick, "timers/critic_update_s": done - tock}
+
+    def _update_actors(self, rollout: Rollout, advantages: Tensor) -> dict[str, float]:
+        """Sequential trust-region steps in a random agent order (Algorithm 1, Eq. 19-22)."""
+        cfg = self.config
+        head = self.actor.head
+        with torch.no_grad():
+            old_params = self.actor(rollout.obs)  # [B, N, A, 2], the policy that acted
+            old_log_prob = head.log_prob(old_params, rollout.actions)  # [B, N]
+        compound = torch.ones_like(old_log_prob[:, :1])  # M_{i_{1:0}} = 1, [B, 1]
+        permutation = torch.randperm(self.spec.num_agents, generator=self.generator,
+                                     device=self.generator.device).tolist()
+        self.last_permutation = torch.tensor(permutation)
+        self.last_compound_ratios = []
+        parameters = list(self.actor.parameters())
+        kls, fractions, accepted, gains = [], [], [], []
+        for agent in permutation:
+            agent_slice = slice(agent, agent + 1)
+            obs, actions = rollout.obs[:, agent_slice], rollout.actions[:, agent_slice]
+            old, old_lp = old_params[:, agent_slice], old_log_prob[:, agent_slice]
+            weighted_advantage = compound * advantages[:, agent_slice]  # M A, Eq. 21
+            self.last_compound_ratios.append(compound.detach().clone())
+            flatten = partial(agent_rows, agent=agent)
+
+            def surrogate_and_kl(new_params: Tensor) -> tuple[Tensor, Tensor]:
+                ratio = torch.exp(head.log_prob(new_params, actions) - old_lp)
+                surrogate = (ratio * weighted_advantage).mean()  # Eq. 19
+                return surrogate, head.kl(old, new_params).mean()
+
+            surrogate, _ = surrogate_and_kl(self.actor.forward_agent(agent, obs))
+            gradient = flat_grad(surrogate, parameters, flatten)  # g, Eq. 21
+            _, kl = surrogate_and_kl(self.actor.forward_agent(agent, obs))
+            fvp = fisher_vector_product(kl, parameters, cfg.fvp_damping, flatten)  # H, Eq. 20
+            step = natural_step(gradient, fvp, cfg.max_kl, cfg.cg_iterations)
+            old_flat = self.actor.flat_agent_params(agent)
+
+            @torch.no_grad()
+            def evaluate(flat: Tensor, agent: int = agent, obs: Tensor = obs
+                         ) -> tuple[Tensor, Tensor]:
+                self.actor.set_flat_agent_params(agent, flat)
+                return surrogate_and_kl(self.actor.forward_agent(agent, obs))
+
+            result = backtracking_line_search(
+                evaluate, old_flat, step, gradient @ step, cfg.max_kl,
+                steps=cfg.line_search_steps, accept_ratio=cfg.accept_ratio,
+                decay=cfg.backtrack_decay)
+            self.actor.set_flat_agent_params(agent, result.params)
+            with torch.no_grad():  # M_{i_{1:k}} = M_{i_{1:k-1}} pi_new / pi_old, Eq. 22
+                new_lp = head.log_prob(self.actor.forward_agent(agent, obs), actions)
+                compound = compound * torch.exp(new_lp - old_lp)
+            kls.append(result.kl)
+            fractions.append(result.step_fraction)
+            accepted.append(float(result.accepted))
+            gains.append(result.improvement)
+        n = len(permutation)
+        return {
+            "actor_kl": sum(kls) / n,
+            "actor_kl_max": max(kls),
+            "actor_step_fraction": sum(fractions) / n,
+            "actor_accept_rate": sum(accepted) / n,
+            "actor_surrogate_gain": sum(gains) / n,
+            "policy_entropy": float(self.actor.entropy(rollout.obs).detach().mean()),
+        }
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> dict[str, Any]:
+        """Networks, critic optimiser, value statistics and the sampling RNG."""
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "value_normalizer": self.value_normalizer.state_dict(),
+            "generator": self.generator.get_state(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`."""
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.value_normalizer.load_state_dict(state["value_normalizer"])
+        self.generator.set_state(state["generator"])

@@ -1,0 +1,74 @@
+"""The one registry of learners: name -> config factory, builder and preset overrides.
+
+An entry is data: which learner class, which config dataclass with which field values, and which
+run-level overrides (e.g. the env's global state) define the named algorithm. ``uavcb list``
+prints it; ``uavcb train --algo NAME`` looks it up here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+
+from uavcb.algos.base import EnvSpec, Learner
+from uavcb.algos.hatrpo import HATRPO, HATRPOConfig
+
+__all__ = ["AlgorithmSpec", "ALGORITHMS", "get_algorithm"]
+
+
+@dataclass(frozen=True)
+class AlgorithmSpec:
+    """A named, configured learner."""
+
+    name: str
+    """Registry name (``--algo``)."""
+    description: str
+    """One line for ``uavcb list``."""
+    learner: Callable[..., Learner]
+    """``learner(spec, config, seed=, device=, dtype=)``."""
+    config_factory: Callable[[], Any]
+    """The learner's config with this entry's values."""
+    overrides: dict[str, Any] = field(default_factory=dict)
+    """Run-config overrides (nested dict), e.g. the env's observation and global state."""
+
+    def build(self, spec: EnvSpec, config: Any, *, seed: int, device: torch.device | str,
+              dtype: torch.dtype) -> Learner:
+        """Instantiate the learner."""
+        return self.learner(spec, config, seed=seed, device=device, dtype=dtype)
+
+
+def _entries() -> dict[str, AlgorithmSpec]:
+    specs = [
+        AlgorithmSpec(
+            name="hatrpo-ucb",
+            description="HATRPO-UCB (paper): Beta policy, enhanced observation, agent-specific "
+                        "global state",
+            learner=HATRPO,
+            config_factory=lambda: HATRPOConfig(policy="beta"),
+            overrides={"env": {"observation": "enhanced", "global_state": "agent_specific"}},
+        ),
+        AlgorithmSpec(
+            name="hatrpo",
+            description="conventional HATRPO: Gaussian policy, enhanced observation, EP state",
+            learner=HATRPO,
+            config_factory=lambda: HATRPOConfig(policy="gaussian"),
+            overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
+        ),
+    ]
+    return {spec.name: spec for spec in specs}
+
+
+ALGORITHMS: dict[str, AlgorithmSpec] = _entries()
+"""Every registered algorithm by name."""
+
+
+def get_algorithm(name: str) -> AlgorithmSpec:
+    """The registry entry ``name``; ``KeyError`` with the known names otherwise."""
+    if name not in ALGORITHMS:
+        raise KeyError(f"unknown algorithm {name!r}; known: {', '.join(sorted(ALGORITHMS))}")
+    return ALGORITHMS[name]
+
+

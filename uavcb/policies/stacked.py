@@ -1,0 +1,205 @@
+"""Per-agent networks with stacked weights: one batched matmul evaluates every agent.
+
+Agent ``i``'s weights are row ``i`` of every parameter (leading dimension ``n_agents``), so a
+forward pass over ``[batch, n_agents, features]`` is one ``torch.baddbmm`` per layer instead of a
+Python loop over agents. With ``n_agents == 1`` the single network is shared by every agent
+(MAPPO-style parameter sharing): the agents are folded into the batch.
+
+The trust-region update of agent ``i`` (HATRPO, paper Eq. 20,
+``eq:closed_form_policy_update_of_HATRPO``) differentiates a loss of agent ``i`` alone with
+respect to the full stacked tensors; the rows of the other agents then hold zero gradient, and
+:func:`agent_rows` slices row ``i`` out into a flat vector.
+:meth:`StackedModule.flat_agent_params` / :meth:`StackedModule.set_flat_agent_params` read and
+write agent ``i``'s parameters in the same flat layout.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from typing import cast
+
+import torch
+from torch import Tensor, nn
+from torch.func import functional_call
+
+__all__ = ["agent_rows", "StackedModule", "StackedLinear", "StackedMLP"]
+
+
+def agent_rows(tensors: Iterable[Tensor], agent: int) -> Tensor:
+    """Row ``agent`` of each stacked tensor, flattened and concatenated.
+
+    Args:
+        tensors: tensors shaped ``[n_agents, ...]`` (parameters or their gradients), in the order
+            of ``module.parameters()``.
+        agent: agent index in ``[0, n_agents)``.
+
+    Returns:
+        ``[n_agent_params]`` flat vector (a differentiable function of ``tensors``).
+    """
+    return torch.cat([tensor[agent].reshape(-1) for tensor in tensors])
+
+
+class StackedModule(nn.Module):
+    """Base of modules whose every parameter is stacked over agents (leading dim ``n_agents``)."""
+
+    def __init__(self, n_agents: int) -> None:
+        super().__init__()
+        if n_agents < 1:
+            raise ValueError(f"n_agents={n_agents}: must be >= 1")
+        self.n_agents = n_agents
+
+    @property
+    def n_agent_params(self) -> int:
+        """Number of parameters of one agent."""
+        return sum(parameter[0].numel() for parameter in self.parameters())
+
+    def flat_agent_params(self, agent: int) -> Tensor:
+        """Agent ``agent``'s parameters as a detached copy, ``[n_agent_params]``."""
+        return agent_rows(self.parameters(), agent).detach()
+
+    def set_flat_agent_params(self, agent: int, flat: Tensor) -> None:
+        """Overwrite agent ``agent``'s parameters in place; the other agents are untouched.
+
+        Args:
+            agent: agent index in ``[0, n_agents)``.
+            flat: ``[n_agent_params]`` values in the layout of :meth:`flat_agent_params`.
+        """
+        if flat.shape != (self.n_agent_params,):
+            raise ValueError(f"flat.shape={tuple(flat.shape)}: expected ({self.n_agent_params},)")
+        offset = 0
+        with torch.no_grad():
+            for parameter in self.parameters():
+                row = parameter[agent]
+                row.copy_(flat[offset : offset + row.numel()].view_as(row))
+                offset += row.numel()
+
+    def agent_params(self, agent: int) -> dict[str, Tensor]:
+        """Row ``agent`` of every parameter as a ``[1, ...]`` view of the stacked leaf, by name.
+
+        The views are differentiable: a loss computed from them back-propagates into row
+        ``agent`` of the stacked parameters only.
+        """
+        return {name: parameter[agent : agent + 1] for name, parameter in self.named_parameters()}
+
+    def forward_agent(self, agent: int, x: Tensor) -> Tensor:
+        """``forward`` of agent ``agent`` alone, at ``1 / n_agents`` of the cost of all agents.
+
+        Runs the module with :meth:`agent_params` substituted (``torch.func.functional_call``),
+        so the trust-region step of one agent (HATRPO, Eq. 20) neither computes nor
+        back-propagates through the other agents' networks. Gradients with respect to the
+        stacked parameters are zero outside row ``agent``.
+
+        Args:
+            agent: agent index in ``[0, n_agents)`` (``0`` for a shared network).
+            x: that agent's inputs, ``[batch, 1, ...]`` (the agent axis kept).
+
+        Returns:
+            ``forward``'s output for that agent, ``[batch, 1, ...]``.
+        """
+        if x.shape[1] != 1:
+            raise ValueError(f"x.shape={tuple(x.shape)}: expected [batch, 1, ...]")
+        return functional_call(self, self.agent_params(agent), (x,))
+
+
+class StackedLinear(StackedModule):
+    """``n_agents`` independent affine maps, evaluated in the agent-major layout.
+
+    Parameters: ``weight`` ``[n_agents, in_features, out_features]`` (the transpose of
+    ``nn.Linear.weight`` per agent) and ``bias`` ``[n_agents, out_features]``. Weights are
+    orthogonal per agent with gain ``gain``; biases are zero.
+    """
+
+    def __init__(
+        self,
+        n_agents: int,
+        in_features: int,
+        out_features: int,
+        *,
+        gain: float,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__(n_agents)
+        self.weight = nn.Parameter(torch.empty(n_agents, in_features, out_features))
+        self.bias = nn.Parameter(torch.zeros(n_agents, out_features))
+        with torch.no_grad():
+            for agent_weight in self.weight:
+                nn.init.orthogonal_(agent_weight, gain=gain, generator=generator)
+
+    def forward(self, x: Tensor) -> Tensor:
+        """Apply each agent's map to its own rows.
+
+        Args:
+            x: ``[n_agents, rows, in_features]`` (agent-major).
+
+        Returns:
+            ``[n_agents, rows, out_features]``.
+        """
+        return torch.baddbmm(self.bias.unsqueeze(1), x, self.weight)
+
+
+class StackedMLP(StackedModule):
+    """Per-agent MLPs ``in -> hidden... -> out`` with stacked weights.
+
+    Equivalent, agent by agent, to ``nn.Sequential(nn.Linear, activation, ..., nn.Linear)`` whose
+    ``Linear`` weights are the transposes of ``layers[k].weight[i]``. Hidden layers are orthogonal
+    with gain ``hidden_gain`` (sqrt(2) for ReLU), the output layer with gain ``output_gain``
+    (0.01 for actors, so the initial policy barely depends on the input); biases zero.
+
+    Args:
+        n_agents: number of stacked networks; ``1`` shares one network across all agents.
+        in_features: input size per agent.
+        hidden_sizes: widths of the hidden layers.
+        out_features: output size per agent.
+        activation: activation module class placed after each hidden layer.
+        output_gain: orthogonal-init gain of the output layer.
+        hidden_gain: orthogonal-init gain of the hidden layers.
+        generator: RNG of the initialisation (the global RNG when ``None``).
+    """
+
+    def __init__(
+        self,
+        n_agents: int,
+        in_features: int,
+        hidden_sizes: Sequence[int] = (64, 64),
+        out_features: int = 1,
+        *,
+        activation: type[nn.Module] = nn.ReLU,
+        output_gain: float = 1.0,
+        hidden_gain: float = math.sqrt(2.0),
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__(n_agents)
+        self.in_features = in_features
+        self.out_features = out_features
+        sizes = (in_features, *hidden_sizes, out_features)
+        gains = [hidden_gain] * len(hidden_sizes) + [output_gain]
+        self.layers = nn.ModuleList(
+            StackedLinear(n_agents, n_in, n_out, gain=gain, generator=generator)
+            for n_in, n_out, gain in zip(sizes[:-1], sizes[1:], gains, strict=True)
+        )
+        self.activation = activation()
+
+    def forward(self, x: Tensor) -> Tensor:
+        """Evaluate every agent's network on its own inputs in one batched call per layer.
+
+        Args:
+            x: ``[batch, n_agents, in_features]``. With one row of weights (a shared network,
+                ``n_agents == 1``, or one agent's rows in :meth:`StackedModule.forward_agent`) any
+                number of agents is accepted and all go through the same weights.
+
+        Returns:
+            ``[batch, n_agents, out_features]``.
+        """
+        batch, agents, features = x.shape
+        rows = cast(StackedLinear, self.layers[0]).weight.shape[0]
+        if features != self.in_features or rows not in (1, agents):
+            raise ValueError(
+                f"x.shape={tuple(x.shape)}: expected [batch, {rows}, {self.in_features}]"
+                " (any number of agents for one row of weights)"
+            )
+        h = x.transpose(0, 1).reshape(rows, -1, features)
+        for layer in self.layers[:-1]:
+            h = self.activation(layer(h))
+        h = self.layers[-1](h)
+        return h.reshape(agents, batch, self.out_features).transpose(0, 1)
