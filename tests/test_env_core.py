@@ -43,17 +43,30 @@ INFO_SHAPES = {  # key -> shape as a function of (B, N)
 }
 
 
-def make_env(num_uavs: int = 4, num_envs: int = 3, dtype: torch.dtype = F64, seed: int = 0,
-             config: EnvConfig | None = None, device: torch.device | str = "cpu",
-             **scenario: object) -> UVAAEnv:
-    return UVAAEnv(Scenario(num_uavs=num_uavs, **scenario), num_envs=num_envs, device=device,
-                   seed=seed, dtype=dtype, config=config)
+def make_env(
+    num_uavs: int = 4,
+    num_envs: int = 3,
+    dtype: torch.dtype = F64,
+    seed: int = 0,
+    config: EnvConfig | None = None,
+    device: torch.device | str = "cpu",
+    **scenario: object,
+) -> UVAAEnv:
+    return UVAAEnv(
+        Scenario(num_uavs=num_uavs, **scenario),
+        num_envs=num_envs,
+        device=device,
+        seed=seed,
+        dtype=dtype,
+        config=config,
+    )
 
 
 def random_actions(env: UVAAEnv, seed: int = 1) -> torch.Tensor:
     generator = torch.Generator(device=env.device).manual_seed(seed)
-    return torch.rand(env.num_envs, env.num_agents, 4, generator=generator, dtype=env.dtype,
-                      device=env.device)
+    return torch.rand(
+        env.num_envs, env.num_agents, 4, generator=generator, dtype=env.dtype, device=env.device
+    )
 
 
 def actions_for(env: UVAAEnv, positions: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -66,9 +79,10 @@ def actions_for(env: UVAAEnv, positions: torch.Tensor, weights: torch.Tensor) ->
 # ---------------------------------------------------------------------- shapes and dtypes
 @pytest.mark.parametrize("num_uavs", [2, 4, 16])
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-@pytest.mark.parametrize(("observation", "global_state"),
-                         [("enhanced", "agent_specific"), ("enhanced", "ep"), ("enhanced", "fp"),
-                          ("plain", "fp")])
+@pytest.mark.parametrize(
+    ("observation", "global_state"),
+    [("enhanced", "agent_specific"), ("enhanced", "ep"), ("enhanced", "fp"), ("plain", "fp")],
+)
 def test_shapes_and_dtypes(num_uavs, dtype, observation, global_state, device):
     b, n = 3, num_uavs
     config = EnvConfig(observation=observation, global_state=global_state)
@@ -109,8 +123,9 @@ def test_same_seed_same_tasks_and_outcomes(device):
         for episode in range(3):
             observation = env.reset()
             result = env.step(random_actions(env, seed=episode))
-            episodes.append((*env.task, observation.obs, observation.state, result.reward,
-                             result.obs))
+            episodes.append(
+                (*env.task, observation.obs, observation.state, result.reward, result.obs)
+            )
         runs.append(episodes)
     for first, second in zip(*runs, strict=True):
         for a, b in zip(first, second, strict=True):
@@ -138,8 +153,9 @@ def test_reset_seed_restarts_the_stream():
 
 
 # ---------------------------------------------------------------------- rewards vs physics
-def independent_outcome(scenario: Scenario, task: Task, actions: torch.Tensor,
-                        reward: RewardConfig) -> dict[str, torch.Tensor]:
+def independent_outcome(
+    scenario: Scenario, task: Task, actions: torch.Tensor, reward: RewardConfig
+) -> dict[str, torch.Tensor]:
     """Rate, gain, energies and rewards from the physics functions and the DESIGN formulas."""
     n = scenario.num_uavs
     low = torch.tensor(scenario.box_low, dtype=F64)
@@ -154,23 +170,34 @@ def independent_outcome(scenario: Scenario, task: Task, actions: torch.Tensor,
     ch = scenario.channel
     gain = array_gain(positions, weights, theta, phi, ch.wavelength, ch.efficiency)
     elevation = torch.rad2deg(torch.asin(-delta[:, 2] / distance))
-    rate = transmission_rate(distance, elevation, gain * n * ch.tx_power_per_uav_w,
-                             bandwidth=ch.bandwidth_hz, carrier_frequency=ch.carrier_frequency,
-                             noise_psd_dbm_hz=ch.noise_psd_dbm_hz,
-                             path_loss_exponent=ch.path_loss_exponent, mu_los_db=ch.mu_los_db,
-                             mu_nlos_db=ch.mu_nlos_db, C=ch.los_C, D=ch.los_D)
+    rate = transmission_rate(
+        distance,
+        elevation,
+        gain * n * ch.tx_power_per_uav_w,
+        bandwidth=ch.bandwidth_hz,
+        carrier_frequency=ch.carrier_frequency,
+        noise_psd_dbm_hz=ch.noise_psd_dbm_hz,
+        path_loss_exponent=ch.path_loss_exponent,
+        mu_los_db=ch.mu_los_db,
+        mu_nlos_db=ch.mu_nlos_db,
+        C=ch.los_C,
+        D=ch.los_D,
+    )
     # Eq. 9 with every leg at the max-endurance speed; heuristic climb P(v) + m g v (Eq. 8).
     rotor = scenario.uav.rotor.as_kwargs()
     v = max_endurance_speed(**rotor)
     per_metre_h = float(propulsion_power(v, **rotor)) / v
     per_metre_up = (float(propulsion_power(v, **rotor)) + scenario.uav.mass_kg * GRAVITY * v) / v
     move = positions - task.start_positions
-    energy = (per_metre_h * move[..., :2].norm(dim=-1) + per_metre_up * move[..., 2].clamp(min=0)
-              + per_metre_h * (-move[..., 2]).clamp(min=0))
-    e_ref = (per_metre_h * math.sqrt(2) * scenario.area_length_m
-             + per_metre_up * (scenario.h_max_m - scenario.h_min_m))
-    diagonal = math.sqrt(2 * scenario.area_length_m ** 2
-                         + (scenario.h_max_m - scenario.h_min_m) ** 2)
+    energy = (
+        per_metre_h * move[..., :2].norm(dim=-1)
+        + per_metre_up * move[..., 2].clamp(min=0)
+        + per_metre_h * (-move[..., 2]).clamp(min=0)
+    )
+    e_ref = per_metre_h * math.sqrt(2) * scenario.area_length_m + per_metre_up * (
+        scenario.h_max_m - scenario.h_min_m
+    )
+    diagonal = math.sqrt(2 * scenario.area_length_m**2 + (scenario.h_max_m - scenario.h_min_m) ** 2)
     reference = torch.maximum(torch.minimum(task.bs_position, high), low)
     pair = (positions.unsqueeze(2) - positions.unsqueeze(1)).norm(dim=-1)
     to_origin = (positions - origin.unsqueeze(1)).norm(dim=-1)
@@ -184,18 +211,31 @@ def independent_outcome(scenario: Scenario, task: Task, actions: torch.Tensor,
         "violations": violations,
     }
     w = reward.weights
-    total = (w[0] * terms["transmission"].unsqueeze(-1) + w[1] * terms["height"]
-             + w[2] * terms["energy"] + w[3] * terms["to_bs"] + w[4] * terms["cohesion"]
-             - reward.violation_penalty * violations)
-    return {"rate_bps": rate, "gain": gain, "energy_j": energy, "total": total,
-            "bs_distance_m": distance, "elevation_deg": elevation,
-            "violated_pairs": violations.sum(dim=-1) / 2, "reference_energy_j": e_ref,
-            **{f"reward/{name}": value for name, value in terms.items()}}
+    total = (
+        w[0] * terms["transmission"].unsqueeze(-1)
+        + w[1] * terms["height"]
+        + w[2] * terms["energy"]
+        + w[3] * terms["to_bs"]
+        + w[4] * terms["cohesion"]
+        - reward.violation_penalty * violations
+    )
+    return {
+        "rate_bps": rate,
+        "gain": gain,
+        "energy_j": energy,
+        "total": total,
+        "bs_distance_m": distance,
+        "elevation_deg": elevation,
+        "violated_pairs": violations.sum(dim=-1) / 2,
+        "reference_energy_j": e_ref,
+        **{f"reward/{name}": value for name, value in terms.items()},
+    }
 
 
-@pytest.mark.parametrize("reward", [RewardConfig(),
-                                    RewardConfig(weights=(1.0, 2.0, 3.0, 4.0, 5.0),
-                                                 violation_penalty=2.5)])
+@pytest.mark.parametrize(
+    "reward",
+    [RewardConfig(), RewardConfig(weights=(1.0, 2.0, 3.0, 4.0, 5.0), violation_penalty=2.5)],
+)
 def test_rewards_match_independent_physics(reward):
     env = make_env(6, 5, config=EnvConfig(reward=reward), seed=3)
     env.reset()
@@ -207,10 +247,16 @@ def test_rewards_match_independent_physics(reward):
     expected = independent_outcome(env.scenario, env.task, actions, reward)
 
     assert torch.equal(result.info["violated_pairs"][:2], torch.tensor([1.0, 6.0], dtype=F64))
-    for key in ("rate_bps", "gain", "energy_j", "bs_distance_m", "elevation_deg",
-                "violated_pairs", *(k for k in expected if k.startswith("reward/"))):
-        torch.testing.assert_close(result.info[key], expected[key], rtol=1e-9, atol=1e-9,
-                                   msg=key)
+    for key in (
+        "rate_bps",
+        "gain",
+        "energy_j",
+        "bs_distance_m",
+        "elevation_deg",
+        "violated_pairs",
+        *(k for k in expected if k.startswith("reward/")),
+    ):
+        torch.testing.assert_close(result.info[key], expected[key], rtol=1e-9, atol=1e-9, msg=key)
     torch.testing.assert_close(result.reward, expected["total"], rtol=1e-9, atol=1e-9)
     torch.testing.assert_close(result.info["total_energy_j"], expected["energy_j"].sum(dim=-1))
     pair = pairwise_distances(result.info["positions"])
@@ -240,17 +286,22 @@ def test_flying_to_where_you_are_costs_nothing():
     assert result.info["flight_time_s"].abs().max() < 1e-12
     assert torch.equal(result.info["reward/energy"].abs(), torch.zeros(6, 8, dtype=F64))
     # the same formation from the mirror-image start costs a strictly positive energy
-    env.reset(task=Task(env.task.start_positions.flip(1), env.task.start_weights,
-                        env.task.bs_position))
+    env.reset(
+        task=Task(env.task.start_positions.flip(1), env.task.start_weights, env.task.bs_position)
+    )
     assert (env.step(stay).info["total_energy_j"] > 1.0).all()
 
 
 # ---------------------------------------------------------------------- resets
-@pytest.mark.parametrize("scenario", [
-    {"num_uavs": 16},
-    {"num_uavs": 16, "area_length_m": 5.0, "h_min_m": 100.0, "h_max_m": 101.0, "d_min_m": 0.5},
-    {"num_uavs": 12, "area_length_m": 2.0, "h_min_m": 100.0, "h_max_m": 100.5, "d_min_m": 0.5},
-], ids=["paper", "crowded", "very-crowded"])
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        {"num_uavs": 16},
+        {"num_uavs": 16, "area_length_m": 5.0, "h_min_m": 100.0, "h_max_m": 101.0, "d_min_m": 0.5},
+        {"num_uavs": 12, "area_length_m": 2.0, "h_min_m": 100.0, "h_max_m": 100.5, "d_min_m": 0.5},
+    ],
+    ids=["paper", "crowded", "very-crowded"],
+)
 def test_reset_never_violates_d_min(scenario):
     env = UVAAEnv(Scenario(**scenario), num_envs=128, seed=0)
     low = torch.tensor(env.scenario.box_low)
@@ -281,10 +332,14 @@ def test_sampled_bs_in_the_training_range():
 
 def test_explicit_task_broadcasts_and_validates():
     env = make_env(4, 3)
-    start = torch.tensor([[0.0, 0.0, 100.0], [1.0, 0.0, 100.0], [0.0, 1.0, 110.0],
-                          [5.0, 5.0, 120.0]], dtype=F64)
-    task = Task(start, torch.tensor([1.0, 0.5, 0.2, 0.0], dtype=F64),
-                torch.tensor([3000.0, 0.0, 0.0], dtype=F64))
+    start = torch.tensor(
+        [[0.0, 0.0, 100.0], [1.0, 0.0, 100.0], [0.0, 1.0, 110.0], [5.0, 5.0, 120.0]], dtype=F64
+    )
+    task = Task(
+        start,
+        torch.tensor([1.0, 0.5, 0.2, 0.0], dtype=F64),
+        torch.tensor([3000.0, 0.0, 0.0], dtype=F64),
+    )
     observation = env.reset(task=task)
     assert env.task.start_positions.shape == (3, 4, 3)
     assert env.task.start_weights.shape == (3, 4) and env.task.bs_position.shape == (3, 3)
@@ -301,6 +356,25 @@ def test_explicit_task_broadcasts_and_validates():
             env.reset(task=wrong)
     with pytest.raises(ValueError, match="finite"):
         env.reset(task=Task(start, task.start_weights, torch.tensor([math.nan, 0.0, 0.0])))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="GAP in core: explicit tasks are not checked against the flight box / [0, 1], so "
+    "their observations leave features.observation_bounds; validate in UVAAEnv._validated",
+)
+def test_explicit_task_outside_the_box_is_rejected():
+    env = make_env(2, 1)
+    bs = torch.tensor([3000.0, 0.0, 0.0], dtype=F64)
+    inside = torch.tensor([[0.0, 0.0, 110.0], [5.0, 0.0, 110.0]], dtype=F64)
+    with pytest.raises(ValueError, match="start_positions"):
+        env.reset(
+            task=Task(
+                inside + torch.tensor([60.0, 0.0, 0.0], dtype=F64), torch.ones(2, dtype=F64), bs
+            )
+        )
+    with pytest.raises(ValueError, match="start_weights"):
+        env.reset(task=Task(inside, torch.tensor([1.5, 0.5], dtype=F64), bs))
 
 
 # ---------------------------------------------------------------------- actions
@@ -323,8 +397,9 @@ def test_action_errors_and_clipping():
     actions[0, 1, 3] = 1.7
     actions[0, 3, 2] = 5.0
     clipped = env.step(actions)
-    torch.testing.assert_close(clipped.info["clipped_fraction"],
-                               torch.tensor([3 / 16, 0.0], dtype=F64))
+    torch.testing.assert_close(
+        clipped.info["clipped_fraction"], torch.tensor([3 / 16, 0.0], dtype=F64)
+    )
     with pytest.raises(RuntimeError, match="reset"):
         env.step(actions)
     env.reset(task=env.task)
@@ -342,8 +417,7 @@ def test_chained_mission_starts_where_the_first_leg_ended():
     with pytest.raises(RuntimeError, match="step"):
         env.next_leg(torch.zeros(3, 3, dtype=F64))
     leg1 = env.step(random_actions(env, seed=1))
-    bs2 = torch.tensor([[1500.0, 0.0, 0.0], [0.0, -2000.0, 0.0], [800.0, 900.0, 0.0]],
-                       dtype=F64)
+    bs2 = torch.tensor([[1500.0, 0.0, 0.0], [0.0, -2000.0, 0.0], [800.0, 900.0, 0.0]], dtype=F64)
     observation = env.next_leg(bs2)
     assert torch.equal(env.task.start_positions, leg1.info["positions"])
     assert torch.equal(env.task.start_weights, leg1.info["weights"])
@@ -354,8 +428,9 @@ def test_chained_mission_starts_where_the_first_leg_ended():
 
     actions2 = random_actions(env, seed=2)
     leg2 = env.step(actions2)
-    energy = flight_energy(leg1.info["positions"], leg2.info["positions"],
-                           **env.scenario.uav.flight_kwargs()).energy_j
+    energy = flight_energy(
+        leg1.info["positions"], leg2.info["positions"], **env.scenario.uav.flight_kwargs()
+    ).energy_j
     torch.testing.assert_close(leg2.info["energy_j"], energy)
     independent = independent_outcome(env.scenario, env.task, actions2, RewardConfig())
     torch.testing.assert_close(leg2.reward, independent["total"], rtol=1e-9, atol=1e-9)
@@ -371,8 +446,9 @@ def test_float32_agrees_with_float64():
     env32.reset(task=task)
     r64, r32 = env64.step(actions), env32.step(actions.float())
     for key in ("rate_bps", "gain", "energy_j", "total_energy_j"):
-        torch.testing.assert_close(r32.info[key].double(), r64.info[key], rtol=1e-4, atol=1e-6,
-                                   msg=key)
+        torch.testing.assert_close(
+            r32.info[key].double(), r64.info[key], rtol=1e-4, atol=1e-6, msg=key
+        )
     torch.testing.assert_close(r32.reward.double(), r64.reward, rtol=1e-4, atol=1e-4)
     torch.testing.assert_close(r32.obs.double(), r64.obs, rtol=0, atol=1e-5)
 

@@ -18,8 +18,10 @@ SCENARIO = Scenario()
 # ---------------------------------------------------------------------- reference point
 def box_grid(scenario: Scenario, pitch_m: float) -> torch.Tensor:
     """``[M, 3]`` points of the flight box on a grid that contains its faces and centre lines."""
-    axes = [torch.linspace(lo, hi, round((hi - lo) / pitch_m) + 1, dtype=F64)
-            for lo, hi in zip(scenario.box_low, scenario.box_high, strict=True)]
+    axes = [
+        torch.linspace(lo, hi, round((hi - lo) / pitch_m) + 1, dtype=F64)
+        for lo, hi in zip(scenario.box_low, scenario.box_high, strict=True)
+    ]
     return torch.stack(torch.meshgrid(*axes, indexing="ij"), dim=-1).reshape(-1, 3)
 
 
@@ -77,12 +79,12 @@ def test_observed_reference_and_distances():
     layout = EnhancedLayout(4)
     expected_reference = torch.tensor([[1.0, 1.0, 0.0], [0.2, -0.4, 0.0]], dtype=F64)
     for agent in range(4):
-        torch.testing.assert_close(observation.obs[:, agent, layout.reference],
-                                   expected_reference)
+        torch.testing.assert_close(observation.obs[:, agent, layout.reference], expected_reference)
     reference = torch.tensor([[50.0, 50.0, 100.0], [10.0, -20.0, 100.0]], dtype=F64)
     d_ir = (task.start_positions - reference.unsqueeze(1)).norm(dim=-1)
-    torch.testing.assert_close(observation.obs[..., layout.to_reference],
-                               d_ir / SCENARIO.box_diagonal_m)
+    torch.testing.assert_close(
+        observation.obs[..., layout.to_reference], d_ir / SCENARIO.box_diagonal_m
+    )
 
 
 # ---------------------------------------------------------------------- layouts
@@ -95,12 +97,15 @@ def test_enhanced_observation_recomputed():
     diagonal = SCENARIO.box_diagonal_m
     delta = bs.unsqueeze(1) - positions
     origin = positions.mean(dim=1, keepdim=True)
-    torch.testing.assert_close(obs[..., layout.theta],
-                               torch.acos(delta[..., 2] / delta.norm(dim=-1)) / math.pi)
-    torch.testing.assert_close(obs[..., layout.phi],
-                               torch.atan2(delta[..., 1], delta[..., 0]) / math.pi)
-    torch.testing.assert_close(obs[..., layout.to_origin],
-                               (positions - origin).norm(dim=-1) / diagonal)
+    torch.testing.assert_close(
+        obs[..., layout.theta], torch.acos(delta[..., 2] / delta.norm(dim=-1)) / math.pi
+    )
+    torch.testing.assert_close(
+        obs[..., layout.phi], torch.atan2(delta[..., 1], delta[..., 0]) / math.pi
+    )
+    torch.testing.assert_close(
+        obs[..., layout.to_origin], (positions - origin).norm(dim=-1) / diagonal
+    )
     assert torch.equal(obs[..., layout.weight], weights)
     others = obs[..., layout.others].unflatten(-1, (n - 1, 2))
     for i in range(n):
@@ -115,17 +120,21 @@ def test_global_states_recomputed():
     n = 4
     states = {}
     for kind in ("agent_specific", "ep", "fp"):
-        env = UVAAEnv(Scenario(num_uavs=n), num_envs=2, seed=2, dtype=F64,
-                      config=EnvConfig(global_state=kind))
+        env = UVAAEnv(
+            Scenario(num_uavs=n), num_envs=2, seed=2, dtype=F64, config=EnvConfig(global_state=kind)
+        )
         observation = env.reset()
         states[kind] = observation.state
     obs, (positions, weights, bs) = observation.obs, env.task
     layout = StateLayout(n)
-    normalised = torch.stack((positions[..., 0] / 50, positions[..., 1] / 50,
-                              (positions[..., 2] - 100) / 20, weights), dim=-1)
+    normalised = torch.stack(
+        (positions[..., 0] / 50, positions[..., 1] / 50, (positions[..., 2] - 100) / 20, weights),
+        dim=-1,
+    )
     reference = features.reference_point(bs, SCENARIO)
     normalised_reference = torch.stack(
-        (reference[:, 0] / 50, reference[:, 1] / 50, (reference[:, 2] - 100) / 20), dim=-1)
+        (reference[:, 0] / 50, reference[:, 1] / 50, (reference[:, 2] - 100) / 20), dim=-1
+    )
     ep = torch.cat((normalised.flatten(1), normalised_reference), dim=-1)
     for agent in range(n):
         torch.testing.assert_close(states["ep"][:, agent], ep)
@@ -139,12 +148,15 @@ def test_global_states_recomputed():
 
 def test_plain_observation_layout():
     n = 3
-    env = UVAAEnv(Scenario(num_uavs=n), num_envs=2, seed=3, dtype=F64,
-                  config=EnvConfig(observation="plain"))
+    env = UVAAEnv(
+        Scenario(num_uavs=n), num_envs=2, seed=3, dtype=F64, config=EnvConfig(observation="plain")
+    )
     obs = env.reset().obs
     positions, weights, bs = env.task
-    own = torch.stack((positions[..., 0] / 50, positions[..., 1] / 50,
-                       (positions[..., 2] - 100) / 20, weights), dim=-1)
+    own = torch.stack(
+        (positions[..., 0] / 50, positions[..., 1] / 50, (positions[..., 2] - 100) / 20, weights),
+        dim=-1,
+    )
     for i in range(n):
         js = [j for j in range(n) if j != i]
         torch.testing.assert_close(obs[:, i, :4], own[:, i])
@@ -158,17 +170,22 @@ def test_plain_observation_layout():
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_observations_within_bounds(observation, num_uavs, dtype):
     b = 64
-    env = UVAAEnv(Scenario(num_uavs=num_uavs), num_envs=b, seed=4, dtype=dtype,
-                  config=EnvConfig(observation=observation))
-    low, high = (bound.to(dtype) for bound in
-                 features.observation_bounds(observation, num_uavs))
+    env = UVAAEnv(
+        Scenario(num_uavs=num_uavs),
+        num_envs=b,
+        seed=4,
+        dtype=dtype,
+        config=EnvConfig(observation=observation),
+    )
+    low, high = (bound.to(dtype) for bound in features.observation_bounds(observation, num_uavs))
     generator = torch.Generator().manual_seed(5)
     corners = torch.randint(0, 2, (b, num_uavs, 4), generator=generator).to(dtype)
     observations = []
     for round_ in range(4):
         observations.append(env.reset().obs)
-        actions = (corners if round_ == 0 else
-                   torch.rand(b, num_uavs, 4, generator=generator, dtype=dtype))
+        actions = (
+            corners if round_ == 0 else torch.rand(b, num_uavs, 4, generator=generator, dtype=dtype)
+        )
         observations.append(env.step(actions).obs)
     # every UAV in one corner; BS under the box, or (enhanced: any BS) above the far corner,
     # which puts the reference point a whole box diagonal away
@@ -184,18 +201,50 @@ def test_observations_within_bounds(observation, num_uavs, dtype):
         assert (obs >= low).all() and (obs <= high).all()
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="BUG in features: float32 box corners round above the float64 scales (H_max, L/2, "
+    "D_box), so normalised features exceed their bounds by an ulp or more; clamp them",
+)
+@pytest.mark.parametrize("observation", ["enhanced", "plain"])
+def test_float32_observations_within_bounds_for_unrounded_box(observation):
+    """A box whose sizes are not float32 numbers: corners flown to must still be in bounds."""
+    scenario = Scenario(num_uavs=4, area_length_m=100.3, h_min_m=100.1, h_max_m=100.4)
+    env = UVAAEnv(scenario, num_envs=16, seed=0, config=EnvConfig(observation=observation))
+    low, high = (bound.float() for bound in features.observation_bounds(observation, 4))
+    env.reset()
+    corners = torch.randint(0, 2, (16, 4, 4), generator=torch.Generator().manual_seed(0))
+    result = env.step(corners.float())
+    state = features.global_state(
+        "ep",
+        result.obs,
+        result.info["positions"],
+        result.info["weights"],
+        features.geometry(result.info["positions"], env.task.bs_position, scenario),
+        scenario,
+    )
+    assert (result.obs >= low).all() and (result.obs <= high).all()
+    assert state.abs().max() <= 1.0
+
+
 # ---------------------------------------------------------------------- agent order
 @pytest.mark.parametrize("observation", ["enhanced", "plain"])
 def test_permuting_uavs_permutes_observations_and_rewards(observation):
     n, b = 6, 4
-    env = UVAAEnv(Scenario(num_uavs=n), num_envs=b, seed=6, dtype=F64,
-                  config=EnvConfig(observation=observation))
+    env = UVAAEnv(
+        Scenario(num_uavs=n),
+        num_envs=b,
+        seed=6,
+        dtype=F64,
+        config=EnvConfig(observation=observation),
+    )
     task = env.sample_tasks()
     actions = torch.rand(b, n, 4, generator=torch.Generator().manual_seed(7), dtype=F64)
     actions[1, 2] = actions[1, 4]  # a violated pair, penalised for both agents
     perm = torch.tensor([3, 0, 5, 1, 4, 2])
-    permuted_task = Task(task.start_positions[:, perm], task.start_weights[:, perm],
-                         task.bs_position)
+    permuted_task = Task(
+        task.start_positions[:, perm], task.start_weights[:, perm], task.bs_position
+    )
 
     first = env.reset(task=task).obs
     result = env.step(actions)
@@ -228,7 +277,11 @@ def _sorted_rows(rows: torch.Tensor) -> torch.Tensor:
 def test_state_layout_is_contiguous_and_named():
     layout = StateLayout(7)
     assert (layout.uavs.stop, layout.reference.stop, layout.own.stop, layout.others.stop) == (
-        28, 31, 35, 41)
+        28,
+        31,
+        35,
+        41,
+    )
     enhanced = EnhancedLayout(7)
     assert (enhanced.others, enhanced.reference) == (slice(5, 17), slice(17, 20))
     assert features.observation_dim("plain", 7) == 31

@@ -28,11 +28,19 @@ def random_episode(env: UVAAParallelEnv, seed: int | None = None):
 
 
 # ---------------------------------------------------------------------- PettingZoo's own tests
-@pytest.mark.parametrize("kwargs", [
-    {},
-    {"scenario": SMALL, "config": EnvConfig(observation="plain", global_state="ep"),
-     "render_mode": "rgb_array", "dtype": torch.float64},
-], ids=["paper", "small-plain-float64"])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {
+            "scenario": SMALL,
+            "config": EnvConfig(observation="plain", global_state="ep"),
+            "render_mode": "rgb_array",
+            "dtype": torch.float64,
+        },
+    ],
+    ids=["paper", "small-plain-float64"],
+)
 def test_pettingzoo_api_and_seed_tests(kwargs):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -45,8 +53,11 @@ def test_default_is_the_paper_scenario():
     env = parallel_env()
     assert env.possible_agents == [f"uav_{i}" for i in range(16)]
     assert env.scenario == Scenario()
-    assert env.metadata == {"render_modes": ["rgb_array"], "name": "uavcb_uvaa_v0",
-                            "is_parallelizable": True}
+    assert env.metadata == {
+        "render_modes": ["rgb_array"],
+        "name": "uavcb_uvaa_v0",
+        "is_parallelizable": True,
+    }
     assert str(env) == "uavcb_uvaa_v0"
     assert env.agents == []
     assert env.max_num_agents == 16
@@ -130,8 +141,9 @@ def test_seeded_runs_repeat_over_many_episodes():
     # reset(seed=...) restarts the stream whatever the constructor seed and history were
     env = parallel_env(scenario=SMALL, seed=99)
     run_episodes(env, 3, seed=None)
-    assert_same(run_episodes(env, 20, seed=7),
-                run_episodes(parallel_env(scenario=SMALL), 20, seed=7))
+    assert_same(
+        run_episodes(env, 20, seed=7), run_episodes(parallel_env(scenario=SMALL), 20, seed=7)
+    )
     # different seeds give different tasks
     other = run_episodes(parallel_env(scenario=SMALL, seed=6), 1, seed=None)
     assert not np.array_equal(first[0][0]["uav_0"], other[0][0]["uav_0"])
@@ -153,18 +165,36 @@ def test_step_contract_and_infos():
     assert terminations == dict.fromkeys(env.possible_agents, True)
     assert truncations == dict.fromkeys(env.possible_agents, False)
     assert all(type(r) is float for r in rewards.values())
-    shared = ("rate_bps", "gain", "total_energy_j", "bs_distance_m", "elevation_deg",
-              "min_distance_m", "violated_pairs", "clipped_fraction", "reward/transmission")
-    own = ("energy_j", "flight_time_s", "weight", "reward/height", "reward/energy",
-           "reward/to_bs", "reward/cohesion", "reward/violations")
-    for agent, info in infos.items():
+    shared = (
+        "rate_bps",
+        "gain",
+        "total_energy_j",
+        "bs_distance_m",
+        "elevation_deg",
+        "min_distance_m",
+        "violated_pairs",
+        "clipped_fraction",
+        "reward/transmission",
+    )
+    own = (
+        "energy_j",
+        "flight_time_s",
+        "weight",
+        "reward/height",
+        "reward/energy",
+        "reward/to_bs",
+        "reward/cohesion",
+        "reward/violations",
+    )
+    for info in infos.values():
         for key in (*shared, *own):
             assert type(info[key]) is float, key
         assert info["position_m"].shape == (3,)
         for key in shared:
             assert info[key] == infos["uav_0"][key]
     assert sum(info["energy_j"] for info in infos.values()) == pytest.approx(
-        infos["uav_0"]["total_energy_j"], rel=1e-6)
+        infos["uav_0"]["total_energy_j"], rel=1e-6
+    )
     assert infos["uav_1"]["weight"] == pytest.approx(float(actions["uav_1"][3]))
     with pytest.raises(RuntimeError, match="reset"):
         env.step(actions)
@@ -200,8 +230,9 @@ def test_matches_the_core_env_on_an_explicit_task():
         np.testing.assert_array_equal(obs[agent], expected.obs[0, i].numpy())
         np.testing.assert_allclose(infos[agent]["start_position_m"], task.start_positions[i])
     actions = torch.rand(1, 3, 4, generator=torch.Generator().manual_seed(0))
-    obs, rewards, _, _, infos = env.step({a: actions[0, i].numpy()
-                                          for i, a in enumerate(env.possible_agents)})
+    obs, rewards, _, _, infos = env.step(
+        {a: actions[0, i].numpy() for i, a in enumerate(env.possible_agents)}
+    )
     result = core.step(actions)
     for i, agent in enumerate(env.possible_agents):
         np.testing.assert_array_equal(obs[agent], result.obs[0, i].numpy())
@@ -210,20 +241,21 @@ def test_matches_the_core_env_on_an_explicit_task():
         assert infos[agent]["rate_bps"] == result.info["rate_bps"][0].item()
         np.testing.assert_allclose(infos[agent]["position_m"], result.info["positions"][0, i])
     ep = UVAAEnv(SMALL, num_envs=1, config=EnvConfig(global_state="ep"))
-    expected_state = ep.observe(result.info["positions"], result.info["weights"],
-                                core.task.bs_position).state[0, 0]
+    expected_state = ep.observe(
+        result.info["positions"], result.info["weights"], core.task.bs_position
+    ).state[0, 0]
     np.testing.assert_array_equal(env.state(), expected_state.numpy())
 
 
 # ---------------------------------------------------------------------- rendering
-@pytest.mark.parametrize("bs", [(3000.0, -2000.0, 0.0), (10.0, 20.0, 0.0)],
-                         ids=["far", "under-the-box"])
+@pytest.mark.parametrize(
+    "bs", [(3000.0, -2000.0, 0.0), (10.0, 20.0, 0.0)], ids=["far", "under-the-box"]
+)
 def test_render_rgb_array(bs):
     env = parallel_env(scenario=Scenario(num_uavs=5), render_mode="rgb_array", seed=0)
     obs, _ = env.reset()
     task = env.core.task
-    env.reset(options={"task": Task(task.start_positions, task.start_weights,
-                                    torch.tensor(bs))})
+    env.reset(options={"task": Task(task.start_positions, task.start_weights, torch.tensor(bs))})
     before = env.render()
     env.step({agent: env.action_space(agent).sample() for agent in env.agents})
     after = env.render()

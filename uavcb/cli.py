@@ -1,7 +1,10 @@
 """Command-line interface: ``uavcb <command> ...``.
 
-Commands today::
+Commands::
 
+    uavcb train --algo hatrpo-ucb [--preset quick|paper] [--resume] [--force] [key=value ...]
+    uavcb evaluate RUN_DIR [--mission paper-two-bs]      # two-BS mission, task set, latency
+    uavcb list                                           # algorithms, presets, missions
     uavcb figure rate-distance [--out results/] [--bandwidth-hz 10e6]   # paper Fig. 3
     uavcb figure energy-speed  [--out results/]                         # paper Fig. 2
 
@@ -28,6 +31,8 @@ from typing import NoReturn
 import torch
 
 from uavcb import __version__
+from uavcb.algos.registry import ALGORITHMS
+from uavcb.env.missions import MISSIONS, PAPER_MISSION
 from uavcb.experiments.physics_figures import (
     DEFAULT_DISTANCES_M,
     DEFAULT_SPEEDS_MPS,
@@ -219,12 +224,94 @@ def _add_figure_command(commands: argparse._SubParsersAction) -> None:
         sub.set_defaults(handler=spec.handler)
 
 
+# ----------------------------------------------------------------------------- learning commands
+
+_LEG_COLUMNS = (
+    Column("method", "method"),
+    Column("leg", "leg"),
+    Column("rate (bit/s)", "rate_bps", 1.0, ".4e"),
+    Column("energy (J)", "energy_j", 1.0, ".0f"),
+    Column("gain", "gain", 1.0, ".3f"),
+    Column("violations", "violated_pairs", 1.0, ".0f"),
+)
+
+
+def _train(args: argparse.Namespace) -> None:
+    """``uavcb train``: train a learner into ``runs/<name>/`` and print its evaluation."""
+    from uavcb.evaluate import evaluate_run
+    from uavcb.train import build_config, train
+
+    config = build_config(args.algo, args.preset, args.overrides)
+    if args.force and config.run_dir.exists():
+        logger.info("overwriting %s (--force)", config.run_dir)
+    run_dir = train(config, resume=args.resume, force=args.force, progress=not args.no_progress)
+    logger.info("run saved in %s", run_dir)
+    _print_evaluation(evaluate_run(run_dir))
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    """``uavcb evaluate RUN_DIR``."""
+    from uavcb.evaluate import evaluate_run
+
+    _print_evaluation(evaluate_run(args.run_dir, args.mission))
+
+
+def _print_evaluation(report: dict) -> None:
+    rows = [{"method": report["algo"], **leg} for leg in report["legs"]]
+    rows += [{"method": "LAA", **leg} for leg in report["reference_laa"]]
+    print(f"Mission {report['mission']} (deterministic actions):")
+    print(format_table(rows, _LEG_COLUMNS))
+    task_set = report["task_set"]
+    print("Task set: " + ", ".join(f"{key.split('/')[-1]} {value:.4g}"
+                                   for key, value in task_set.items()))
+    print(f"Decision latency: {report['latency_ms_single_task']:.3f} ms for one task, "
+          f"{report['latency_ms_per_task_batched'] * 1e3:.2f} us per task in a batch")
+
+
+def _list(args: argparse.Namespace) -> None:
+    """``uavcb list``: what can be trained and evaluated."""
+    from uavcb.train import RUN_PRESETS
+
+    print("algorithms:")
+    for name, spec in ALGORITHMS.items():
+        print(f"  {name:12s} {spec.description}")
+    print("presets:")
+    for name, values in RUN_PRESETS.items():
+        print(f"  {name:12s} " + ", ".join(f"{key}={value}" for key, value in values.items()))
+    print("missions:")
+    for name, mission in MISSIONS.items():
+        print(f"  {name:12s} {len(mission.bs_positions_m)} BSs, start seed {mission.start_seed}")
+
+
+def _add_learning_commands(commands: argparse._SubParsersAction) -> None:
+    train = commands.add_parser("train", help="train a learner (runs/<name>/)",
+                                description="Train a learner; key=value overrides any config "
+                                "field, e.g. seed=3 scenario.num_uavs=8 learner.max_kl=0.01.")
+    train.add_argument("--algo", required=True, choices=sorted(ALGORITHMS), metavar="ALGO",
+                       help="algorithm: " + ", ".join(sorted(ALGORITHMS)))
+    train.add_argument("--preset", choices=("quick", "paper"), default=None,
+                       help="budget preset (default: the config's own, the paper's scale)")
+    train.add_argument("--resume", action="store_true", help="continue an existing run")
+    train.add_argument("--force", action="store_true", help="overwrite an existing run")
+    train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    train.add_argument("overrides", nargs="*", metavar="key=value")
+    train.set_defaults(handler=_train)
+
+    evaluate = commands.add_parser("evaluate", help="evaluate a run (mission, task set)")
+    evaluate.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    evaluate.add_argument("--mission", choices=sorted(MISSIONS), default=PAPER_MISSION.name)
+    evaluate.set_defaults(handler=_evaluate)
+
+    listing = commands.add_parser("list", help="list algorithms, presets and missions")
+    listing.set_defaults(handler=_list)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``uavcb`` argument parser (errors raise :class:`UsageError`)."""
     parser = _Parser(
         prog="uavcb",
-        description="UAV-enabled collaborative beamforming: physics figures, "
-        "and soon training and evaluation of the multi-agent learners.",
+        description="UAV-enabled collaborative beamforming: train and evaluate the "
+        "multi-agent learners, draw the paper's figures.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument(
@@ -234,6 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="level of messages on stderr (default %(default)s)",
     )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    _add_learning_commands(commands)
     _add_figure_command(commands)
     return parser
 
@@ -266,7 +354,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         logger.setLevel(args.log_level.upper())
         args.handler(args)
-    except (UsageError, ValueError) as error:
+    except (UsageError, ValueError, FileExistsError, FileNotFoundError) as error:
         print(f"uavcb: error: {_one_line(error)}", file=sys.stderr)
         return EXIT_USAGE
     except SystemExit as exit_request:  # --help and --version

@@ -404,7 +404,8 @@ def train(config: TrainConfig, resume: bool = False, force: bool = False,
             losses = learner.update(rollout)
             done = time.perf_counter()
             row = _outcome_metrics("train", result.reward, result.info)
-            row.update({f"losses/{key}": value for key, value in losses.items()})
+            row.update({key if "/" in key else f"losses/{key}": value
+                        for key, value in losses.items()})
             row["timers/rollout_s"] = tock - tick
             row["timers/update_s"] = done - tock
             row["train/episodes_per_s"] = config.tasks_per_epoch / max(done - tick, 1e-9)

@@ -189,5 +189,5 @@ def fit_critic(
             per_agent.sum().backward()
             norms.append(float(clip_grad_norm_per_agent(critic, max_grad_norm).mean()))
             optimizer.step()
-            losses.append(float(per_agent.mean()))
+            losses.append(float(per_agent.detach().mean()))
     return {"value_loss": sum(losses) / len(losses), "critic_grad_norm": sum(norms) / len(norms)}

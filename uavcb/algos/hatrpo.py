@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from functools import partial
 from typing import Any
 
 import torch
@@ -39,13 +38,14 @@ from uavcb.algos.common import (
 from uavcb.algos.trust_region import (
     backtracking_line_search,
     fisher_vector_product,
+    flat_concat,
     flat_grad,
+    gauss_newton_fvp,
     natural_step,
 )
 from uavcb.policies.actor import StackedActor
 from uavcb.policies.critic import StackedCritic
 from uavcb.policies.heads import HEADS
-from uavcb.policies.stacked import agent_rows
 
 __all__ = ["HATRPOConfig", "HATRPO"]
 
@@ -68,6 +68,9 @@ class HATRPOConfig:
     """Conjugate-gradient iterations (HARL default)."""
     fvp_damping: float = 0.1
     """Damping added to the Fisher-vector product (HARL default)."""
+    fvp: str = "gauss_newton"
+    """Fisher-vector product: 'gauss_newton' (closed-form Fisher, fast) or 'autograd' (double
+    backpropagation of the KL, HARL's way); the same matrix at the old policy."""
     line_search_steps: int = 10
     """Backtracking line-search steps (Table II)."""
     accept_ratio: float = 0.5
@@ -108,11 +111,22 @@ class HATRPOConfig:
         for name in ("cg_iterations", "line_search_steps", "critic_epochs", "critic_minibatches"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
                 raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if self.fvp not in ("gauss_newton", "autograd"):
+            raise ValueError(f"fvp must be 'gauss_newton' or 'autograd', got {self.fvp!r}")
         if not 0 < self.backtrack_decay < 1:
             raise ValueError(f"backtrack_decay must be in (0, 1), got {self.backtrack_decay!r}")
         for name in ("fvp_damping", "accept_ratio", "value_clip", "huber_delta"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+
+
+def _unflatten(flat: Tensor, like: dict[str, Tensor]) -> dict[str, Tensor]:
+    """Split a flat vector into tensors shaped like ``like`` (same names, same order)."""
+    out, offset = {}, 0
+    for name, tensor in like.items():
+        out[name] = flat[offset : offset + tensor.numel()].view_as(tensor)
+        offset += tensor.numel()
+    return out
 
 
 class HATRPO:
@@ -199,7 +213,6 @@ class HATRPO:
                                      device=self.generator.device).tolist()
         self.last_permutation = torch.tensor(permutation)
         self.last_compound_ratios = []
-        parameters = list(self.actor.parameters())
         kls, fractions, accepted, gains = [], [], [], []
         for agent in permutation:
             agent_slice = slice(agent, agent + 1)
@@ -207,28 +220,36 @@ class HATRPO:
             old, old_lp = old_params[:, agent_slice], old_log_prob[:, agent_slice]
             weighted_advantage = compound * advantages[:, agent_slice]  # M A, Eq. 21
             self.last_compound_ratios.append(compound.detach().clone())
-            flatten = partial(agent_rows, agent=agent)
+            leaves = self.actor.agent_leaves(agent)
+            parameters = list(leaves.values())
+
+            def policy(flat: Tensor | None = None, agent: int = agent, obs: Tensor = obs,
+                       leaves: dict[str, Tensor] = leaves) -> Tensor:
+                """Agent's distribution parameters at its leaves (or at a flat vector)."""
+                params = leaves if flat is None else _unflatten(flat, leaves)
+                return self.actor.forward_agent(agent, obs, params)
 
             def surrogate_and_kl(new_params: Tensor) -> tuple[Tensor, Tensor]:
                 ratio = torch.exp(head.log_prob(new_params, actions) - old_lp)
                 surrogate = (ratio * weighted_advantage).mean()  # Eq. 19
                 return surrogate, head.kl(old, new_params).mean()
 
-            surrogate, _ = surrogate_and_kl(self.actor.forward_agent(agent, obs))
-            gradient = flat_grad(surrogate, parameters, flatten)  # g, Eq. 21
-            _, kl = surrogate_and_kl(self.actor.forward_agent(agent, obs))
-            fvp = fisher_vector_product(kl, parameters, cfg.fvp_damping, flatten)  # H, Eq. 20
+            surrogate, _ = surrogate_and_kl(policy())
+            gradient = flat_grad(surrogate, parameters)  # g, Eq. 21
+            new_params = policy()  # H = Hessian of the KL at the old policy, Eq. 20
+            if cfg.fvp == "gauss_newton":
+                fvp = gauss_newton_fvp(new_params, head.fisher(old), parameters, cfg.fvp_damping)
+            else:
+                fvp = fisher_vector_product(head.kl(old, new_params).mean(), parameters,
+                                            cfg.fvp_damping)
             step = natural_step(gradient, fvp, cfg.max_kl, cfg.cg_iterations)
-            old_flat = self.actor.flat_agent_params(agent)
 
             @torch.no_grad()
-            def evaluate(flat: Tensor, agent: int = agent, obs: Tensor = obs
-                         ) -> tuple[Tensor, Tensor]:
-                self.actor.set_flat_agent_params(agent, flat)
-                return surrogate_and_kl(self.actor.forward_agent(agent, obs))
+            def evaluate(flat: Tensor, policy=policy) -> tuple[Tensor, Tensor]:
+                return surrogate_and_kl(policy(flat))
 
             result = backtracking_line_search(
-                evaluate, old_flat, step, gradient @ step, cfg.max_kl,
+                evaluate, flat_concat(parameters).detach(), step, gradient @ step, cfg.max_kl,
                 steps=cfg.line_search_steps, accept_ratio=cfg.accept_ratio,
                 decay=cfg.backtrack_decay)
             self.actor.set_flat_agent_params(agent, result.params)

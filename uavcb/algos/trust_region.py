@@ -31,6 +31,7 @@ __all__ = [
     "flat_grad",
     "conjugate_gradient",
     "fisher_vector_product",
+    "gauss_newton_fvp",
     "natural_step",
     "LineSearchResult",
     "backtracking_line_search",
@@ -139,6 +140,50 @@ def fisher_vector_product(
             kl_grad @ vector, params, retain_graph=True, materialize_grads=True
         )
         return flatten(hessian_vector) + damping * vector
+
+    return fvp
+
+
+def gauss_newton_fvp(
+    output: Tensor,
+    fisher: Tensor,
+    params: Sequence[Tensor],
+    damping: float,
+    flatten: Flatten = flat_concat,
+) -> Callable[[Tensor], Tensor]:
+    """Damped Fisher-vector product in Gauss-Newton form, ``v -> (J^T F J / B + damping I) v``.
+
+    At the old policy the Hessian of the mean KL is exactly ``J^T F J / B``, with ``J`` the
+    Jacobian of the distribution parameters with respect to the network parameters and ``F`` the
+    distribution's Fisher information (closed form, :meth:`DistributionHead.fisher`). The product
+    needs two first-order passes through the network (``J v`` by the double-vjp trick, then
+    ``J^T (F J v)``) instead of a second derivative of the KL, which for the Beta head runs
+    through digamma/trigamma graphs: it is the same matrix at a fraction of the cost.
+
+    Args:
+        output: ``[B, ..., 2]`` distribution parameters with their graph to ``params``.
+        fisher: ``[B, ..., 2, 2]`` Fisher information at ``output`` (detached).
+        params: leaf tensors the policy depends on.
+        damping: Tikhonov term, ``>= 0``.
+        flatten: selection of the optimised flat vector.
+
+    Returns:
+        ``v [n] -> (H + damping I) v [n]``.
+    """
+    if damping < 0.0:
+        raise ValueError(f"damping={damping}: must be >= 0")
+    batch = output.shape[0]
+    probe = torch.zeros_like(output, requires_grad=True)
+    transpose_probe = flatten(torch.autograd.grad(output, params, grad_outputs=probe,
+                                                  create_graph=True, materialize_grads=True))
+
+    def fvp(vector: Tensor) -> Tensor:
+        (jacobian_vector,) = torch.autograd.grad(transpose_probe @ vector, probe,
+                                                 retain_graph=True)  # J v
+        weighted = (fisher @ jacobian_vector.unsqueeze(-1)).squeeze(-1) / batch  # F J v / B
+        product = torch.autograd.grad(output, params, grad_outputs=weighted, retain_graph=True,
+                                      materialize_grads=True)  # J^T F J v / B
+        return flatten(product) + damping * vector
 
     return fvp
 

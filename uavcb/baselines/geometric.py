@@ -10,11 +10,14 @@ from __future__ import annotations
 import math
 
 import torch
+from scipy.optimize import linear_sum_assignment
 from torch import Tensor
 
+from uavcb.physics.energy import flight_energy
 from uavcb.scenario import Scenario
 
-__all__ = ["grid_shape", "linear_formation", "rectangular_formation"]
+__all__ = ["FORMATIONS", "assign_slots", "grid_shape", "linear_formation",
+           "rectangular_formation"]
 
 
 def grid_shape(num_uavs: int) -> tuple[int, int]:
@@ -70,3 +73,27 @@ def rectangular_formation(
     grid_y, grid_x = torch.meshgrid(y, x, indexing="ij")
     flat_x, flat_y = grid_x.reshape(-1), grid_y.reshape(-1)
     return torch.stack((flat_x, flat_y, torch.full_like(flat_x, altitude)), dim=-1)
+
+
+def assign_slots(start: Tensor, slots: Tensor, **flight: float | str | None) -> Tensor:
+    """Slots reordered so that UAV i flies to ``result[i]`` at minimum total flight energy.
+
+    The Hungarian algorithm (``scipy.optimize.linear_sum_assignment``) on the N x N matrix of
+    flight energies (paper Eq. 9) from every start to every slot.
+
+    Args:
+        start: ``[N, 3]`` current positions [m].
+        slots: ``[N, 3]`` formation slots [m].
+        **flight: keyword arguments of :func:`uavcb.physics.flight_energy`.
+
+    Returns:
+        ``[N, 3]`` assigned slots, in UAV order.
+    """
+    cost = flight_energy(start.unsqueeze(1), slots.unsqueeze(0), **flight).energy_j  # [N, N]
+    rows, columns = linear_sum_assignment(cost.detach().cpu().numpy())
+    order = torch.as_tensor(columns[rows.argsort()], device=slots.device)
+    return slots[order]
+
+
+FORMATIONS = {"laa": linear_formation, "raa": rectangular_formation}
+"""Geometric formations by baseline name."""

@@ -62,8 +62,9 @@ class RewardConfig:
 
     weights: tuple[float, float, float, float, float] = (100.0, 4.0, 30.0, 12.0, 5.0)
     """(w1 TR, w2 H, w3 EC, w4 U2B, w5 U2U) of paper Sec. 5.1."""
-    violation_penalty: float = 1.0
-    """Penalty per d_min violation an agent takes part in (the paper's 'negative reward')."""
+    violation_penalty: float = 10.0
+    """Penalty per UAV closer than d_min to this agent (the paper's 'negative reward', size
+    unstated; 10 makes any violation cost more than the other terms can gain, so C5 holds)."""
 
     def __post_init__(self) -> None:
         if len(self.weights) != 5 or not all(math.isfinite(w) for w in self.weights):

@@ -76,22 +76,28 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, "
-                f"got {render_mode!r}")
-        self.core = UVAAEnv(scenario, num_envs=1, device=device, seed=seed, dtype=dtype,
-                            config=config)
+                f"got {render_mode!r}"
+            )
+        self.core = UVAAEnv(
+            scenario, num_envs=1, device=device, seed=seed, dtype=dtype, config=config
+        )
         self.scenario = self.core.scenario
         self.render_mode = render_mode
         n = self.core.num_agents
         self.possible_agents = [f"uav_{i}" for i in range(n)]
         self.agents: list[str] = []
-        low, high = (bound.numpy() for bound in
-                     features.observation_bounds(self.core.config.observation, n))
+        low, high = (
+            bound.numpy() for bound in features.observation_bounds(self.core.config.observation, n)
+        )
         self.observation_spaces = {agent: _box(low, high) for agent in self.possible_agents}
-        self.action_spaces = {agent: _box(np.zeros(ACTION_DIM), np.ones(ACTION_DIM))
-                              for agent in self.possible_agents}
-        uav_low, uav_high = np.array([-1.0, -1.0, 0.0, 0.0]), np.ones(4)
-        self.state_space = _box(np.concatenate((np.tile(uav_low, n), uav_low[:3])),
-                                np.concatenate((np.tile(uav_high, n), uav_high[:3])))
+        self.action_spaces = {
+            agent: _box(np.zeros(ACTION_DIM), np.ones(ACTION_DIM)) for agent in self.possible_agents
+        }
+        layout = features.StateLayout(n)  # normalised (x, y, z, I) per UAV, then (x', y', z')
+        state_low, state_high = np.zeros(layout.environment_size), np.ones(layout.environment_size)
+        state_low[layout.uavs] = np.tile([-1.0, -1.0, 0.0, 0.0], n)
+        state_low[layout.reference] = [-1.0, -1.0, 0.0]
+        self.state_space = _box(state_low, state_high)
         self._formation: tuple[torch.Tensor, torch.Tensor] | None = None
         self._outcome: dict[str, float] | None = None
 
@@ -127,18 +133,28 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         self.agents = list(self.possible_agents)
         self._formation = (task.start_positions, task.start_weights)
         self._outcome = None
-        positions = task.start_positions[0].double().cpu().numpy()
+        positions = task.start_positions[0].double().cpu().numpy().copy()  # not a view
         weights = task.start_weights[0].tolist()
-        bs = task.bs_position[0].double().cpu().numpy()
-        infos = {agent: {"start_position_m": positions[i], "start_weight": weights[i],
-                         "bs_position_m": bs.copy()}
-                 for i, agent in enumerate(self.possible_agents)}
+        bs = task.bs_position[0].double().cpu().numpy().copy()
+        infos = {
+            agent: {
+                "start_position_m": positions[i],
+                "start_weight": weights[i],
+                "bs_position_m": bs.copy(),
+            }
+            for i, agent in enumerate(self.possible_agents)
+        }
         return self._per_agent_obs(observation.obs), infos
 
     def step(
         self, actions: dict[str, np.ndarray]
-    ) -> tuple[dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool],
-               dict[str, dict[str, Any]]]:
+    ) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
         """Play the slot: every agent flies to its chosen point and sets its weight.
 
         Args:
@@ -157,17 +173,21 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         missing = [agent for agent in self.agents if agent not in actions]
         unknown = [agent for agent in actions if agent not in self.agents]
         if missing or unknown:
-            raise ValueError(f"actions must be given for exactly the live agents; "
-                             f"missing {missing}, unknown {unknown}")
+            raise ValueError(
+                f"actions must be given for exactly the live agents; "
+                f"missing {missing}, unknown {unknown}"
+            )
         rows = []
         for agent in self.possible_agents:
             action = np.asarray(actions[agent], dtype=np.float64)
             if action.shape != (ACTION_DIM,):
-                raise ValueError(f"action of {agent} must have shape ({ACTION_DIM},), "
-                                 f"got {action.shape}")
+                raise ValueError(
+                    f"action of {agent} must have shape ({ACTION_DIM},), got {action.shape}"
+                )
             rows.append(action)
-        joint = torch.as_tensor(np.stack(rows)[None], dtype=self.core.dtype,
-                                device=self.core.device)
+        joint = torch.as_tensor(
+            np.stack(rows)[None], dtype=self.core.dtype, device=self.core.device
+        )
         result = self.core.step(joint)
         info = result.info
         self._formation = (info["positions"], info["weights"])
@@ -180,13 +200,12 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
                 shared[key] = value.item()
                 continue
             name = _PER_AGENT_NAMES.get(key, key)
-            values = value.numpy() if value.ndim == 2 else value.tolist()
+            values = value.numpy().copy() if value.ndim == 2 else value.tolist()
             for i, entry in enumerate(own):
                 entry[name] = values[i]
         self._outcome = shared
         infos = {agent: {**shared, **own[i]} for i, agent in enumerate(self.possible_agents)}
-        rewards = dict(zip(self.possible_agents, result.reward[0].double().tolist(),
-                           strict=True))
+        rewards = dict(zip(self.possible_agents, result.reward[0].double().tolist(), strict=True))
         obs = self._per_agent_obs(result.obs)
         terminations = dict.fromkeys(self.possible_agents, True)
         truncations = dict.fromkeys(self.possible_agents, False)
@@ -204,8 +223,9 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         positions, weights = self._current_formation()
         bs = self.core.task.bs_position
         geo = features.geometry(positions, bs, self.scenario)
-        obs = features.observe(self.core.config.observation, positions, weights, bs,
-                               self.scenario, geo)
+        obs = features.observe(
+            self.core.config.observation, positions, weights, bs, self.scenario, geo
+        )
         ep = features.global_state("ep", obs, positions, weights, geo, self.scenario)
         return ep[0, 0].to(torch.float32).cpu().numpy().copy()
 
@@ -227,16 +247,21 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         energy. Drawn on an offscreen Agg canvas (no pyplot state, no display).
         """
         if self.render_mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; "
-                                  "create the env with render_mode='rgb_array'")
+            gymnasium.logger.warn(
+                "render() called without a render_mode; create the env with render_mode='rgb_array'"
+            )
             return None
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
         positions, weights = (t[0].double().cpu().numpy() for t in self._current_formation())
         bs = self.core.task.bs_position[0].double().cpu().numpy()
-        reference = features.reference_point(self.core.task.bs_position,
-                                             self.scenario)[0].double().cpu().numpy()
+        reference = (
+            features.reference_point(self.core.task.bs_position, self.scenario)[0]
+            .double()
+            .cpu()
+            .numpy()
+        )
         sc = self.scenario
         half = sc.area_length_m / 2
         distance = float(np.linalg.norm(bs[:2]))
@@ -248,17 +273,37 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         figure = Figure(figsize=_FIGURE_SIZE_IN, dpi=_FIGURE_DPI)
         canvas = FigureCanvasAgg(figure)
         top, side = figure.subplots(1, 2, gridspec_kw={"width_ratios": (1.0, 1.3)})
-        colour = {"c": weights, "cmap": "viridis", "vmin": 0.0, "vmax": 1.0,
-                  "edgecolors": "black", "linewidths": 0.5, "s": 30, "zorder": 3}
-        reference_marker = {"marker": "X", "color": "tab:red", "markersize": 9,
-                            "linestyle": "", "zorder": 4}
+        colour = {
+            "c": weights,
+            "cmap": "viridis",
+            "vmin": 0.0,
+            "vmax": 1.0,
+            "edgecolors": "black",
+            "linewidths": 0.5,
+            "s": 30,
+            "zorder": 3,
+        }
+        reference_marker = {
+            "marker": "X",
+            "color": "tab:red",
+            "markersize": 9,
+            "linestyle": "",
+            "zorder": 4,
+        }
 
         top.add_patch(_rectangle((-half, -half), 2 * half, 2 * half))
         top.scatter(positions[:, 0], positions[:, 1], **colour)
         top.plot(*reference[:2], label="reference point", **reference_marker)
         if below:
-            top.plot(*bs[:2], marker="^", color="tab:red", markersize=8, linestyle="",
-                     label="BS (on the ground)", zorder=4)
+            top.plot(
+                *bs[:2],
+                marker="^",
+                color="tab:red",
+                markersize=8,
+                linestyle="",
+                label="BS (on the ground)",
+                zorder=4,
+            )
             where = "BS under the box"
         else:
             top.annotate("", xy=tuple(0.9 * half * unit), xytext=(0.0, 0.0), arrowprops=arrow)
@@ -279,11 +324,19 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         points = side.scatter(along, positions[:, 2], **colour)
         side.plot(float(reference[:2] @ unit), reference[2], **reference_marker)
         if below:  # straight down to the BS
-            side.annotate("", xy=(distance, sc.h_min_m - 0.18 * height),
-                          xytext=(distance, sc.h_min_m - 0.02 * height), arrowprops=arrow)
+            side.annotate(
+                "",
+                xy=(distance, sc.h_min_m - 0.18 * height),
+                xytext=(distance, sc.h_min_m - 0.02 * height),
+                arrowprops=arrow,
+            )
         else:
-            side.annotate("", xy=(1.15 * reach, sc.h_min_m + 0.5 * height),
-                          xytext=(0.75 * reach, sc.h_min_m + 0.5 * height), arrowprops=arrow)
+            side.annotate(
+                "",
+                xy=(1.15 * reach, sc.h_min_m + 0.5 * height),
+                xytext=(0.75 * reach, sc.h_min_m + 0.5 * height),
+                arrowprops=arrow,
+            )
         side.set_xlim(-1.2 * reach, 1.2 * reach)
         side.set_ylim(sc.h_min_m - 0.2 * height, sc.h_max_m + 0.2 * height)
         side.set_xlabel("along the BS bearing [m]")
@@ -293,9 +346,11 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
 
         title = f"{sc.num_uavs} UAVs"
         if self._outcome is not None:
-            title += (f"   rate {self._outcome['rate_bps'] / 1e6:.3g} Mbit/s   "
-                      f"gain {self._outcome['gain']:.3g}   "
-                      f"energy {self._outcome['total_energy_j'] / 1e3:.3g} kJ")
+            title += (
+                f"   rate {self._outcome['rate_bps'] / 1e6:.3g} Mbit/s   "
+                f"gain {self._outcome['gain']:.3g}   "
+                f"energy {self._outcome['total_energy_j'] / 1e3:.3g} kJ"
+            )
         figure.suptitle(title, fontsize=10)
         figure.tight_layout()
         canvas.draw()
@@ -314,4 +369,3 @@ def parallel_env(**kwargs: Any) -> UVAAParallelEnv:
     """The UVAA game as a PettingZoo ``ParallelEnv`` (keyword arguments of
     :class:`UVAAParallelEnv`: scenario, config, seed, render_mode, device, dtype)."""
     return UVAAParallelEnv(**kwargs)
-

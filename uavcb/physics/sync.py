@@ -28,6 +28,11 @@ def mean_resultant_length(concentration: Tensor | float) -> Tensor:
     return torch.special.i1e(gamma) / torch.special.i0e(gamma)
 
 
+_NORMAL_LIMIT = 1e6
+"""Above this concentration the von Mises law is sampled as its normal limit N(0, 1/gamma)
+(the densities differ by O(1/gamma))."""
+
+
 def sample_von_mises(
     concentration: Tensor | float,
     shape: tuple[int, ...],
@@ -35,37 +40,45 @@ def sample_von_mises(
     dtype: torch.dtype = torch.float64,
     device: torch.device | str = "cpu",
 ) -> Tensor:
-    """Zero-mean von Mises samples by Best & Fisher's (1979) rejection algorithm.
+    """Zero-mean von Mises samples: Best & Fisher's (1979) rejection algorithm.
+
+    Computed in float64 with the cancellation-free proposal parameter
+    ``r = s + sqrt(1 + s^2)``, ``s = 1 / (2 gamma)`` (as NumPy does), so it terminates for any
+    ``gamma > 0``; above ``gamma = 1e6`` the normal limit is used.
 
     Args:
-        concentration: scalar concentration ``gamma > 0`` (or a tensor broadcastable to
-            ``shape``).
+        concentration: concentration ``gamma > 0``, a scalar or a tensor broadcastable to
+            ``shape``.
         shape: output shape.
         generator: torch random generator (seeded reproducibility).
+        dtype: dtype of the result.
 
     Returns:
         ``shape`` tensor of angles [rad] in ``[-pi, pi]``.
     """
-    kappa = torch.as_tensor(concentration, dtype=dtype, device=device).expand(shape)
-    if bool((kappa <= 0).any()):
-        raise ValueError("von Mises concentration must be > 0")
-    tau = 1.0 + torch.sqrt(1.0 + 4.0 * kappa.square())
-    rho = (tau - torch.sqrt(2.0 * tau)) / (2.0 * kappa)
-    r = (1.0 + rho.square()) / (2.0 * rho)
-    out = torch.empty(shape, dtype=dtype, device=device)
-    pending = torch.ones(shape, dtype=torch.bool, device=device)
+    kappa = torch.as_tensor(concentration, dtype=torch.float64, device=device).expand(shape)
+    if not bool(((kappa > 0) & torch.isfinite(kappa)).all()):
+        raise ValueError("von Mises concentration must be finite and > 0")
+
+    def uniform() -> Tensor:
+        return torch.rand(shape, generator=generator, dtype=torch.float64, device=device)
+
+    half_inverse = 0.5 / kappa
+    r = half_inverse + torch.sqrt(1.0 + half_inverse.square())
+    out = torch.zeros(shape, dtype=torch.float64, device=device)
+    pending = kappa <= _NORMAL_LIMIT
     while bool(pending.any()):
-        u1, u2, u3 = (torch.rand(shape, generator=generator, dtype=dtype, device=device)
-                      for _ in range(3))
+        u1, u2, u3 = uniform(), uniform(), uniform()
         z = torch.cos(math.pi * u1)
-        f = (1.0 + r * z) / (r + z)
-        c = kappa * (r - f)
-        accept = (c * (2.0 - c) - u2 > 0) | (torch.log(c / u2) + 1.0 - c >= 0)
-        angle = torch.sign(u3 - 0.5) * torch.acos(torch.clamp(f, -1.0, 1.0))
-        take = pending & accept
-        out = torch.where(take, angle, out)
+        w = (1.0 + r * z) / (r + z)
+        y = kappa * (r - w)
+        accept = (y * (2.0 - y) - u2 >= 0) | (torch.log(y / u2) + 1.0 - y >= 0)
+        angle = torch.sign(u3 - 0.5) * torch.acos(w.clamp(-1.0, 1.0))
+        out = torch.where(pending & accept, angle, out)
         pending = pending & ~accept
-    return out
+    normal = torch.randn(shape, generator=generator, dtype=torch.float64, device=device)
+    out = torch.where(kappa > _NORMAL_LIMIT, normal / kappa.sqrt(), out)
+    return out.to(dtype)
 
 
 def expected_coherent_power(weights: Tensor, concentration: Tensor | float) -> Tensor:

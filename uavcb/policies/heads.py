@@ -82,6 +82,15 @@ class DistributionHead(nn.Module, ABC):
         Differentiable twice in ``new_params`` (the Fisher-vector product needs the Hessian).
         """
 
+    @abstractmethod
+    def fisher(self, params: Tensor) -> Tensor:
+        """Fisher information of the distribution in its parameters, ``[..., act_dim, 2, 2]``.
+
+        Equal to the Hessian of ``kl(params, .)`` at ``params``: the trust-region step uses it in
+        the Gauss-Newton form ``H = J^T F J`` of the Fisher-vector product.
+        """
+
+
 
 def _log_beta_function(alpha: Tensor, beta: Tensor) -> Tensor:
     """``log B(alpha, beta) = lgamma(alpha) + lgamma(beta) - lgamma(alpha + beta)``."""
@@ -169,6 +178,14 @@ class BetaHead(DistributionHead):
         )
         return kl.sum(-1)
 
+    def fisher(self, params: Tensor) -> Tensor:
+        """``[[psi1(a) - psi1(a+b), -psi1(a+b)], [-psi1(a+b), psi1(b) - psi1(a+b)]]``."""
+        alpha, beta = params.unbind(-1)
+        total = torch.special.polygamma(1, alpha + beta)
+        row_alpha = torch.stack((torch.special.polygamma(1, alpha) - total, -total), dim=-1)
+        row_beta = torch.stack((-total, torch.special.polygamma(1, beta) - total), dim=-1)
+        return torch.stack((row_alpha, row_beta), dim=-2)
+
 
 class GaussianHead(DistributionHead):
     """Normal(mean, std) per action dimension with a state-independent learned std.
@@ -236,6 +253,14 @@ class GaussianHead(DistributionHead):
             - 0.5
         )
         return kl.sum(-1)
+
+    def fisher(self, params: Tensor) -> Tensor:
+        """``diag(1 / sigma^2, 2 / sigma^2)`` in (mean, std)."""
+        _, std = params.unbind(-1)
+        inverse_variance = std.pow(-2)
+        zero = torch.zeros_like(std)
+        return torch.stack((torch.stack((inverse_variance, zero), dim=-1),
+                            torch.stack((zero, 2.0 * inverse_variance), dim=-1)), dim=-2)
 
 
 HEADS: dict[str, type[DistributionHead]] = {"beta": BetaHead, "gaussian": GaussianHead}

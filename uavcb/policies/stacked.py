@@ -82,24 +82,38 @@ class StackedModule(nn.Module):
         """
         return {name: parameter[agent : agent + 1] for name, parameter in self.named_parameters()}
 
-    def forward_agent(self, agent: int, x: Tensor) -> Tensor:
+    def agent_leaves(self, agent: int) -> dict[str, Tensor]:
+        """Row ``agent`` of every parameter as fresh ``[1, ...]`` leaves requiring gradients.
+
+        Differentiating :meth:`forward_agent` with respect to these leaves (instead of the
+        stacked parameters) never touches the other agents' rows: about a third cheaper per
+        backward pass in the trust-region step.
+        """
+        return {name: tensor.detach().clone().requires_grad_()
+                for name, tensor in self.agent_params(agent).items()}
+
+    def forward_agent(self, agent: int, x: Tensor, params: dict[str, Tensor] | None = None
+                      ) -> Tensor:
         """``forward`` of agent ``agent`` alone, at ``1 / n_agents`` of the cost of all agents.
 
-        Runs the module with :meth:`agent_params` substituted (``torch.func.functional_call``),
-        so the trust-region step of one agent (HATRPO, Eq. 20) neither computes nor
-        back-propagates through the other agents' networks. Gradients with respect to the
-        stacked parameters are zero outside row ``agent``.
+        Runs the module with :meth:`agent_params` (or the given ``params``, e.g. from
+        :meth:`agent_leaves`) substituted (``torch.func.functional_call``), so the trust-region
+        step of one agent (HATRPO, Eq. 20) neither computes nor back-propagates through the
+        other agents' networks. Gradients with respect to the stacked parameters are zero
+        outside row ``agent``.
 
         Args:
             agent: agent index in ``[0, n_agents)`` (``0`` for a shared network).
             x: that agent's inputs, ``[batch, 1, ...]`` (the agent axis kept).
+            params: ``[1, ...]`` tensors by parameter name replacing row ``agent``.
 
         Returns:
             ``forward``'s output for that agent, ``[batch, 1, ...]``.
         """
         if x.shape[1] != 1:
             raise ValueError(f"x.shape={tuple(x.shape)}: expected [batch, 1, ...]")
-        return functional_call(self, self.agent_params(agent), (x,))
+        return functional_call(self, self.agent_params(agent) if params is None else params,
+                               (x,))
 
 
 class StackedLinear(StackedModule):
