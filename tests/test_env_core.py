@@ -358,11 +358,6 @@ def test_explicit_task_broadcasts_and_validates():
         env.reset(task=Task(start, task.start_weights, torch.tensor([math.nan, 0.0, 0.0])))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="GAP in core: explicit tasks are not checked against the flight box / [0, 1], so "
-    "their observations leave features.observation_bounds; validate in UVAAEnv._validated",
-)
 def test_explicit_task_outside_the_box_is_rejected():
     env = make_env(2, 1)
     bs = torch.tensor([3000.0, 0.0, 0.0], dtype=F64)

@@ -201,11 +201,6 @@ def test_observations_within_bounds(observation, num_uavs, dtype):
         assert (obs >= low).all() and (obs <= high).all()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG in features: float32 box corners round above the float64 scales (H_max, L/2, "
-    "D_box), so normalised features exceed their bounds by an ulp or more; clamp them",
-)
 @pytest.mark.parametrize("observation", ["enhanced", "plain"])
 def test_float32_observations_within_bounds_for_unrounded_box(observation):
     """A box whose sizes are not float32 numbers: corners flown to must still be in bounds."""

@@ -41,7 +41,8 @@ def random_episode(env: UVAAParallelEnv, seed: int | None = None):
     ],
     ids=["paper", "small-plain-float64"],
 )
-def test_pettingzoo_api_and_seed_tests(kwargs):
+def test_pettingzoo_api_and_seed_tests(kwargs, device):
+    kwargs = {**kwargs, "device": device}
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         parallel_api_test(parallel_env(seed=0, **kwargs), num_cycles=5)
@@ -253,7 +254,7 @@ def test_matches_the_core_env_on_an_explicit_task():
 )
 def test_render_rgb_array(bs):
     env = parallel_env(scenario=Scenario(num_uavs=5), render_mode="rgb_array", seed=0)
-    obs, _ = env.reset()
+    env.reset()
     task = env.core.task
     env.reset(options={"task": Task(task.start_positions, task.start_weights, torch.tensor(bs))})
     before = env.render()

@@ -207,6 +207,14 @@ class UVAAEnv:
             if not bool(torch.isfinite(value).all()):
                 raise ValueError(f"task {name} must be finite")
             tensors.append(value)
+        positions, weights, _ = tensors
+        slack = 4 * torch.finfo(self.dtype).eps * max(abs(v) for v in self.scenario.box_high)
+        if not bool(((positions >= self._box_low - slack)
+                     & (positions <= self._box_low + self._box_span + slack)).all()):
+            raise ValueError(f"task start_positions must lie in the flight box "
+                             f"{self.scenario.box_low}..{self.scenario.box_high}")
+        if not bool(((weights >= 0) & (weights <= 1)).all()):
+            raise ValueError("task start_weights must lie in [0, 1]")
         return Task(*tensors)
 
     # ------------------------------------------------------------------ game

@@ -145,8 +145,10 @@ def _normalised_box_coordinates(points: Tensor, scenario: Scenario) -> Tensor:
     """``[..., 3]`` box coordinates -> ``x/(L/2), y/(L/2), (z-H_min)/(H_max-H_min)``."""
     half = scenario.area_length_m / 2
     height = max(scenario.h_max_m - scenario.h_min_m, 1e-9)
+    # float32 corners can round past the float64 scales: clamp to the documented bounds
     return torch.stack(
-        (points[..., 0] / half, points[..., 1] / half, (points[..., 2] - scenario.h_min_m) / height),
+        ((points[..., 0] / half).clamp(-1.0, 1.0), (points[..., 1] / half).clamp(-1.0, 1.0),
+         ((points[..., 2] - scenario.h_min_m) / height).clamp(0.0, 1.0)),
         dim=-1,
     )
 
@@ -274,8 +276,8 @@ def _write_own(out: Tensor, geo: Geometry, scenario: Scenario) -> None:
     diagonal = scenario.box_diagonal_m
     torch.div(geo.bs_theta, math.pi, out=out[..., 0])
     torch.div(geo.bs_phi, math.pi, out=out[..., 1])
-    torch.div(geo.to_reference, diagonal, out=out[..., 2])
-    torch.div(geo.to_origin, diagonal, out=out[..., 3])
+    torch.div(geo.to_reference, diagonal, out=out[..., 2]).clamp_(max=1.0)
+    torch.div(geo.to_origin, diagonal, out=out[..., 3]).clamp_(max=1.0)
 
 
 def observe(
@@ -309,7 +311,7 @@ def observe(
     _write_own(out[..., layout.theta : layout.weight], geo, scenario)
     out[..., layout.weight] = weights
     others = out[..., layout.others].unflatten(-1, (n - 1, 2))
-    torch.div(geo.to_others, scenario.box_diagonal_m, out=others[..., 0])
+    torch.div(geo.to_others, scenario.box_diagonal_m, out=others[..., 0]).clamp_(max=1.0)
     others[..., 1] = weights[:, _other_indices(n, weights.device)]
     out[..., layout.reference] = _normalised_box_coordinates(geo.reference, scenario).unsqueeze(1)
     return out
@@ -349,7 +351,7 @@ def global_state(
                       device=positions.device)
     out[..., : layout.environment_size] = environment.unsqueeze(-2)
     _write_own(out[..., layout.own], geo, scenario)
-    torch.div(geo.to_others, scenario.box_diagonal_m, out=out[..., layout.others])
+    torch.div(geo.to_others, scenario.box_diagonal_m, out=out[..., layout.others]).clamp_(max=1.0)
     return out
 
 
