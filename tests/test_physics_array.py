@@ -14,6 +14,7 @@ from uavcb.physics import (
     direction_to,
     directivity,
     directivity_quadrature,
+    pairwise_distances,
     steering_phases,
     unit_vector,
     wavelength,
@@ -52,8 +53,9 @@ def test_two_elements_broadside(spacing_wavelengths: float) -> None:
     expected = 2.0 / (1.0 + np.sin(K * d) / (K * d))
     # Broadside to the x axis: +z, +y, and a ground direction in the y-z plane.
     for theta, phi in [(0.0, 0.0), (math.pi / 2, math.pi / 2), (2.5, -math.pi / 2)]:
-        gain = array_gain(positions, weights, torch.tensor(theta, dtype=F64),
-                          torch.tensor(phi, dtype=F64), LAMBDA)
+        gain = array_gain(
+            positions, weights, torch.tensor(theta, dtype=F64), torch.tensor(phi, dtype=F64), LAMBDA
+        )
         assert float(gain) == pytest.approx(expected, rel=1e-12)
 
 
@@ -61,8 +63,13 @@ def test_two_elements_endfire() -> None:
     # Steered along the axis, S_12 = cos(k d) sinc(k d): D = 2 / (1 + sin(2 k d) / (2 k d)).
     d = 0.3 * LAMBDA
     positions = torch.tensor([[0.0, 0.0, 0.0], [d, 0.0, 0.0]], dtype=F64)
-    gain = array_gain(positions, torch.ones(2, dtype=F64), torch.tensor(math.pi / 2, dtype=F64),
-                      torch.tensor(0.0, dtype=F64), LAMBDA)
+    gain = array_gain(
+        positions,
+        torch.ones(2, dtype=F64),
+        torch.tensor(math.pi / 2, dtype=F64),
+        torch.tensor(0.0, dtype=F64),
+        LAMBDA,
+    )
     expected = 2.0 / (1.0 + np.sin(2 * K * d) / (2 * K * d))
     assert float(gain) == pytest.approx(expected, rel=1e-12)
 
@@ -84,10 +91,47 @@ def test_half_wavelength_ula_tapered_weights() -> None:
     positions = torch.zeros(n, 3, dtype=F64)
     positions[:, 2] = torch.arange(n, dtype=F64) * (LAMBDA / 2)
     weights = torch.linspace(0.1, 1.0, n, dtype=F64)
-    gain = array_gain(positions, weights, torch.tensor(1.9, dtype=F64),
-                      torch.tensor(0.4, dtype=F64), LAMBDA)
+    gain = array_gain(
+        positions, weights, torch.tensor(1.9, dtype=F64), torch.tensor(0.4, dtype=F64), LAMBDA
+    )
     expected = float(weights.sum() ** 2 / weights.square().sum())
     assert float(gain) == pytest.approx(expected, rel=1e-9)
+
+
+def test_colocated_elements_have_unit_directivity() -> None:
+    # All elements at one point act as one isotropic radiator: S is all ones, D = 1.
+    positions = torch.tensor([[3.0, -2.0, 105.0]] * 4, dtype=F64)
+    weights = torch.tensor([0.2, 0.5, 0.9, 1.0], dtype=F64)
+    gain = array_gain(
+        positions, weights, torch.tensor(2.2, dtype=F64), torch.tensor(-1.0, dtype=F64), LAMBDA
+    )
+    assert float(gain) == pytest.approx(1.0, rel=1e-12)
+
+
+def test_pairwise_distances(generator) -> None:
+    positions = paper_box((2, 7), generator)
+    distances = pairwise_distances(positions)
+    assert distances.shape == (2, 7, 7)
+    points = positions.numpy()
+    expected = np.linalg.norm(points[:, :, None, :] - points[:, None, :, :], axis=-1)
+    np.testing.assert_allclose(distances.numpy(), expected, rtol=1e-14, atol=0.0)
+    assert bool((torch.diagonal(distances, dim1=-2, dim2=-1) == 0).all())
+    # float32 keeps full relative accuracy for ~1 m separations of points ~100 m from the origin.
+    single = pairwise_distances(positions.float()).double()
+    off_diagonal = ~torch.eye(7, dtype=torch.bool)
+    relative = ((single - distances) / distances.clamp_min(1e-300))[:, off_diagonal]
+    assert float(relative.abs().max()) < 1e-5
+
+
+def test_precomputed_separation_gives_the_same_gain(generator) -> None:
+    positions = paper_box((4, 16), generator)
+    weights = torch.rand(4, 16, generator=generator, dtype=F64)
+    theta, phi = random_directions(4, generator)
+    gain = array_gain(positions, weights, theta, phi, LAMBDA)
+    reused = array_gain(
+        positions, weights, theta, phi, LAMBDA, separation=pairwise_distances(positions)
+    )
+    torch.testing.assert_close(reused, gain, rtol=1e-15, atol=0.0)
 
 
 # --- closed form against the quadrature reference ----------------------------------------------
@@ -97,9 +141,10 @@ def test_half_wavelength_ula_tapered_weights() -> None:
 @pytest.mark.parametrize("extent_wavelengths", [0.3, 1.0, 3.0])
 def test_closed_form_equals_quadrature(n: int, extent_wavelengths: float, generator) -> None:
     tasks = 3
-    positions = (torch.rand(tasks, n, 3, generator=generator, dtype=F64) - 0.5)
-    positions = positions * (extent_wavelengths * LAMBDA) + torch.tensor([7.0, -3.0, 110.0],
-                                                                          dtype=F64)
+    positions = torch.rand(tasks, n, 3, generator=generator, dtype=F64) - 0.5
+    positions = positions * (extent_wavelengths * LAMBDA) + torch.tensor(
+        [7.0, -3.0, 110.0], dtype=F64
+    )
     weights = 0.05 + 0.95 * torch.rand(tasks, n, generator=generator, dtype=F64)
     theta, phi = random_directions(tasks, generator)
     closed = array_gain(positions, weights, theta, phi, LAMBDA)
@@ -114,8 +159,9 @@ def test_closed_form_equals_quadrature_for_arbitrary_phases(generator) -> None:
     phases = (2.0 * torch.rand(4, n, generator=generator, dtype=F64) - 1.0) * math.pi
     theta, phi = random_directions(4, generator)
     closed = directivity(positions, weights, phases, theta, phi, LAMBDA)
-    reference = directivity_quadrature(positions, weights, theta, phi, LAMBDA, *QUAD_GRID,
-                                       phases=phases)
+    reference = directivity_quadrature(
+        positions, weights, theta, phi, LAMBDA, *QUAD_GRID, phases=phases
+    )
     torch.testing.assert_close(closed, reference, rtol=1e-10, atol=0.0)
 
 
@@ -160,9 +206,14 @@ def test_batch_shapes(generator) -> None:
     shared = array_gain(positions, weights, theta[0, 0], phi[0, 0], LAMBDA)
     assert shared.shape == (2, 3)
     assert float(shared[0, 0]) == pytest.approx(float(gain[0, 0]), rel=1e-12)
-    factor = array_factor(positions, weights, torch.zeros(2, 3, n, dtype=F64),
-                          theta.unsqueeze(-1).expand(2, 3, 4), phi.unsqueeze(-1).expand(2, 3, 4),
-                          LAMBDA)
+    factor = array_factor(
+        positions,
+        weights,
+        torch.zeros(2, 3, n, dtype=F64),
+        theta.unsqueeze(-1).expand(2, 3, 4),
+        phi.unsqueeze(-1).expand(2, 3, 4),
+        LAMBDA,
+    )
     assert factor.shape == (2, 3, 4)
     assert factor.is_complex()
 
@@ -184,6 +235,17 @@ def test_zero_weights_give_zero_gain(dtype: torch.dtype, generator) -> None:
     assert bool(torch.isfinite(grad).all())
 
 
+def test_gain_is_differentiable_in_positions_and_weights(generator) -> None:
+    # Analytic gradients (autograd) against central differences, float64.
+    positions = torch.rand(2, 5, 3, generator=generator, dtype=F64) * (2.0 * LAMBDA)
+    weights = 0.1 + 0.9 * torch.rand(2, 5, generator=generator, dtype=F64)
+    theta, phi = random_directions(2, generator)
+    assert torch.autograd.gradcheck(
+        lambda p, w: array_gain(p, w, theta, phi, LAMBDA),
+        (positions.requires_grad_(), weights.requires_grad_()),
+    )
+
+
 def test_efficiency_scales_the_gain(generator) -> None:
     positions = paper_box((8, 16), generator)
     weights = torch.rand(8, 16, generator=generator, dtype=F64)
@@ -198,14 +260,16 @@ def test_steering_phases_make_the_array_factor_sum_of_weights(generator) -> None
     weights = torch.rand(6, 16, generator=generator, dtype=F64)
     theta, phi = random_directions(6, generator)
     phases = steering_phases(positions, theta, phi, LAMBDA)
-    factor = array_factor(positions, weights, phases, theta.unsqueeze(-1), phi.unsqueeze(-1),
-                          LAMBDA).squeeze(-1)
+    factor = array_factor(
+        positions, weights, phases, theta.unsqueeze(-1), phi.unsqueeze(-1), LAMBDA
+    ).squeeze(-1)
     torch.testing.assert_close(factor.abs(), weights.sum(-1), rtol=1e-9, atol=0.0)
     # Relative to the centroid the compensated AF is real and positive.
     torch.testing.assert_close(factor.imag, torch.zeros(6, dtype=F64), rtol=0.0, atol=1e-9)
     # Any other direction gets less (triangle inequality is strict for a generic 3-D array).
-    off = array_factor(positions, weights, phases, theta.unsqueeze(-1) + 0.01,
-                       phi.unsqueeze(-1), LAMBDA).squeeze(-1)
+    off = array_factor(
+        positions, weights, phases, theta.unsqueeze(-1) + 0.01, phi.unsqueeze(-1), LAMBDA
+    ).squeeze(-1)
     assert bool((off.abs() < weights.sum(-1)).all())
 
 
@@ -215,8 +279,9 @@ def test_direction_to_quadrants_and_hemisphere() -> None:
         [[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [-1.0, 1.0, 0.0], [3.0, 0.0, -110.0]], dtype=F64
     )
     theta, phi, distance = direction_to(source, source + offsets * 1000.0)
-    np.testing.assert_allclose(phi[:3].numpy(), [-3 * math.pi / 4, -math.pi / 4, 3 * math.pi / 4],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        phi[:3].numpy(), [-3 * math.pi / 4, -math.pi / 4, 3 * math.pi / 4], atol=1e-12
+    )
     np.testing.assert_allclose(theta[:3].numpy(), [math.pi / 2] * 3, atol=1e-12)
     assert float(theta[3]) > math.pi / 2  # a ground BS is below the array
     assert float(theta[3]) == pytest.approx(math.pi - math.atan2(3.0, 110.0), rel=1e-12)
@@ -259,8 +324,9 @@ def test_gain_runs_on_every_device(device: torch.device, dtype: torch.dtype, gen
     weights = torch.rand(64, 16, generator=generator, dtype=F64)
     theta, phi = random_directions(64, generator)
     reference = array_gain(positions, weights, theta, phi, LAMBDA)
-    gain = array_gain(*(t.to(device=device, dtype=dtype) for t in (positions, weights, theta, phi)),
-                      LAMBDA)
+    gain = array_gain(
+        *(t.to(device=device, dtype=dtype) for t in (positions, weights, theta, phi)), LAMBDA
+    )
     assert gain.device.type == device.type
     assert gain.dtype == dtype
     rel = 1e-3 if dtype == torch.float32 else 1e-9

@@ -105,8 +105,9 @@ def test_rate_decreases_with_distance() -> None:
     rate = transmission_rate(distance, elevation, torch.full_like(distance, 16 * 1.6), BANDWIDTH)
     assert bool((rate.diff() < 0).all())
     # At a fixed elevation the rate falls with distance alone.
-    fixed = transmission_rate(distance, torch.full_like(distance, 5.0),
-                              torch.full_like(distance, 1.6), BANDWIDTH)
+    fixed = transmission_rate(
+        distance, torch.full_like(distance, 5.0), torch.full_like(distance, 1.6), BANDWIDTH
+    )
     assert bool((fixed.diff() < 0).all())
 
 

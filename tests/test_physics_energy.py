@@ -84,16 +84,23 @@ def test_power_is_batched_in_float32_and_float64(dtype: torch.dtype) -> None:
 
 def test_power_with_custom_rotor_parameters() -> None:
     # Without drag, blade advance term and induced power only P_B remains.
-    power = propulsion_power(torch.tensor([0.0, 7.0, 25.0]), P_B=50.0, P_I=0.0, d0=0.0,
-                             U_tip=1e12)
+    power = propulsion_power(torch.tensor([0.0, 7.0, 25.0]), P_B=50.0, P_I=0.0, d0=0.0, U_tip=1e12)
     torch.testing.assert_close(power, torch.full((3,), 50.0), rtol=1e-6, atol=0.0)
 
 
 # --- vertical flight ---------------------------------------------------------------------------
 
 
-def test_momentum_climb_at_zero_speed_is_hover() -> None:
-    assert float(climb_power(0.0, MASS_KG, "momentum")) == pytest.approx(168.42, rel=1e-12)
+@pytest.mark.parametrize("model", ["heuristic", "momentum"])
+def test_vertical_power_at_zero_speed_is_hover(model: str) -> None:
+    assert float(climb_power(0.0, MASS_KG, model)) == pytest.approx(168.42, rel=1e-12)
+    assert float(descent_power(0.0, MASS_KG, model)) == pytest.approx(168.42, rel=1e-12)
+
+
+@pytest.mark.parametrize("model", ["heuristic", "momentum"])
+def test_climb_power_increases_with_speed(model: str) -> None:
+    speeds = torch.linspace(0.0, 20.0, 201, dtype=torch.float64)
+    assert bool((climb_power(speeds, MASS_KG, model).diff() > 0).all())
 
 
 @pytest.mark.parametrize("model", ["heuristic", "momentum"])
@@ -166,8 +173,9 @@ def test_custom_speeds_are_honoured() -> None:
         horizontal_energy + 10.0 / v_c * (p[1] + MASS_KG * GRAVITY * v_c),
         horizontal_energy + 10.0 / v_d * p[2],
     ]
-    np.testing.assert_allclose(cost.time_s.numpy(), [30 / v_h + 10 / v_c, 30 / v_h + 10 / v_d],
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        cost.time_s.numpy(), [30 / v_h + 10 / v_c, 30 / v_h + 10 / v_d], rtol=1e-12
+    )
     np.testing.assert_allclose(cost.energy_j.numpy(), expected_energy, rtol=1e-12)
 
 

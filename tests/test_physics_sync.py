@@ -42,8 +42,9 @@ def time_limit(seconds: float) -> Iterator[None]:
 def test_mean_resultant_length_matches_scipy_bessel() -> None:
     gamma = np.array([1e-3, 0.1, 0.5, 1.0, 2.0, 5.0, 10.0, 50.0, 300.0])
     rho = mean_resultant_length(torch.from_numpy(gamma))
-    np.testing.assert_allclose(rho.numpy(), scipy.special.i1(gamma) / scipy.special.i0(gamma),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        rho.numpy(), scipy.special.i1(gamma) / scipy.special.i0(gamma), rtol=1e-12
+    )
 
 
 def test_mean_resultant_length_limits() -> None:
@@ -91,18 +92,20 @@ def test_sampling_is_reproducible_under_a_seed() -> None:
 def test_per_element_concentration_broadcasts(generator) -> None:
     gamma = torch.tensor([0.5, 20.0], dtype=F64)
     eps = sample_von_mises(gamma, (200_000, 2), generator=generator)
-    np.testing.assert_allclose(torch.cos(eps).mean(0).numpy(), mean_resultant_length(gamma),
-                               rtol=1e-2)
+    np.testing.assert_allclose(
+        torch.cos(eps).mean(0).numpy(), mean_resultant_length(gamma), rtol=1e-2
+    )
 
 
 def test_float32_samples(generator) -> None:
     eps = sample_von_mises(2.0, (200_000,), generator=generator, dtype=torch.float32)
     assert eps.dtype == torch.float32
-    assert float(torch.cos(eps).mean()) == pytest.approx(float(mean_resultant_length(2.0)),
-                                                         rel=1e-2)
+    assert float(torch.cos(eps).mean()) == pytest.approx(
+        float(mean_resultant_length(2.0)), rel=1e-2
+    )
 
 
-@pytest.mark.parametrize("bad", [0.0, -1.0])
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.inf, math.nan])
 def test_non_positive_concentration_raises(bad: float) -> None:
     with pytest.raises(ValueError, match="concentration"):
         sample_von_mises(bad, (3,))
@@ -114,9 +117,9 @@ def test_non_positive_concentration_raises(bad: float) -> None:
     ids=["float32-small", "float32-large", "float64-small", "float64-large"],
 )
 def test_sampler_terminates_for_extreme_concentrations(dtype: torch.dtype, gamma: float) -> None:
-    # Bug (uavcb/physics/sync.py, sample_von_mises): rho = (tau - sqrt(2 tau)) / (2 kappa) cancels
-    # to 0 for small kappa (r = inf, f = nan) and r = (1 + rho^2) / (2 rho) rounds to 1 for large
-    # kappa (c = 0); either way no proposal is ever accepted and the loop never ends.
+    # Regression: with Best & Fisher's textbook r = (1 + rho^2) / (2 rho),
+    # rho = (tau - sqrt(2 tau)) / (2 kappa), rho cancels to 0 for small kappa (r = inf, f = nan)
+    # and r rounds to 1 for large kappa (c = 0): no proposal was ever accepted, the loop hung.
     generator = torch.Generator().manual_seed(3)
     with time_limit(1.5):
         eps = sample_von_mises(gamma, (10_000,), generator=generator, dtype=dtype).double()
@@ -127,11 +130,12 @@ def test_sampler_terminates_for_extreme_concentrations(dtype: torch.dtype, gamma
 
 
 def test_float32_samples_resolve_tight_phase_errors() -> None:
-    # Bug (same function): acos(f) with f = 1 - eps^2 / 2 in float32 quantises eps to multiples of
-    # ~3.5e-4 rad; at gamma = 1e7 only a few dozen distinct values remain and the spread is wrong.
+    # Regression: acos(f), f = 1 - eps^2 / 2, evaluated in float32 quantises eps to ~3.5e-4 rad;
+    # at gamma = 1e7 only a few dozen distinct values remained and the spread was 4 % too small.
     gamma = 1e7
-    eps = sample_von_mises(gamma, (100_000,), generator=torch.Generator().manual_seed(5),
-                           dtype=torch.float32).double()
+    eps = sample_von_mises(
+        gamma, (100_000,), generator=torch.Generator().manual_seed(5), dtype=torch.float32
+    ).double()
     assert float(eps.std()) == pytest.approx(gamma**-0.5, rel=2e-2)
     assert torch.unique(eps).numel() > 10_000
 

@@ -234,14 +234,14 @@ class HATRPO:
                 surrogate = (ratio * weighted_advantage).mean()  # Eq. 19
                 return surrogate, head.kl(old, new_params).mean()
 
-            surrogate, _ = surrogate_and_kl(policy())
-            gradient = flat_grad(surrogate, parameters)  # g, Eq. 21
-            new_params = policy()  # H = Hessian of the KL at the old policy, Eq. 20
+            new_params = policy()
+            surrogate, kl = surrogate_and_kl(new_params)
+            gradient = flat_grad(surrogate, parameters, retain_graph=True)  # g, Eq. 21
+            # H = Hessian of the KL at the old policy (Fisher information), Eq. 20
             if cfg.fvp == "gauss_newton":
                 fvp = gauss_newton_fvp(new_params, head.fisher(old), parameters, cfg.fvp_damping)
             else:
-                fvp = fisher_vector_product(head.kl(old, new_params).mean(), parameters,
-                                            cfg.fvp_damping)
+                fvp = fisher_vector_product(kl, parameters, cfg.fvp_damping)
             step = natural_step(gradient, fvp, cfg.max_kl, cfg.cg_iterations)
 
             @torch.no_grad()
@@ -251,7 +251,7 @@ class HATRPO:
             result = backtracking_line_search(
                 evaluate, flat_concat(parameters).detach(), step, gradient @ step, cfg.max_kl,
                 steps=cfg.line_search_steps, accept_ratio=cfg.accept_ratio,
-                decay=cfg.backtrack_decay)
+                decay=cfg.backtrack_decay, surrogate_old=float(surrogate.detach()))
             self.actor.set_flat_agent_params(agent, result.params)
             with torch.no_grad():  # M_{i_{1:k}} = M_{i_{1:k-1}} pi_new / pi_old, Eq. 22
                 new_lp = head.log_prob(self.actor.forward_agent(agent, obs), actions)

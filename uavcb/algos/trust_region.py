@@ -52,6 +52,7 @@ def flat_grad(
     flatten: Flatten = flat_concat,
     *,
     create_graph: bool = False,
+    retain_graph: bool | None = None,
 ) -> Tensor:
     """Gradient of the scalar ``output`` with respect to ``params``, flattened by ``flatten``.
 
@@ -62,11 +63,13 @@ def flat_grad(
         params: leaf tensors ``output`` is differentiated against.
         flatten: selection of the optimised flat vector from gradients shaped like ``params``.
         create_graph: keep the graph of the gradient (for a second derivative).
+        retain_graph: keep the graph of ``output`` (default: ``create_graph``).
 
     Returns:
         ``[n_params]`` flat gradient (``n_params`` is the length ``flatten`` produces).
     """
-    grads = torch.autograd.grad(output, params, create_graph=create_graph, materialize_grads=True)
+    grads = torch.autograd.grad(output, params, create_graph=create_graph,
+                                retain_graph=retain_graph, materialize_grads=True)
     return flatten(grads)
 
 
@@ -241,6 +244,7 @@ def backtracking_line_search(
     steps: int = 10,
     accept_ratio: float = 0.5,
     decay: float = 0.5,
+    surrogate_old: float | None = None,
 ) -> LineSearchResult:
     """First acceptable fraction ``decay^j``, ``j = 0 .. steps-1``, of ``full_step``.
 
@@ -262,13 +266,15 @@ def backtracking_line_search(
         steps: number of fractions tried.
         accept_ratio: minimum ratio of actual to expected improvement.
         decay: ratio of consecutive fractions, in ``(0, 1)``.
+        surrogate_old: the surrogate at ``params_flat_old`` if known (else one more evaluation).
 
     Returns:
         The accepted candidate, or the old parameters with ``accepted=False``.
     """
     if not 0.0 < decay < 1.0:
         raise ValueError(f"decay={decay}: must lie in (0, 1)")
-    surrogate_old = float(evaluate(params_flat_old)[0])
+    if surrogate_old is None:
+        surrogate_old = float(evaluate(params_flat_old)[0])
     expected = float(expected_improvement)
     for j in range(steps):
         fraction = decay**j
