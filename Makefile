@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-slow bench lint clean
+.PHONY: run figures test test-slow bench lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -11,7 +11,12 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# The main job: HATRPO-UCB on the quick preset (its own run directory, replaced on each call),
+# then its two-BS mission beside the LAA formation, the task set and the decision latency.
 run: $(STAMP)
+	$(BIN)/uavcb train --algo hatrpo-ucb --preset quick --force name=quick-hatrpo-ucb
+
+figures: $(STAMP)
 	$(BIN)/uavcb figure rate-distance
 	$(BIN)/uavcb figure energy-speed
 
@@ -23,6 +28,8 @@ test-slow: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_gain.py
+	$(BIN)/python benchmarks/bench_env.py
+	$(BIN)/python benchmarks/bench_train.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check uavcb tests benchmarks

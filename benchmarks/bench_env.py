@@ -19,11 +19,13 @@ from uavcb.env.pettingzoo import parallel_env
 from uavcb.scenario import Scenario
 
 
-def batched_throughput(num_envs: int, num_uavs: int, device: str, repeats: int,
-                       dtype: torch.dtype = torch.float32) -> float:
+def batched_throughput(
+    num_envs: int, num_uavs: int, device: str, repeats: int, dtype: torch.dtype = torch.float32
+) -> float:
     """Task-steps per second of ``reset(); step(actions)`` on B tasks of N UAVs."""
-    env = UVAAEnv(Scenario(num_uavs=num_uavs), num_envs=num_envs, device=device, seed=0,
-                  dtype=dtype)
+    env = UVAAEnv(
+        Scenario(num_uavs=num_uavs), num_envs=num_envs, device=device, seed=0, dtype=dtype
+    )
     generator = torch.Generator(device=device).manual_seed(1)
     actions = torch.rand(num_envs, num_uavs, 4, generator=generator, device=device, dtype=dtype)
     for _ in range(2):
@@ -64,8 +66,15 @@ def main() -> None:
     print(f"device={args.device} threads={args.threads} float32")
     print(f"{'B':>6} {'N':>4} {'task-steps/s':>14}")
     print(f"{4096:>6} {16:>4} {headline:>14,.0f}   <- headline (target >= 1e5)")
-    for num_envs, num_uavs in ((256, 16), (1024, 16), (16384, 16), (4096, 4), (4096, 8),
-                               (1024, 32), (256, 64)):
+    for num_envs, num_uavs in (
+        (256, 16),
+        (1024, 16),
+        (16384, 16),
+        (4096, 4),
+        (4096, 8),
+        (1024, 32),
+        (256, 64),
+    ):
         rate = batched_throughput(num_envs, num_uavs, args.device, args.repeats)
         print(f"{num_envs:>6} {num_uavs:>4} {rate:>14,.0f}")
     adapter = adapter_throughput(16, 300)

@@ -37,22 +37,41 @@ def main() -> None:
             policy = learner.act(observation.obs, observation.state)
             result = env.step(policy.actions)
         rollout_s = time.perf_counter() - tick
-        stats = learner.update(Rollout(observation.obs, observation.state, policy.actions,
-                                       policy.log_prob, result.reward, result.obs, result.state))
+        stats = learner.update(
+            Rollout(
+                observation.obs,
+                observation.state,
+                policy.actions,
+                policy.log_prob,
+                result.reward,
+                result.obs,
+                result.state,
+            )
+        )
         total_s = time.perf_counter() - tick
         if epoch >= 3:
-            rows.append({"rollout": rollout_s, "actor": stats.get("timers/actor_update_s", 0.0),
-                         "critic": stats.get("timers/critic_update_s", 0.0), "total": total_s})
+            rows.append(
+                {
+                    "rollout": rollout_s,
+                    "actor": stats.get("timers/actor_update_s", 0.0),
+                    "critic": stats.get("timers/critic_update_s", 0.0),
+                    "total": total_s,
+                }
+            )
     median = {key: statistics.median(row[key] for row in rows) for key in rows[0]}
-    print(f"{args.algo}: N={config.scenario.num_uavs}, {config.tasks_per_epoch} tasks/epoch, "
-          f"device={config.device}, threads={args.threads}, {args.epochs} timed epochs (median)")
+    print(
+        f"{args.algo}: N={config.scenario.num_uavs}, {config.tasks_per_epoch} tasks/epoch, "
+        f"device={config.device}, threads={args.threads}, {args.epochs} timed epochs (median)"
+    )
     for key in ("rollout", "actor", "critic", "total"):
         share = median[key] / median["total"]
         print(f"  {key:8s} {median[key] * 1e3:8.1f} ms/epoch  ({share:5.1%})")
     projected = median["total"] * PAPER_EPOCHS
     print(f"  episodes/s {config.tasks_per_epoch / median['total']:,.0f}")
-    print(f"projected paper-scale run ({PAPER_EPOCHS} x {config.tasks_per_epoch} episodes, "
-          f"without evaluation/logging): {projected / 60:.1f} min (target <= 5 min)")
+    print(
+        f"projected paper-scale run ({PAPER_EPOCHS} x {config.tasks_per_epoch} episodes, "
+        f"without evaluation/logging): {projected / 60:.1f} min (target <= 5 min)"
+    )
 
 
 if __name__ == "__main__":

@@ -240,9 +240,14 @@ def test_gain_is_differentiable_in_positions_and_weights(generator) -> None:
     positions = torch.rand(2, 5, 3, generator=generator, dtype=F64) * (2.0 * LAMBDA)
     weights = 0.1 + 0.9 * torch.rand(2, 5, generator=generator, dtype=F64)
     theta, phi = random_directions(2, generator)
+    positions.requires_grad_()
+    weights.requires_grad_()
+    gain = array_gain(positions, weights, theta, phi, LAMBDA)
+    grad_positions, grad_weights = torch.autograd.grad(gain.sum(), (positions, weights))
+    assert bool(torch.isfinite(grad_weights).all())
+    assert bool(torch.isfinite(grad_positions).all()), "non-finite d gain / d positions"
     assert torch.autograd.gradcheck(
-        lambda p, w: array_gain(p, w, theta, phi, LAMBDA),
-        (positions.requires_grad_(), weights.requires_grad_()),
+        lambda p, w: array_gain(p, w, theta, phi, LAMBDA), (positions, weights)
     )
 
 

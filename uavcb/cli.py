@@ -262,10 +262,14 @@ def _print_evaluation(report: dict) -> None:
     print(f"Mission {report['mission']} (deterministic actions):")
     print(format_table(rows, _LEG_COLUMNS))
     task_set = report["task_set"]
-    print("Task set: " + ", ".join(f"{key.split('/')[-1]} {value:.4g}"
-                                   for key, value in task_set.items()))
-    print(f"Decision latency: {report['latency_ms_single_task']:.3f} ms for one task, "
-          f"{report['latency_ms_per_task_batched'] * 1e3:.2f} us per task in a batch")
+    print(
+        "Task set: "
+        + ", ".join(f"{key.split('/')[-1]} {value:.4g}" for key, value in task_set.items())
+    )
+    print(
+        f"Decision latency: {report['latency_ms_single_task']:.3f} ms for one task, "
+        f"{report['latency_ms_per_task_batched'] * 1e3:.2f} us per task in a batch"
+    )
 
 
 def _list(args: argparse.Namespace) -> None:
@@ -284,13 +288,25 @@ def _list(args: argparse.Namespace) -> None:
 
 
 def _add_learning_commands(commands: argparse._SubParsersAction) -> None:
-    train = commands.add_parser("train", help="train a learner (runs/<name>/)",
-                                description="Train a learner; key=value overrides any config "
-                                "field, e.g. seed=3 scenario.num_uavs=8 learner.max_kl=0.01.")
-    train.add_argument("--algo", required=True, choices=sorted(ALGORITHMS), metavar="ALGO",
-                       help="algorithm: " + ", ".join(sorted(ALGORITHMS)))
-    train.add_argument("--preset", choices=("quick", "paper"), default=None,
-                       help="budget preset (default: the config's own, the paper's scale)")
+    train = commands.add_parser(
+        "train",
+        help="train a learner (runs/<name>/)",
+        description="Train a learner; key=value overrides any config "
+        "field, e.g. seed=3 scenario.num_uavs=8 learner.max_kl=0.01.",
+    )
+    train.add_argument(
+        "--algo",
+        required=True,
+        choices=sorted(ALGORITHMS),
+        metavar="ALGO",
+        help="algorithm: " + ", ".join(sorted(ALGORITHMS)),
+    )
+    train.add_argument(
+        "--preset",
+        choices=("quick", "paper"),
+        default=None,
+        help="budget preset (default: the config's own, the paper's scale)",
+    )
     train.add_argument("--resume", action="store_true", help="continue an existing run")
     train.add_argument("--force", action="store_true", help="overwrite an existing run")
     train.add_argument("--no-progress", action="store_true", help="hide the progress bar")

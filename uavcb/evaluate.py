@@ -79,8 +79,9 @@ def formation_policy(env: UVAAEnv, name: str, **formation_options: float) -> Act
     return act
 
 
-def evaluate_formation(name: str, scenario: Scenario | None = None,
-                       mission: Mission = PAPER_MISSION) -> list[dict[str, float]]:
+def evaluate_formation(
+    name: str, scenario: Scenario | None = None, mission: Mission = PAPER_MISSION
+) -> list[dict[str, float]]:
     """Mission report of a geometric baseline."""
     env = UVAAEnv(scenario, dtype=torch.float64)
     return mission_report(run_mission(env, formation_policy(env, name), mission))
@@ -99,12 +100,15 @@ def decision_latency_ms(learner: Learner, env: UVAAEnv, repeats: int = 50) -> di
                 learner.act(obs.obs, obs.state, deterministic=True)
         return (time.perf_counter() - start) / repeats * 1e3
 
-    return {"latency_ms_single_task": timed(single),
-            "latency_ms_per_task_batched": timed(observation) / env.num_envs}
+    return {
+        "latency_ms_single_task": timed(single),
+        "latency_ms_per_task_batched": timed(observation) / env.num_envs,
+    }
 
 
-def evaluate_learner(config: TrainConfig, learner: Learner,
-                     mission: Mission = PAPER_MISSION) -> dict[str, Any]:
+def evaluate_learner(
+    config: TrainConfig, learner: Learner, mission: Mission = PAPER_MISSION
+) -> dict[str, Any]:
     """The whole protocol for a trained learner."""
     mission_env = make_env(config, 1, seed=config.eval_seed)
 
@@ -115,12 +119,18 @@ def evaluate_learner(config: TrainConfig, learner: Learner,
         legs = mission_report(run_mission(mission_env, act, mission))
     task_env = make_env(config, config.eval_tasks, seed=config.eval_seed)
     task_set = evaluate_on_tasks(learner, task_env, task_env.sample_tasks())
-    return {"algo": config.algo, "mission": mission.name, "legs": legs, "task_set": task_set,
-            **decision_latency_ms(learner, task_env)}
+    return {
+        "algo": config.algo,
+        "mission": mission.name,
+        "legs": legs,
+        "task_set": task_set,
+        **decision_latency_ms(learner, task_env),
+    }
 
 
-def evaluate_run(run_dir: Path, mission_name: str = PAPER_MISSION.name,
-                 write: bool = True) -> dict[str, Any]:
+def evaluate_run(
+    run_dir: Path, mission_name: str = PAPER_MISSION.name, write: bool = True
+) -> dict[str, Any]:
     """Evaluate a run directory; write ``evaluation.json`` into it unless ``write`` is False."""
     if mission_name not in MISSIONS:
         raise ValueError(f"mission must be one of {sorted(MISSIONS)}, got {mission_name!r}")

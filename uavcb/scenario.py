@@ -29,8 +29,12 @@ def _require(condition: bool, name: str, value: Any, rule: str) -> None:
 def _positive(obj: object, *names: str) -> None:
     for name in names:
         value = getattr(obj, name)
-        _require(isinstance(value, int | float) and math.isfinite(value) and value > 0,
-                 name, value, "a finite number > 0")
+        _require(
+            isinstance(value, int | float) and math.isfinite(value) and value > 0,
+            name,
+            value,
+            "a finite number > 0",
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -56,8 +60,12 @@ class UAVParams:
         for name in ("horizontal_speed", "climb_speed", "descent_speed"):
             if getattr(self, name) is not None:
                 _positive(self, name)
-        _require(self.vertical_model in ("heuristic", "momentum"), "vertical_model",
-                 self.vertical_model, "'heuristic' or 'momentum'")
+        _require(
+            self.vertical_model in ("heuristic", "momentum"),
+            "vertical_model",
+            self.vertical_model,
+            "'heuristic' or 'momentum'",
+        )
 
     @property
     def max_endurance_speed(self) -> float:
@@ -102,13 +110,25 @@ class ChannelParams:
     """Antenna array efficiency eta in (0, 1] (assumption: lossless, 1)."""
 
     def __post_init__(self) -> None:
-        _positive(self, "carrier_frequency", "tx_power_per_uav_w", "bandwidth_hz",
-                  "path_loss_exponent", "los_C", "los_D", "efficiency")
+        _positive(
+            self,
+            "carrier_frequency",
+            "tx_power_per_uav_w",
+            "bandwidth_hz",
+            "path_loss_exponent",
+            "los_C",
+            "los_D",
+            "efficiency",
+        )
         _require(self.efficiency <= 1.0, "efficiency", self.efficiency, "in (0, 1]")
         for name in ("noise_psd_dbm_hz", "mu_los_db", "mu_nlos_db"):
             value = getattr(self, name)
-            _require(isinstance(value, int | float) and math.isfinite(value), name, value,
-                     "a finite number")
+            _require(
+                isinstance(value, int | float) and math.isfinite(value),
+                name,
+                value,
+                "a finite number",
+            )
 
     @property
     def wavelength(self) -> float:
@@ -153,21 +173,40 @@ class Scenario:
     """The radio link."""
 
     def __post_init__(self) -> None:
-        _require(isinstance(self.num_uavs, int) and not isinstance(self.num_uavs, bool)
-                 and self.num_uavs >= 2, "num_uavs", self.num_uavs, "an integer >= 2")
+        _require(
+            isinstance(self.num_uavs, int)
+            and not isinstance(self.num_uavs, bool)
+            and self.num_uavs >= 2,
+            "num_uavs",
+            self.num_uavs,
+            "an integer >= 2",
+        )
         _positive(self, "area_length_m", "h_min_m", "h_max_m", "d_min_m")
-        _require(self.h_min_m <= self.h_max_m, "h_min_m", self.h_min_m,
-                 f"<= h_max_m ({self.h_max_m})")
+        _require(
+            self.h_min_m <= self.h_max_m, "h_min_m", self.h_min_m, f"<= h_max_m ({self.h_max_m})"
+        )
         capacity = self.lattice_capacity
-        _require(self.num_uavs <= capacity, "d_min_m", self.d_min_m,
-                 f"small enough to fit num_uavs={self.num_uavs} UAVs in the flight box "
-                 f"(a {self.d_min_m} m lattice holds {capacity})")
+        _require(
+            self.num_uavs <= capacity,
+            "d_min_m",
+            self.d_min_m,
+            f"small enough to fit num_uavs={self.num_uavs} UAVs in the flight box "
+            f"(a {self.d_min_m} m lattice holds {capacity})",
+        )
         low, high = self.bs_distance_range_m
-        _require(0 < low <= high, "bs_distance_range_m", self.bs_distance_range_m,
-                 "(low, high) with 0 < low <= high")
+        _require(
+            0 < low <= high,
+            "bs_distance_range_m",
+            self.bs_distance_range_m,
+            "(low, high) with 0 < low <= high",
+        )
         a_low, a_high = self.bs_azimuth_range_rad
-        _require(-2 * math.pi <= a_low <= a_high <= 2 * math.pi, "bs_azimuth_range_rad",
-                 self.bs_azimuth_range_rad, "(low, high) with low <= high within [-2 pi, 2 pi]")
+        _require(
+            -2 * math.pi <= a_low <= a_high <= 2 * math.pi,
+            "bs_azimuth_range_rad",
+            self.bs_azimuth_range_rad,
+            "(low, high) with low <= high within [-2 pi, 2 pi]",
+        )
 
     @property
     def lattice_capacity(self) -> int:

@@ -107,8 +107,14 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.algo not in ALGORITHMS:
             raise ValueError(f"algo must be one of {sorted(ALGORITHMS)}, got {self.algo!r}")
-        for name in ("epochs", "tasks_per_epoch", "eval_every", "eval_tasks",
-                     "checkpoint_every", "num_threads"):
+        for name in (
+            "epochs",
+            "tasks_per_epoch",
+            "eval_every",
+            "eval_tasks",
+            "checkpoint_every",
+            "num_threads",
+        ):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
@@ -165,8 +171,9 @@ def _one_line(error: OmegaConfBaseException) -> str:
     return f"{key}: {message}" if key and key not in message else message
 
 
-def build_config(algo: str, preset: str | None = None,
-                 overrides: Sequence[str] = ()) -> TrainConfig:
+def build_config(
+    algo: str, preset: str | None = None, overrides: Sequence[str] = ()
+) -> TrainConfig:
     """Resolve algorithm preset, run preset and ``key=value`` overrides into a TrainConfig.
 
     Raises:
@@ -219,20 +226,32 @@ def load_config(path: Path) -> TrainConfig:
 # ---------------------------------------------------------------------------- building blocks
 def make_env(config: TrainConfig, num_envs: int, seed: int) -> UVAAEnv:
     """An env of ``num_envs`` tasks for ``config``."""
-    return UVAAEnv(config.scenario, num_envs=num_envs, device=config.device, seed=seed,
-                   dtype=config.torch_dtype, config=config.env)
+    return UVAAEnv(
+        config.scenario,
+        num_envs=num_envs,
+        device=config.device,
+        seed=seed,
+        dtype=config.torch_dtype,
+        config=config.env,
+    )
 
 
 def build_learner(config: TrainConfig, env: UVAAEnv) -> Learner:
     """The learner of ``config.algo`` for ``env``'s sizes, seeded by ``config.seed``."""
-    spec = EnvSpec(num_agents=env.num_agents, obs_dim=env.observation_dim,
-                   state_dim=env.state_dim, action_dim=ACTION_DIM)
-    return get_algorithm(config.algo).build(spec, config.learner, seed=config.seed,
-                                            device=env.device, dtype=env.dtype)
+    spec = EnvSpec(
+        num_agents=env.num_agents,
+        obs_dim=env.observation_dim,
+        state_dim=env.state_dim,
+        action_dim=ACTION_DIM,
+    )
+    return get_algorithm(config.algo).build(
+        spec, config.learner, seed=config.seed, device=env.device, dtype=env.dtype
+    )
 
 
-def _outcome_metrics(prefix: str, reward: torch.Tensor, info: Mapping[str, torch.Tensor]
-                     ) -> dict[str, float]:
+def _outcome_metrics(
+    prefix: str, reward: torch.Tensor, info: Mapping[str, torch.Tensor]
+) -> dict[str, float]:
     """Mean physical outcome of a batch of slots under ``prefix/``."""
     values = {
         "reward": reward.mean(),
@@ -257,8 +276,14 @@ def evaluate_on_tasks(learner: Learner, env: UVAAEnv, tasks: Task) -> dict[str, 
 # ---------------------------------------------------------------------------- run directory
 def _git_commit() -> str:
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).resolve().parent, timeout=5, check=False)
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).resolve().parent,
+            timeout=5,
+            check=False,
+        )
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return out.stdout.strip() or "unknown"
@@ -274,7 +299,8 @@ def _prepare_run_dir(config: TrainConfig, resume: bool, force: bool) -> Path:
         if not force:
             raise FileExistsError(
                 f"run directory {run_dir} exists; use --resume to continue it or --force to "
-                "overwrite it")
+                "overwrite it"
+            )
         shutil.rmtree(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(config_to_yaml(config))
@@ -355,8 +381,9 @@ class _MetricsWriter:
 
 
 # ---------------------------------------------------------------------------- the loop
-def train(config: TrainConfig, resume: bool = False, force: bool = False,
-          progress: bool = True) -> Path:
+def train(
+    config: TrainConfig, resume: bool = False, force: bool = False, progress: bool = True
+) -> Path:
     """Train ``config`` into its run directory and return the directory.
 
     Raises:
@@ -389,8 +416,14 @@ def train(config: TrainConfig, resume: bool = False, force: bool = False,
     metrics = _MetricsWriter(run_dir, start_epoch)
     wall_start = time.perf_counter()
     last_eval: dict[str, float] = {}
-    bar = tqdm(range(start_epoch, config.epochs), initial=start_epoch, total=config.epochs,
-               disable=not progress, desc=config.run_name, dynamic_ncols=True)
+    bar = tqdm(
+        range(start_epoch, config.epochs),
+        initial=start_epoch,
+        total=config.epochs,
+        disable=not progress,
+        desc=config.run_name,
+        dynamic_ncols=True,
+    )
     try:
         for epoch in bar:
             tick = time.perf_counter()
@@ -398,27 +431,41 @@ def train(config: TrainConfig, resume: bool = False, force: bool = False,
                 observation = env.reset()
                 policy = learner.act(observation.obs, observation.state)
                 result = env.step(policy.actions)
-            rollout = Rollout(observation.obs, observation.state, policy.actions,
-                              policy.log_prob, result.reward, result.obs, result.state)
+            rollout = Rollout(
+                observation.obs,
+                observation.state,
+                policy.actions,
+                policy.log_prob,
+                result.reward,
+                result.obs,
+                result.state,
+            )
             tock = time.perf_counter()
             losses = learner.update(rollout)
             done = time.perf_counter()
             row = _outcome_metrics("train", result.reward, result.info)
-            row.update({key if "/" in key else f"losses/{key}": value
-                        for key, value in losses.items()})
+            row.update(
+                {key if "/" in key else f"losses/{key}": value for key, value in losses.items()}
+            )
             row["timers/rollout_s"] = tock - tick
             row["timers/update_s"] = done - tock
             row["train/episodes_per_s"] = config.tasks_per_epoch / max(done - tick, 1e-9)
             is_last = epoch == config.epochs - 1
             if epoch % config.eval_every == 0 or is_last:
                 last_eval = evaluate_on_tasks(learner, eval_env, eval_tasks)
-            row.update({key: (last_eval[key] if epoch % config.eval_every == 0 or is_last
-                              else math.nan) for key in last_eval})
+            row.update(
+                {
+                    key: (last_eval[key] if epoch % config.eval_every == 0 or is_last else math.nan)
+                    for key in last_eval
+                }
+            )
             metrics.write(epoch, row)
-            bar.set_postfix(reward=f"{row['train/reward']:.1f}",
-                            rate=f"{row['train/rate_bps']:.3g}",
-                            energy=f"{row['train/energy_j']:.0f}",
-                            eps=f"{row['train/episodes_per_s']:.0f}")
+            bar.set_postfix(
+                reward=f"{row['train/reward']:.1f}",
+                rate=f"{row['train/rate_bps']:.3g}",
+                energy=f"{row['train/energy_j']:.0f}",
+                eps=f"{row['train/episodes_per_s']:.0f}",
+            )
             if (epoch + 1) % config.checkpoint_every == 0 or is_last:
                 _save(run_dir, config, learner, env, epoch + 1, summary)
     finally:
@@ -431,8 +478,14 @@ def train(config: TrainConfig, resume: bool = False, force: bool = False,
     return run_dir
 
 
-def _save(run_dir: Path, config: TrainConfig, learner: Learner, env: UVAAEnv, epoch: int,
-          summary: dict[str, Any]) -> None:
+def _save(
+    run_dir: Path,
+    config: TrainConfig,
+    learner: Learner,
+    env: UVAAEnv,
+    epoch: int,
+    summary: dict[str, Any],
+) -> None:
     checkpoint = {
         "epoch": epoch,
         "learner": learner.state_dict(),
@@ -458,6 +511,8 @@ def load_learner(run_dir: Path, checkpoint: str = "latest.pt") -> tuple[TrainCon
     try:
         learner.load_state_dict(state["learner"])
     except (KeyError, RuntimeError, ValueError) as error:
-        raise ValueError(f"checkpoint {run_dir / 'checkpoints' / checkpoint} does not match "
-                         f"its config: {str(error).splitlines()[0]}") from error
+        raise ValueError(
+            f"checkpoint {run_dir / 'checkpoints' / checkpoint} does not match "
+            f"its config: {str(error).splitlines()[0]}"
+        ) from error
     return config, learner

@@ -81,7 +81,7 @@ class ValueNormalizer(nn.Module):
 
     def normalize(self, values: Tensor) -> Tensor:
         """``(values - mean) / std`` for ``[B, n_agents]``, in the dtype of ``values``."""
-        return ((values - self.mean.to(values)) / self.std.to(values))
+        return (values - self.mean.to(values)) / self.std.to(values)
 
     def denormalize(self, values: Tensor) -> Tensor:
         """``values * std + mean`` for ``[B, n_agents]``."""
@@ -95,8 +95,9 @@ def normalize_per_agent(advantages: Tensor, epsilon: float = 1e-8) -> Tensor:
     return (advantages - mean) / (std + epsilon)
 
 
-def clipped_value_loss(values: Tensor, old_values: Tensor, targets: Tensor, clip: float,
-                       huber_delta: float | None) -> Tensor:
+def clipped_value_loss(
+    values: Tensor, old_values: Tensor, targets: Tensor, clip: float, huber_delta: float | None
+) -> Tensor:
     """PPO-style clipped value loss (MAPPO, Yu et al. 2021), per agent.
 
     ``max(l(t - v), l(t - v_old - clip(v - v_old, -c, c)))`` with ``l`` the Huber loss of width
@@ -116,8 +117,9 @@ def clipped_value_loss(values: Tensor, old_values: Tensor, targets: Tensor, clip
     def penalty(error: Tensor) -> Tensor:
         if huber_delta is None:
             return 0.5 * error.square()
-        return nn.functional.huber_loss(error, torch.zeros_like(error), reduction="none",
-                                        delta=huber_delta)
+        return nn.functional.huber_loss(
+            error, torch.zeros_like(error), reduction="none", delta=huber_delta
+        )
 
     return torch.maximum(penalty(targets - values), penalty(targets - clipped)).mean(dim=0)
 
@@ -183,8 +185,9 @@ def fit_critic(
         for start in range(0, batch, size):
             index = order[start : start + size]
             values = critic(state[index])
-            per_agent = clipped_value_loss(values, old_values[index], targets[index], value_clip,
-                                           huber_delta)
+            per_agent = clipped_value_loss(
+                values, old_values[index], targets[index], value_clip, huber_delta
+            )
             optimizer.zero_grad(set_to_none=True)
             per_agent.sum().backward()
             norms.append(float(clip_grad_norm_per_agent(critic, max_grad_norm).mean()))

@@ -36,6 +36,7 @@ from uavcb.algos.common import (
     normalize_per_agent,
 )
 from uavcb.algos.trust_region import (
+    LineSearchResult,
     backtracking_line_search,
     fisher_vector_product,
     flat_concat,
@@ -100,12 +101,19 @@ class HATRPOConfig:
         if self.policy not in HEADS:
             raise ValueError(f"policy must be one of {sorted(HEADS)}, got {self.policy!r}")
         if self.critic_optimizer not in OPTIMIZERS:
-            raise ValueError(f"critic_optimizer must be one of {sorted(OPTIMIZERS)}, "
-                             f"got {self.critic_optimizer!r}")
+            raise ValueError(
+                f"critic_optimizer must be one of {sorted(OPTIMIZERS)}, "
+                f"got {self.critic_optimizer!r}"
+            )
         if not self.hidden_sizes or any(int(h) < 1 for h in self.hidden_sizes):
             raise ValueError(f"hidden_sizes must be positive widths, got {self.hidden_sizes!r}")
-        for name in ("actor_output_gain", "gaussian_init_std", "max_kl", "critic_lr",
-                     "max_grad_norm"):
+        for name in (
+            "actor_output_gain",
+            "gaussian_init_std",
+            "max_kl",
+            "critic_lr",
+            "max_grad_norm",
+        ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("cg_iterations", "line_search_steps", "critic_epochs", "critic_minibatches"):
@@ -139,22 +147,37 @@ class HATRPO:
         device, dtype: where and in which precision the networks live.
     """
 
-    def __init__(self, spec: EnvSpec, config: HATRPOConfig, seed: int = 0,
-                 device: torch.device | str = "cpu", dtype: torch.dtype = torch.float32) -> None:
+    def __init__(
+        self,
+        spec: EnvSpec,
+        config: HATRPOConfig,
+        seed: int = 0,
+        device: torch.device | str = "cpu",
+        dtype: torch.dtype = torch.float32,
+    ) -> None:
         self.spec, self.config = spec, config
         self.device = torch.device(device)
         init = torch.Generator().manual_seed(seed)
         head_options = {"init_std": config.gaussian_init_std} if config.policy == "gaussian" else {}
-        self.actor = StackedActor(spec.num_agents, spec.obs_dim, spec.action_dim, config.policy,
-                                  config.hidden_sizes, config.actor_output_gain,
-                                  head_options=head_options, generator=init)
-        self.critic = StackedCritic(spec.num_agents, spec.state_dim, config.hidden_sizes,
-                                    generator=init)
+        self.actor = StackedActor(
+            spec.num_agents,
+            spec.obs_dim,
+            spec.action_dim,
+            config.policy,
+            config.hidden_sizes,
+            config.actor_output_gain,
+            head_options=head_options,
+            generator=init,
+        )
+        self.critic = StackedCritic(
+            spec.num_agents, spec.state_dim, config.hidden_sizes, generator=init
+        )
         self.actor.to(device=self.device, dtype=dtype)
         self.critic.to(device=self.device, dtype=dtype)
         self.value_normalizer = ValueNormalizer(spec.num_agents).to(self.device)
-        self.critic_optimizer = make_optimizer(config.critic_optimizer, self.critic.parameters(),
-                                               config.critic_lr)
+        self.critic_optimizer = make_optimizer(
+            config.critic_optimizer, self.critic.parameters(), config.critic_lr
+        )
         self.generator = torch.Generator(device=self.device).manual_seed(seed + 1)
         self.last_permutation: Tensor | None = None
         self.last_compound_ratios: list[Tensor] = []
@@ -165,8 +188,9 @@ class HATRPO:
         """Sample (or take the mean of) each agent's policy at ``obs [B, N, O]``."""
         if deterministic:
             actions = self.actor.deterministic(obs)
-            return PolicyOutput(actions, torch.zeros(actions.shape[:-1], dtype=actions.dtype,
-                                                     device=actions.device))
+            return PolicyOutput(
+                actions, torch.zeros(actions.shape[:-1], dtype=actions.dtype, device=actions.device)
+            )
         actions, log_prob = self.actor.sample(obs, self.generator)
         return PolicyOutput(actions, log_prob)
 
@@ -193,24 +217,35 @@ class HATRPO:
         actor_stats = self._update_actors(rollout, advantages)
         tock = time.perf_counter()
         critic_stats = fit_critic(
-            self.critic, self.critic_optimizer, rollout.state, targets,
-            epochs=cfg.critic_epochs, minibatches=cfg.critic_minibatches,
-            value_clip=cfg.value_clip, huber_delta=cfg.huber_delta or None,
-            max_grad_norm=cfg.max_grad_norm, generator=self.generator)
+            self.critic,
+            self.critic_optimizer,
+            rollout.state,
+            targets,
+            epochs=cfg.critic_epochs,
+            minibatches=cfg.critic_minibatches,
+            value_clip=cfg.value_clip,
+            huber_delta=cfg.huber_delta or None,
+            max_grad_norm=cfg.max_grad_norm,
+            generator=self.generator,
+        )
         done = time.perf_counter()
-        return {**actor_stats, **critic_stats,
-                "timers/actor_update_s": tock - tick, "timers/critic_update_s": done - tock}
+        return {
+            **actor_stats,
+            **critic_stats,
+            "timers/actor_update_s": tock - tick,
+            "timers/critic_update_s": done - tock,
+        }
 
     def _update_actors(self, rollout: Rollout, advantages: Tensor) -> dict[str, float]:
         """Sequential trust-region steps in a random agent order (Algorithm 1, Eq. 19-22)."""
-        cfg = self.config
         head = self.actor.head
         with torch.no_grad():
             old_params = self.actor(rollout.obs)  # [B, N, A, 2], the policy that acted
             old_log_prob = head.log_prob(old_params, rollout.actions)  # [B, N]
         compound = torch.ones_like(old_log_prob[:, :1])  # M_{i_{1:0}} = 1, [B, 1]
-        permutation = torch.randperm(self.spec.num_agents, generator=self.generator,
-                                     device=self.generator.device).tolist()
+        permutation = torch.randperm(
+            self.spec.num_agents, generator=self.generator, device=self.generator.device
+        ).tolist()
         self.last_permutation = torch.tensor(permutation)
         self.last_compound_ratios = []
         kls, fractions, accepted, gains = [], [], [], []
@@ -218,40 +253,9 @@ class HATRPO:
             agent_slice = slice(agent, agent + 1)
             obs, actions = rollout.obs[:, agent_slice], rollout.actions[:, agent_slice]
             old, old_lp = old_params[:, agent_slice], old_log_prob[:, agent_slice]
+            self.last_compound_ratios.append(compound.clone())
             weighted_advantage = compound * advantages[:, agent_slice]  # M A, Eq. 21
-            self.last_compound_ratios.append(compound.detach().clone())
-            leaves = self.actor.agent_leaves(agent)
-            parameters = list(leaves.values())
-
-            def policy(flat: Tensor | None = None, agent: int = agent, obs: Tensor = obs,
-                       leaves: dict[str, Tensor] = leaves) -> Tensor:
-                """Agent's distribution parameters at its leaves (or at a flat vector)."""
-                params = leaves if flat is None else _unflatten(flat, leaves)
-                return self.actor.forward_agent(agent, obs, params)
-
-            def surrogate_and_kl(new_params: Tensor) -> tuple[Tensor, Tensor]:
-                ratio = torch.exp(head.log_prob(new_params, actions) - old_lp)
-                surrogate = (ratio * weighted_advantage).mean()  # Eq. 19
-                return surrogate, head.kl(old, new_params).mean()
-
-            new_params = policy()
-            surrogate, kl = surrogate_and_kl(new_params)
-            gradient = flat_grad(surrogate, parameters, retain_graph=True)  # g, Eq. 21
-            # H = Hessian of the KL at the old policy (Fisher information), Eq. 20
-            if cfg.fvp == "gauss_newton":
-                fvp = gauss_newton_fvp(new_params, head.fisher(old), parameters, cfg.fvp_damping)
-            else:
-                fvp = fisher_vector_product(kl, parameters, cfg.fvp_damping)
-            step = natural_step(gradient, fvp, cfg.max_kl, cfg.cg_iterations)
-
-            @torch.no_grad()
-            def evaluate(flat: Tensor, policy=policy) -> tuple[Tensor, Tensor]:
-                return surrogate_and_kl(policy(flat))
-
-            result = backtracking_line_search(
-                evaluate, flat_concat(parameters).detach(), step, gradient @ step, cfg.max_kl,
-                steps=cfg.line_search_steps, accept_ratio=cfg.accept_ratio,
-                decay=cfg.backtrack_decay, surrogate_old=float(surrogate.detach()))
+            result = self._trust_region_step(agent, obs, actions, old, old_lp, weighted_advantage)
             self.actor.set_flat_agent_params(agent, result.params)
             with torch.no_grad():  # M_{i_{1:k}} = M_{i_{1:k-1}} pi_new / pi_old, Eq. 22
                 new_lp = head.log_prob(self.actor.forward_agent(agent, obs), actions)
@@ -269,6 +273,65 @@ class HATRPO:
             "actor_surrogate_gain": sum(gains) / n,
             "policy_entropy": float(self.actor.entropy(rollout.obs).detach().mean()),
         }
+
+    def _trust_region_step(
+        self,
+        agent: int,
+        obs: Tensor,
+        actions: Tensor,
+        old: Tensor,
+        old_log_prob: Tensor,
+        weighted_advantage: Tensor,
+    ) -> LineSearchResult:
+        """Agent ``agent``'s natural-gradient step and line search (Eq. 19-20).
+
+        Args:
+            obs: ``[B, 1, O]`` the agent's observations.
+            actions: ``[B, 1, A]`` its actions.
+            old: ``[B, 1, A, 2]`` its old distribution parameters.
+            old_log_prob: ``[B, 1]`` log-probabilities of ``actions`` under ``old``.
+            weighted_advantage: ``[B, 1]`` compound ratio times advantage, ``M A``.
+
+        Returns:
+            The line-search result; its ``params`` are to be loaded into the agent's rows.
+        """
+        cfg, head = self.config, self.actor.head
+        leaves = self.actor.agent_leaves(agent)
+        parameters = list(leaves.values())
+
+        def policy(flat: Tensor | None = None) -> Tensor:
+            params = leaves if flat is None else _unflatten(flat, leaves)
+            return self.actor.forward_agent(agent, obs, params)
+
+        def surrogate_and_kl(new: Tensor) -> tuple[Tensor, Tensor]:
+            ratio = torch.exp(head.log_prob(new, actions) - old_log_prob)
+            return (ratio * weighted_advantage).mean(), head.kl(old, new).mean()  # Eq. 19
+
+        new = policy()
+        surrogate, kl = surrogate_and_kl(new)
+        gradient = flat_grad(surrogate, parameters, retain_graph=True)  # g, Eq. 21
+        # H = Hessian of the KL at the old policy (the Fisher information), Eq. 20
+        if cfg.fvp == "gauss_newton":
+            fvp = gauss_newton_fvp(new, head.fisher(old), parameters, cfg.fvp_damping)
+        else:
+            fvp = fisher_vector_product(kl, parameters, cfg.fvp_damping)
+        step = natural_step(gradient, fvp, cfg.max_kl, cfg.cg_iterations)
+
+        @torch.no_grad()
+        def evaluate(flat: Tensor) -> tuple[Tensor, Tensor]:
+            return surrogate_and_kl(policy(flat))
+
+        return backtracking_line_search(
+            evaluate,
+            flat_concat(parameters).detach(),
+            step,
+            gradient @ step,
+            cfg.max_kl,
+            steps=cfg.line_search_steps,
+            accept_ratio=cfg.accept_ratio,
+            decay=cfg.backtrack_decay,
+            surrogate_old=float(surrogate.detach()),
+        )
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict[str, Any]:

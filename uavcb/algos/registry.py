@@ -34,8 +34,15 @@ class AlgorithmSpec:
     overrides: dict[str, Any] = field(default_factory=dict)
     """Run-config overrides (nested dict), e.g. the env's observation and global state."""
 
-    def build(self, spec: EnvSpec, config: Any, *, seed: int, device: torch.device | str,
-              dtype: torch.dtype) -> Learner:
+    def build(
+        self,
+        spec: EnvSpec,
+        config: Any,
+        *,
+        seed: int,
+        device: torch.device | str,
+        dtype: torch.dtype,
+    ) -> Learner:
         """Instantiate the learner."""
         return self.learner(spec, config, seed=seed, device=device, dtype=dtype)
 
@@ -45,7 +52,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
         AlgorithmSpec(
             name="hatrpo-ucb",
             description="HATRPO-UCB (paper): Beta policy, enhanced observation, agent-specific "
-                        "global state",
+            "global state",
             learner=HATRPO,
             config_factory=lambda: HATRPOConfig(policy="beta"),
             overrides={"env": {"observation": "enhanced", "global_state": "agent_specific"}},
@@ -70,5 +77,3 @@ def get_algorithm(name: str) -> AlgorithmSpec:
     if name not in ALGORITHMS:
         raise KeyError(f"unknown algorithm {name!r}; known: {', '.join(sorted(ALGORITHMS))}")
     return ALGORITHMS[name]
-
-

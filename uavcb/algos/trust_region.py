@@ -68,8 +68,9 @@ def flat_grad(
     Returns:
         ``[n_params]`` flat gradient (``n_params`` is the length ``flatten`` produces).
     """
-    grads = torch.autograd.grad(output, params, create_graph=create_graph,
-                                retain_graph=retain_graph, materialize_grads=True)
+    grads = torch.autograd.grad(
+        output, params, create_graph=create_graph, retain_graph=retain_graph, materialize_grads=True
+    )
     return flatten(grads)
 
 
@@ -177,15 +178,20 @@ def gauss_newton_fvp(
         raise ValueError(f"damping={damping}: must be >= 0")
     batch = output.shape[0]
     probe = torch.zeros_like(output, requires_grad=True)
-    transpose_probe = flatten(torch.autograd.grad(output, params, grad_outputs=probe,
-                                                  create_graph=True, materialize_grads=True))
+    transpose_probe = flatten(
+        torch.autograd.grad(
+            output, params, grad_outputs=probe, create_graph=True, materialize_grads=True
+        )
+    )
 
     def fvp(vector: Tensor) -> Tensor:
-        (jacobian_vector,) = torch.autograd.grad(transpose_probe @ vector, probe,
-                                                 retain_graph=True)  # J v
+        (jacobian_vector,) = torch.autograd.grad(
+            transpose_probe @ vector, probe, retain_graph=True
+        )  # J v
         weighted = (fisher @ jacobian_vector.unsqueeze(-1)).squeeze(-1) / batch  # F J v / B
-        product = torch.autograd.grad(output, params, grad_outputs=weighted, retain_graph=True,
-                                      materialize_grads=True)  # J^T F J v / B
+        product = torch.autograd.grad(
+            output, params, grad_outputs=weighted, retain_graph=True, materialize_grads=True
+        )  # J^T F J v / B
         return flatten(product) + damping * vector
 
     return fvp

@@ -26,12 +26,12 @@ PAPER_LAA_RATES_BPS = (1.020e6, 1.793e7)
 def formation_rate(scenario: Scenario, formation: torch.Tensor, bs_position: torch.Tensor) -> float:
     """Rate [bit/s] of a uniformly excited ``formation [N, 3]`` toward ``bs_position [3]``."""
     env = UVAAEnv(scenario, dtype=torch.float64)
-    env.reset(task=Task(formation, torch.ones(scenario.num_uavs, dtype=torch.float64),
-                        bs_position))
+    env.reset(task=Task(formation, torch.ones(scenario.num_uavs, dtype=torch.float64), bs_position))
     low = torch.tensor(scenario.box_low, dtype=torch.float64)
     span = torch.tensor(scenario.box_high, dtype=torch.float64) - low
-    actions = torch.cat(((formation - low) / span, torch.ones(scenario.num_uavs, 1,
-                                                              dtype=torch.float64)), dim=-1)
+    actions = torch.cat(
+        ((formation - low) / span, torch.ones(scenario.num_uavs, 1, dtype=torch.float64)), dim=-1
+    )
     return float(env.step(actions.unsqueeze(0)).info["rate_bps"][0])
 
 
@@ -54,16 +54,21 @@ def calibrate_mission(
     formation = linear_formation(scenario)
     bs_positions = []
     for target, azimuth in zip(target_rates_bps, azimuths_rad, strict=True):
+
         def excess(distance: float, azimuth: float = azimuth, target: float = target) -> float:
-            bs = torch.tensor([distance * math.cos(azimuth), distance * math.sin(azimuth), 0.0],
-                              dtype=torch.float64)
+            bs = torch.tensor(
+                [distance * math.cos(azimuth), distance * math.sin(azimuth), 0.0],
+                dtype=torch.float64,
+            )
             return math.log(formation_rate(scenario, formation, bs) / target)
 
         low, high = search_range_m
         if excess(low) * excess(high) > 0:
-            raise ValueError(f"target rate {target:g} bit/s is not reached between {low} m "
-                             f"and {high} m")
+            raise ValueError(
+                f"target rate {target:g} bit/s is not reached between {low} m and {high} m"
+            )
         distance = brentq(excess, low, high, xtol=1e-6)
-        bs_positions.append((round(distance * math.cos(azimuth), 3),
-                             round(distance * math.sin(azimuth), 3), 0.0))
+        bs_positions.append(
+            (round(distance * math.cos(azimuth), 3), round(distance * math.sin(azimuth), 3), 0.0)
+        )
     return Mission(name=name, start_seed=start_seed, bs_positions_m=tuple(bs_positions))

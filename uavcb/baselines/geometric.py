@@ -16,8 +16,7 @@ from torch import Tensor
 from uavcb.physics.energy import flight_energy
 from uavcb.scenario import Scenario
 
-__all__ = ["FORMATIONS", "assign_slots", "grid_shape", "linear_formation",
-           "rectangular_formation"]
+__all__ = ["FORMATIONS", "assign_slots", "grid_shape", "linear_formation", "rectangular_formation"]
 
 
 def grid_shape(num_uavs: int) -> tuple[int, int]:
@@ -26,18 +25,22 @@ def grid_shape(num_uavs: int) -> tuple[int, int]:
     return rows, num_uavs // rows
 
 
-def _checked(scenario: Scenario, spacing_m: float | None, altitude_m: float | None,
-             extent_m: float) -> tuple[float, float]:
+def _checked(
+    scenario: Scenario, spacing_m: float | None, altitude_m: float | None, extent_m: float
+) -> tuple[float, float]:
     spacing = scenario.d_min_m if spacing_m is None else spacing_m
     altitude = (scenario.h_min_m + scenario.h_max_m) / 2 if altitude_m is None else altitude_m
     if not spacing >= scenario.d_min_m:
         raise ValueError(f"spacing_m must be >= d_min_m ({scenario.d_min_m}), got {spacing}")
     if not scenario.h_min_m <= altitude <= scenario.h_max_m:
-        raise ValueError(f"altitude_m must lie in [{scenario.h_min_m}, {scenario.h_max_m}], "
-                         f"got {altitude}")
+        raise ValueError(
+            f"altitude_m must lie in [{scenario.h_min_m}, {scenario.h_max_m}], got {altitude}"
+        )
     if extent_m * spacing > scenario.area_length_m:
-        raise ValueError(f"spacing_m={spacing} makes the formation wider than the area "
-                         f"({scenario.area_length_m} m)")
+        raise ValueError(
+            f"spacing_m={spacing} makes the formation wider than the area "
+            f"({scenario.area_length_m} m)"
+        )
     return spacing, altitude
 
 

@@ -53,9 +53,11 @@ class EnvConfig:
     """Raise ValueError on non-finite actions (one host sync per step; off for speed)."""
 
     def __post_init__(self) -> None:
-        for name, allowed in (("observation", ("enhanced", "plain")),
-                              ("global_state", ("agent_specific", "ep", "fp")),
-                              ("initial_weights", ("uniform", "ones"))):
+        for name, allowed in (
+            ("observation", ("enhanced", "plain")),
+            ("global_state", ("agent_specific", "ep", "fp")),
+            ("initial_weights", ("uniform", "ones")),
+        ):
             value = getattr(self, name)
             if value not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
@@ -133,8 +135,9 @@ class UVAAEnv:
         else:
             self.generator.manual_seed(seed)
         self.observation_dim = features.observation_dim(self.config.observation, self.num_agents)
-        self.state_dim = features.state_dim(self.config.global_state, self.config.observation,
-                                            self.num_agents)
+        self.state_dim = features.state_dim(
+            self.config.global_state, self.config.observation, self.num_agents
+        )
         self._flight = self.scenario.uav.flight_kwargs()
         low = self._tensor(self.scenario.box_low)
         high = self._tensor(self.scenario.box_high)
@@ -171,7 +174,8 @@ class UVAAEnv:
             positions[pending] = torch.where(redraw.unsqueeze(-1), fresh, positions[pending])
         raise RuntimeError(
             f"could not place {n} UAVs at least d_min_m={self.scenario.d_min_m} apart "
-            f"in {_MAX_RESAMPLING_ROUNDS} rounds; lower num_uavs or d_min_m")
+            f"in {_MAX_RESAMPLING_ROUNDS} rounds; lower num_uavs or d_min_m"
+        )
 
     def sample_bs_positions(self, batch: int) -> Tensor:
         """``[batch, 3]`` ground BS positions: distance and azimuth uniform in their ranges."""
@@ -179,8 +183,14 @@ class UVAAEnv:
         a_low, a_high = self.scenario.bs_azimuth_range_rad
         distance = d_low + (d_high - d_low) * self._uniform(batch)
         azimuth = a_low + (a_high - a_low) * self._uniform(batch)
-        return torch.stack((distance * torch.cos(azimuth), distance * torch.sin(azimuth),
-                            torch.zeros_like(distance)), dim=-1)
+        return torch.stack(
+            (
+                distance * torch.cos(azimuth),
+                distance * torch.sin(azimuth),
+                torch.zeros_like(distance),
+            ),
+            dim=-1,
+        )
 
     def sample_tasks(self, batch: int | None = None) -> Task:
         """B tasks from the scenario's task distribution (start, weights, BS)."""
@@ -202,30 +212,44 @@ class UVAAEnv:
             if value.shape == shape[1:]:
                 value = value.expand(shape)
             if value.shape != shape:
-                raise ValueError(f"task {name} must have shape {shape} or {shape[1:]}, "
-                                 f"got {tuple(value.shape)}")
+                raise ValueError(
+                    f"task {name} must have shape {shape} or {shape[1:]}, got {tuple(value.shape)}"
+                )
             if not bool(torch.isfinite(value).all()):
                 raise ValueError(f"task {name} must be finite")
             tensors.append(value)
         positions, weights, _ = tensors
         slack = 4 * torch.finfo(self.dtype).eps * max(abs(v) for v in self.scenario.box_high)
-        if not bool(((positions >= self._box_low - slack)
-                     & (positions <= self._box_low + self._box_span + slack)).all()):
-            raise ValueError(f"task start_positions must lie in the flight box "
-                             f"{self.scenario.box_low}..{self.scenario.box_high}")
+        if not bool(
+            (
+                (positions >= self._box_low - slack)
+                & (positions <= self._box_low + self._box_span + slack)
+            ).all()
+        ):
+            raise ValueError(
+                f"task start_positions must lie in the flight box "
+                f"{self.scenario.box_low}..{self.scenario.box_high}"
+            )
         if not bool(((weights >= 0) & (weights <= 1)).all()):
             raise ValueError("task start_weights must lie in [0, 1]")
         return Task(*tensors)
 
     # ------------------------------------------------------------------ game
-    def observe(self, positions: Tensor, weights: Tensor, bs_position: Tensor,
-                geo: features.Geometry | None = None) -> Observation:
+    def observe(
+        self,
+        positions: Tensor,
+        weights: Tensor,
+        bs_position: Tensor,
+        geo: features.Geometry | None = None,
+    ) -> Observation:
         """Observations and global states of formations toward their BS (tensors ``[B, ...]``)."""
         geo = features.geometry(positions, bs_position, self.scenario) if geo is None else geo
-        obs = features.observe(self.config.observation, positions, weights, bs_position,
-                               self.scenario, geo)
-        state = features.global_state(self.config.global_state, obs, positions, weights, geo,
-                                      self.scenario)
+        obs = features.observe(
+            self.config.observation, positions, weights, bs_position, self.scenario, geo
+        )
+        state = features.global_state(
+            self.config.global_state, obs, positions, weights, geo, self.scenario
+        )
         return Observation(obs, state)
 
     def reset(self, seed: int | None = None, task: Task | None = None) -> Observation:
@@ -277,17 +301,30 @@ class UVAAEnv:
 
         geo = features.geometry(positions, task.bs_position, self.scenario)
         bs_theta, bs_phi, bs_distance = direction_to(geo.origin, task.bs_position)
-        gain = array_gain(positions, weights, bs_theta, bs_phi, self.scenario.channel.wavelength,
-                          self.scenario.channel.efficiency, separation=geo.pairwise)
+        gain = array_gain(
+            positions,
+            weights,
+            bs_theta,
+            bs_phi,
+            self.scenario.channel.wavelength,
+            self.scenario.channel.efficiency,
+            separation=geo.pairwise,
+        )
         height = geo.origin[..., 2] - task.bs_position[..., 2]
-        horizontal = torch.linalg.vector_norm(task.bs_position[..., :2] - geo.origin[..., :2],
-                                              dim=-1)
+        horizontal = torch.linalg.vector_norm(
+            task.bs_position[..., :2] - geo.origin[..., :2], dim=-1
+        )
         elevation = elevation_angle_deg(height, horizontal)
-        rate = transmission_rate(bs_distance, elevation, gain * self.scenario.total_tx_power_w,
-                                 **self.scenario.channel.rate_kwargs())
+        rate = transmission_rate(
+            bs_distance,
+            elevation,
+            gain * self.scenario.total_tx_power_w,
+            **self.scenario.channel.rate_kwargs(),
+        )
         flight = flight_energy(task.start_positions, positions, **self._flight)
-        terms = features.reward_terms(gain, positions, flight.energy_j, geo, self.scenario,
-                                      self.reference_energy_j)
+        terms = features.reward_terms(
+            gain, positions, flight.energy_j, geo, self.scenario, self.reference_energy_j
+        )
         reward = features.total_reward(terms, self.config.reward)
 
         n = self.num_agents
@@ -320,4 +357,3 @@ class UVAAEnv:
             raise RuntimeError("next_leg() needs a played slot: call step() first")
         positions, weights = self._last_formation
         return self.reset(task=Task(positions, weights, bs_position))
-

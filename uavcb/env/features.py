@@ -147,8 +147,11 @@ def _normalised_box_coordinates(points: Tensor, scenario: Scenario) -> Tensor:
     height = max(scenario.h_max_m - scenario.h_min_m, 1e-9)
     # float32 corners can round past the float64 scales: clamp to the documented bounds
     return torch.stack(
-        ((points[..., 0] / half).clamp(-1.0, 1.0), (points[..., 1] / half).clamp(-1.0, 1.0),
-         ((points[..., 2] - scenario.h_min_m) / height).clamp(0.0, 1.0)),
+        (
+            (points[..., 0] / half).clamp(-1.0, 1.0),
+            (points[..., 1] / half).clamp(-1.0, 1.0),
+            ((points[..., 2] - scenario.h_min_m) / height).clamp(0.0, 1.0),
+        ),
         dim=-1,
     )
 
@@ -258,17 +261,20 @@ def observation_bounds(kind: ObservationKind, num_agents: int) -> tuple[Tensor, 
         low[layout.reference.start : layout.reference.start + 2] = -1.0
         return low, high
     # Plain: BS coordinates are unbounded (evaluation may go beyond the training range).
-    low = torch.tensor([-1.0, -1.0, 0.0, 0.0] * num_agents + [-math.inf, -math.inf, 0.0],
-                       dtype=torch.float64)
-    high = torch.tensor([1.0, 1.0, 1.0, 1.0] * num_agents + [math.inf, math.inf, 0.0],
-                        dtype=torch.float64)
+    low = torch.tensor(
+        [-1.0, -1.0, 0.0, 0.0] * num_agents + [-math.inf, -math.inf, 0.0], dtype=torch.float64
+    )
+    high = torch.tensor(
+        [1.0, 1.0, 1.0, 1.0] * num_agents + [math.inf, math.inf, 0.0], dtype=torch.float64
+    )
     return low, high
 
 
 def _per_uav(positions: Tensor, weights: Tensor, scenario: Scenario) -> Tensor:
     """``[B, N, 4]``: every UAV's normalised (x, y, z, I)."""
-    return torch.cat((_normalised_box_coordinates(positions, scenario), weights.unsqueeze(-1)),
-                     dim=-1)
+    return torch.cat(
+        (_normalised_box_coordinates(positions, scenario), weights.unsqueeze(-1)), dim=-1
+    )
 
 
 def _write_own(out: Tensor, geo: Geometry, scenario: Scenario) -> None:
@@ -341,14 +347,16 @@ def global_state(
         return observations.flatten(start_dim=-2).unsqueeze(-2).expand(batch, n, -1)
     layout = StateLayout(n)
     reference = _normalised_box_coordinates(geo.reference, scenario)
-    environment = torch.cat((_per_uav(positions, weights, scenario).flatten(start_dim=-2),
-                             reference), dim=-1)  # [B, 4N + 3]
+    environment = torch.cat(
+        (_per_uav(positions, weights, scenario).flatten(start_dim=-2), reference), dim=-1
+    )  # [B, 4N + 3]
     if kind == "ep":
         return environment.unsqueeze(-2).expand(batch, n, -1)
     if kind != "agent_specific":
         raise ValueError(f"global_state must be 'agent_specific', 'ep' or 'fp', got {kind!r}")
-    out = torch.empty(batch, n, layout.agent_specific_size, dtype=positions.dtype,
-                      device=positions.device)
+    out = torch.empty(
+        batch, n, layout.agent_specific_size, dtype=positions.dtype, device=positions.device
+    )
     out[..., : layout.environment_size] = environment.unsqueeze(-2)
     _write_own(out[..., layout.own], geo, scenario)
     torch.div(geo.to_others, scenario.box_diagonal_m, out=out[..., layout.others]).clamp_(max=1.0)
@@ -392,7 +400,8 @@ def reward_terms(
     n = positions.shape[-2]
     diagonal = scenario.box_diagonal_m
     too_close = (geo.pairwise < scenario.d_min_m) & ~torch.eye(
-        n, dtype=torch.bool, device=positions.device)
+        n, dtype=torch.bool, device=positions.device
+    )
     return RewardTerms(
         transmission=gain / n,
         height=positions[..., 2] / scenario.h_max_m,

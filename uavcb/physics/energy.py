@@ -111,8 +111,7 @@ def _as_tensor(value: Tensor | float) -> Tensor:
 
 
 def _argmin_speed(cost, upper: float = 60.0) -> float:
-    result = minimize_scalar(cost, bounds=(1e-3, upper), method="bounded",
-                             options={"xatol": 1e-7})
+    result = minimize_scalar(cost, bounds=(1e-3, upper), method="bounded", options={"xatol": 1e-7})
     return float(result.x)
 
 
@@ -188,8 +187,9 @@ def _energy_per_metre(
     rotor = dict(rotor_items)
     v_me = max_endurance_speed(**rotor) if None in speeds else math.nan
     v_h, v_c, v_d = (v_me if v is None else v for v in speeds)
-    for name, value in zip(("horizontal_speed", "climb_speed", "descent_speed"),
-                           (v_h, v_c, v_d), strict=True):
+    for name, value in zip(
+        ("horizontal_speed", "climb_speed", "descent_speed"), (v_h, v_c, v_d), strict=True
+    ):
         if not value > 0:
             raise ValueError(f"{name} must be > 0 m/s, got {value}")
     per_metre = (
@@ -228,7 +228,9 @@ def flight_energy(
         :class:`FlightCost` of ``[...]`` tensors in the dtype of ``start``.
     """
     (v_h, v_c, v_d), (e_h, e_c, e_d) = _energy_per_metre(
-        mass_kg, (horizontal_speed, climb_speed, descent_speed), vertical_model,
+        mass_kg,
+        (horizontal_speed, climb_speed, descent_speed),
+        vertical_model,
         tuple(sorted(rotor.items())),
     )
     delta = end - start

@@ -23,8 +23,11 @@ def mean_resultant_length(concentration: Tensor | float) -> Tensor:
     Args:
         concentration: ``[...]`` von Mises concentration ``gamma >= 0``.
     """
-    gamma = torch.as_tensor(concentration, dtype=torch.float64) if not isinstance(
-        concentration, Tensor) else concentration
+    gamma = (
+        torch.as_tensor(concentration, dtype=torch.float64)
+        if not isinstance(concentration, Tensor)
+        else concentration
+    )
     return torch.special.i1e(gamma) / torch.special.i0e(gamma)
 
 

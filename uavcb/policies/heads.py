@@ -91,7 +91,6 @@ class DistributionHead(nn.Module, ABC):
         """
 
 
-
 def _log_beta_function(alpha: Tensor, beta: Tensor) -> Tensor:
     """``log B(alpha, beta) = lgamma(alpha) + lgamma(beta) - lgamma(alpha + beta)``."""
     return torch.lgamma(alpha) + torch.lgamma(beta) - torch.lgamma(alpha + beta)
@@ -259,8 +258,13 @@ class GaussianHead(DistributionHead):
         _, std = params.unbind(-1)
         inverse_variance = std.pow(-2)
         zero = torch.zeros_like(std)
-        return torch.stack((torch.stack((inverse_variance, zero), dim=-1),
-                            torch.stack((zero, 2.0 * inverse_variance), dim=-1)), dim=-2)
+        return torch.stack(
+            (
+                torch.stack((inverse_variance, zero), dim=-1),
+                torch.stack((zero, 2.0 * inverse_variance), dim=-1),
+            ),
+            dim=-2,
+        )
 
 
 HEADS: dict[str, type[DistributionHead]] = {"beta": BetaHead, "gaussian": GaussianHead}

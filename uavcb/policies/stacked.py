@@ -89,11 +89,14 @@ class StackedModule(nn.Module):
         stacked parameters) never touches the other agents' rows: about a third cheaper per
         backward pass in the trust-region step.
         """
-        return {name: tensor.detach().clone().requires_grad_()
-                for name, tensor in self.agent_params(agent).items()}
+        return {
+            name: tensor.detach().clone().requires_grad_()
+            for name, tensor in self.agent_params(agent).items()
+        }
 
-    def forward_agent(self, agent: int, x: Tensor, params: dict[str, Tensor] | None = None
-                      ) -> Tensor:
+    def forward_agent(
+        self, agent: int, x: Tensor, params: dict[str, Tensor] | None = None
+    ) -> Tensor:
         """``forward`` of agent ``agent`` alone, at ``1 / n_agents`` of the cost of all agents.
 
         Runs the module with :meth:`agent_params` (or the given ``params``, e.g. from
@@ -112,8 +115,7 @@ class StackedModule(nn.Module):
         """
         if x.shape[1] != 1:
             raise ValueError(f"x.shape={tuple(x.shape)}: expected [batch, 1, ...]")
-        return functional_call(self, self.agent_params(agent) if params is None else params,
-                               (x,))
+        return functional_call(self, self.agent_params(agent) if params is None else params, (x,))
 
 
 class StackedLinear(StackedModule):
