@@ -15,6 +15,8 @@ import torch
 
 from uavcb.algos.base import EnvSpec, Learner
 from uavcb.algos.hatrpo import HATRPO, HATRPOConfig
+from uavcb.algos.maddpg import MADDPG, MADDPGConfig
+from uavcb.algos.ppo import PPO, PPOConfig
 
 __all__ = ["AlgorithmSpec", "ALGORITHMS", "get_algorithm"]
 
@@ -62,6 +64,30 @@ def _entries() -> dict[str, AlgorithmSpec]:
             description="conventional HATRPO: Gaussian policy, enhanced observation, EP state",
             learner=HATRPO,
             config_factory=lambda: HATRPOConfig(policy="gaussian"),
+            overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
+        ),
+        AlgorithmSpec(
+            name="mappo",
+            description="MAPPO (Yu et al. 2021): one shared Gaussian actor and critic with agent "
+            "ids, EP-state critic",
+            learner=PPO,
+            config_factory=lambda: PPOConfig(parameter_sharing=True, critic_input="state"),
+            overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
+        ),
+        AlgorithmSpec(
+            name="ippo",
+            description="IPPO (de Witt et al. 2020): per-agent Gaussian actors and local "
+            "observation critics",
+            learner=PPO,
+            config_factory=lambda: PPOConfig(parameter_sharing=False, critic_input="observation"),
+            overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
+        ),
+        AlgorithmSpec(
+            name="maddpg",
+            description="MADDPG (Lowe et al. 2017): deterministic actors, centralised Q critics "
+            "on all observations and actions, replay buffer",
+            learner=MADDPG,
+            config_factory=MADDPGConfig,
             overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
         ),
     ]

@@ -327,9 +327,6 @@ class UVAAEnv:
         )
         reward = features.total_reward(terms, self.config.reward)
 
-        n = self.num_agents
-        off_diagonal = ~torch.eye(n, dtype=torch.bool, device=self.device)
-        pair_distances = geo.pairwise[:, off_diagonal]
         info = {
             "rate_bps": rate,
             "gain": gain,
@@ -338,7 +335,7 @@ class UVAAEnv:
             "flight_time_s": flight.time_s,
             "bs_distance_m": bs_distance,
             "elevation_deg": elevation,
-            "min_distance_m": pair_distances.min(dim=-1).values,
+            "min_distance_m": geo.to_others.amin(dim=(-1, -2)),
             "violated_pairs": terms.violations.sum(dim=-1) / 2,
             "positions": positions,
             "weights": weights,

@@ -26,6 +26,7 @@ from uavcb.physics.array import direction_to, pairwise_distances
 from uavcb.scenario import Scenario
 
 __all__ = [
+    "SEPARATION_TOLERANCE_M",
     "ObservationKind",
     "GlobalStateKind",
     "RewardConfig",
@@ -43,6 +44,10 @@ __all__ = [
     "reward_terms",
     "total_reward",
 ]
+
+SEPARATION_TOLERANCE_M = 1e-4
+"""A pair closer than d_min by less than this [m] is not a violation: float32 positions near
+100 m carry ~1e-5 m of rounding, so a formation at exactly d_min spacing must not count."""
 
 ObservationKind = Literal["enhanced", "plain"]
 GlobalStateKind = Literal["agent_specific", "ep", "fp"]
@@ -277,13 +282,25 @@ def _per_uav(positions: Tensor, weights: Tensor, scenario: Scenario) -> Tensor:
     )
 
 
-def _write_own(out: Tensor, geo: Geometry, scenario: Scenario) -> None:
-    """Write (theta/pi, phi/pi, d_i/D_box, d_io/D_box) into ``out [B, N, 4]``."""
+def _own_features(geo: Geometry, scenario: Scenario) -> Tensor:
+    """``[B, N, 4]``: (theta_i / pi, phi_i / pi, d_i / D_box, d_io / D_box)."""
     diagonal = scenario.box_diagonal_m
-    torch.div(geo.bs_theta, math.pi, out=out[..., 0])
-    torch.div(geo.bs_phi, math.pi, out=out[..., 1])
-    torch.div(geo.to_reference, diagonal, out=out[..., 2]).clamp_(max=1.0)
-    torch.div(geo.to_origin, diagonal, out=out[..., 3]).clamp_(max=1.0)
+    return torch.stack(
+        (
+            geo.bs_theta / math.pi,
+            geo.bs_phi / math.pi,
+            (geo.to_reference / diagonal).clamp(max=1.0),
+            (geo.to_origin / diagonal).clamp(max=1.0),
+        ),
+        dim=-1,
+    )
+
+
+def _others_weights(weights: Tensor) -> Tensor:
+    """``[B, N] -> [B, N, N-1]``: row i holds I_j for every j != i, in index order."""
+    batch, n = weights.shape
+    index = _other_indices(n, weights.device).expand(batch, n, n - 1)
+    return weights.unsqueeze(1).expand(batch, n, n).gather(-1, index)
 
 
 def observe(
@@ -312,15 +329,22 @@ def observe(
     if kind != "enhanced":
         raise ValueError(f"observation must be 'enhanced' or 'plain', got {kind!r}")
     geo = geometry(positions, bs_position, scenario) if geo is None else geo
-    layout = EnhancedLayout(n)
-    out = torch.empty(batch, n, layout.size, dtype=positions.dtype, device=positions.device)
-    _write_own(out[..., layout.theta : layout.weight], geo, scenario)
-    out[..., layout.weight] = weights
-    others = out[..., layout.others].unflatten(-1, (n - 1, 2))
-    torch.div(geo.to_others, scenario.box_diagonal_m, out=others[..., 0]).clamp_(max=1.0)
-    others[..., 1] = weights[:, _other_indices(n, weights.device)]
-    out[..., layout.reference] = _normalised_box_coordinates(geo.reference, scenario).unsqueeze(1)
-    return out
+    # Built from contiguous pieces in EnhancedLayout order (writes into strided slices of a
+    # preallocated output are ~10x slower on CPU).
+    others = torch.stack(
+        ((geo.to_others / scenario.box_diagonal_m).clamp(max=1.0), _others_weights(weights)),
+        dim=-1,
+    ).flatten(start_dim=-2)  # [B, N, 2 (N-1)]: (d_ji, I_j) interleaved
+    reference = _normalised_box_coordinates(geo.reference, scenario)
+    return torch.cat(
+        (
+            _own_features(geo, scenario),
+            weights.unsqueeze(-1),
+            others,
+            reference.unsqueeze(1).expand(batch, n, 3),
+        ),
+        dim=-1,
+    )
 
 
 def global_state(
@@ -354,13 +378,14 @@ def global_state(
         return environment.unsqueeze(-2).expand(batch, n, -1)
     if kind != "agent_specific":
         raise ValueError(f"global_state must be 'agent_specific', 'ep' or 'fp', got {kind!r}")
-    out = torch.empty(
-        batch, n, layout.agent_specific_size, dtype=positions.dtype, device=positions.device
+    return torch.cat(
+        (
+            environment.unsqueeze(-2).expand(batch, n, layout.environment_size),
+            _own_features(geo, scenario),
+            (geo.to_others / scenario.box_diagonal_m).clamp(max=1.0),
+        ),
+        dim=-1,
     )
-    out[..., : layout.environment_size] = environment.unsqueeze(-2)
-    _write_own(out[..., layout.own], geo, scenario)
-    torch.div(geo.to_others, scenario.box_diagonal_m, out=out[..., layout.others]).clamp_(max=1.0)
-    return out
 
 
 class RewardTerms(NamedTuple):
@@ -399,7 +424,7 @@ def reward_terms(
     """
     n = positions.shape[-2]
     diagonal = scenario.box_diagonal_m
-    too_close = (geo.pairwise < scenario.d_min_m) & ~torch.eye(
+    too_close = (geo.pairwise < scenario.d_min_m - SEPARATION_TOLERANCE_M) & ~torch.eye(
         n, dtype=torch.bool, device=positions.device
     )
     return RewardTerms(

@@ -51,11 +51,17 @@ def pairwise_distances(positions: Tensor) -> Tensor:
     Returns:
         ``[..., N, N]`` distances [m], zero on the diagonal.
     """
-    x, y, z = positions.transpose(-1, -2).contiguous().unbind(dim=-2)  # each [..., N]
+    x, y, z = (c.contiguous() for c in positions.unbind(dim=-1))  # each [..., N]
     dx = x.unsqueeze(-1) - x.unsqueeze(-2)
     dy = y.unsqueeze(-1) - y.unsqueeze(-2)
     dz = z.unsqueeze(-1) - z.unsqueeze(-2)
-    return dx.square_().addcmul_(dy, dy).addcmul_(dz, dz).sqrt_()
+    squared = dx.square_().addcmul_(dy, dy).addcmul_(dz, dz)
+    if not (positions.requires_grad and torch.is_grad_enabled()):
+        return squared.sqrt_()
+    # Differentiable everywhere: sqrt'(0) is infinite, so coincident points (the diagonal) take
+    # a zero-gradient branch.
+    apart = squared > 0
+    return torch.where(apart, torch.where(apart, squared, 1.0).sqrt(), 0.0)
 
 
 def unit_vector(theta: Tensor, phi: Tensor) -> Tensor:

@@ -1,0 +1,376 @@
+"""MADDPG (Lowe et al. 2017, "Multi-Agent Actor-Critic for Mixed Cooperative-Competitive
+Environments"): deterministic actors, centralised Q critics, a replay buffer (paper Sec. 5
+baseline).
+
+Each agent ``i`` has a deterministic actor ``mu_i(o_i)`` in ``[0, 1]^A`` and a centralised critic
+``Q_i(x, a_1, ..., a_N)``. With ``critic_input="observations"`` (Lowe et al., and the paper's
+"centralised Q critics taking all observations and actions") ``x = (o_1, ..., o_N)`` for every
+agent; with ``"state"`` agent ``i``'s critic reads its global state ``x_i = s_i`` instead. One
+gradient step on a minibatch of joint transitions from the buffer:
+
+    critic (Lowe et al. Eq. 6):  L(phi_i) = E[(Q_i(x, a) - y_i)^2],
+                                 y_i = c r_i + gamma (1 - d) Q'_i(x', mu'_1(o'_1), ..., mu'_N(o'_N))
+    actor  (Lowe et al. Eq. 5):  J(theta_i) = E[Q_i(x, a_1, ..., mu_i(o_i), ..., a_N)],
+                                 the other agents' actions a_j taken from the buffer
+    targets:                     theta' <- tau theta + (1 - tau) theta'  (also for phi')
+
+with ``c`` = ``reward_scale``. Episodes here are one slot (``d = 1``), so ``y_i = c r_i`` and the
+critic regresses the immediate reward; the general target is kept so the code stays correct for
+longer episodes. All agents are updated at once through stacked per-agent weights: agent ``i``'s
+loss reaches only its own rows.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from uavcb.algos.base import EnvSpec, PolicyOutput, Rollout
+from uavcb.algos.common import clip_grad_norm_per_agent
+from uavcb.algos.replay import ReplayBuffer
+from uavcb.policies.stacked import StackedMLP, StackedModule
+
+__all__ = ["CRITIC_INPUTS", "MADDPGConfig", "MADDPG", "td_target", "soft_update"]
+
+CRITIC_INPUTS = ("observations", "state")
+"""What the centralised critic sees besides all actions: every agent's observation, or the
+agent's own global state."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class MADDPGConfig:
+    """MADDPG hyperparameters; sources in the comments (Lowe et al. 2017 = the MADDPG paper and
+    its code ``openai/maddpg``; DDPG = Lillicrap et al. 2016)."""
+
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    """Hidden widths of actors and critics (Lowe et al.: 2 x 64 ReLU; the paper's 2 x 64)."""
+    actor_output_gain: float = 0.01
+    """Orthogonal-init gain of the actor output layer: initial actions ~0.5 (as HATRPO)."""
+    actor_lr: float = 1e-3
+    """Adam learning rate of the actors (Lowe et al. 1e-2 on MPE; DDPG 1e-4)."""
+    critic_lr: float = 1e-3
+    """Adam learning rate of the critics (DDPG 1e-3)."""
+    gamma: float = 0.95
+    """Discount (Lowe et al.); no effect with one-slot episodes (done = 1)."""
+    tau: float = 0.01
+    """Soft target-update rate (Lowe et al. 0.01)."""
+    reward_scale: float = 0.01
+    """Factor c on rewards in the TD target: rewards ~[-20, 105] become Q ~[-0.2, 1.05]."""
+    buffer_capacity: int = 100_000
+    """Replay capacity in joint transitions (one task's slot each): 500 epochs of 200 tasks."""
+    batch_size: int = 1024
+    """Minibatch of joint transitions per gradient step (Lowe et al. 1024)."""
+    updates_per_epoch: int = 20
+    """Gradient steps (critic, actor, targets) per training epoch."""
+    warmup_transitions: int = 1000
+    """Uniform random actions and no updates until the buffer holds this many transitions."""
+    exploration_std: float = 0.1
+    """Std of the Gaussian exploration noise, action units; noisy actions clipped to [0, 1]."""
+    max_grad_norm: float = 0.5
+    """Max norm of each agent's actor and critic gradient (openai/maddpg: 0.5)."""
+    critic_input: str = "observations"
+    """Critic input besides all actions: 'observations' (all o_j, Lowe et al.) or 'state' (s_i)."""
+
+    def __post_init__(self) -> None:
+        if not self.hidden_sizes or any(int(h) < 1 for h in self.hidden_sizes):
+            raise ValueError(f"hidden_sizes must be positive widths, got {self.hidden_sizes!r}")
+        for name in ("actor_output_gain", "actor_lr", "critic_lr", "reward_scale"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("exploration_std", "max_grad_norm"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        for name in ("gamma", "tau"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)!r}")
+        for name in ("buffer_capacity", "batch_size", "updates_per_epoch"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if not (isinstance(self.warmup_transitions, int) and self.warmup_transitions >= 0):
+            raise ValueError(
+                f"warmup_transitions must be an integer >= 0, got {self.warmup_transitions!r}"
+            )
+        if self.critic_input not in CRITIC_INPUTS:
+            raise ValueError(
+                f"critic_input must be one of {CRITIC_INPUTS}, got {self.critic_input!r}"
+            )
+
+
+def td_target(reward: Tensor, done: Tensor, next_q: Tensor, gamma: float) -> Tensor:
+    """``y = r + gamma (1 - d) Q'(x', mu'(o'))`` (Lowe et al. Eq. 6).
+
+    Args:
+        reward: ``[B, N]`` rewards (in the critic's scale).
+        done: ``[B, 1]`` or ``[B, N]`` (bool or float) episode ends; no bootstrap where set.
+        next_q: ``[B, N]`` target critics' values at the next state and target actions.
+        gamma: discount.
+
+    Returns:
+        ``[B, N]`` TD targets.
+    """
+    return reward + gamma * (1.0 - done.to(reward.dtype)) * next_q
+
+
+@torch.no_grad()
+def soft_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) -> None:
+    """Polyak averaging ``theta' <- tau theta + (1 - tau) theta'`` of every parameter, in place."""
+    for target_param, param in zip(target.parameters(), online.parameters(), strict=True):
+        target_param.mul_(1.0 - tau).add_(tau * param)
+
+
+class MADDPG:
+    """Per-agent deterministic actors and centralised critics (stacked weights), off-policy.
+
+    Args:
+        spec: sizes of the game.
+        config: hyperparameters.
+        seed: seed of the weight initialisation and of all sampling (exploration, minibatches).
+        device, dtype: where and in which precision networks and buffer live.
+    """
+
+    def __init__(
+        self,
+        spec: EnvSpec,
+        config: MADDPGConfig,
+        seed: int = 0,
+        device: torch.device | str = "cpu",
+        dtype: torch.dtype = torch.float32,
+    ) -> None:
+        self.spec, self.config = spec, config
+        self.device = torch.device(device)
+        n, obs_dim, act_dim = spec.num_agents, spec.obs_dim, spec.action_dim
+        init = torch.Generator().manual_seed(seed)
+        self.actor = StackedMLP(
+            n,
+            obs_dim,
+            config.hidden_sizes,
+            act_dim,
+            output_gain=config.actor_output_gain,
+            generator=init,
+        )
+        self.critic = StackedMLP(n, self.critic_input_dim, config.hidden_sizes, 1, generator=init)
+        self.actor.to(device=self.device, dtype=dtype)
+        self.critic.to(device=self.device, dtype=dtype)
+        self.target_actor = copy.deepcopy(self.actor).requires_grad_(False)
+        self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
+        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr)
+        fields = {
+            "obs": (n, obs_dim),
+            "actions": (n, act_dim),
+            "reward": (n,),
+            "next_obs": (n, obs_dim),
+            "done": (),
+        }
+        if config.critic_input == "state":
+            fields |= {"state": (n, spec.state_dim), "next_state": (n, spec.state_dim)}
+        self.buffer = ReplayBuffer(
+            config.buffer_capacity,
+            fields,
+            device=self.device,
+            dtype=dtype,
+            dtypes={"done": torch.bool},
+        )
+        self.generator = torch.Generator(device=self.device).manual_seed(seed + 1)
+        # eye[i, j] = (i == j): agent i's critic sees its own actor's action in slot i.
+        self._own_slot = torch.eye(n, dtype=torch.bool, device=self.device)[:, :, None]
+
+    @property
+    def critic_input_dim(self) -> int:
+        """Input size of each critic: ``N O + N A`` (observations) or ``S + N A`` (state)."""
+        spec = self.spec
+        joint_actions = spec.num_agents * spec.action_dim
+        if self.config.critic_input == "observations":
+            return spec.num_agents * spec.obs_dim + joint_actions
+        return spec.state_dim + joint_actions
+
+    def critic_input(self, obs: Tensor, state: Tensor | None, joint_actions: Tensor) -> Tensor:
+        """Each critic's input ``(x_i, a_1, ..., a_N)``.
+
+        Args:
+            obs: ``[B, N, O]`` observations.
+            state: ``[B, N, S]`` global states (read only with ``critic_input="state"``).
+            joint_actions: ``[B, N, N A]`` the joint action each agent's critic evaluates
+                (row ``i``: ``a_1, ..., a_N`` as critic ``i`` sees them).
+
+        Returns:
+            ``[B, N, critic_input_dim]``.
+        """
+        batch, n, _ = obs.shape
+        if self.config.critic_input == "observations":
+            x = obs.reshape(batch, 1, -1).expand(batch, n, -1)  # (o_1, ..., o_N) for every i
+        else:
+            if state is None:
+                raise ValueError("critic_input='state' needs the global state")
+            x = state
+        return torch.cat((x, joint_actions), dim=-1)
+
+    def policy(self, obs: Tensor, actor: StackedModule | None = None) -> Tensor:
+        """Deterministic actions ``mu_i(o_i) = sigmoid(MLP_i(o_i))``: ``[B, N, O] -> [B, N, A]``."""
+        return torch.sigmoid((self.actor if actor is None else actor)(obs))
+
+    # ------------------------------------------------------------------ acting
+    @torch.no_grad()
+    def act(self, obs: Tensor, state: Tensor, deterministic: bool = False) -> PolicyOutput:
+        """Actions for ``obs [B, N, O]`` in ``[0, 1]``.
+
+        ``deterministic``: ``mu(o)``. Otherwise uniform random actions while the buffer holds
+        fewer than ``warmup_transitions``, then ``clip(mu(o) + sigma z, 0, 1)`` with
+        ``z ~ N(0, 1)`` from the learner's generator. ``log_prob`` is zero (deterministic policy).
+        """
+        cfg = self.config
+        mean = self.policy(obs)
+        zeros = torch.zeros(mean.shape[:-1], dtype=mean.dtype, device=mean.device)
+        if deterministic:
+            return PolicyOutput(mean, zeros)
+        if len(self.buffer) < cfg.warmup_transitions:
+            uniform = torch.rand(
+                mean.shape, generator=self.generator, dtype=mean.dtype, device=mean.device
+            )
+            return PolicyOutput(uniform, zeros)
+        noise = torch.randn(
+            mean.shape, generator=self.generator, dtype=mean.dtype, device=mean.device
+        )
+        return PolicyOutput((mean + cfg.exploration_std * noise).clamp(0.0, 1.0), zeros)
+
+    # ------------------------------------------------------------------ learning
+    def update(self, rollout: Rollout) -> dict[str, float]:
+        """Store the rollout, then ``updates_per_epoch`` gradient steps once warm.
+
+        Every rollout row is a finished one-slot episode (``done = 1``).
+
+        Returns:
+            ``critic_loss`` and ``actor_loss`` (means over steps and agents; NaN while warming
+            up), ``q_mean`` (mean ``Q_i(x, a)`` in reward units), ``buffer_size`` and the
+            timers ``timers/critic_update_s`` (sampling and critic steps) and
+            ``timers/actor_update_s`` (actor steps and target updates).
+        """
+        cfg = self.config
+        self.buffer.add(self._transitions(rollout))
+        stats = {
+            "critic_loss": math.nan,
+            "actor_loss": math.nan,
+            "q_mean": math.nan,
+            "buffer_size": float(len(self.buffer)),
+            "timers/critic_update_s": 0.0,
+            "timers/actor_update_s": 0.0,
+        }
+        if len(self.buffer) < cfg.warmup_transitions:
+            return stats
+        critic_losses, actor_losses, q_means = [], [], []
+        critic_time = actor_time = 0.0
+        for _ in range(cfg.updates_per_epoch):
+            tick = self._clock()
+            batch = self.buffer.sample(cfg.batch_size, self.generator)
+            critic_loss, q_mean = self._update_critic(batch)
+            tock = self._clock()
+            actor_losses.append(self._update_actor(batch))
+            soft_update(self.target_critic, self.critic, cfg.tau)
+            soft_update(self.target_actor, self.actor, cfg.tau)
+            done = self._clock()
+            critic_losses.append(critic_loss)
+            q_means.append(q_mean)
+            critic_time += tock - tick
+            actor_time += done - tock
+        stats.update(
+            {
+                "critic_loss": float(torch.stack(critic_losses).mean()),
+                "actor_loss": float(torch.stack(actor_losses).mean()),
+                "q_mean": float(torch.stack(q_means).mean()) / cfg.reward_scale,
+                "timers/critic_update_s": critic_time,
+                "timers/actor_update_s": actor_time,
+            }
+        )
+        return stats
+
+    def _transitions(self, rollout: Rollout) -> dict[str, Tensor]:
+        """The buffer's fields of a batch of one-slot episodes."""
+        batch = {
+            "obs": rollout.obs,
+            "actions": rollout.actions,
+            "reward": rollout.reward,
+            "next_obs": rollout.next_obs,
+            "done": torch.ones(rollout.reward.shape[0], dtype=torch.bool, device=self.device),
+        }
+        if self.config.critic_input == "state":
+            batch |= {"state": rollout.state, "next_state": rollout.next_state}
+        return batch
+
+    def _joint(self, actions: Tensor) -> Tensor:
+        """``[B, N, A]`` joint action, the same for every critic: ``[B, N, N A]``."""
+        batch, n, _ = actions.shape
+        return actions.reshape(batch, 1, -1).expand(batch, n, -1)
+
+    def _update_critic(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """One Adam step of every critic on ``(Q_i(x, a) - y_i)^2`` (Lowe et al. Eq. 6)."""
+        cfg = self.config
+        with torch.no_grad():
+            next_actions = self.policy(batch["next_obs"], self.target_actor)  # mu'(o'), [B, N, A]
+            next_input = self.critic_input(
+                batch["next_obs"], batch.get("next_state"), self._joint(next_actions)
+            )
+            next_q = self.target_critic(next_input).squeeze(-1)  # Q'_i(x', mu'(o')), [B, N]
+            target = td_target(
+                cfg.reward_scale * batch["reward"], batch["done"][:, None], next_q, cfg.gamma
+            )
+        q = self.critic(
+            self.critic_input(batch["obs"], batch.get("state"), self._joint(batch["actions"]))
+        ).squeeze(-1)  # Q_i(x, a), [B, N]
+        per_agent = (q - target).square().mean(dim=0)  # [N]
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        per_agent.sum().backward()  # agent i's loss reaches only critic i's rows
+        clip_grad_norm_per_agent(self.critic, cfg.max_grad_norm)
+        self.critic_optimizer.step()
+        return per_agent.detach().mean(), q.detach().mean()
+
+    def _update_actor(self, batch: dict[str, Tensor]) -> Tensor:
+        """One Adam step of every actor on ``-Q_i(x, a_1, ..., mu_i(o_i), ..., a_N)`` (Eq. 5)."""
+        obs, actions = batch["obs"], batch["actions"]
+        own = self.policy(obs)  # mu_i(o_i), [B, N, A]
+        # Row i (critic i): the buffer's a_j for j != i, the current mu_i(o_i) in slot i.
+        joint = torch.where(self._own_slot, own[:, None], actions[:, None])  # [B, N, N, A]
+        q = self.critic(self.critic_input(obs, batch.get("state"), joint.flatten(2))).squeeze(-1)
+        per_agent = -q.mean(dim=0)  # [N]; d(-Q_i)/d theta_j = 0 for j != i
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        per_agent.sum().backward(inputs=list(self.actor.parameters()))
+        clip_grad_norm_per_agent(self.actor, self.config.max_grad_norm)
+        self.actor_optimizer.step()
+        return per_agent.detach().mean()
+
+    def _clock(self) -> float:
+        """Wall time after the device's queued work (timers measure work, not launches)."""
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        return time.perf_counter()
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> dict[str, Any]:
+        """Networks, targets, optimisers, the replay buffer and the sampling RNG."""
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "target_actor": self.target_actor.state_dict(),
+            "target_critic": self.target_critic.state_dict(),
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "buffer": self.buffer.state_dict(),
+            "generator": self.generator.get_state(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`."""
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.target_actor.load_state_dict(state["target_actor"])
+        self.target_critic.load_state_dict(state["target_critic"])
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.buffer.load_state_dict(state["buffer"])
+        self.generator.set_state(state["generator"])
