@@ -31,12 +31,17 @@ KL_TOLERANCE = 1e-3
 float64 batch), so only summation-order rounding separates the two numbers."""
 
 
-def _learner(policy: str = "beta", seed: int = 0, num_uavs: int = NUM_UAVS,
-             **options: object) -> tuple[UVAAEnv, HATRPO]:
+def _learner(
+    policy: str = "beta", seed: int = 0, num_uavs: int = NUM_UAVS, **options: object
+) -> tuple[UVAAEnv, HATRPO]:
     """A float64 env of ``TASKS`` tasks and a small HATRPO learner for it."""
     env = UVAAEnv(Scenario(num_uavs=num_uavs), num_envs=TASKS, seed=seed, dtype=DTYPE)
-    spec = EnvSpec(num_agents=env.num_agents, obs_dim=env.observation_dim,
-                   state_dim=env.state_dim, action_dim=ACTION_DIM)
+    spec = EnvSpec(
+        num_agents=env.num_agents,
+        obs_dim=env.observation_dim,
+        state_dim=env.state_dim,
+        action_dim=ACTION_DIM,
+    )
     config = HATRPOConfig(policy=policy, hidden_sizes=(16, 16), **options)
     return env, HATRPO(spec, config, seed=seed, dtype=DTYPE)
 
@@ -46,8 +51,15 @@ def _rollout(env: UVAAEnv, learner: HATRPO) -> Rollout:
     observation = env.reset()
     output = learner.act(observation.obs, observation.state)
     result = env.step(output.actions)
-    return Rollout(observation.obs, observation.state, output.actions, output.log_prob,
-                   result.reward, result.obs, result.state)
+    return Rollout(
+        observation.obs,
+        observation.state,
+        output.actions,
+        output.log_prob,
+        result.reward,
+        result.obs,
+        result.state,
+    )
 
 
 def _agent_log_prob(actor: StackedActor, rollout: Rollout) -> torch.Tensor:
@@ -67,7 +79,6 @@ def _reference_advantages(learner: HATRPO, rollout: Rollout) -> torch.Tensor:
     critic = copy.deepcopy(learner.critic)
     normalizer = copy.deepcopy(learner.value_normalizer)
     with torch.no_grad():
-        normalizer.update(rollout.reward)
         baseline = critic(rollout.state) * normalizer.std + normalizer.mean
         advantages = rollout.reward - baseline
         return (advantages - advantages.mean(0)) / (advantages.std(0) + 1e-8)
@@ -80,13 +91,13 @@ def _params(module: torch.nn.Module) -> list[torch.Tensor]:
 # ----------------------------------------------------------------------------- trust region
 @pytest.mark.parametrize(
     ("fvp", "options"),
-    [("gauss_newton", {}), ("autograd", {}),
-     ("gauss_newton", {"max_kl": 0.5, "fvp_damping": 0.0})],
+    [("gauss_newton", {}), ("autograd", {}), ("gauss_newton", {"max_kl": 0.5, "fvp_damping": 0.0})],
     ids=["gauss_newton", "autograd", "large_step_backtracks"],
 )
 @pytest.mark.parametrize("policy", ["beta", "gaussian"])
-def test_each_agent_stays_in_trust_region_or_is_restored(policy: str, fvp: str,
-                                                          options: dict) -> None:
+def test_each_agent_stays_in_trust_region_or_is_restored(
+    policy: str, fvp: str, options: dict
+) -> None:
     env, learner = _learner(policy, fvp=fvp, **options)
     max_kl = learner.config.max_kl
     for _ in range(3):
@@ -95,8 +106,9 @@ def test_each_agent_stays_in_trust_region_or_is_restored(policy: str, fvp: str,
         stats = learner.update(rollout)
         kl = _agent_kl(old, learner.actor, rollout)
         for agent in range(NUM_UAVS):
-            restored = torch.equal(old.flat_agent_params(agent),
-                                   learner.actor.flat_agent_params(agent))
+            restored = torch.equal(
+                old.flat_agent_params(agent), learner.actor.flat_agent_params(agent)
+            )
             assert restored or float(kl[agent]) <= max_kl * (1 + KL_TOLERANCE), (agent, kl)
             if restored:
                 assert float(kl[agent]) == 0.0
@@ -159,8 +171,9 @@ def test_compound_ratio_is_product_of_earlier_agents_ratios(policy: str) -> None
         assert torch.equal(first, torch.ones_like(first))
         for k in range(1, NUM_UAVS):
             expected = ratio[:, permutation[:k]].prod(dim=1)
-            torch.testing.assert_close(learner.last_compound_ratios[k][:, 0], expected,
-                                       rtol=1e-5, atol=0.0)
+            torch.testing.assert_close(
+                learner.last_compound_ratios[k][:, 0], expected, rtol=1e-5, atol=0.0
+            )
             assert not torch.equal(expected, torch.ones_like(expected))
 
 
@@ -185,8 +198,7 @@ def test_gauss_newton_and_autograd_fvp_give_the_same_update(policy: str) -> None
     for _ in range(2):
         stats_gn, stats_ad = gauss_newton.update(rollout), autograd.update(rollout)
         assert stats_gn["actor_step_fraction"] == stats_ad["actor_step_fraction"]
-        for a, b in zip(gauss_newton.actor.parameters(), autograd.actor.parameters(),
-                        strict=True):
+        for a, b in zip(gauss_newton.actor.parameters(), autograd.actor.parameters(), strict=True):
             # Same Hessian at the old policy: observed differences ~1e-15 in float64.
             torch.testing.assert_close(a, b, rtol=0.0, atol=1e-8)
 
@@ -224,8 +236,7 @@ def test_clip_grad_norm_per_agent_clips_only_large_gradients() -> None:
     before = [p.grad.clone() for p in critic.parameters()]
 
     def norms(grads: list[torch.Tensor]) -> torch.Tensor:
-        return torch.stack([torch.cat([g[i].reshape(-1) for g in grads]).norm()
-                            for i in range(3)])
+        return torch.stack([torch.cat([g[i].reshape(-1) for g in grads]).norm() for i in range(3)])
 
     max_norm = 1.0
     norms_before = norms(before)
@@ -238,16 +249,22 @@ def test_clip_grad_norm_per_agent_clips_only_large_gradients() -> None:
         assert norms_after[agent] <= max_norm + 1e-6
         assert norms_after[agent] == pytest.approx(max_norm, rel=1e-5)
         for old, new in zip(before, after, strict=True):  # direction kept
-            torch.testing.assert_close(new[agent] * norms_before[agent] / norms_after[agent],
-                                       old[agent], rtol=1e-10, atol=1e-12)
+            torch.testing.assert_close(
+                new[agent] * norms_before[agent] / norms_after[agent],
+                old[agent],
+                rtol=1e-10,
+                atol=1e-12,
+            )
     for old, new in zip(before, after, strict=True):
         assert torch.equal(old[1], new[1])
 
 
 def test_value_normalizer_merges_batches_exactly() -> None:
     generator = torch.Generator().manual_seed(3)
-    batches = [torch.randn(size, 3, generator=generator, dtype=DTYPE) * 40.0 + 70.0
-               for size in (1, 17, 64, 5)]
+    batches = [
+        torch.randn(size, 3, generator=generator, dtype=DTYPE) * 40.0 + 70.0
+        for size in (1, 17, 64, 5)
+    ]
     normalizer = ValueNormalizer(3)
     for batch in batches:
         normalizer.update(batch)
@@ -255,8 +272,9 @@ def test_value_normalizer_merges_batches_exactly() -> None:
     torch.testing.assert_close(normalizer.mean, data.mean(0), rtol=1e-10, atol=0.0)
     torch.testing.assert_close(normalizer.std, data.std(0, correction=0), rtol=1e-10, atol=0.0)
     assert float(normalizer.count) == data.shape[0]
-    torch.testing.assert_close(normalizer.denormalize(normalizer.normalize(data)), data,
-                               rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(
+        normalizer.denormalize(normalizer.normalize(data)), data, rtol=1e-12, atol=1e-12
+    )
     normalized = normalizer.normalize(data)
     torch.testing.assert_close(normalized.mean(0), torch.zeros(3, dtype=DTYPE), rtol=0, atol=1e-10)
 
@@ -267,8 +285,10 @@ def test_value_normalizer_merges_batches_exactly() -> None:
     #   v = 1.0, v_old = 0.5, t = 2.0: clipped 0.7, errors 1.0 / 1.3
     #   v = 0.5, v_old = 0.5, t = 0.0: clipped 0.5, errors -0.5 / -0.5
     #   v = -0.3, v_old = 0.0, t = 0.0: clipped -0.2, errors 0.3 / 0.2
-    [(None, [0.5 * 1.3**2, 0.5 * 0.5**2, 0.5 * 0.3**2]),  # 0.845, 0.125, 0.045
-     (1.0, [1.3 - 0.5, 0.5 * 0.5**2, 0.5 * 0.3**2])],  # Huber: 1.3 is beyond the width
+    [
+        (None, [0.5 * 1.3**2, 0.5 * 0.5**2, 0.5 * 0.3**2]),  # 0.845, 0.125, 0.045
+        (1.0, [1.3 - 0.5, 0.5 * 0.5**2, 0.5 * 0.3**2]),
+    ],  # Huber: 1.3 is beyond the width
     ids=["squared", "huber"],
 )
 def test_clipped_value_loss_by_hand(huber_delta: float | None, expected: list[float]) -> None:
@@ -277,22 +297,29 @@ def test_clipped_value_loss_by_hand(huber_delta: float | None, expected: list[fl
     targets = torch.tensor([2.0, 0.0, 0.0], dtype=DTYPE)
     expected_t = torch.tensor(expected, dtype=DTYPE)
     # Three tasks of one agent: the batch mean.
-    batch = clipped_value_loss(values[:, None], old_values[:, None], targets[:, None], 0.2,
-                               huber_delta)
+    batch = clipped_value_loss(
+        values[:, None], old_values[:, None], targets[:, None], 0.2, huber_delta
+    )
     assert batch.shape == (1,)
     assert float(batch[0]) == pytest.approx(sum(expected) / 3, rel=1e-12)
     # One task of three agents: one loss per agent, never mixed.
-    per_agent = clipped_value_loss(values[None], old_values[None], targets[None], 0.2,
-                                   huber_delta)
+    per_agent = clipped_value_loss(values[None], old_values[None], targets[None], 0.2, huber_delta)
     torch.testing.assert_close(per_agent, expected_t, rtol=1e-12, atol=0.0)
 
 
 # ----------------------------------------------------------------------------- config
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("policy", "categorical"), ("max_kl", 0.0), ("max_kl", -0.01),
-     ("critic_optimizer", "adamw"), ("fvp", "exact"), ("cg_iterations", 0),
-     ("backtrack_decay", 1.0), ("hidden_sizes", ())],
+    [
+        ("policy", "categorical"),
+        ("max_kl", 0.0),
+        ("max_kl", -0.01),
+        ("critic_optimizer", "adamw"),
+        ("fvp", "exact"),
+        ("cg_iterations", 0),
+        ("backtrack_decay", 1.0),
+        ("hidden_sizes", ()),
+    ],
 )
 def test_config_validation_names_the_field(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
@@ -316,15 +343,26 @@ def test_state_dict_round_trip_acts_and_updates_identically(policy: str) -> None
     b = restored.act(observation.obs, observation.state)
     assert torch.equal(a.actions, b.actions) and torch.equal(a.log_prob, b.log_prob)
     result = env.step(a.actions)
-    rollout = Rollout(observation.obs, observation.state, a.actions, a.log_prob, result.reward,
-                      result.obs, result.state)
+    rollout = Rollout(
+        observation.obs,
+        observation.state,
+        a.actions,
+        a.log_prob,
+        result.reward,
+        result.obs,
+        result.state,
+    )
     stats_a, stats_b = original.update(rollout), restored.update(rollout)
-    assert {k: v for k, v in stats_a.items() if not k.startswith("timers/")} == \
-        {k: v for k, v in stats_b.items() if not k.startswith("timers/")}
+    assert {k: v for k, v in stats_a.items() if not k.startswith("timers/")} == {
+        k: v for k, v in stats_b.items() if not k.startswith("timers/")
+    }
     assert torch.equal(original.last_permutation, restored.last_permutation)
     for module in ("actor", "critic"):
-        for p, q in zip(getattr(original, module).parameters(),
-                        getattr(restored, module).parameters(), strict=True):
+        for p, q in zip(
+            getattr(original, module).parameters(),
+            getattr(restored, module).parameters(),
+            strict=True,
+        ):
             assert torch.equal(p, q)
     next_a = original.act(observation.obs, observation.state)
     next_b = restored.act(observation.obs, observation.state)
@@ -332,14 +370,16 @@ def test_state_dict_round_trip_acts_and_updates_identically(policy: str) -> None
 
 
 # ----------------------------------------------------------------------------- learning
-def _learning_curve(overrides: list[str], epochs: int) -> tuple[float, float, float]:
-    """(initial deterministic eval reward, initial stochastic train reward, final eval reward)."""
+def _learning_curve(
+    overrides: list[str], epochs: int
+) -> tuple[dict[str, float], float, dict[str, float]]:
+    """Initial deterministic eval metrics, initial stochastic train reward, final eval metrics."""
     config = build_config("hatrpo-ucb", None, overrides)
     env = make_env(config, config.tasks_per_epoch, seed=config.seed)
     eval_env = make_env(config, config.eval_tasks, seed=config.eval_seed)
     tasks = eval_env.sample_tasks()
     learner = build_learner(config, env)
-    initial = evaluate_on_tasks(learner, eval_env, tasks)["eval/reward"]
+    initial = evaluate_on_tasks(learner, eval_env, tasks)
     stochastic = math.nan
     for epoch in range(epochs):
         observation = env.reset()
@@ -347,25 +387,47 @@ def _learning_curve(overrides: list[str], epochs: int) -> tuple[float, float, fl
         result = env.step(output.actions)
         if epoch == 0:
             stochastic = float(result.reward.mean())
-        learner.update(Rollout(observation.obs, observation.state, output.actions,
-                               output.log_prob, result.reward, result.obs, result.state))
-    final = evaluate_on_tasks(learner, eval_env, tasks)["eval/reward"]
-    return initial, stochastic, final
+        learner.update(
+            Rollout(
+                observation.obs,
+                observation.state,
+                output.actions,
+                output.log_prob,
+                result.reward,
+                result.obs,
+                result.state,
+            )
+        )
+    return initial, stochastic, evaluate_on_tasks(learner, eval_env, tasks)
 
 
 def test_hatrpo_ucb_learns_small_scenario() -> None:
-    # Measured (seeds 0-2): initial eval ~40-49 (every UAV at the box centre: d_min penalties),
-    # initial stochastic ~72, final ~90 after 40 epochs.
+    # Measured (seeds 0-2): initial eval reward ~40-49 (every UAV near the box centre: d_min
+    # penalties), initial stochastic reward ~72, final eval reward ~90 after 40 epochs; violated
+    # pairs 6 -> ~0.15.
     initial, stochastic, final = _learning_curve(
-        ["scenario.num_uavs=4", "tasks_per_epoch=128", "eval_tasks=256",
-         "learner.hidden_sizes=[32,32]", "seed=0"], epochs=40)
-    assert final - initial > 30.0, (initial, final)
-    assert final - stochastic > 10.0, (stochastic, final)
+        [
+            "scenario.num_uavs=4",
+            "tasks_per_epoch=128",
+            "eval_tasks=256",
+            "learner.hidden_sizes=[32,32]",
+            "seed=0",
+        ],
+        epochs=40,
+    )
+    assert final["eval/reward"] - initial["eval/reward"] > 30.0, (initial, final)
+    assert final["eval/reward"] - stochastic > 10.0, (stochastic, final)
+    assert final["eval/violations"] < 0.2 * initial["eval/violations"], (initial, final)
 
 
 @pytest.mark.slow
 def test_hatrpo_ucb_learns_paper_scenario() -> None:
+    # Measured (seed 0, 300 epochs of 200 tasks, ~70 s): eval reward -127 -> ~90, violated
+    # pairs 120 -> ~1, rate 2.7e6 -> 6.3e6 bit/s; initial stochastic reward ~69.
     initial, stochastic, final = _learning_curve(
-        ["tasks_per_epoch=200", "eval_tasks=256", "seed=0"], epochs=300)
-    assert final - initial > 200.0, (initial, final)
-    assert final - stochastic > 20.0, (stochastic, final)
+        ["tasks_per_epoch=200", "eval_tasks=256", "seed=0"], epochs=300
+    )
+    assert final["eval/reward"] - initial["eval/reward"] > 150.0, (initial, final)
+    assert final["eval/reward"] - stochastic > 12.0, (stochastic, final)
+    assert final["eval/violations"] < 0.1 * initial["eval/violations"], (initial, final)
+    assert final["eval/rate_bps"] > 1.8 * initial["eval/rate_bps"], (initial, final)

@@ -106,7 +106,7 @@ def test_float32_samples(generator) -> None:
 
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, math.inf, math.nan])
-def test_non_positive_concentration_raises(bad: float) -> None:
+def test_invalid_concentration_raises(bad: float) -> None:
     with pytest.raises(ValueError, match="concentration"):
         sample_von_mises(bad, (3,))
 

@@ -160,6 +160,8 @@ def _to_config(node: Any) -> TrainConfig:
         config = OmegaConf.to_object(node)
     except OmegaConfBaseException as error:
         raise ConfigError(_one_line(error)) from error
+    except ValueError as error:  # a dataclass's own validation
+        raise ConfigError(str(error)) from error
     if not isinstance(config, TrainConfig):
         raise ConfigError("configuration does not describe a TrainConfig")
     return config
@@ -410,12 +412,13 @@ def train(
         env.generator.set_state(checkpoint["env_generator"])
         start_epoch = int(checkpoint["epoch"])
         summary = dict(checkpoint.get("summary", {}))
+        last_eval = dict(checkpoint.get("last_eval", {}))
     else:
         summary["initial_eval"] = evaluate_on_tasks(learner, eval_env, eval_tasks)
+        last_eval = {}
     (run_dir / "checkpoints").mkdir(exist_ok=True)
     metrics = _MetricsWriter(run_dir, start_epoch)
-    wall_start = time.perf_counter()
-    last_eval: dict[str, float] = {}
+    wall_start = time.perf_counter() - float(summary.get("wall_time_s", 0.0))
     bar = tqdm(
         range(start_epoch, config.epochs),
         initial=start_epoch,
@@ -467,12 +470,13 @@ def train(
                 eps=f"{row['train/episodes_per_s']:.0f}",
             )
             if (epoch + 1) % config.checkpoint_every == 0 or is_last:
-                _save(run_dir, config, learner, env, epoch + 1, summary)
+                summary["wall_time_s"] = time.perf_counter() - wall_start
+                _save(run_dir, config, learner, env, epoch + 1, summary, last_eval)
     finally:
         metrics.close()
         bar.close()
     summary["final_eval"] = last_eval
-    summary["wall_time_s"] = summary.get("wall_time_s", 0.0) + time.perf_counter() - wall_start
+    summary["wall_time_s"] = time.perf_counter() - wall_start
     summary["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return run_dir
@@ -485,6 +489,7 @@ def _save(
     env: UVAAEnv,
     epoch: int,
     summary: dict[str, Any],
+    last_eval: dict[str, float],
 ) -> None:
     checkpoint = {
         "epoch": epoch,
@@ -493,6 +498,7 @@ def _save(
         "config": config_to_yaml(config),
         "version": uavcb.__version__,
         "summary": summary,
+        "last_eval": last_eval,
     }
     directory = run_dir / "checkpoints"
     _atomic_save(checkpoint, directory / "latest.pt")

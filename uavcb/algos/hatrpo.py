@@ -205,9 +205,9 @@ class HATRPO:
         tick = time.perf_counter()
         with torch.no_grad():
             values = self.critic(rollout.state)  # [B, N], normalised scale
-            if cfg.value_normalization:
-                self.value_normalizer.update(rollout.reward)
+            if cfg.value_normalization:  # baseline in the statistics the critic was fit on
                 baseline = self.value_normalizer.denormalize(values)
+                self.value_normalizer.update(rollout.reward)
                 targets = self.value_normalizer.normalize(rollout.reward)
             else:
                 baseline, targets = values, rollout.reward

@@ -1,0 +1,178 @@
+"""``uavcb list``, ``uavcb train`` and ``uavcb evaluate`` through :func:`uavcb.cli.main`."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import shutil
+from pathlib import Path
+from typing import NamedTuple
+
+import pytest
+
+from uavcb.algos.registry import ALGORITHMS
+from uavcb.cli import main
+from uavcb.env.missions import MISSIONS
+from uavcb.train import RUN_PRESETS
+
+TINY = [
+    "epochs=3",
+    "tasks_per_epoch=16",
+    "eval_tasks=16",
+    "scenario.num_uavs=3",
+    "learner.hidden_sizes=[8,8]",
+]
+
+
+class Outcome(NamedTuple):
+    code: int
+    out: str
+    err: str
+
+
+def _run(argv: list[str]) -> Outcome:
+    """Exit status, stdout and stderr of ``uavcb argv``."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    return Outcome(code, out.getvalue(), err.getvalue())
+
+
+def _train_argv(runs_dir: Path, *extra: str, name: str = "x") -> list[str]:
+    return [
+        "train",
+        "--algo",
+        "hatrpo-ucb",
+        "--no-progress",
+        *extra,
+        f"runs_dir={runs_dir}",
+        f"name={name}",
+        *TINY,
+    ]
+
+
+def _assert_one_error_line(outcome: Outcome, *named: str) -> None:
+    assert outcome.code == 2, outcome
+    assert "Traceback" not in outcome.err
+    lines = outcome.err.strip().splitlines()
+    assert len(lines) == 1, outcome.err
+    assert lines[0].startswith("uavcb: error: "), lines
+    for text in named:
+        assert text in lines[0], (text, lines[0])
+
+
+def _assert_mission_table(out: str) -> None:
+    assert "Mission paper-two-bs" in out
+    table = out.splitlines()
+    header = next(line for line in table if "rate (bit/s)" in line)
+    assert "method" in header and "energy (J)" in header
+    assert sum(line.split()[:2] == ["hatrpo-ucb", "1"] for line in table) == 1
+    assert sum(line.split()[:2] == ["hatrpo-ucb", "2"] for line in table) == 1
+    assert sum(line.split()[:1] == ["LAA"] for line in table) == 2
+    assert "Task set:" in out and "Decision latency:" in out
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Outcome]:
+    """A tiny run trained by ``uavcb train`` (read-only: copy it before changing it)."""
+    runs_dir = tmp_path_factory.mktemp("cli_runs")
+    return runs_dir, _run(_train_argv(runs_dir))
+
+
+def test_list_prints_algorithms_presets_and_missions() -> None:
+    outcome = _run(["list"])
+    assert outcome.code == 0 and outcome.err == ""
+    for section in ("algorithms:", "presets:", "missions:"):
+        assert section in outcome.out
+    names = {line.split()[0] for line in outcome.out.splitlines() if line.startswith("  ")}
+    assert {"hatrpo-ucb", "hatrpo"} <= names
+    assert set(ALGORITHMS) | set(RUN_PRESETS) | set(MISSIONS) <= names
+    assert "epochs=300" in outcome.out and "epochs=2000" in outcome.out
+
+
+def test_train_writes_the_run_and_prints_the_mission_table(trained: tuple[Path, Outcome]) -> None:
+    runs_dir, outcome = trained
+    assert outcome.code == 0, outcome.err
+    assert "Traceback" not in outcome.err
+    _assert_mission_table(outcome.out)
+    run_dir = runs_dir / "x"
+    for name in (
+        "config.yaml",
+        "meta.json",
+        "metrics.csv",
+        "summary.json",
+        "evaluation.json",
+        "checkpoints/latest.pt",
+    ):
+        assert (run_dir / name).is_file(), name
+
+
+def test_train_refuses_an_existing_run_then_force_overwrites(
+    trained: tuple[Path, Outcome], tmp_path: Path
+) -> None:
+    runs_dir = Path(shutil.copytree(trained[0], tmp_path / "runs"))
+    before = (runs_dir / "x" / "metrics.csv").read_bytes()
+    again = _run(_train_argv(runs_dir))
+    _assert_one_error_line(again, "--resume", "--force")
+    assert (runs_dir / "x" / "metrics.csv").read_bytes() == before
+
+    forced = _run(_train_argv(runs_dir, "--force", "seed=1"))
+    assert forced.code == 0, forced.err
+    _assert_mission_table(forced.out)
+    assert "seed: 1" in (runs_dir / "x" / "config.yaml").read_text()
+
+
+def test_evaluate_a_run(trained: tuple[Path, Outcome]) -> None:
+    runs_dir, _ = trained
+    outcome = _run(["evaluate", str(runs_dir / "x")])
+    assert outcome.code == 0, outcome.err
+    _assert_mission_table(outcome.out)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "named"),
+    [
+        (["learner.max_kll=0.01"], ["max_kll"]),
+        (["epochs=abc"], ["epochs", "abc"]),
+        (["scenario.num_uavs=1"], ["num_uavs"]),
+        (["scenario.h_min_m=150"], ["h_min_m"]),
+        (["epochs"], ["key=value", "'epochs'"]),
+        (["algo=hatrpo"], ["--algo"]),
+    ],
+    ids=["unknown_key", "bad_value", "one_uav", "h_min_above_h_max", "no_equals", "algo_key"],
+)
+def test_train_bad_overrides_exit_2_with_one_line(
+    tmp_path: Path, overrides: list[str], named: list[str]
+) -> None:
+    outcome = _run([*_train_argv(tmp_path), *overrides])
+    _assert_one_error_line(outcome, *named)
+    assert outcome.out == ""
+    assert list(tmp_path.iterdir()) == []  # nothing was written
+
+
+def test_train_unknown_algorithm_exits_2(tmp_path: Path) -> None:
+    outcome = _run(["train", "--algo", "ppo", f"runs_dir={tmp_path}"])
+    _assert_one_error_line(outcome, "ppo")
+
+
+def test_train_resume_without_run_exits_2(tmp_path: Path) -> None:
+    outcome = _run(_train_argv(tmp_path, "--resume"))
+    _assert_one_error_line(outcome, "checkpoint")
+
+
+def test_evaluate_a_non_run_directory_exits_2(tmp_path: Path) -> None:
+    _assert_one_error_line(_run(["evaluate", str(tmp_path)]), "not a run directory")
+    _assert_one_error_line(_run(["evaluate", str(tmp_path / "missing")]), "missing")
+
+
+def test_evaluate_a_corrupt_checkpoint_exits_2(
+    trained: tuple[Path, Outcome], tmp_path: Path
+) -> None:
+    run_dir = Path(shutil.copytree(trained[0] / "x", tmp_path / "x"))
+    (run_dir / "checkpoints" / "latest.pt").write_bytes(b"garbage" * 100)
+    _assert_one_error_line(_run(["evaluate", str(run_dir)]), "corrupt checkpoint", "latest.pt")
+
+
+def test_evaluate_unknown_mission_exits_2(trained: tuple[Path, Outcome]) -> None:
+    outcome = _run(["evaluate", str(trained[0] / "x"), "--mission", "moon"])
+    _assert_one_error_line(outcome, "moon")
