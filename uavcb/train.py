@@ -245,6 +245,7 @@ def build_learner(config: TrainConfig, env: UVAAEnv) -> Learner:
         obs_dim=env.observation_dim,
         state_dim=env.state_dim,
         action_dim=ACTION_DIM,
+        scenario=env.scenario,
     )
     return get_algorithm(config.algo).build(
         spec, config.learner, seed=config.seed, device=env.device, dtype=env.dtype

@@ -11,6 +11,8 @@ from typing import Any, NamedTuple, Protocol
 
 from torch import Tensor
 
+from uavcb.scenario import Scenario
+
 __all__ = ["EnvSpec", "PolicyOutput", "Rollout", "Learner"]
 
 
@@ -26,6 +28,8 @@ class EnvSpec:
     """S, length of one agent's global state."""
     action_dim: int
     """A = 4: (x, y, z, I) in [0, 1]."""
+    scenario: Scenario | None = None
+    """The physical scenario (for policies that plan in physical units, e.g. formations)."""
 
 
 class PolicyOutput(NamedTuple):
