@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import pytest
 
-from uavcb.algos.registry import ALGORITHMS
+from uavcb.registry import ALGORITHMS
 from uavcb.cli import main
 from uavcb.env.missions import MISSIONS
 from uavcb.train import RUN_PRESETS

@@ -7,6 +7,9 @@ Commands::
     uavcb list                                           # algorithms, presets, missions
     uavcb figure rate-distance [--out results/] [--bandwidth-hz 10e6]   # paper Fig. 3
     uavcb figure energy-speed  [--out results/]                         # paper Fig. 2
+    uavcb reproduce phase-error [--run RUN_DIR] [--preset tiny|quick|paper]  # paper Fig. 10
+    uavcb reproduce sync-energy [--formation laa|raa|RUN_DIR] [--preset ...] # paper Fig. 11
+    uavcb plot pattern RUN_DIR|laa|raa [--leg 1|2] [--out results/patterns] # beam pattern
 
 Each figure is saved as ``<out>/<stem>.png`` with its data in ``<out>/<stem>.csv``; a short table
 of the same data goes to stdout (the command's product), messages go to stderr through
@@ -31,7 +34,6 @@ from typing import NoReturn
 import torch
 
 from uavcb import __version__
-from uavcb.algos.registry import ALGORITHMS
 from uavcb.env.missions import MISSIONS, PAPER_MISSION
 from uavcb.experiments.physics_figures import (
     DEFAULT_DISTANCES_M,
@@ -42,6 +44,7 @@ from uavcb.experiments.physics_figures import (
     rate_vs_distance,
 )
 from uavcb.plots import plot_power_speed, plot_rate_distance
+from uavcb.registry import ALGORITHMS
 from uavcb.scenario import ChannelParams, Scenario
 
 __all__ = ["NUM_THREADS_ENV", "build_parser", "format_table", "main"]
@@ -313,13 +316,275 @@ def _add_learning_commands(commands: argparse._SubParsersAction) -> None:
     train.add_argument("overrides", nargs="*", metavar="key=value")
     train.set_defaults(handler=_train)
 
-    evaluate = commands.add_parser("evaluate", help="evaluate a run (mission, task set)")
-    evaluate.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    evaluate = commands.add_parser(
+        "evaluate", help="evaluate a run or a fixed baseline (mission, task set, latency)"
+    )
+    evaluate.add_argument(
+        "run_dir",
+        metavar="RUN_DIR|laa|raa",
+        help="a run directory, or the name of a fixed baseline",
+    )
     evaluate.add_argument("--mission", choices=sorted(MISSIONS), default=PAPER_MISSION.name)
     evaluate.set_defaults(handler=_evaluate)
 
     listing = commands.add_parser("list", help="list algorithms, presets and missions")
     listing.set_defaults(handler=_list)
+
+
+# ----------------------------------------------------------------------------- physical studies
+
+_PHASE_ERROR_COLUMNS = (
+    Column("method", "method"),
+    Column("leg", "leg"),
+    Column("perfect (bit/s)", "rate_bps_perfect", 1.0, ".4e"),
+    Column("gamma min", "gamma_min", 1.0, ".3g"),
+    Column("rate there (bit/s)", "rate_bps_at_gamma_min", 1.0, ".4e"),
+    Column("of perfect", "fraction_at_gamma_min", 1.0, ".3f"),
+    Column("gamma max", "gamma_max", 1.0, ".3g"),
+    Column("of perfect", "fraction_at_gamma_max", 1.0, ".4f"),
+    Column("gamma_90", "gamma_90", 1.0, ".3g"),
+    Column("gamma_99", "gamma_99", 1.0, ".3g"),
+)
+
+_SYNC_COLUMNS = (
+    Column("leg", "leg"),
+    Column("BS dist. (km)", "bs_distance_m", 1e-3, ".3f"),
+    Column("beacon range (m)", "beacon_range_m", 1.0, ".2f"),
+    Column("UAVs closed (J/gen)", "closed_uav_j_per_gen", 1.0, ".3e"),
+    Column("BS closed (J/gen)", "closed_bs_j_per_gen", 1.0, ".3e"),
+    Column("open (J/round)", "open_j_per_gen", 1.0, ".3e"),
+    Column("UAVs closed @100 (J)", "closed_uav_cum_j_paper", 1.0, ".3e"),
+    Column("BS closed @100 (J)", "closed_bs_cum_j_paper", 1.0, ".3e"),
+    Column("open @100 (J)", "open_cum_j_paper", 1.0, ".3e"),
+    Column("UAVs closed @95% (J)", "closed_uav_cum_j_95", 1.0, ".3e"),
+    Column("BS closed @95% (J)", "closed_bs_cum_j_95", 1.0, ".3e"),
+)
+
+_PATTERN_COLUMNS = (
+    Column("cut", "axis"),
+    Column("BS (deg)", "steer_deg", 1.0, ".3f"),
+    Column("peak (deg)", "peak_deg", 1.0, ".3f"),
+    Column("-3 dB width (deg)", "hpbw_deg", 1.0, ".4g"),
+    Column("width as arc (deg)", "hpbw_arc_deg", 1.0, ".4g"),
+    Column("PSL (dB)", "psl_db", 1.0, ".2f"),
+    Column("PSL at (deg)", "psl_deg", 1.0, ".2f"),
+)
+
+
+def _mission_leg_count(mission_name: str) -> int:
+    return len(MISSIONS[mission_name].bs_positions_m)
+
+
+def _phase_error(args: argparse.Namespace) -> None:
+    """``uavcb reproduce phase-error``: paper Fig. 10."""
+    from uavcb.experiments.patterns import mission_formations
+    from uavcb.experiments.phase_error import PHASE_ERROR_PRESETS, phase_error_study
+    from uavcb.plots import plot_phase_error, save_table_csv
+
+    mission = MISSIONS[args.mission]
+    learned = [] if args.run is None else mission_formations(args.run, mission)
+    scenario = learned[0].scenario if learned else None
+    formations = [
+        *mission_formations("laa", mission, scenario),
+        *mission_formations("raa", mission, scenario),
+        *learned,
+    ]
+    study = phase_error_study(formations, PHASE_ERROR_PRESETS[args.preset])
+    num_uavs = int(formations[0].weights.numel())
+    paths = plot_phase_error(
+        study.rows,
+        args.out / "phase_error.png",
+        draws=study.draws,
+        title=f"Two-BS mission under von Mises phase errors: N = {num_uavs} UAVs, "
+        f"{study.draws} draws per $\\gamma$ (paper Fig. 10)",
+    )
+    summary = save_table_csv(study.summary, args.out / "phase_error_summary.csv")
+    logger.info("wrote %s, %s and %s", *paths, summary)
+    print(
+        f"Mission rate under phase errors (N = {num_uavs}, {study.draws} draws per gamma; "
+        "gamma_90/99: closed-form rate at 90 % / 99 % of perfect):"
+    )
+    print(format_table(study.summary, _PHASE_ERROR_COLUMNS))
+
+
+def _sync_energy(args: argparse.Namespace) -> None:
+    """``uavcb reproduce sync-energy``: paper Fig. 11."""
+    from uavcb.experiments.patterns import mission_formations
+    from uavcb.experiments.sync_energy import (
+        CONVERGENCE_LEVELS,
+        ENERGY_BUDGET_J,
+        SYNC_ENERGY_PRESETS,
+        sync_energy_study,
+    )
+    from uavcb.plots import plot_sync_energy, save_table_csv
+
+    config = SYNC_ENERGY_PRESETS[args.preset]
+    formations = mission_formations(args.formation, MISSIONS[args.mission])
+    study = sync_energy_study(formations, config)
+    first_law = config.perturbations[0]
+    paths = plot_sync_energy(
+        study.energy,
+        study.convergence,
+        args.out / "sync_energy.png",
+        num_uavs=study.num_uavs,
+        paper_generations=config.energy_generations,
+        converged_generation=study.generations_to[first_law][0.95],
+        budget_j=ENERGY_BUDGET_J,
+        title=f"Synchronisation energy, {study.method} formation, N = {study.num_uavs}: "
+        f"first-order radio (50 nJ/bit, 100 pJ/bit/m$^2$), feedback {config.feedback_bits} bit, "
+        f"pilot {config.pilot_bits} bit, beacon {config.beacon_bits} bit (paper Fig. 11)",
+    )
+    summary = save_table_csv(study.summary, args.out / "sync_energy_summary.csv")
+    logger.info("wrote %s, %s, %s and %s", *paths, summary)
+    print(
+        f"One-bit feedback, N = {study.num_uavs}, {config.runs} runs, step "
+        f"{config.step_rad:g} rad: first generation where the mean power reaches"
+    )
+    for law, reached in study.generations_to.items():
+        print(
+            f"  {law:10s} "
+            + ", ".join(
+                f"{level:.0%} of coherent: {reached[level] if reached[level] >= 0 else 'not'}"
+                for level in CONVERGENCE_LEVELS
+            )
+            + f" (of {config.generations} generations)"
+        )
+    print(f"Energy per generation and cumulative ({study.method} formation):")
+    print(format_table(study.summary, _SYNC_COLUMNS))
+    for entry in study.summary:
+        energies = {
+            "UAVs (closed loop)": float(entry["closed_uav_cum_j_paper"]),
+            "BS feedback (closed loop)": float(entry["closed_bs_cum_j_paper"]),
+            "open loop": float(entry["open_cum_j_paper"]),
+        }
+        print(
+            f"leg {entry['leg']}, {config.energy_generations} generations: "
+            + ", ".join(
+                f"{who} {joules:.3g} J ({'<' if joules < ENERGY_BUDGET_J else '>='} "
+                f"{ENERGY_BUDGET_J:g} J)"
+                for who, joules in energies.items()
+            )
+        )
+
+
+def _pattern(args: argparse.Namespace) -> None:
+    """``uavcb plot pattern``: the beam pattern of a formation steered to a mission BS."""
+    import dataclasses
+    import math
+
+    from uavcb.experiments.patterns import formation_pattern, mission_formations
+    from uavcb.plots import plot_beam_pattern
+
+    legs = _mission_leg_count(args.mission)
+    if not 1 <= args.leg <= legs:
+        raise UsageError(f"leg must be one of {list(range(1, legs + 1))}, got {args.leg}")
+    formation = mission_formations(args.target, MISSIONS[args.mission])[args.leg - 1]
+    pattern = formation_pattern(formation, resolution=args.resolution)
+    name = formation.method.lower()
+    cuts = {"theta": pattern.theta_cut, "phi": pattern.phi_cut}
+    paths = plot_beam_pattern(
+        {axis: dataclasses.asdict(cut) for axis, cut in cuts.items()},
+        dataclasses.asdict(pattern.uv_map),
+        dataclasses.asdict(pattern.local_map),
+        args.out / f"pattern_{name}_leg{args.leg}.png",
+        title=f"{formation.method} formation on leg {args.leg}, steered to BS {args.leg}: "
+        f"N = {formation.weights.numel()}, aperture {pattern.aperture_m:.2f} m = "
+        f"{pattern.aperture_m / pattern.wavelength_m:.1f} $\\lambda$, gain {pattern.gain:.3f}",
+    )
+    logger.info("wrote %s and %s", *paths)
+    rows = [
+        {
+            "axis": axis,
+            "steer_deg": math.degrees(cut.steer_rad),
+            "peak_deg": math.degrees(cut.peak_rad),
+            "hpbw_deg": math.degrees(cut.hpbw_rad),
+            "hpbw_arc_deg": math.degrees(cut.hpbw_arc_rad),
+            "psl_db": cut.psl_db,
+            "psl_deg": math.degrees(cut.psl_rad),
+        }
+        for axis, cut in cuts.items()
+    ]
+    print(
+        f"Beam pattern of {formation.method}, leg {args.leg}: gain {pattern.gain:.4f} "
+        f"(peak of the cuts: {pattern.theta_cut.peak_gain:.4f}), BS at theta "
+        f"{math.degrees(pattern.theta_bs_rad):.3f} deg, "
+        f"phi {math.degrees(pattern.phi_bs_rad):.3f} deg"
+    )
+    print(format_table(rows, _PATTERN_COLUMNS))
+
+
+def _add_study_options(parser: argparse.ArgumentParser, default_out: str) -> None:
+    parser.add_argument(
+        "--preset",
+        choices=("tiny", "quick", "paper"),
+        default="quick",
+        help="budget (default %(default)s; tiny is for tests)",
+    )
+    parser.add_argument("--mission", choices=sorted(MISSIONS), default=PAPER_MISSION.name)
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path(default_out),
+        metavar="DIR",
+        help="output folder (default %(default)s)",
+    )
+
+
+def _add_physical_study_commands(commands: argparse._SubParsersAction) -> None:
+    reproduce = commands.add_parser(
+        "reproduce",
+        help="reproduce a study of the paper (PNG + CSV) and print a short table",
+        description="Reproduce a study of the paper: saves PNG and CSV files under OUT.",
+    )
+    studies = reproduce.add_subparsers(dest="study", metavar="STUDY", required=True)
+    phase_error = studies.add_parser(
+        "phase-error",
+        help="mission rate under von Mises phase errors vs gamma (paper Fig. 10)",
+        description="Mission rate of LAA, RAA (and a trained run) under von Mises phase "
+        "errors: Monte Carlo with 95 %% intervals and the closed form (paper Fig. 10).",
+    )
+    phase_error.add_argument(
+        "--run", type=Path, default=None, metavar="RUN_DIR", help="also a trained run's policy"
+    )
+    _add_study_options(phase_error, "results/phase_error")
+    phase_error.set_defaults(handler=_phase_error)
+    sync = studies.add_parser(
+        "sync-energy",
+        help="energy and convergence of closed/open-loop synchronisation (paper Fig. 11)",
+        description="One-bit feedback convergence and the energy of closed-loop (one-bit "
+        "feedback) and open-loop (master-slave) synchronisation (paper Fig. 11).",
+    )
+    sync.add_argument(
+        "--formation",
+        default="laa",
+        metavar="laa|raa|RUN_DIR",
+        help="formation whose distances set the energies (default %(default)s)",
+    )
+    _add_study_options(sync, "results/sync_energy")
+    sync.set_defaults(handler=_sync_energy)
+
+    plot = commands.add_parser("plot", help="plot a formation's properties (PNG + CSV)")
+    kinds = plot.add_subparsers(dest="plot", metavar="PLOT", required=True)
+    pattern = kinds.add_parser(
+        "pattern",
+        help="beam pattern |AF|^2 (dB) of a formation steered to a mission BS",
+        description="Beam pattern of the formation a method flies on a mission leg: theta "
+        "and phi cuts through the BS (-3 dB width, peak side-lobe level) and u-v maps.",
+    )
+    pattern.add_argument("target", metavar="RUN_DIR|laa|raa", help="a run directory or laa / raa")
+    pattern.add_argument("--leg", type=int, default=1, help="mission leg (default %(default)s)")
+    pattern.add_argument("--mission", choices=sorted(MISSIONS), default=PAPER_MISSION.name)
+    pattern.add_argument(
+        "--resolution", type=int, default=401, help="u-v grid points per axis (default %(default)s)"
+    )
+    pattern.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/patterns"),
+        metavar="DIR",
+        help="output folder (default %(default)s)",
+    )
+    pattern.set_defaults(handler=_pattern)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -339,6 +604,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_learning_commands(commands)
     _add_figure_command(commands)
+    _add_physical_study_commands(commands)
     return parser
 
 

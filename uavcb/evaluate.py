@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -23,14 +24,22 @@ import torch
 from torch import Tensor
 
 from uavcb.algos.base import Learner
-from uavcb.baselines.geometric import FORMATIONS, assign_slots
 from uavcb.env.core import Observation, UVAAEnv
 from uavcb.env.missions import MISSIONS, PAPER_MISSION, Mission, run_mission
+from uavcb.registry import ALGORITHMS
 from uavcb.scenario import Scenario
-from uavcb.train import TrainConfig, evaluate_on_tasks, load_learner, make_env
+from uavcb.train import (
+    TrainConfig,
+    build_config,
+    build_learner,
+    evaluate_on_tasks,
+    load_learner,
+    make_env,
+)
 
 __all__ = [
     "mission_report",
+    "baseline_config",
     "formation_policy",
     "evaluate_formation",
     "decision_latency_ms",
@@ -57,24 +66,16 @@ def mission_report(infos: list[dict[str, Tensor]]) -> list[dict[str, float]]:
     ]
 
 
-def formation_policy(env: UVAAEnv, name: str, **formation_options: float) -> Act:
-    """A policy flying every task of ``env`` to the geometric formation ``name`` (laa | raa).
+def formation_policy(env: UVAAEnv, name: str) -> Act:
+    """The fixed baseline ``name`` (``laa``, ``raa``) as a function of ``env``'s observations.
 
-    Slots are assigned by minimum total flight energy from the current start positions; all
-    weights are 1. A swarm already in formation stays (zero energy).
+    ``env`` must use the ``ep`` or ``agent_specific`` global state (where positions are read).
     """
-    if name not in FORMATIONS:
-        raise ValueError(f"formation must be one of {sorted(FORMATIONS)}, got {name!r}")
-    slots = FORMATIONS[name](env.scenario, dtype=env.dtype, **formation_options).to(env.device)
-    low = torch.tensor(env.scenario.box_low, dtype=env.dtype, device=env.device)
-    span = torch.tensor(env.scenario.box_high, dtype=env.dtype, device=env.device) - low
-    flight = env.scenario.uav.flight_kwargs()
+    config = replace(baseline_config(name, env.scenario), env=env.config)
+    policy = build_learner(config, env)
 
     def act(observation: Observation) -> Tensor:
-        starts = env.task.start_positions
-        targets = torch.stack([assign_slots(start, slots, **flight) for start in starts])
-        positions = ((targets - low) / torch.where(span > 0, span, 1.0)).clamp(0.0, 1.0)
-        return torch.cat((positions, torch.ones_like(positions[..., :1])), dim=-1)
+        return policy.act(observation.obs, observation.state, deterministic=True).actions
 
     return act
 
@@ -82,9 +83,19 @@ def formation_policy(env: UVAAEnv, name: str, **formation_options: float) -> Act
 def evaluate_formation(
     name: str, scenario: Scenario | None = None, mission: Mission = PAPER_MISSION
 ) -> list[dict[str, float]]:
-    """Mission report of a geometric baseline."""
-    env = UVAAEnv(scenario, dtype=torch.float64)
+    """Mission report of a geometric baseline (``laa`` or ``raa``), in float64."""
+    config = baseline_config(name, scenario)
+    env = UVAAEnv(config.scenario, dtype=torch.float64, config=config.env)
     return mission_report(run_mission(env, formation_policy(env, name), mission))
+
+
+def baseline_config(name: str, scenario: Scenario | None = None) -> TrainConfig:
+    """The config of a fixed (non-trainable) registry entry, optionally on ``scenario``."""
+    if name not in ALGORITHMS or ALGORITHMS[name].trainable:
+        fixed = sorted(key for key, spec in ALGORITHMS.items() if not spec.trainable)
+        raise ValueError(f"baseline must be one of {fixed}, got {name!r}")
+    config = build_config(name, for_training=False)
+    return config if scenario is None else replace(config, scenario=scenario)
 
 
 def decision_latency_ms(learner: Learner, env: UVAAEnv, repeats: int = 50) -> dict[str, float]:
@@ -129,14 +140,25 @@ def evaluate_learner(
 
 
 def evaluate_run(
-    run_dir: Path, mission_name: str = PAPER_MISSION.name, write: bool = True
+    run_dir: Path | str, mission_name: str = PAPER_MISSION.name, write: bool = True
 ) -> dict[str, Any]:
-    """Evaluate a run directory; write ``evaluation.json`` into it unless ``write`` is False."""
+    """Evaluate a run directory, or a fixed baseline by name (``laa``, ``raa``).
+
+    A run directory gets ``evaluation.json`` unless ``write`` is False.
+    """
     if mission_name not in MISSIONS:
         raise ValueError(f"mission must be one of {sorted(MISSIONS)}, got {mission_name!r}")
+    mission = MISSIONS[mission_name]
+    name = str(run_dir)
+    if name in ALGORITHMS and not ALGORITHMS[name].trainable:
+        config = baseline_config(name)
+        learner = build_learner(config, make_env(config, 1, seed=0))
+        report = evaluate_learner(config, learner, mission)
+        report["reference_laa"] = evaluate_formation("laa", config.scenario, mission)
+        return report
     config, learner = load_learner(Path(run_dir))
-    report = evaluate_learner(config, learner, MISSIONS[mission_name])
-    report["reference_laa"] = evaluate_formation("laa", config.scenario, MISSIONS[mission_name])
+    report = evaluate_learner(config, learner, mission)
+    report["reference_laa"] = evaluate_formation("laa", config.scenario, mission)
     if write:
         (Path(run_dir) / "evaluation.json").write_text(json.dumps(report, indent=2) + "\n")
     return report

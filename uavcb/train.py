@@ -38,8 +38,8 @@ from tqdm import tqdm
 
 import uavcb
 from uavcb.algos.base import EnvSpec, Learner, Rollout
-from uavcb.algos.registry import ALGORITHMS, AlgorithmSpec, get_algorithm
 from uavcb.env.core import ACTION_DIM, EnvConfig, Task, UVAAEnv
+from uavcb.registry import ALGORITHMS, AlgorithmSpec, get_algorithm
 from uavcb.scenario import Scenario
 
 __all__ = [
@@ -174,9 +174,14 @@ def _one_line(error: OmegaConfBaseException) -> str:
 
 
 def build_config(
-    algo: str, preset: str | None = None, overrides: Sequence[str] = ()
+    algo: str,
+    preset: str | None = None,
+    overrides: Sequence[str] = (),
+    for_training: bool = True,
 ) -> TrainConfig:
     """Resolve algorithm preset, run preset and ``key=value`` overrides into a TrainConfig.
+
+    ``for_training=False`` allows fixed policies (formations), which are only evaluated.
 
     Raises:
         ConfigError: unknown algorithm, preset or key, or a bad value (one line).
@@ -185,6 +190,10 @@ def build_config(
         spec = get_algorithm(algo)
     except KeyError as error:
         raise ConfigError(str(error.args[0])) from error
+    if not spec.trainable and for_training:
+        raise ConfigError(
+            f"{algo} is a fixed policy with nothing to train; use `uavcb evaluate {algo}`"
+        )
     if preset is not None and preset not in RUN_PRESETS:
         raise ConfigError(f"preset must be one of {sorted(RUN_PRESETS)}, got {preset!r}")
     for item in overrides:

@@ -1,8 +1,10 @@
-"""The one registry of learners: name -> config factory, builder and preset overrides.
+"""The one registry of algorithms: name -> config factory, builder and preset overrides.
 
 An entry is data: which learner class, which config dataclass with which field values, and which
-run-level overrides (e.g. the env's global state) define the named algorithm. ``uavcb list``
-prints it; ``uavcb train --algo NAME`` looks it up here.
+run-level overrides (e.g. the env's global state) define the named algorithm. The geometric
+baselines (LAA, RAA) are entries too, not trainable, so that evaluation treats them like the
+learners. ``uavcb list`` prints the registry; ``uavcb train --algo NAME`` and
+``uavcb evaluate NAME`` look it up here.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from uavcb.algos.base import EnvSpec, Learner
 from uavcb.algos.hatrpo import HATRPO, HATRPOConfig
 from uavcb.algos.maddpg import MADDPG, MADDPGConfig
 from uavcb.algos.ppo import PPO, PPOConfig
+from uavcb.baselines.formation import FormationConfig, FormationPolicy
 
 __all__ = ["AlgorithmSpec", "ALGORITHMS", "get_algorithm"]
 
@@ -35,6 +38,8 @@ class AlgorithmSpec:
     """The learner's config with this entry's values."""
     overrides: dict[str, Any] = field(default_factory=dict)
     """Run-config overrides (nested dict), e.g. the env's observation and global state."""
+    trainable: bool = True
+    """False for fixed policies (formations): evaluated, never trained."""
 
     def build(
         self,
@@ -89,6 +94,18 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=MADDPG,
             config_factory=MADDPGConfig,
             overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
+        ),
+        *(
+            AlgorithmSpec(
+                name=formation,
+                description=f"{formation.upper()} baseline: {shape} formation centred in the box, "
+                "uniform excitation, slots by minimum energy, kept for later BSs",
+                learner=FormationPolicy,
+                config_factory=lambda formation=formation: FormationConfig(formation=formation),
+                overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
+                trainable=False,
+            )
+            for formation, shape in (("laa", "linear"), ("raa", "rectangular (most square grid)"))
         ),
     ]
     return {spec.name: spec for spec in specs}
