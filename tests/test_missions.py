@@ -122,3 +122,34 @@ def test_hungarian_assignment_is_optimal_by_brute_force() -> None:
     assert float(flight_energy(start, assigned, **flight).energy_j.sum()) == pytest.approx(
         best, rel=1e-12
     )
+
+
+def test_laa_at_half_wavelength_has_directivity_n() -> None:
+    from uavcb.physics import array_gain
+
+    scenario = Scenario(d_min_m=0.05)
+    half_wavelength = scenario.channel.wavelength / 2
+    formation = linear_formation(scenario, spacing_m=half_wavelength)
+    weights = torch.ones(16, dtype=F64)
+    for theta, phi in ((0.3, 0.2), (1.9, -2.5), (math.pi / 2, 0.0)):
+        gain = array_gain(
+            formation,
+            weights,
+            torch.tensor(theta, dtype=F64),
+            torch.tensor(phi, dtype=F64),
+            scenario.channel.wavelength,
+        )
+        assert float(gain) == pytest.approx(16.0, rel=1e-9)
+
+
+def test_baselines_are_registry_entries_evaluated_like_learners() -> None:
+    from uavcb.evaluate import evaluate_run
+
+    report = evaluate_run("raa", write=False)
+    assert report["algo"] == "raa" and len(report["legs"]) == 2
+    assert report["legs"][1]["energy_j"] == pytest.approx(0.0, abs=1e-6)
+    assert report["task_set"]["eval/violations"] == 0.0
+    with pytest.raises(ValueError, match="baseline"):
+        from uavcb.evaluate import baseline_config
+
+        baseline_config("hatrpo-ucb")
