@@ -10,9 +10,9 @@ from typing import NamedTuple
 
 import pytest
 
-from uavcb.registry import ALGORITHMS
 from uavcb.cli import main
 from uavcb.env.missions import MISSIONS
+from uavcb.registry import ALGORITHMS
 from uavcb.train import RUN_PRESETS
 
 TINY = [

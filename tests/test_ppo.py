@@ -15,8 +15,8 @@ import torch
 
 from uavcb.algos.base import EnvSpec, Rollout
 from uavcb.algos.ppo import PPO, PPOConfig, clipped_surrogate
-from uavcb.registry import get_algorithm
 from uavcb.env.core import ACTION_DIM, EnvConfig, UVAAEnv
+from uavcb.registry import get_algorithm
 from uavcb.scenario import Scenario
 from uavcb.train import build_config, build_learner, evaluate_on_tasks, make_env
 

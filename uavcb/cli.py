@@ -530,13 +530,18 @@ def _add_study_options(parser: argparse.ArgumentParser, default_out: str) -> Non
     )
 
 
-def _add_physical_study_commands(commands: argparse._SubParsersAction) -> None:
+def _add_reproduce_command(commands: argparse._SubParsersAction) -> argparse._SubParsersAction:
+    """The ``uavcb reproduce STUDY`` group; returns its subcommands, where studies register."""
     reproduce = commands.add_parser(
         "reproduce",
         help="reproduce a study of the paper (PNG + CSV) and print a short table",
         description="Reproduce a study of the paper: saves PNG and CSV files under OUT.",
     )
-    studies = reproduce.add_subparsers(dest="study", metavar="STUDY", required=True)
+    return reproduce.add_subparsers(dest="study", metavar="STUDY", required=True)
+
+
+def _add_physical_studies(studies: argparse._SubParsersAction) -> None:
+    """``uavcb reproduce phase-error`` and ``uavcb reproduce sync-energy``."""
     phase_error = studies.add_parser(
         "phase-error",
         help="mission rate under von Mises phase errors vs gamma (paper Fig. 10)",
@@ -563,6 +568,9 @@ def _add_physical_study_commands(commands: argparse._SubParsersAction) -> None:
     _add_study_options(sync, "results/sync_energy")
     sync.set_defaults(handler=_sync_energy)
 
+
+def _add_plot_command(commands: argparse._SubParsersAction) -> None:
+    """``uavcb plot pattern``."""
     plot = commands.add_parser("plot", help="plot a formation's properties (PNG + CSV)")
     kinds = plot.add_subparsers(dest="plot", metavar="PLOT", required=True)
     pattern = kinds.add_parser(
@@ -604,7 +612,8 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_learning_commands(commands)
     _add_figure_command(commands)
-    _add_physical_study_commands(commands)
+    _add_physical_studies(_add_reproduce_command(commands))
+    _add_plot_command(commands)
     return parser
 
 

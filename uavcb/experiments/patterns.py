@@ -1,0 +1,593 @@
+"""Beam patterns of the UVAA steered to a BS, and the formations the methods fly on a mission.
+
+A pattern is ``|AF(theta, phi)|^2`` (paper Eq. 5, isotropic elements) of a formation whose
+phases are compensated toward the BS (Eq. 6), in dB relative to its peak ``(sum I)^2`` (reached
+in the BS direction, since every ``I_i >= 0``). Three views:
+
+* a theta cut (``theta`` in ``[0, pi]`` at ``phi = phi_BS``) and a phi cut (``phi`` in
+  ``[-pi, pi)`` at ``theta = theta_BS``), each with its metrics computed on the samples: the
+  main lobe is the lobe that contains the BS direction; its -3 dB edges are bracketed by the
+  samples and solved on the pattern (Brent's method); the peak side-lobe level (PSL) is the
+  highest local maximum outside the main lobe (bounded by its first minima on either side),
+  in dB;
+* a u-v map of the hemisphere toward the ground (``u = sin t cos p``, ``v = sin t sin p``,
+  ``cos t = -sqrt(1 - u^2 - v^2)``), and a (theta, phi) map of a window around the BS.
+
+Elements 0.5 m = 4 lambda apart (d_min at 2.4 GHz) make every regular formation (LAA, RAA)
+produce grating lobes as strong as the main lobe: their PSL is 0 dB, by physics, not by error.
+
+:func:`mission_formations` gives the formation a method flies on each leg of a mission: LAA or
+RAA (:func:`uavcb.evaluate.formation_policy`) or a trained run's deterministic policy
+(:func:`uavcb.train.load_learner`), flown through :func:`uavcb.env.run_mission`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy.optimize import brentq
+from torch import Tensor
+
+from uavcb.baselines.geometric import FORMATIONS
+from uavcb.env.core import Observation, UVAAEnv
+from uavcb.env.missions import PAPER_MISSION, Mission, run_mission
+from uavcb.physics import (
+    array_factor,
+    array_power_integral,
+    direction_to,
+    elevation_angle_deg,
+    pairwise_distances,
+    steering_phases,
+)
+from uavcb.scenario import Scenario
+
+__all__ = [
+    "MissionFormation",
+    "LinkGeometry",
+    "PatternCut",
+    "PatternMap",
+    "AngularMap",
+    "BeamPattern",
+    "mission_formations",
+    "link_geometry",
+    "pattern_cut",
+    "pattern_map",
+    "angular_map",
+    "beam_pattern",
+    "formation_pattern",
+]
+
+_DTYPE = torch.float64
+_DB_FLOOR = -80.0
+"""Patterns are clipped below this level [dB] (nulls are -inf)."""
+_HALF_POWER_DB = 10.0 * math.log10(0.5)
+"""The "-3 dB" level of the beam width: half power, -3.0103 dB."""
+
+
+# ----------------------------------------------------------------------------- formations
+
+
+@dataclass(frozen=True, kw_only=True)
+class MissionFormation:
+    """The formation one method flies on one leg of a mission (float64, CPU)."""
+
+    method: str
+    """``"LAA"``, ``"RAA"`` or the trained run's algorithm name."""
+    leg: int
+    """Mission leg, 1-based (leg k serves BS k)."""
+    positions_m: Tensor
+    """``[N, 3]`` hover positions [m]."""
+    weights: Tensor
+    """``[N]`` excitation current weights in [0, 1]."""
+    bs_position_m: Tensor
+    """``[3]`` the BS served on this leg [m]."""
+    scenario: Scenario
+    """The scenario the formation was flown in."""
+    rate_bps: float
+    """Rate of the leg as the environment computed it [bit/s]."""
+    gain: float
+    """Array gain of the leg as the environment computed it (linear)."""
+
+
+def _fly(
+    env: UVAAEnv, act: object, mission: Mission, method: str, scenario: Scenario
+) -> list[MissionFormation]:
+    with torch.no_grad():
+        infos = run_mission(env, act, mission)  # type: ignore[arg-type]
+    bs = mission.bs_tensor(env)
+    return [
+        MissionFormation(
+            method=method,
+            leg=leg + 1,
+            positions_m=info["positions"][0].to("cpu", _DTYPE),
+            weights=info["weights"][0].to("cpu", _DTYPE),
+            bs_position_m=bs[leg].to("cpu", _DTYPE),
+            scenario=scenario,
+            rate_bps=float(info["rate_bps"][0]),
+            gain=float(info["gain"][0]),
+        )
+        for leg, info in enumerate(infos)
+    ]
+
+
+def mission_formations(
+    source: str | Path, mission: Mission = PAPER_MISSION, scenario: Scenario | None = None
+) -> list[MissionFormation]:
+    """The formations ``source`` flies on every leg of ``mission``.
+
+    Args:
+        source: ``"laa"`` or ``"raa"`` (a geometric baseline in ``scenario``), or a run
+            directory (its trained policy with deterministic actions, in the run's scenario).
+        mission: the mission (default the paper's two-BS mission).
+        scenario: the scenario of a geometric baseline (default the paper's); ignored for a run.
+
+    Returns:
+        One :class:`MissionFormation` per leg.
+
+    Raises:
+        ValueError: ``source`` is neither a formation name nor a run directory.
+    """
+    from uavcb.evaluate import formation_policy
+    from uavcb.train import load_learner, make_env
+
+    name = str(source)
+    if name.lower() in FORMATIONS:
+        scenario = scenario or Scenario()
+        env = UVAAEnv(scenario, dtype=_DTYPE)
+        policy = formation_policy(env, name.lower())
+        return _fly(env, policy, mission, name.upper(), scenario)
+    run_dir = Path(source)
+    if not run_dir.is_dir():
+        raise ValueError(
+            f"formation must be one of {sorted(FORMATIONS)} or a run directory, got {name!r}"
+        )
+    config, learner = load_learner(run_dir)
+    env = make_env(config, 1, seed=config.eval_seed)
+
+    def act(observation: Observation) -> Tensor:
+        return learner.act(observation.obs, observation.state, deterministic=True).actions
+
+    return _fly(env, act, mission, config.algo, config.scenario)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LinkGeometry:
+    """The link of a formation to its BS, measured from the UVAA origin as the env does."""
+
+    theta_rad: Tensor
+    """Polar angle of the BS seen from the origin [rad] (> pi/2 for a ground BS)."""
+    phi_rad: Tensor
+    """Azimuth of the BS seen from the origin [rad]."""
+    distance_m: Tensor
+    """Origin-BS distance [m]."""
+    elevation_deg: Tensor
+    """Elevation angle of the link [deg] (paper Eq. 1)."""
+
+
+def link_geometry(positions_m: Tensor, bs_position_m: Tensor) -> LinkGeometry:
+    """Direction, distance and elevation of the BS seen from the centroid of ``positions_m``.
+
+    Args:
+        positions_m: ``[..., N, 3]`` UAV positions [m].
+        bs_position_m: ``[..., 3]`` BS position [m].
+    """
+    origin = positions_m.mean(dim=-2)
+    theta, phi, distance = direction_to(origin, bs_position_m)
+    height = origin[..., 2] - bs_position_m[..., 2]
+    horizontal = torch.linalg.vector_norm(bs_position_m[..., :2] - origin[..., :2], dim=-1)
+    return LinkGeometry(
+        theta_rad=theta,
+        phi_rad=phi,
+        distance_m=distance,
+        elevation_deg=elevation_angle_deg(height, horizontal),
+    )
+
+
+# ----------------------------------------------------------------------------- patterns
+
+
+@dataclass(frozen=True, kw_only=True)
+class PatternCut:
+    """A 1-D cut of the normalised pattern through the BS direction, with its metrics."""
+
+    axis: str
+    """``"theta"`` (theta varies at phi_BS) or ``"phi"`` (phi varies at theta_BS)."""
+    angle_rad: np.ndarray
+    """``[M]`` the varying angle [rad], increasing (the steering angle is one sample)."""
+    power_db: np.ndarray
+    """``[M]`` ``|AF|^2 / (sum I)^2`` [dB], clipped at -80 dB."""
+    steer_rad: float
+    """The BS direction on this axis [rad]."""
+    peak_rad: float
+    """Angle of the cut's maximum [rad] (with grating lobes: the one nearest the BS)."""
+    peak_gain: float
+    """``|AF|^2 / U_0`` at the cut's maximum (linear directivity, ``U_0 = I^T S I``)."""
+    main_lobe_rad: tuple[float, float]
+    """-3 dB edges of the main lobe [rad] (solved on the pattern, not the samples)."""
+    hpbw_rad: float
+    """Half-power (-3 dB) beam width in this angle [rad]."""
+    hpbw_arc_rad: float
+    """The same width as an arc on the unit sphere [rad] (phi cut: times sin theta_BS)."""
+    psl_db: float
+    """Peak side-lobe level: highest local maximum outside the main lobe [dB] (-inf: none)."""
+    psl_rad: float
+    """Angle of that side lobe [rad] (NaN: none)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class PatternMap:
+    """The normalised pattern over the hemisphere toward the ground, on a u-v grid."""
+
+    u: np.ndarray
+    """``[M]`` ``sin(theta) cos(phi)`` grid."""
+    v: np.ndarray
+    """``[M]`` ``sin(theta) sin(phi)`` grid."""
+    power_db: np.ndarray
+    """``[M, M]`` (rows: v, columns: u) ``|AF|^2 / (sum I)^2`` [dB]; NaN outside the disc."""
+    bs_uv: tuple[float, float]
+    """The BS direction in (u, v)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class AngularMap:
+    """The normalised pattern on a (theta, phi) grid around the BS direction."""
+
+    theta_rad: np.ndarray
+    """``[M]`` polar angles [rad]."""
+    phi_rad: np.ndarray
+    """``[M]`` azimuths [rad]."""
+    power_db: np.ndarray
+    """``[M, M]`` (rows: theta, columns: phi) ``|AF|^2 / (sum I)^2`` [dB]."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class BeamPattern:
+    """Cuts and map of one steered formation."""
+
+    theta_cut: PatternCut
+    """Theta varies at phi = phi_BS."""
+    phi_cut: PatternCut
+    """Phi varies at theta = theta_BS."""
+    uv_map: PatternMap
+    """The lower hemisphere."""
+    local_map: AngularMap
+    """A (theta, phi) window around the BS: 3 -3 dB widths of each cut on either side."""
+    theta_bs_rad: float
+    """Polar angle of the BS [rad]."""
+    phi_bs_rad: float
+    """Azimuth of the BS [rad]."""
+    gain: float
+    """Closed-form gain toward the BS, ``(sum I)^2 / (I^T S I)`` (linear)."""
+    aperture_m: float
+    """Largest distance between two UAVs [m]."""
+    wavelength_m: float
+    """Carrier wavelength [m]."""
+
+
+def _normalised_power(
+    positions: Tensor,
+    weights: Tensor,
+    phases: Tensor,
+    theta: Tensor,
+    phi: Tensor,
+    wavelength: float,
+) -> Tensor:
+    """``|AF|^2 / (sum I)^2`` at the directions ``[M]``."""
+    af = array_factor(positions, weights, phases, theta, phi, wavelength)
+    return (af.real.square() + af.imag.square()) / weights.sum().square()
+
+
+def _to_db(power: np.ndarray) -> np.ndarray:
+    with np.errstate(divide="ignore"):
+        return np.maximum(10.0 * np.log10(power), _DB_FLOOR)
+
+
+def _cut_metrics(
+    angle: np.ndarray,
+    db: np.ndarray,
+    steer_index: int,
+    periodic: bool,
+    db_at: Callable[[float], float],
+) -> tuple[float, tuple[float, float], float, float]:
+    """Main-lobe peak angle, -3 dB edges, PSL (relative to that peak) and its angle of a cut.
+
+    The -3 dB edges are bracketed by the samples and then solved on the pattern itself
+    (``db_at``, Brent's method), so their accuracy does not depend on the sampling.
+
+    A periodic cut is first rotated so that the steering sample sits in the middle, with its
+    angles unwrapped around it; the search then never crosses the wrap.
+    """
+    m = angle.size
+    if periodic:
+        period = 2.0 * math.pi
+        shift = m // 2 - steer_index
+        steer = angle[steer_index]
+        angle = steer + np.mod(np.roll(angle, shift) - steer + period / 2, period) - period / 2
+        db = np.roll(db, shift)
+        steer_index = m // 2
+    peak = steer_index  # climb to the top of the lobe that holds the steering direction
+    for step in (1, -1):
+        while 0 <= peak + step < m and db[peak + step] > db[peak]:
+            peak += step
+    level = db[peak] + _HALF_POWER_DB
+    edges, bounds = [], []
+    for step in (-1, 1):
+        i = peak
+        while 0 <= i + step < m and db[i + step] >= level:
+            i += step
+        j = i + step
+        if 0 <= j < m:  # interpolate the crossing in dB between samples i and j
+            low, high = sorted((float(angle[i]), float(angle[j])))
+            edges.append(brentq(lambda a: db_at(a) - level, low, high, xtol=1e-13))
+        else:
+            edges.append(float(angle[i]))
+        while 0 <= i + step < m and db[i + step] <= db[i]:  # on to the first minimum
+            i += step
+        bounds.append(i)
+    left, right = np.roll(db, 1), np.roll(db, -1)
+    if not periodic:
+        left[0], right[-1] = -np.inf, -np.inf
+    side = (db >= left) & (db >= right)
+    side[bounds[0] : bounds[1] + 1] = False
+    if not side.any():
+        return float(angle[peak]), (edges[0], edges[1]), -math.inf, math.nan
+    lobe = int(np.flatnonzero(side)[np.argmax(db[side])])
+    psl_angle = math.remainder(float(angle[lobe]), 2 * math.pi) if periodic else float(angle[lobe])
+    return float(angle[peak]), (edges[0], edges[1]), float(db[lobe] - db[peak]), psl_angle
+
+
+def _samples(count_hint: int, low: float, high: float, steer: float, endpoint: bool) -> np.ndarray:
+    grid = np.linspace(low, high, count_hint, endpoint=endpoint)
+    return np.unique(np.append(grid, steer))
+
+
+def pattern_cut(
+    positions_m: Tensor,
+    weights: Tensor,
+    theta_bs_rad: float,
+    phi_bs_rad: float,
+    wavelength_m: float,
+    axis: str,
+    num_points: int | None = None,
+) -> PatternCut:
+    """A cut of the pattern of the formation steered to (theta_BS, phi_BS), with its metrics.
+
+    Args:
+        positions_m: ``[N, 3]`` UAV positions [m].
+        weights: ``[N]`` excitation current weights, >= 0, not all 0.
+        theta_bs_rad: polar angle of the steering direction [rad].
+        phi_bs_rad: azimuth of the steering direction [rad].
+        wavelength_m: carrier wavelength [m].
+        axis: ``"theta"`` or ``"phi"``.
+        num_points: samples of the cut (theta: over pi, phi: over 2 pi); default 20 per
+            ``lambda / aperture`` rad (the beam-width scale, ~18 per -3 dB width), between
+            4001 and 400001.
+
+    Returns:
+        :class:`PatternCut`.
+    """
+    if axis not in ("theta", "phi"):
+        raise ValueError(f"axis must be 'theta' or 'phi', got {axis!r}")
+    positions = positions_m.to(_DTYPE)
+    weights = weights.to(_DTYPE)
+    if not bool((weights >= 0).all()) or float(weights.sum()) <= 0:
+        raise ValueError("weights must be >= 0 and not all 0")
+    span = math.pi if axis == "theta" else 2.0 * math.pi
+    if num_points is None:
+        aperture = float(pairwise_distances(positions).max())
+        beam = wavelength_m / max(aperture, wavelength_m)
+        num_points = int(min(max(20 * span / beam, 4001), 400_001))
+    steer_theta = torch.tensor(theta_bs_rad, dtype=_DTYPE)
+    steer_phi = torch.tensor(phi_bs_rad, dtype=_DTYPE)
+    phases = steering_phases(positions, steer_theta, steer_phi, wavelength_m)
+    if axis == "theta":
+        angle = _samples(num_points, 0.0, math.pi, theta_bs_rad, endpoint=True)
+        theta = torch.from_numpy(angle)
+        phi = torch.full_like(theta, phi_bs_rad)
+        steer, arc = theta_bs_rad, 1.0
+    else:
+        wrapped = math.remainder(phi_bs_rad, 2 * math.pi)
+        angle = _samples(num_points, -math.pi, math.pi, wrapped, endpoint=False)
+        phi = torch.from_numpy(angle)
+        theta = torch.full_like(phi, theta_bs_rad)
+        steer, arc = wrapped, abs(math.sin(theta_bs_rad))
+    power = _normalised_power(positions, weights, phases, theta, phi, wavelength_m).numpy()
+    db = _to_db(power)
+    steer_index = int(np.argmin(np.abs(angle - steer)))
+
+    def db_at(value: float) -> float:
+        one = torch.tensor([value], dtype=_DTYPE)
+        other = torch.full_like(one, phi_bs_rad if axis == "theta" else theta_bs_rad)
+        at = (one, other) if axis == "theta" else (other, one)
+        return float(
+            _to_db(_normalised_power(positions, weights, phases, *at, wavelength_m).numpy())[0]
+        )
+
+    peak_rad, edges, psl, psl_rad = _cut_metrics(angle, db, steer_index, axis == "phi", db_at)
+    peak = int(np.argmin(np.abs(np.angle(np.exp(1j * (angle - peak_rad))))))
+    average = float(array_power_integral(positions, weights, phases, wavelength_m))
+    peak_gain = float(power[peak]) * float(weights.sum()) ** 2 / average
+    width = edges[1] - edges[0]
+    return PatternCut(
+        axis=axis,
+        angle_rad=angle,
+        power_db=db,
+        steer_rad=steer,
+        peak_rad=float(angle[peak]),
+        peak_gain=peak_gain,
+        main_lobe_rad=edges,
+        hpbw_rad=width,
+        hpbw_arc_rad=width * arc,
+        psl_db=psl,
+        psl_rad=psl_rad,
+    )
+
+
+def pattern_map(
+    positions_m: Tensor,
+    weights: Tensor,
+    theta_bs_rad: float,
+    phi_bs_rad: float,
+    wavelength_m: float,
+    resolution: int = 401,
+) -> PatternMap:
+    """The normalised pattern over the lower hemisphere on a ``resolution^2`` u-v grid.
+
+    Args:
+        positions_m: ``[N, 3]`` UAV positions [m].
+        weights: ``[N]`` excitation current weights.
+        theta_bs_rad: polar angle of the steering direction [rad].
+        phi_bs_rad: azimuth of the steering direction [rad].
+        wavelength_m: carrier wavelength [m].
+        resolution: grid points per axis (u and v in [-1, 1]).
+    """
+    if resolution < 3:
+        raise ValueError(f"resolution must be >= 3, got {resolution}")
+    positions = positions_m.to(_DTYPE)
+    weights = weights.to(_DTYPE)
+    phases = steering_phases(
+        positions,
+        torch.tensor(theta_bs_rad, dtype=_DTYPE),
+        torch.tensor(phi_bs_rad, dtype=_DTYPE),
+        wavelength_m,
+    )
+    axis = np.linspace(-1.0, 1.0, resolution)
+    u, v = np.meshgrid(axis, axis)
+    rho2 = u**2 + v**2
+    inside = rho2 <= 1.0
+    theta = np.pi - np.arcsin(np.sqrt(np.minimum(rho2, 1.0)))  # cos(theta) <= 0
+    phi = np.arctan2(v, u)
+    db = np.full(u.shape, np.nan)
+    power = np.empty(int(inside.sum()))
+    flat_theta, flat_phi = theta[inside], phi[inside]
+    chunk = 1 << 15
+    for start in range(0, power.size, chunk):
+        part = slice(start, start + chunk)
+        power[part] = _normalised_power(
+            positions,
+            weights,
+            phases,
+            torch.from_numpy(flat_theta[part]),
+            torch.from_numpy(flat_phi[part]),
+            wavelength_m,
+        ).numpy()
+    db[inside] = _to_db(power)
+    sin_theta = math.sin(theta_bs_rad)
+    return PatternMap(
+        u=axis,
+        v=axis,
+        power_db=db,
+        bs_uv=(sin_theta * math.cos(phi_bs_rad), sin_theta * math.sin(phi_bs_rad)),
+    )
+
+
+def angular_map(
+    positions_m: Tensor,
+    weights: Tensor,
+    theta_bs_rad: float,
+    phi_bs_rad: float,
+    wavelength_m: float,
+    half_widths_rad: tuple[float, float],
+    resolution: int = 201,
+) -> AngularMap:
+    """The normalised pattern on a (theta, phi) grid centred on the steering direction.
+
+    Args:
+        positions_m: ``[N, 3]`` UAV positions [m].
+        weights: ``[N]`` excitation current weights.
+        theta_bs_rad: polar angle of the steering direction [rad].
+        phi_bs_rad: azimuth of the steering direction [rad].
+        wavelength_m: carrier wavelength [m].
+        half_widths_rad: half extents of the window in theta and phi [rad].
+        resolution: grid points per axis.
+    """
+    positions = positions_m.to(_DTYPE)
+    weights = weights.to(_DTYPE)
+    phases = steering_phases(
+        positions,
+        torch.tensor(theta_bs_rad, dtype=_DTYPE),
+        torch.tensor(phi_bs_rad, dtype=_DTYPE),
+        wavelength_m,
+    )
+    half_theta, half_phi = half_widths_rad
+    theta = np.linspace(
+        max(theta_bs_rad - half_theta, 0.0), min(theta_bs_rad + half_theta, math.pi), resolution
+    )
+    phi = np.linspace(
+        phi_bs_rad - min(half_phi, math.pi), phi_bs_rad + min(half_phi, math.pi), resolution
+    )
+    grid_theta, grid_phi = np.meshgrid(theta, phi, indexing="ij")
+    power = _normalised_power(
+        positions,
+        weights,
+        phases,
+        torch.from_numpy(grid_theta.reshape(-1)),
+        torch.from_numpy(grid_phi.reshape(-1)),
+        wavelength_m,
+    ).numpy()
+    return AngularMap(
+        theta_rad=theta, phi_rad=phi, power_db=_to_db(power).reshape(grid_theta.shape)
+    )
+
+
+def beam_pattern(
+    positions_m: Tensor,
+    weights: Tensor,
+    bs_position_m: Tensor,
+    wavelength_m: float,
+    num_points: int | None = None,
+    resolution: int = 401,
+) -> BeamPattern:
+    """Both cuts and the u-v map of a formation steered to a BS (seen from its centroid).
+
+    Args:
+        positions_m: ``[N, 3]`` UAV positions [m].
+        weights: ``[N]`` excitation current weights.
+        bs_position_m: ``[3]`` BS position [m].
+        wavelength_m: carrier wavelength [m].
+        num_points: samples per cut (see :func:`pattern_cut`).
+        resolution: u-v grid points per axis.
+    """
+    positions = positions_m.to(_DTYPE)
+    weights = weights.to(_DTYPE)
+    link = link_geometry(positions, bs_position_m.to(_DTYPE))
+    theta, phi = float(link.theta_rad), float(link.phi_rad)
+    cuts = {
+        axis: pattern_cut(positions, weights, theta, phi, wavelength_m, axis, num_points)
+        for axis in ("theta", "phi")
+    }
+    phases = steering_phases(positions, link.theta_rad, link.phi_rad, wavelength_m)
+    gain = float(weights.sum()) ** 2 / float(
+        array_power_integral(positions, weights, phases, wavelength_m)
+    )
+    half_widths = (3.0 * cuts["theta"].hpbw_rad, 3.0 * cuts["phi"].hpbw_rad)
+    return BeamPattern(
+        theta_cut=cuts["theta"],
+        phi_cut=cuts["phi"],
+        uv_map=pattern_map(positions, weights, theta, phi, wavelength_m, resolution),
+        local_map=angular_map(positions, weights, theta, phi, wavelength_m, half_widths),
+        theta_bs_rad=theta,
+        phi_bs_rad=phi,
+        gain=gain,
+        aperture_m=float(pairwise_distances(positions).max()),
+        wavelength_m=wavelength_m,
+    )
+
+
+def formation_pattern(
+    formation: MissionFormation, num_points: int | None = None, resolution: int = 401
+) -> BeamPattern:
+    """:func:`beam_pattern` of a mission formation toward its leg's BS."""
+    return beam_pattern(
+        formation.positions_m,
+        formation.weights,
+        formation.bs_position_m,
+        formation.scenario.channel.wavelength,
+        num_points,
+        resolution,
+    )
