@@ -16,8 +16,10 @@ mapped affinely to ``(x, y, z, I)`` in ``[-L/2, L/2]^2 x [H_min, H_max] x [0, 1]
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Literal, NamedTuple
+from functools import partial
+from typing import Any, Literal, NamedTuple
 
 import torch
 from torch import Tensor
@@ -83,19 +85,52 @@ class Observation(NamedTuple):
     """``[B, N, S]`` per-agent global states."""
 
 
-class StepResult(NamedTuple):
-    """Outcome of the slot."""
+class StepResult:
+    """Outcome of the slot.
 
-    obs: Tensor
-    """``[B, N, O]`` observations of the new formation toward the same BS."""
-    state: Tensor
-    """``[B, N, S]`` global states of the new formation."""
-    reward: Tensor
-    """``[B, N]`` per-agent rewards (paper Eq. 14)."""
-    done: Tensor
-    """``[B]`` bool, all True (one slot per episode)."""
-    info: dict[str, Tensor]
-    """Physical outcome per task (see :meth:`UVAAEnv.step`)."""
+    The observations of the new formation (what a next leg would start from; terminal for the
+    one-slot game) are computed on first access of ``obs`` / ``state`` only, which roughly
+    halves the cost of a step for callers that never read them. Unpacks like a tuple
+    ``obs, state, reward, done, info``.
+    """
+
+    __slots__ = ("reward", "done", "info", "_observe", "_observation")
+
+    def __init__(
+        self,
+        reward: Tensor,
+        done: Tensor,
+        info: dict[str, Tensor],
+        observe: Callable[[], Observation],
+    ) -> None:
+        self.reward = reward
+        """``[B, N]`` per-agent rewards (paper Eq. 14)."""
+        self.done = done
+        """``[B]`` bool, all True (one slot per episode)."""
+        self.info = info
+        """Physical outcome per task (see :meth:`UVAAEnv.step`)."""
+        self._observe = observe
+        self._observation: Observation | None = None
+
+    @property
+    def observation(self) -> Observation:
+        """Observations and global states of the new formation toward the same BS."""
+        if self._observation is None:
+            self._observation = self._observe()
+        return self._observation
+
+    @property
+    def obs(self) -> Tensor:
+        """``[B, N, O]`` observations of the new formation."""
+        return self.observation.obs
+
+    @property
+    def state(self) -> Tensor:
+        """``[B, N, S]`` global states of the new formation."""
+        return self.observation.state
+
+    def __iter__(self) -> Iterator[Any]:
+        return iter((self.obs, self.state, self.reward, self.done, self.info))
 
 
 class UVAAEnv:
@@ -344,9 +379,10 @@ class UVAAEnv:
         }
         self._last_formation = (positions, weights)
         self._stepped = True
-        obs, state = self.observe(positions, weights, task.bs_position, geo)
         done = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
-        return StepResult(obs, state, reward, done, info)
+        return StepResult(
+            reward, done, info, partial(self.observe, positions, weights, task.bs_position, geo)
+        )
 
     def next_leg(self, bs_position: Tensor) -> Observation:
         """Start the next leg of a mission: from the formation just flown, toward a new BS."""

@@ -331,10 +331,13 @@ def observe(
     geo = geometry(positions, bs_position, scenario) if geo is None else geo
     # Built from contiguous pieces in EnhancedLayout order (writes into strided slices of a
     # preallocated output are ~10x slower on CPU).
-    others = torch.stack(
-        ((geo.to_others / scenario.box_diagonal_m).clamp(max=1.0), _others_weights(weights)),
-        dim=-1,
-    ).flatten(start_dim=-2)  # [B, N, 2 (N-1)]: (d_ji, I_j) interleaved
+    # (d_ji, I_j) interleaved, [B, N, 2 (N-1)]: a complex tensor stores (real, imag) pairs, and
+    # building it is ~6x faster on CPU than stacking along a last axis of size 2.
+    others = torch.view_as_real(
+        torch.complex(
+            (geo.to_others / scenario.box_diagonal_m).clamp(max=1.0), _others_weights(weights)
+        )
+    ).flatten(start_dim=-2)
     reference = _normalised_box_coordinates(geo.reference, scenario)
     return torch.cat(
         (
