@@ -255,11 +255,11 @@ class HATRPO:
             old, old_lp = old_params[:, agent_slice], old_log_prob[:, agent_slice]
             self.last_compound_ratios.append(compound.clone())
             weighted_advantage = compound * advantages[:, agent_slice]  # M A, Eq. 21
-            result = self._trust_region_step(agent, obs, actions, old, old_lp, weighted_advantage)
+            result, new_lp = self._trust_region_step(
+                agent, obs, actions, old, old_lp, weighted_advantage
+            )
             self.actor.set_flat_agent_params(agent, result.params)
-            with torch.no_grad():  # M_{i_{1:k}} = M_{i_{1:k-1}} pi_new / pi_old, Eq. 22
-                new_lp = head.log_prob(self.actor.forward_agent(agent, obs), actions)
-                compound = compound * torch.exp(new_lp - old_lp)
+            compound = compound * torch.exp(new_lp - old_lp)  # M_{i_{1:k}}, Eq. 22
             kls.append(result.kl)
             fractions.append(result.step_fraction)
             accepted.append(float(result.accepted))
@@ -282,7 +282,7 @@ class HATRPO:
         old: Tensor,
         old_log_prob: Tensor,
         weighted_advantage: Tensor,
-    ) -> LineSearchResult:
+    ) -> tuple[LineSearchResult, Tensor]:
         """Agent ``agent``'s natural-gradient step and line search (Eq. 19-20).
 
         Args:
@@ -293,7 +293,8 @@ class HATRPO:
             weighted_advantage: ``[B, 1]`` compound ratio times advantage, ``M A``.
 
         Returns:
-            The line-search result; its ``params`` are to be loaded into the agent's rows.
+            The line-search result (its ``params`` are to be loaded into the agent's rows) and
+            the ``[B, 1]`` log-probabilities of ``actions`` under those parameters.
         """
         cfg, head = self.config, self.actor.head
         leaves = self.actor.agent_leaves(agent)
@@ -303,8 +304,12 @@ class HATRPO:
             params = leaves if flat is None else _unflatten(flat, leaves)
             return self.actor.forward_agent(agent, obs, params)
 
+        last_log_prob: list[Tensor] = []  # of the latest line-search candidate
+
         def surrogate_and_kl(new: Tensor) -> tuple[Tensor, Tensor]:
-            ratio = torch.exp(head.log_prob(new, actions) - old_log_prob)
+            log_prob = head.log_prob(new, actions)
+            last_log_prob[:] = [log_prob.detach()]
+            ratio = torch.exp(log_prob - old_log_prob)
             return (ratio * weighted_advantage).mean(), head.kl(old, new).mean()  # Eq. 19
 
         new = policy()
@@ -321,7 +326,7 @@ class HATRPO:
         def evaluate(flat: Tensor) -> tuple[Tensor, Tensor]:
             return surrogate_and_kl(policy(flat))
 
-        return backtracking_line_search(
+        result = backtracking_line_search(
             evaluate,
             flat_concat(parameters).detach(),
             step,
@@ -332,6 +337,9 @@ class HATRPO:
             decay=cfg.backtrack_decay,
             surrogate_old=float(surrogate.detach()),
         )
+        # The search stops at the accepted candidate, whose log-probabilities it just computed;
+        # a rejected step restores the old policy (ratio 1).
+        return result, last_log_prob[0] if result.accepted else old_log_prob
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict[str, Any]:

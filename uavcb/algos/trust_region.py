@@ -94,6 +94,13 @@ def conjugate_gradient(
     Returns:
         ``[n]`` approximate solution ``x`` (exact after ``n`` iterations in exact arithmetic).
     """
+    return _conjugate_gradient(fvp, b, iterations, residual_tol)[0]
+
+
+def _conjugate_gradient(
+    fvp: Callable[[Tensor], Tensor], b: Tensor, iterations: int, residual_tol: float
+) -> tuple[Tensor, Tensor]:
+    """:func:`conjugate_gradient` returning ``(x, r)`` with the residual ``r = b - F x``."""
     x = torch.zeros_like(b)
     residual = b.clone()
     direction = b.clone()
@@ -108,7 +115,7 @@ def conjugate_gradient(
         residual_sq_new = residual @ residual
         direction = residual + (residual_sq_new / residual_sq) * direction
         residual_sq = residual_sq_new
-    return x
+    return x, residual
 
 
 def fisher_vector_product(
@@ -218,8 +225,8 @@ def natural_step(
     Returns:
         ``[n]`` step in parameter space.
     """
-    direction = conjugate_gradient(fvp, gradient, cg_iterations)
-    curvature = direction @ fvp(direction)
+    direction, residual = _conjugate_gradient(fvp, gradient, cg_iterations, 1e-10)
+    curvature = direction @ (gradient - residual)  # s^T F s, as F s = g - r: no extra product
     scale = torch.sqrt(2.0 * max_kl / curvature.clamp_min(torch.finfo(curvature.dtype).tiny))
     return scale * direction
 
