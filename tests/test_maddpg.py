@@ -8,8 +8,10 @@ gradient, and a float64 learner restored from a checkpoint for exact resume.
 from __future__ import annotations
 
 import copy
+import csv
 import io
 import math
+from pathlib import Path
 
 import pytest
 import torch
@@ -19,7 +21,7 @@ from uavcb.algos.maddpg import MADDPG, MADDPGConfig, soft_update, td_target
 from uavcb.algos.replay import ReplayBuffer
 from uavcb.env.core import ACTION_DIM, UVAAEnv
 from uavcb.scenario import Scenario
-from uavcb.train import build_config, build_learner, evaluate_on_tasks, make_env
+from uavcb.train import build_config, build_learner, evaluate_on_tasks, make_env, train
 
 DTYPE = torch.float64
 NUM_UAVS = 3
@@ -328,6 +330,56 @@ def test_state_dict_round_trip_acts_and_updates_identically(critic_input: str) -
     )
 
 
+class _Interrupted(Exception):
+    """Stands for a crash in the middle of training."""
+
+
+def _metrics(run_dir: Path) -> list[dict[str, str]]:
+    """metrics.csv rows without the wall-time columns."""
+    with (run_dir / "metrics.csv").open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    return [
+        {k: v for k, v in row.items() if not k.startswith("timers/") and "per_s" not in k}
+        for row in rows
+    ]
+
+
+def test_training_loop_resume_reproduces_an_uninterrupted_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Checkpoints hold buffer, targets, optimisers and RNG: a resumed run logs the same CSV."""
+    overrides = [
+        f"runs_dir={tmp_path}",
+        "epochs=6",
+        "eval_every=2",
+        "checkpoint_every=3",
+        "scenario.num_uavs=3",
+        "tasks_per_epoch=32",
+        "eval_tasks=32",
+        "learner.hidden_sizes=[8,8]",
+        "learner.batch_size=16",
+        "learner.updates_per_epoch=2",
+        "learner.warmup_transitions=64",  # epoch 0 only fills the buffer (NaN losses)
+    ]
+    straight = train(build_config("maddpg", None, [*overrides, "name=straight"]), progress=False)
+    config = build_config("maddpg", None, [*overrides, "name=resumed"])
+    original_update = MADDPG.update
+
+    def failing_update(self: MADDPG, rollout: Rollout) -> dict[str, float]:
+        if len(self.buffer) == 4 * 32:
+            raise _Interrupted  # the update of epoch 4 never finishes
+        return original_update(self, rollout)
+
+    monkeypatch.setattr(MADDPG, "update", failing_update)
+    with pytest.raises(_Interrupted):
+        train(config, progress=False)
+    monkeypatch.setattr(MADDPG, "update", original_update)
+    train(config, resume=True, progress=False)
+    rows = _metrics(config.run_dir)
+    assert rows == _metrics(straight)
+    assert rows[0]["losses/critic_loss"] == "nan" and rows[1]["losses/critic_loss"] != "nan"
+
+
 # ----------------------------------------------------------------------------- learning
 def _learning_curve(overrides: list[str], epochs: int) -> tuple[dict[str, float], dict[str, float]]:
     """Deterministic eval metrics of the initial and the trained policy on fixed tasks."""
@@ -356,7 +408,9 @@ def _learning_curve(overrides: list[str], epochs: int) -> tuple[dict[str, float]
 
 
 def test_maddpg_learns_small_scenario() -> None:
-    # Measured: see the report in the module docstring of uavcb.algos.maddpg.
+    # Measured (seeds 0-2, ~0.1 s an epoch): initial eval reward 53-56 (every UAV near the box
+    # centre: d_min penalties, 6 violated pairs), 89.1-89.7 after 40 epochs (4 random-action
+    # warm-up epochs), +34 to +36; violated pairs 6 -> 0.
     initial, final = _learning_curve(
         [
             "scenario.num_uavs=4",
@@ -368,7 +422,7 @@ def test_maddpg_learns_small_scenario() -> None:
         ],
         epochs=40,
     )
-    assert final["eval/reward"] - initial["eval/reward"] > 15.0, (initial, final)
+    assert final["eval/reward"] - initial["eval/reward"] > 20.0, (initial, final)
     assert final["eval/violations"] < 0.2 * initial["eval/violations"], (initial, final)
 
 

@@ -28,6 +28,7 @@ import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import NoReturn
 
@@ -540,6 +541,23 @@ def _add_reproduce_command(commands: argparse._SubParsersAction) -> argparse._Su
     return reproduce.add_subparsers(dest="study", metavar="STUDY", required=True)
 
 
+def _add_learning_studies(studies: argparse._SubParsersAction) -> None:
+    """``uavcb reproduce convergence|energy|table3|ablation|hyperparameters|all``: sweeps."""
+    from uavcb.experiments.reproduce import ALL, ALL_DESCRIPTION, EXPERIMENTS, add_arguments
+
+    for name in (*EXPERIMENTS, ALL):
+        description = ALL_DESCRIPTION if name == ALL else EXPERIMENTS[name].description
+        sub = studies.add_parser(name, help=description, description=description)
+        add_arguments(sub, positional=False)
+        sub.set_defaults(handler=partial(_learning_study, name=name))
+
+
+def _learning_study(args: argparse.Namespace, name: str) -> None:
+    from uavcb.experiments.reproduce import run_from_args
+
+    print(f"results in {run_from_args(args, name)}")
+
+
 def _add_physical_studies(studies: argparse._SubParsersAction) -> None:
     """``uavcb reproduce phase-error`` and ``uavcb reproduce sync-energy``."""
     phase_error = studies.add_parser(
@@ -612,7 +630,9 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_learning_commands(commands)
     _add_figure_command(commands)
-    _add_physical_studies(_add_reproduce_command(commands))
+    studies = _add_reproduce_command(commands)
+    _add_learning_studies(studies)
+    _add_physical_studies(studies)
     _add_plot_command(commands)
     return parser
 
@@ -650,7 +670,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     except SystemExit as exit_request:  # --help and --version
         return int(exit_request.code or 0)
-    except OSError as error:
+    except (OSError, RuntimeError) as error:  # unwritable output, failed sweep cells
         print(f"uavcb: error: {_one_line(error)}", file=sys.stderr)
         return EXIT_IO
     finally:

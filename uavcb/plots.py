@@ -16,11 +16,18 @@ from pathlib import Path
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.ticker import FixedFormatter, FixedLocator, MaxNLocator, NullFormatter
+from matplotlib.ticker import (
+    FixedFormatter,
+    FixedLocator,
+    FuncFormatter,
+    MaxNLocator,
+    NullFormatter,
+)
 
 __all__ = [
     "DPI",
     "PALETTE",
+    "palette_for",
     "plot_beam_pattern",
     "plot_flight_paths_3d",
     "plot_formations_top_view",
@@ -292,8 +299,25 @@ def _methods(rows: Rows, key: str = "method") -> list[str]:
     return list(dict.fromkeys(str(row[key]) for row in rows))
 
 
-def _colors(methods: Sequence[str]) -> dict[str, str]:
-    return {method: PALETTE[index % len(PALETTE)] for index, method in enumerate(methods)}
+def _colors(methods: Sequence[str], given: Mapping[str, str] | None = None) -> dict[str, str]:
+    """``given`` colours where named, else :data:`PALETTE` in order of first appearance."""
+    return {
+        method: (given or {}).get(method, PALETTE[index % len(PALETTE)])
+        for index, method in enumerate(methods)
+    }
+
+
+def palette_for(methods: Sequence[str]) -> dict[str, str]:
+    """:data:`PALETTE` colours by place in ``methods``: pass the result as ``colors=`` so that a
+    method keeps its colour in every figure, whatever subset a figure draws."""
+    return _colors(methods)
+
+
+def _legend_columns(labels: Sequence[str], width_in: float, most: int = 3) -> int:
+    """Legend columns (at most ``most``) whose labels fit ``width_in`` at 8.5 pt."""
+    longest = max((len(label) for label in labels), default=1)
+    per_column_in = 0.068 * longest + 0.55  # ~0.068 in per character plus the line sample
+    return max(1, min(most, len(labels), int(width_in // per_column_in)))
 
 
 def _grid(count: int, max_columns: int) -> tuple[int, int]:
@@ -309,6 +333,7 @@ def plot_learning_curves(
     title: str | None = None,
     xlabel: str = "Epoch",
     log_y: bool = False,
+    colors: Mapping[str, str] | None = None,
 ) -> tuple[Path, Path]:
     """Learning curves of several methods on one axes: mean over seeds, shaded 95 % band.
 
@@ -320,13 +345,15 @@ def plot_learning_curves(
         title: axes title.
         xlabel: x-axis label.
         log_y: logarithmic y axis (ignored when a value is not positive).
+        colors: method -> colour (the same method, the same colour in every figure); others
+            take :data:`PALETTE` in order.
 
     Returns:
         ``(png_path, csv_path)``.
     """
     figure, axes = _new_axes()
     methods = _methods(rows)
-    colors = _colors(methods)
+    palette = _colors(methods, colors)
     positive = all(float(row["ci_low"]) > 0 for row in rows)  # type: ignore[arg-type]
     for index, method in enumerate(methods):
         mine = [row for row in rows if row["method"] == method]
@@ -336,35 +363,41 @@ def plot_learning_curves(
             epochs,
             _column(mine, "ci_low"),
             _column(mine, "ci_high"),
-            color=colors[method],
+            color=palette[method],
             alpha=0.18,
             linewidth=0,
         )
         axes.plot(
             epochs,
             _column(mine, "mean"),
-            color=colors[method],
+            color=palette[method],
             linestyle=_LINESTYLES[index // len(PALETTE) % len(_LINESTYLES)],
             linewidth=1.7,
             label=f"{method} (n = {seeds})",
         )
     if log_y and positive and rows:
         axes.set_yscale("log")
+        plain = FuncFormatter(lambda value, _: f"{value:g}")
+        axes.yaxis.set_major_formatter(plain)
+        axes.yaxis.set_minor_formatter(plain)
+        axes.tick_params(axis="y", which="minor", labelsize=7.5)
     if rows:
         epochs = _column(rows, "epoch")
         axes.set_xlim(min(epochs), max(epochs))
-        axes.xaxis.set_major_locator(MaxNLocator(integer=True))
+        axes.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 2.5, 5, 10]))
     axes.set_xlabel(xlabel)
     axes.set_ylabel(ylabel)
     if title:
         axes.set_title(title, fontsize=10)
     if methods:
-        axes.legend(
-            loc="best",
+        labels = [f"{method} (n = 0)" for method in methods]
+        figure.legend(
+            loc="outside lower center",
+            ncols=_legend_columns(labels, _FIGSIZE_IN[0]),
             fontsize=8.5,
-            title="mean over seeds, 95 % bootstrap CI",
+            title="mean over seeds, shaded: 95 % bootstrap CI",
             title_fontsize=8,
-            framealpha=0.9,
+            frameon=False,
         )
     return _save(figure, rows, png_path)
 
@@ -376,6 +409,7 @@ def plot_interval_estimates(
     title: str | None = None,
     xlabel: str | None = None,
     reference_label: str = "paper",
+    colors: Mapping[str, str] | None = None,
 ) -> tuple[Path, Path]:
     """Point estimates with their confidence intervals, one panel per quantity (rliable style).
 
@@ -390,13 +424,14 @@ def plot_interval_estimates(
         title: figure title.
         xlabel: x-axis label of every panel (the quantity with its unit).
         reference_label: legend label of the reference marks.
+        colors: method -> colour; others take :data:`PALETTE` in order.
 
     Returns:
         ``(png_path, csv_path)``.
     """
     panels = _methods(rows, "panel")
     methods = _methods(rows)
-    colors = _colors(methods)
+    palette = _colors(methods, colors)
     figure = Figure(
         figsize=(3.0 * max(len(panels), 1) + 1.2, 0.42 * len(methods) + 1.5),
         layout="constrained",
@@ -418,13 +453,13 @@ def plot_interval_estimates(
                 width if width > 0 else 0.0,
                 left=low,
                 height=0.62,
-                color=colors[method],
+                color=palette[method],
                 alpha=0.55,
             )
             axes.plot(
                 [estimate, estimate],
                 [position - 0.31, position + 0.31],
-                color=colors[method],
+                color=palette[method],
                 linewidth=2.2,
             )
             reference = float(row.get("reference", math.nan))  # type: ignore[arg-type]
@@ -461,6 +496,7 @@ def plot_flight_paths_3d(
     *,
     stages: Sequence[str],
     bs_xy_m: Sequence[tuple[float, float]] = (),
+    z_range_m: tuple[float, float] | None = None,
     title: str | None = None,
     max_columns: int = 4,
 ) -> tuple[Path, Path]:
@@ -475,6 +511,7 @@ def plot_flight_paths_3d(
         png_path: where to save the PNG; the CSV goes beside it.
         stages: stage names in flight order (legend text as given).
         bs_xy_m: horizontal BS positions [m], one per leg after the first stage.
+        z_range_m: altitude range of every panel [m] (e.g. H_min, H_max); default the data's.
         title: figure title.
         max_columns: panels per row.
 
@@ -504,7 +541,7 @@ def plot_flight_paths_3d(
                 if here in points and there in points:
                     (x0, y0, z0), (x1, y1, z1) = points[here], points[there]
                     axes.plot([x0, x1, x1], [y0, y1, y1], [z0, z0, z1], color="0.6", linewidth=0.7)
-        low_z = min(_column(rows, "z_m"))
+        low_z = min(_column(rows, "z_m")) if z_range_m is None else z_range_m[0]
         for position, stage in enumerate(stages):
             at = [row for row in mine if row["stage"] == stage]
             axes.scatter(
@@ -534,11 +571,14 @@ def plot_flight_paths_3d(
             )
         axes.set_xlim(-reach, reach)
         axes.set_ylim(-reach, reach)
+        if z_range_m is not None:
+            axes.set_zlim(*z_range_m)
         axes.set_box_aspect((1.0, 1.0, 0.55))
         axes.set_title(method, fontsize=9.5)
         axes.set_xlabel("x (m)", fontsize=8, labelpad=-2)
         axes.set_ylabel("y (m)", fontsize=8, labelpad=-2)
         axes.set_zlabel("z (m)", fontsize=8, labelpad=-2)
+        axes.zaxis.set_major_locator(MaxNLocator(nbins=4))
         axes.tick_params(labelsize=6.5, pad=-1)
         axes.view_init(elev=24, azim=-60)
     if title:
@@ -635,22 +675,27 @@ def plot_formations_top_view(
             linestyle="--",
         )
         if bs_xy_m is not None:
+            # A compass in the top-left corner (equal aspect: directions are true).
             norm = math.hypot(*bs_xy_m) or 1.0
             ux, uy = bs_xy_m[0] / norm, bs_xy_m[1] / norm
+            centre = (0.13, 0.87)
             axes.annotate(
                 "",
-                xy=(0.97 * half * ux, 0.97 * half * uy),
-                xytext=(0.6 * half * ux, 0.6 * half * uy),
-                arrowprops={"arrowstyle": "->", "color": PALETTE[4], "linewidth": 1.6},
+                xy=(centre[0] + 0.08 * ux, centre[1] + 0.08 * uy),
+                xytext=(centre[0] - 0.08 * ux, centre[1] - 0.08 * uy),
+                xycoords="axes fraction",
+                arrowprops={"arrowstyle": "-|>", "color": PALETTE[4], "linewidth": 1.6},
+                zorder=5,
             )
             axes.text(
-                0.5 * half * ux,
-                0.5 * half * uy,
+                centre[0],
+                centre[1] - 0.13,
                 "to BS",
+                transform=axes.transAxes,
                 color=PALETTE[4],
                 fontsize=8,
                 ha="center",
-                va="center",
+                va="top",
             )
         axes.set_xlim(-1.08 * half, 1.08 * half)
         axes.set_ylim(-1.08 * half, 1.08 * half)

@@ -52,8 +52,8 @@ class MADDPGConfig:
     """Hidden widths of actors and critics (Lowe et al.: 2 x 64 ReLU; the paper's 2 x 64)."""
     actor_output_gain: float = 0.01
     """Orthogonal-init gain of the actor output layer: initial actions ~0.5 (as HATRPO)."""
-    actor_lr: float = 1e-3
-    """Adam learning rate of the actors (Lowe et al. 1e-2 on MPE; DDPG 1e-4)."""
+    actor_lr: float = 1e-4
+    """Adam learning rate of the actors (DDPG 1e-4; Lowe et al. 1e-2 on MPE, unstable here)."""
     critic_lr: float = 1e-3
     """Adam learning rate of the critics (DDPG 1e-3)."""
     gamma: float = 0.95
@@ -66,12 +66,14 @@ class MADDPGConfig:
     """Replay capacity in joint transitions (one task's slot each): 500 epochs of 200 tasks."""
     batch_size: int = 1024
     """Minibatch of joint transitions per gradient step (Lowe et al. 1024)."""
-    updates_per_epoch: int = 20
-    """Gradient steps (critic, actor, targets) per training epoch."""
+    updates_per_epoch: int = 5
+    """Gradient steps (critic, actor, targets) per epoch: 25.6 draws per new transition at 200
+    tasks (Lowe et al.: one 1024-step per 100 env steps, ~10); 10 or 20 learned no better."""
     warmup_transitions: int = 1000
     """Uniform random actions and no updates until the buffer holds this many transitions."""
     exploration_std: float = 0.1
-    """Std of the Gaussian exploration noise, action units; noisy actions clipped to [0, 1]."""
+    """Std of the Gaussian exploration noise, action units (0.1: 10 m across the paper's 100 m
+    box, 2 m in height; CleanRL DDPG 0.1); noisy actions are clipped to [0, 1]."""
     max_grad_norm: float = 0.5
     """Max norm of each agent's actor and critic gradient (openai/maddpg: 0.5)."""
     critic_input: str = "observations"

@@ -1,0 +1,189 @@
+"""Sweeps (``uavcb.experiments.sweep``): skip finished cells, resume interrupted ones, report
+failures, and run cells on worker processes, Ray and submitit.
+
+Cells are tiny runs (N = 3, 3-4 epochs of 16 tasks, 8-unit networks): a fraction of a second
+each in this process; the subprocess backends add their start-up (torch import) on top.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from uavcb.algos.hatrpo import HATRPO
+from uavcb.experiments.hyperparameters import VARIANTS as HYPERPARAMETER_VARIANTS
+from uavcb.experiments.sweep import (
+    PRESETS,
+    Cell,
+    Execution,
+    Sweep,
+    SweepFailed,
+    Variant,
+    cell_lock,
+    cell_status,
+    grid_cells,
+    run_cell,
+    run_sweep,
+)
+
+TINY = PRESETS["tiny"].overrides
+
+
+class _Interrupted(Exception):
+    """Stands for a crash in the middle of a run."""
+
+
+def _cells(*specs: tuple[str, int], extra: tuple[str, ...] = ()) -> tuple[Cell, ...]:
+    return tuple(
+        Cell(name=f"{algo}-s{seed}", algo=algo, overrides=(*TINY, *extra), seed=seed)
+        for algo, seed in specs
+    )
+
+
+def _mtimes(sweep_dir: Path) -> dict[str, float]:
+    return {path.parent.name: path.stat().st_mtime_ns for path in sweep_dir.glob("*/metrics.csv")}
+
+
+def _finished(run_dir: str | Path) -> bool:
+    path = Path(run_dir) / "summary.json"
+    return path.is_file() and "finished" in json.loads(path.read_text())
+
+
+def test_serial_sweep_trains_every_cell_then_skips_them(tmp_path: Path) -> None:
+    sweep = Sweep("s", _cells(("ippo", 0), ("ippo", 1), ("hatrpo-ucb", 0)))
+    first = run_sweep(sweep, tmp_path, Execution(backend="serial"), progress=False)
+    assert [r.outcome for r in first.results] == ["trained"] * 3
+    assert all(_finished(r.run_dir) for r in first.results)
+    assert all(r.pid == os.getpid() for r in first.results)
+    before = _mtimes(tmp_path / "s")
+
+    second = run_sweep(sweep, tmp_path, Execution(backend="serial"), progress=False)
+    assert [r.outcome for r in second.results] == ["skipped"] * 3
+    assert _mtimes(tmp_path / "s") == before  # nothing was written again
+
+
+def test_interrupted_cell_resumes_and_finished_cells_are_skipped(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Checkpoints every 2 epochs of 4; the HATRPO-UCB cell crashes in its third update.
+    extra = ("epochs=4", "checkpoint_every=2")
+    sweep = Sweep("s", _cells(("ippo", 0), ("hatrpo-ucb", 0), extra=extra))
+    original = HATRPO.update
+    calls = {"n": 0}
+
+    def crashing_update(self: HATRPO, rollout: object) -> dict[str, float]:
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise _Interrupted("power cut")
+        return original(self, rollout)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(HATRPO, "update", crashing_update)
+    first = run_sweep(sweep, tmp_path, Execution(backend="serial"), progress=False).by_name()
+    assert first["ippo-s0"].outcome == "trained"
+    assert first["hatrpo-ucb-s0"].outcome == "failed"
+    assert first["hatrpo-ucb-s0"].error == "_Interrupted: power cut"
+    interrupted = tmp_path / "s" / "hatrpo-ucb-s0"
+    assert (interrupted / "checkpoints" / "latest.pt").is_file()
+    assert not (interrupted / "summary.json").exists()
+    assert cell_status(sweep.cells[1].config(tmp_path / "s")) == "resume"
+    ippo_mtime = _mtimes(tmp_path / "s")["ippo-s0"]
+
+    monkeypatch.setattr(HATRPO, "update", original)
+    second = run_sweep(sweep, tmp_path, Execution(backend="serial"), progress=False).by_name()
+    assert second["ippo-s0"].outcome == "skipped"
+    assert second["hatrpo-ucb-s0"].outcome == "resumed"
+    assert _finished(interrupted)
+    epochs = [line.split(",")[0] for line in (interrupted / "metrics.csv").read_text().split()]
+    assert epochs == ["epoch", "0", "1", "2", "3"]  # epochs 0-1 kept, 2-3 trained on resume
+    assert _mtimes(tmp_path / "s")["ippo-s0"] == ippo_mtime
+
+
+def test_changed_config_retrains_the_cell(tmp_path: Path) -> None:
+    (cell,) = _cells(("ippo", 0))
+    run_sweep(Sweep("s", (cell,)), tmp_path, Execution(backend="serial"), progress=False)
+    changed = Cell(name=cell.name, algo="ippo", overrides=(*TINY, "eval_tasks=8"), seed=0)
+    assert cell_status(changed.config(tmp_path / "s")) == "restart"
+    report = run_sweep(
+        Sweep("s", (changed,)), tmp_path, Execution(backend="serial"), progress=False
+    )
+    assert report.results[0].outcome == "trained"
+    assert cell_status(changed.config(tmp_path / "s")) == "finished"
+
+
+def test_a_failing_cell_is_reported_and_the_others_complete(tmp_path: Path) -> None:
+    bad = Cell(name="bad", algo="ippo", overrides=(*TINY, "learner.no_such_field=1"))
+    sweep = Sweep("s", (bad, *_cells(("ippo", 0))))
+    report = run_sweep(sweep, tmp_path, Execution(backend="serial"), progress=False)
+    results = report.by_name()
+    assert results["bad"].outcome == "failed"
+    assert "no_such_field" in results["bad"].error and "\n" not in results["bad"].error
+    assert results["ippo-s0"].outcome == "trained" and _finished(results["ippo-s0"].run_dir)
+    with pytest.raises(SweepFailed, match=r"1 of 2 cells failed: bad: .*no_such_field"):
+        report.raise_for_failures()
+
+
+def test_a_cell_locked_by_another_sweep_is_not_trained_twice(tmp_path: Path) -> None:
+    (cell,) = _cells(("ippo", 0))
+    with cell_lock(tmp_path / "s", cell.name):
+        busy = run_cell(cell, str(tmp_path / "s"))
+    assert (busy.outcome, busy.error) == (
+        "failed",
+        "CellBusy: another process is running this cell",
+    )
+    assert not (tmp_path / "s" / cell.name).exists()
+    assert run_cell(cell, str(tmp_path / "s")).outcome == "trained"  # the lock is released
+
+
+def test_local_backend_runs_cells_in_worker_processes(tmp_path: Path) -> None:
+    bad = Cell(name="bad", algo="no-such-algo")
+    sweep = Sweep("s", (*_cells(("ippo", 0), ("ippo", 1)), bad))
+    report = run_sweep(sweep, tmp_path, Execution(backend="local", workers=2), progress=False)
+    results = report.by_name()
+    assert results["bad"].outcome == "failed" and "no-such-algo" in results["bad"].error
+    for name in ("ippo-s0", "ippo-s1"):
+        assert results[name].outcome == "trained" and _finished(results[name].run_dir)
+        assert results[name].pid not in (0, os.getpid())
+
+
+def test_ray_backend_on_a_local_instance(tmp_path: Path) -> None:
+    pytest.importorskip("ray")
+    sweep = Sweep("s", _cells(("ippo", 0), ("ippo", 1)))
+    report = run_sweep(sweep, tmp_path, Execution(backend="ray", workers=2), progress=False)
+    assert [r.outcome for r in report.results] == ["trained"] * 2
+    assert all(_finished(r.run_dir) and r.pid != os.getpid() for r in report.results)
+
+
+def test_slurm_backend_with_the_submitit_local_executor(tmp_path: Path) -> None:
+    pytest.importorskip("submitit")
+    sweep = Sweep("s", _cells(("ippo", 0), ("ippo", 1)))
+    execution = Execution(backend="slurm", cluster="local", timeout_min=5, poll_s=0.2)
+    report = run_sweep(sweep, tmp_path, execution, progress=False)
+    assert [r.outcome for r in report.results] == ["trained"] * 2
+    assert all(_finished(r.run_dir) and r.pid != os.getpid() for r in report.results)
+    assert any((tmp_path / "s" / ".submitit").rglob("*_log.out"))
+
+
+def test_grid_shares_runs_whose_overrides_change_nothing() -> None:
+    base = Variant(key="base", label="HATRPO-UCB", algo="hatrpo-ucb")
+    adam = next(v for v in HYPERPARAMETER_VARIANTS if v.key == "critic_optimizer=adam")
+    sgd = next(v for v in HYPERPARAMETER_VARIANTS if v.key == "critic_optimizer=sgd")
+    wide = next(v for v in HYPERPARAMETER_VARIANTS if v.key == "hidden_sizes=[64,64]")
+    quick = grid_cells((base, adam, sgd, wide), PRESETS["quick"], seeds=2)
+    assert quick[adam.key] == quick["base"]  # Adam is the default: the same cells
+    assert quick[wide.key] == quick["base"]  # so is 2 x 64 at the quick preset
+    assert [c.name for c in quick[sgd.key]] == [
+        "hatrpo-ucb+learner.critic_optimizer=sgd-s0",
+        "hatrpo-ucb+learner.critic_optimizer=sgd-s1",
+    ]
+    tiny = grid_cells((base, wide), PRESETS["tiny"], seeds=1)
+    assert tiny[wide.key][0].name == "hatrpo-ucb+learner.hidden_sizes=64-64-s0"  # tiny is 2 x 8
+
+
+def test_sweep_rejects_two_different_cells_of_one_name() -> None:
+    with pytest.raises(ValueError, match="two different cells are named 'x'"):
+        Sweep("s", (Cell(name="x", algo="ippo"), Cell(name="x", algo="mappo")))
+    with pytest.raises(ValueError, match="backend must be one of"):
+        Execution(backend="mpi")

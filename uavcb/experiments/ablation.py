@@ -1,0 +1,133 @@
+"""Paper Fig. 7 (``fig:ablation_analysis``) and Fig. 8 (``fig:first_trick``): ablation of the
+three techniques of HATRPO-UCB.
+
+Grid: HATRPO-UCB, and HATRPO-UCB without one technique each — the plain (Cartesian)
+observation instead of the enhanced one (``env.observation=plain``); the environment-provided
+(``env.global_state=ep``) or the concatenated-observation (``=fp``) global state instead of the
+agent-specific one; a Gaussian instead of a Beta policy (``learner.policy=gaussian``).
+
+* Fig. 7a: reward versus epoch of every variant (the paper: each removal lowers the reward).
+* Fig. 7b: critic loss (``losses/value_loss``, on normalised targets, so comparable) for the
+  three global states (the paper: agent-specific lowest, FP least stable).
+* Fig. 7c: flight energy per UAV with and without the Beta policy (the paper: ~700 J with Beta,
+  clearly higher without).
+* Fig. 8: top view of the BS-1 formation of the two-BS mission with and without the
+  observation enhancement (first seed's run; the paper: enhanced UAVs gather and lean toward
+  the BS, plain ones scatter).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from uavcb.env.missions import PAPER_MISSION
+from uavcb.experiments.aggregate import CurveFigure, Row
+from uavcb.experiments.sweep import Variant
+from uavcb.experiments.table3 import learner_trace, scenario_of
+from uavcb.plots import plot_formations_top_view
+
+__all__ = ["FIGURES", "FORMATION_VARIANTS", "VARIANTS", "outputs"]
+
+VARIANTS: tuple[Variant, ...] = (
+    Variant(
+        key="plain-obs",
+        label="w/o observation enhancement",
+        algo="hatrpo-ucb",
+        overrides=("env.observation=plain",),
+    ),
+    Variant(
+        key="ep-state",
+        label="w/o agent-specific state (EP)",
+        algo="hatrpo-ucb",
+        overrides=("env.global_state=ep",),
+    ),
+    Variant(
+        key="fp-state",
+        label="w/o agent-specific state (FP)",
+        algo="hatrpo-ucb",
+        overrides=("env.global_state=fp",),
+    ),
+    Variant(
+        key="gaussian",
+        label="w/o Beta policy (Gaussian)",
+        algo="hatrpo-ucb",
+        overrides=("learner.policy=gaussian",),
+    ),
+    Variant(key="full", label="HATRPO-UCB", algo="hatrpo-ucb"),
+)
+"""HATRPO-UCB without each technique, and with all (last, drawn on top)."""
+
+FIGURES: tuple[CurveFigure, ...] = (
+    CurveFigure(
+        stem="fig7a_ablation_reward",
+        metric="eval/reward",
+        ylabel="Reward per agent (evaluation tasks)",
+        title="Effectiveness of the techniques (paper Fig. 7a)",
+    ),
+    CurveFigure(
+        stem="fig7b_critic_loss_global_state",
+        metric="losses/value_loss",
+        ylabel="Critic loss (normalised targets)",
+        title="Critic learning under different global states (paper Fig. 7b)",
+        variants=("ep-state", "fp-state", "full"),
+        smooth=0.02,
+        log_y=True,
+    ),
+    CurveFigure(
+        stem="fig7c_energy_beta",
+        metric="eval/energy_j",
+        ylabel="Flight energy per UAV (J)",
+        title="Energy with and without the Beta policy (paper Fig. 7c)",
+        variants=("gaussian", "full"),
+        per_uav=True,
+    ),
+)
+"""Fig. 7a-c."""
+
+FORMATION_VARIANTS: tuple[str, ...] = ("plain-obs", "full")
+"""Fig. 8: (a) without, (b) with the observation enhancement."""
+
+
+def outputs(
+    variants: Sequence[Variant], runs: Mapping[str, Sequence[Path]], out_dir: Path
+) -> list[Path]:
+    """Fig. 8: the BS-1 formation of the mission for :data:`FORMATION_VARIANTS`."""
+    labels = {variant.key: variant.label for variant in variants}
+    rows: list[Row] = []
+    titles: dict[str, str] = {}
+    for key in FORMATION_VARIANTS:
+        if not runs.get(key):
+            continue
+        trace = learner_trace(runs[key][0], PAPER_MISSION)
+        leg = trace.legs[0]
+        label = labels[key]
+        titles[label] = (
+            f"{label}\nrate {leg['rate_bps'] / 1e6:.4g} Mbit/s, energy {leg['energy_j']:.0f} J"
+        )
+        for stage, name in ((0, "start"), (1, "formation")):
+            rows.extend(
+                {
+                    "method": label,
+                    "uav": uav,
+                    "stage": name,
+                    "x_m": float(trace.positions_m[stage, uav, 0]),
+                    "y_m": float(trace.positions_m[stage, uav, 1]),
+                    "z_m": float(trace.positions_m[stage, uav, 2]),
+                    "weight": float(trace.weights[stage, uav]),
+                }
+                for uav in range(trace.positions_m.shape[1])
+            )
+    if not rows:
+        return []
+    bs = PAPER_MISSION.bs_positions_m[0]
+    return list(
+        plot_formations_top_view(
+            rows,
+            out_dir / "fig8_formation_observation.png",
+            box_half_m=scenario_of(runs).area_length_m / 2,
+            bs_xy_m=(bs[0], bs[1]),
+            titles=titles,
+            title="BS-1 formation with and without observation enhancement (paper Fig. 8)",
+        )
+    )
