@@ -100,8 +100,9 @@ class FormationPolicy:
         scaled = (targets - self.low) / torch.where(self.span > 0, self.span, 1.0)
         actions = torch.cat((scaled.clamp(0.0, 1.0), torch.ones_like(scaled[..., :1])), dim=-1)
         actions = actions.to(device=self.device, dtype=self.dtype)
-        return PolicyOutput(actions, torch.zeros(actions.shape[:-1], dtype=self.dtype,
-                                                 device=self.device))
+        return PolicyOutput(
+            actions, torch.zeros(actions.shape[:-1], dtype=self.dtype, device=self.device)
+        )
 
     def update(self, rollout: Rollout) -> dict[str, float]:
         """Nothing to learn."""
