@@ -428,8 +428,10 @@ def test_maddpg_learns_small_scenario() -> None:
 
 @pytest.mark.slow
 def test_maddpg_learns_paper_scenario() -> None:
+    # Measured (seed 0, N = 16, 300 epochs of 200 tasks, ~1.2 s an epoch, ~6.5 min): eval reward
+    # -85.7 -> 85.2 (80.5, 83.6, 74.1, 80.4, 82.8 at epochs 50-250), violated pairs 119 -> 0.04.
     initial, final = _learning_curve(
         ["tasks_per_epoch=200", "eval_tasks=256", "seed=0"], epochs=300
     )
-    assert final["eval/reward"] - initial["eval/reward"] > 100.0, (initial, final)
+    assert final["eval/reward"] - initial["eval/reward"] > 120.0, (initial, final)
     assert final["eval/violations"] < 0.1 * initial["eval/violations"], (initial, final)
