@@ -7,13 +7,14 @@ global states, the actions taken, their log-probabilities and the per-agent rewa
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, NamedTuple, Protocol
+from typing import Any, ClassVar, NamedTuple, Protocol
 
+import torch
 from torch import Tensor
 
 from uavcb.scenario import Scenario
 
-__all__ = ["EnvSpec", "PolicyOutput", "Rollout", "Learner"]
+__all__ = ["EnvSpec", "PolicyOutput", "Rollout", "Learner", "CheckpointMixin"]
 
 
 @dataclass(frozen=True)
@@ -78,3 +79,24 @@ class Learner(Protocol):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`."""
         ...
+
+
+class CheckpointMixin:
+    """``state_dict`` / ``load_state_dict`` for learners: the state of every attribute named in
+    ``checkpointed`` (modules, optimisers, buffers, normalisers) and of ``self.generator``."""
+
+    checkpointed: ClassVar[tuple[str, ...]]
+    """Names of the attributes that have a ``state_dict``."""
+    generator: torch.Generator
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to resume exactly."""
+        state = {name: getattr(self, name).state_dict() for name in self.checkpointed}
+        state["generator"] = self.generator.get_state()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`."""
+        for name in self.checkpointed:
+            getattr(self, name).load_state_dict(state[name])
+        self.generator.set_state(state["generator"])

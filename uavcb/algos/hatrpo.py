@@ -22,12 +22,11 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
 
 import torch
 from torch import Tensor
 
-from uavcb.algos.base import EnvSpec, PolicyOutput, Rollout
+from uavcb.algos.base import CheckpointMixin, EnvSpec, PolicyOutput, Rollout
 from uavcb.algos.common import (
     OPTIMIZERS,
     ValueNormalizer,
@@ -137,7 +136,7 @@ def _unflatten(flat: Tensor, like: dict[str, Tensor]) -> dict[str, Tensor]:
     return out
 
 
-class HATRPO:
+class HATRPO(CheckpointMixin):
     """Per-agent actors and critics (stacked weights) trained by sequential trust-region steps.
 
     Args:
@@ -146,6 +145,9 @@ class HATRPO:
         seed: seed of the weight initialisation and of all sampling (actions, permutations).
         device, dtype: where and in which precision the networks live.
     """
+
+    checkpointed = ("actor", "critic", "critic_optimizer", "value_normalizer")
+    """Attributes saved in checkpoints (with the sampling generator)."""
 
     def __init__(
         self,
@@ -340,22 +342,3 @@ class HATRPO:
         # The search stops at the accepted candidate, whose log-probabilities it just computed;
         # a rejected step restores the old policy (ratio 1).
         return result, last_log_prob[0] if result.accepted else old_log_prob
-
-    # ------------------------------------------------------------------ persistence
-    def state_dict(self) -> dict[str, Any]:
-        """Networks, critic optimiser, value statistics and the sampling RNG."""
-        return {
-            "actor": self.actor.state_dict(),
-            "critic": self.critic.state_dict(),
-            "critic_optimizer": self.critic_optimizer.state_dict(),
-            "value_normalizer": self.value_normalizer.state_dict(),
-            "generator": self.generator.get_state(),
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`state_dict`."""
-        self.actor.load_state_dict(state["actor"])
-        self.critic.load_state_dict(state["critic"])
-        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
-        self.value_normalizer.load_state_dict(state["value_normalizer"])
-        self.generator.set_state(state["generator"])

@@ -26,12 +26,11 @@ import copy
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
 
 import torch
 from torch import Tensor
 
-from uavcb.algos.base import EnvSpec, PolicyOutput, Rollout
+from uavcb.algos.base import CheckpointMixin, EnvSpec, PolicyOutput, Rollout
 from uavcb.algos.common import clip_grad_norm_per_agent
 from uavcb.algos.replay import ReplayBuffer
 from uavcb.policies.stacked import StackedMLP, StackedModule
@@ -127,7 +126,7 @@ def soft_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) ->
         target_param.mul_(1.0 - tau).add_(tau * param)
 
 
-class MADDPG:
+class MADDPG(CheckpointMixin):
     """Per-agent deterministic actors and centralised critics (stacked weights), off-policy.
 
     Args:
@@ -136,6 +135,17 @@ class MADDPG:
         seed: seed of the weight initialisation and of all sampling (exploration, minibatches).
         device, dtype: where and in which precision networks and buffer live.
     """
+
+    checkpointed = (
+        "actor",
+        "critic",
+        "target_actor",
+        "target_critic",
+        "actor_optimizer",
+        "critic_optimizer",
+        "buffer",
+    )
+    """Attributes saved in checkpoints (with the sampling generator)."""
 
     def __init__(
         self,
@@ -351,28 +361,3 @@ class MADDPG:
         if self.device.type == "cuda":
             torch.cuda.synchronize(self.device)
         return time.perf_counter()
-
-    # ------------------------------------------------------------------ persistence
-    def state_dict(self) -> dict[str, Any]:
-        """Networks, targets, optimisers, the replay buffer and the sampling RNG."""
-        return {
-            "actor": self.actor.state_dict(),
-            "critic": self.critic.state_dict(),
-            "target_actor": self.target_actor.state_dict(),
-            "target_critic": self.target_critic.state_dict(),
-            "actor_optimizer": self.actor_optimizer.state_dict(),
-            "critic_optimizer": self.critic_optimizer.state_dict(),
-            "buffer": self.buffer.state_dict(),
-            "generator": self.generator.get_state(),
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`state_dict`."""
-        self.actor.load_state_dict(state["actor"])
-        self.critic.load_state_dict(state["critic"])
-        self.target_actor.load_state_dict(state["target_actor"])
-        self.target_critic.load_state_dict(state["target_critic"])
-        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
-        self.buffer.load_state_dict(state["buffer"])
-        self.generator.set_state(state["generator"])

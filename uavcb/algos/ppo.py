@@ -26,12 +26,11 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
 
 import torch
 from torch import Tensor
 
-from uavcb.algos.base import EnvSpec, PolicyOutput, Rollout
+from uavcb.algos.base import CheckpointMixin, EnvSpec, PolicyOutput, Rollout
 from uavcb.algos.common import (
     OPTIMIZERS,
     ValueNormalizer,
@@ -145,7 +144,7 @@ def clipped_surrogate(ratio: Tensor, advantages: Tensor, clip: float) -> Tensor:
     return torch.minimum(ratio * advantages, ratio.clamp(1.0 - clip, 1.0 + clip) * advantages)
 
 
-class PPO:
+class PPO(CheckpointMixin):
     """MAPPO (shared networks, agent ids) or IPPO (stacked per-agent networks).
 
     Args:
@@ -155,6 +154,9 @@ class PPO:
             actions, minibatch order).
         device, dtype: where and in which precision the networks live.
     """
+
+    checkpointed = ("actor", "critic", "actor_optimizer", "critic_optimizer", "value_normalizer")
+    """Attributes saved in checkpoints (with the sampling generator)."""
 
     def __init__(
         self,
@@ -340,24 +342,3 @@ class PPO:
             "clip_fraction": float(clip_fraction),
             "actor_grad_norm": sum(norms) / len(norms),
         }
-
-    # ------------------------------------------------------------------ persistence
-    def state_dict(self) -> dict[str, Any]:
-        """Networks, optimisers, value statistics and the sampling RNG."""
-        return {
-            "actor": self.actor.state_dict(),
-            "critic": self.critic.state_dict(),
-            "actor_optimizer": self.actor_optimizer.state_dict(),
-            "critic_optimizer": self.critic_optimizer.state_dict(),
-            "value_normalizer": self.value_normalizer.state_dict(),
-            "generator": self.generator.get_state(),
-        }
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`state_dict`."""
-        self.actor.load_state_dict(state["actor"])
-        self.critic.load_state_dict(state["critic"])
-        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
-        self.value_normalizer.load_state_dict(state["value_normalizer"])
-        self.generator.set_state(state["generator"])
