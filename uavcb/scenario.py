@@ -17,6 +17,7 @@ from typing import Any, Literal
 
 from uavcb.physics.channel import wavelength
 from uavcb.physics.energy import RotorParams, max_endurance_speed
+from uavcb.validation import check_positive
 
 __all__ = ["UAVParams", "ChannelParams", "Scenario"]
 
@@ -24,17 +25,6 @@ __all__ = ["UAVParams", "ChannelParams", "Scenario"]
 def _require(condition: bool, name: str, value: Any, rule: str) -> None:
     if not condition:
         raise ValueError(f"{name} must be {rule}, got {value!r}")
-
-
-def _positive(obj: object, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        _require(
-            isinstance(value, int | float) and math.isfinite(value) and value > 0,
-            name,
-            value,
-            "a finite number > 0",
-        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -55,11 +45,11 @@ class UAVParams:
     """Vertical flight power: Zeng's heuristic (paper Eq. 8) or axial momentum theory."""
 
     def __post_init__(self) -> None:
-        _positive(self, "mass_kg")
-        _positive(self.rotor, *(f.name for f in fields(self.rotor)))
+        check_positive(self, "mass_kg")
+        check_positive(self.rotor, *(f.name for f in fields(self.rotor)))
         for name in ("horizontal_speed", "climb_speed", "descent_speed"):
             if getattr(self, name) is not None:
-                _positive(self, name)
+                check_positive(self, name)
         _require(
             self.vertical_model in ("heuristic", "momentum"),
             "vertical_model",
@@ -110,7 +100,7 @@ class ChannelParams:
     """Antenna array efficiency eta in (0, 1] (assumption: lossless, 1)."""
 
     def __post_init__(self) -> None:
-        _positive(
+        check_positive(
             self,
             "carrier_frequency",
             "tx_power_per_uav_w",
@@ -181,7 +171,7 @@ class Scenario:
             self.num_uavs,
             "an integer >= 2",
         )
-        _positive(self, "area_length_m", "h_min_m", "h_max_m", "d_min_m")
+        check_positive(self, "area_length_m", "h_min_m", "h_max_m", "d_min_m")
         _require(
             self.h_min_m <= self.h_max_m, "h_min_m", self.h_min_m, f"<= h_max_m ({self.h_max_m})"
         )

@@ -41,6 +41,7 @@ from uavcb.algos.base import EnvSpec, Learner, Rollout
 from uavcb.env.core import ACTION_DIM, EnvConfig, Task, UVAAEnv
 from uavcb.registry import ALGORITHMS, AlgorithmSpec, get_algorithm
 from uavcb.scenario import Scenario
+from uavcb.validation import check_choice, check_int
 
 __all__ = [
     "TrainConfig",
@@ -105,21 +106,17 @@ class TrainConfig:
     """The algorithm's own config dataclass (set from the registry)."""
 
     def __post_init__(self) -> None:
-        if self.algo not in ALGORITHMS:
-            raise ValueError(f"algo must be one of {sorted(ALGORITHMS)}, got {self.algo!r}")
-        for name in (
+        check_choice(self, "algo", ALGORITHMS)
+        check_int(
+            self,
             "epochs",
             "tasks_per_epoch",
             "eval_every",
             "eval_tasks",
             "checkpoint_every",
             "num_threads",
-        ):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        if self.dtype not in _DTYPES:
-            raise ValueError(f"dtype must be one of {sorted(_DTYPES)}, got {self.dtype!r}")
+        )
+        check_choice(self, "dtype", _DTYPES)
         try:
             torch.device(self.device)
         except RuntimeError as error:

@@ -46,6 +46,13 @@ from uavcb.algos.trust_region import (
 from uavcb.policies.actor import StackedActor
 from uavcb.policies.critic import StackedCritic
 from uavcb.policies.heads import HEADS
+from uavcb.validation import (
+    check_choice,
+    check_int,
+    check_non_negative,
+    check_positive,
+    check_widths,
+)
 
 __all__ = ["HATRPOConfig", "HATRPO"]
 
@@ -97,34 +104,17 @@ class HATRPOConfig:
     """Standardise advantages over the batch, per agent (HARL default)."""
 
     def __post_init__(self) -> None:
-        if self.policy not in HEADS:
-            raise ValueError(f"policy must be one of {sorted(HEADS)}, got {self.policy!r}")
-        if self.critic_optimizer not in OPTIMIZERS:
-            raise ValueError(
-                f"critic_optimizer must be one of {sorted(OPTIMIZERS)}, "
-                f"got {self.critic_optimizer!r}"
-            )
-        if not self.hidden_sizes or any(int(h) < 1 for h in self.hidden_sizes):
-            raise ValueError(f"hidden_sizes must be positive widths, got {self.hidden_sizes!r}")
-        for name in (
-            "actor_output_gain",
-            "gaussian_init_std",
-            "max_kl",
-            "critic_lr",
-            "max_grad_norm",
-        ):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("cg_iterations", "line_search_steps", "critic_epochs", "critic_minibatches"):
-            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
-                raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
-        if self.fvp not in ("gauss_newton", "autograd"):
-            raise ValueError(f"fvp must be 'gauss_newton' or 'autograd', got {self.fvp!r}")
+        check_choice(self, "policy", HEADS)
+        check_choice(self, "critic_optimizer", OPTIMIZERS)
+        check_choice(self, "fvp", ("gauss_newton", "autograd"))
+        check_widths(self, "hidden_sizes")
+        check_positive(
+            self, "actor_output_gain", "gaussian_init_std", "max_kl", "critic_lr", "max_grad_norm"
+        )
+        check_int(self, "cg_iterations", "line_search_steps", "critic_epochs", "critic_minibatches")
+        check_non_negative(self, "fvp_damping", "accept_ratio", "value_clip", "huber_delta")
         if not 0 < self.backtrack_decay < 1:
             raise ValueError(f"backtrack_decay must be in (0, 1), got {self.backtrack_decay!r}")
-        for name in ("fvp_damping", "accept_ratio", "value_clip", "huber_delta"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
 
 
 def _unflatten(flat: Tensor, like: dict[str, Tensor]) -> dict[str, Tensor]:

@@ -34,6 +34,14 @@ from uavcb.algos.base import CheckpointMixin, EnvSpec, PolicyOutput, Rollout
 from uavcb.algos.common import clip_grad_norm_per_agent
 from uavcb.algos.replay import ReplayBuffer
 from uavcb.policies.stacked import StackedMLP, StackedModule
+from uavcb.validation import (
+    check_choice,
+    check_int,
+    check_non_negative,
+    check_positive,
+    check_unit,
+    check_widths,
+)
 
 __all__ = ["CRITIC_INPUTS", "MADDPGConfig", "MADDPG", "td_target", "soft_update"]
 
@@ -79,29 +87,13 @@ class MADDPGConfig:
     """Critic input besides all actions: 'observations' (all o_j, Lowe et al.) or 'state' (s_i)."""
 
     def __post_init__(self) -> None:
-        if not self.hidden_sizes or any(int(h) < 1 for h in self.hidden_sizes):
-            raise ValueError(f"hidden_sizes must be positive widths, got {self.hidden_sizes!r}")
-        for name in ("actor_output_gain", "actor_lr", "critic_lr", "reward_scale"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("exploration_std", "max_grad_norm"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-        for name in ("gamma", "tau"):
-            if not 0 <= getattr(self, name) <= 1:
-                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)!r}")
-        for name in ("buffer_capacity", "batch_size", "updates_per_epoch"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and value >= 1):
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        if not (isinstance(self.warmup_transitions, int) and self.warmup_transitions >= 0):
-            raise ValueError(
-                f"warmup_transitions must be an integer >= 0, got {self.warmup_transitions!r}"
-            )
-        if self.critic_input not in CRITIC_INPUTS:
-            raise ValueError(
-                f"critic_input must be one of {CRITIC_INPUTS}, got {self.critic_input!r}"
-            )
+        check_widths(self, "hidden_sizes")
+        check_positive(self, "actor_output_gain", "actor_lr", "critic_lr", "reward_scale")
+        check_non_negative(self, "exploration_std", "max_grad_norm")
+        check_unit(self, "gamma", "tau")
+        check_int(self, "buffer_capacity", "batch_size", "updates_per_epoch")
+        check_int(self, "warmup_transitions", minimum=0)
+        check_choice(self, "critic_input", CRITIC_INPUTS)
 
 
 def td_target(reward: Tensor, done: Tensor, next_q: Tensor, gamma: float) -> Tensor:

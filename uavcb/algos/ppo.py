@@ -42,6 +42,13 @@ from uavcb.algos.common import (
 from uavcb.policies.actor import StackedActor
 from uavcb.policies.critic import StackedCritic
 from uavcb.policies.heads import HEADS
+from uavcb.validation import (
+    check_choice,
+    check_int,
+    check_non_negative,
+    check_positive,
+    check_widths,
+)
 
 __all__ = ["PPOConfig", "PPO", "clipped_surrogate"]
 
@@ -98,36 +105,23 @@ class PPOConfig:
     """Optimiser of actor and critic: adam, sgd, adagrad or rmsprop."""
 
     def __post_init__(self) -> None:
-        if self.policy not in HEADS:
-            raise ValueError(f"policy must be one of {sorted(HEADS)}, got {self.policy!r}")
-        if self.critic_input not in CRITIC_INPUTS:
-            raise ValueError(
-                f"critic_input must be one of {CRITIC_INPUTS}, got {self.critic_input!r}"
-            )
+        check_choice(self, "policy", HEADS)
+        check_choice(self, "critic_input", CRITIC_INPUTS)
+        check_choice(self, "optimizer", OPTIMIZERS)
         if not isinstance(self.parameter_sharing, bool):
             raise ValueError(f"parameter_sharing must be a bool, got {self.parameter_sharing!r}")
-        if self.optimizer not in OPTIMIZERS:
-            raise ValueError(
-                f"optimizer must be one of {sorted(OPTIMIZERS)}, got {self.optimizer!r}"
-            )
-        if not self.hidden_sizes or any(int(h) < 1 for h in self.hidden_sizes):
-            raise ValueError(f"hidden_sizes must be positive widths, got {self.hidden_sizes!r}")
-        for name in (
+        check_widths(self, "hidden_sizes")
+        check_positive(
+            self,
             "actor_output_gain",
             "gaussian_init_std",
             "clip_ratio",
             "actor_lr",
             "critic_lr",
             "max_grad_norm",
-        ):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("ppo_epochs", "minibatches"):
-            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
-                raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
-        for name in ("entropy_coef", "value_clip", "huber_delta"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        )
+        check_int(self, "ppo_epochs", "minibatches")
+        check_non_negative(self, "entropy_coef", "value_clip", "huber_delta")
 
 
 def clipped_surrogate(ratio: Tensor, advantages: Tensor, clip: float) -> Tensor:
