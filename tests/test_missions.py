@@ -153,3 +153,9 @@ def test_baselines_are_registry_entries_evaluated_like_learners() -> None:
         from uavcb.evaluate import baseline_config
 
         baseline_config("hatrpo-ucb")
+
+
+def test_mission_start_does_not_depend_on_dtype() -> None:
+    start64, _ = PAPER_MISSION.start(UVAAEnv(dtype=F64))
+    start32, _ = PAPER_MISSION.start(UVAAEnv(dtype=torch.float32))
+    torch.testing.assert_close(start32.double(), start64, rtol=0, atol=1e-5)

@@ -43,8 +43,10 @@ class Mission:
 
     def start(self, env: UVAAEnv) -> tuple[Tensor, Tensor]:
         """``([N, 3], [N])`` start positions [m] and weights for ``env``'s scenario."""
-        sampler = UVAAEnv(env.scenario, seed=self.start_seed, dtype=env.dtype, device=env.device)
-        positions = sampler.sample_positions(1)[0]
+        # Sampled in float64 on the CPU whatever env's dtype and device, so that every
+        # evaluation of the mission starts from the same formation.
+        sampler = UVAAEnv(env.scenario, seed=self.start_seed, dtype=torch.float64)
+        positions = sampler.sample_positions(1)[0].to(dtype=env.dtype, device=env.device)
         return positions, torch.full_like(positions[:, 0], self.start_weight)
 
     def bs_tensor(self, env: UVAAEnv) -> Tensor:
