@@ -199,10 +199,9 @@ def test_update_improves_surrogate_and_reports_kl_and_clip_fraction(algo: str, p
         torch.testing.assert_close(old_lp, rollout.log_prob, rtol=1e-12, atol=1e-12)
         log_ratio = learner.actor.log_prob(obs, rollout.actions) - old_lp
         ratio = log_ratio.exp()
-        # Independent advantages: baseline of the old critic, statistics of this batch.
+        # Independent advantages: baseline of the old critic in the statistics it was fit on.
         pooled = algo == "mappo"
         returns = rollout.reward.reshape(-1, 1) if pooled else rollout.reward
-        normalizer.update(returns)
         values = old_critic(learner.critic_input(rollout)).reshape(returns.shape)
         advantages = returns - normalizer.denormalize(values)
         advantages = (advantages - advantages.mean(0)) / (advantages.std(0) + 1e-8)

@@ -21,6 +21,7 @@ __all__ = [
     "clipped_value_loss",
     "clip_grad_norm_per_agent",
     "normalize_per_agent",
+    "one_slot_advantages",
     "make_optimizer",
     "fit_critic",
 ]
@@ -86,6 +87,36 @@ class ValueNormalizer(nn.Module):
     def denormalize(self, values: Tensor) -> Tensor:
         """``values * std + mean`` for ``[B, n_agents]``."""
         return values * self.std.to(values) + self.mean.to(values)
+
+
+def one_slot_advantages(
+    values: Tensor,
+    returns: Tensor,
+    normalizer: ValueNormalizer | None,
+    normalize_advantages: bool,
+) -> tuple[Tensor, Tensor]:
+    """Advantages ``A = r - V`` of one-slot episodes and the critic's regression targets.
+
+    The critic's values are mapped back with the statistics it was fit on, then the statistics
+    absorb this batch and the targets are normalised with them (HARL's ValueNorm order).
+
+    Args:
+        values: ``[M, G]`` critic outputs (normalised scale when ``normalizer`` is given).
+        returns: ``[M, G]`` returns (= rewards: one slot per episode).
+        normalizer: value statistics, or None for unnormalised values.
+        normalize_advantages: standardise the advantages over the batch, per column.
+
+    Returns:
+        ``(advantages, targets)``, both ``[M, G]``.
+    """
+    if normalizer is None:
+        baseline, targets = values, returns
+    else:
+        baseline = normalizer.denormalize(values)
+        normalizer.update(returns)
+        targets = normalizer.normalize(returns)
+    advantages = returns - baseline
+    return (normalize_per_agent(advantages) if normalize_advantages else advantages), targets
 
 
 def normalize_per_agent(advantages: Tensor, epsilon: float = 1e-8) -> Tensor:

@@ -32,7 +32,7 @@ from uavcb.algos.common import (
     ValueNormalizer,
     fit_critic,
     make_optimizer,
-    normalize_per_agent,
+    one_slot_advantages,
 )
 from uavcb.algos.trust_region import (
     LineSearchResult,
@@ -196,16 +196,12 @@ class HATRPO(CheckpointMixin):
         cfg = self.config
         tick = time.perf_counter()
         with torch.no_grad():
-            values = self.critic(rollout.state)  # [B, N], normalised scale
-            if cfg.value_normalization:  # baseline in the statistics the critic was fit on
-                baseline = self.value_normalizer.denormalize(values)
-                self.value_normalizer.update(rollout.reward)
-                targets = self.value_normalizer.normalize(rollout.reward)
-            else:
-                baseline, targets = values, rollout.reward
-            advantages = rollout.reward - baseline  # one slot: return = reward
-            if cfg.normalize_advantages:
-                advantages = normalize_per_agent(advantages)
+            advantages, targets = one_slot_advantages(
+                self.critic(rollout.state),
+                rollout.reward,
+                self.value_normalizer if cfg.value_normalization else None,
+                cfg.normalize_advantages,
+            )
         actor_stats = self._update_actors(rollout, advantages)
         tock = time.perf_counter()
         critic_stats = fit_critic(

@@ -37,7 +37,7 @@ from uavcb.algos.common import (
     clip_grad_norm_per_agent,
     fit_critic,
     make_optimizer,
-    normalize_per_agent,
+    one_slot_advantages,
 )
 from uavcb.policies.actor import StackedActor
 from uavcb.policies.critic import StackedCritic
@@ -249,16 +249,12 @@ class PPO(CheckpointMixin):
         value_input = self._per_network(self.critic_input(rollout))  # [M, G, S (+N)]
         returns = self._per_network(rollout.reward)  # [M, G]; one slot: return = reward
         with torch.no_grad():
-            values = self.critic(value_input)  # [M, G], normalised scale
-            if cfg.value_normalization:
-                self.value_normalizer.update(returns)
-                baseline = self.value_normalizer.denormalize(values)
-                targets = self.value_normalizer.normalize(returns)
-            else:
-                baseline, targets = values, returns
-            advantages = returns - baseline  # A_i = r_i - V(s_i)
-            if cfg.normalize_advantages:
-                advantages = normalize_per_agent(advantages)
+            advantages, targets = one_slot_advantages(
+                self.critic(value_input),
+                returns,
+                self.value_normalizer if cfg.value_normalization else None,
+                cfg.normalize_advantages,
+            )
         actor_stats = self._update_actor(
             self._per_network(self.actor_input(rollout.obs)),
             self._per_network(rollout.actions),
