@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -23,3 +25,15 @@ def device(request: pytest.FixtureRequest) -> torch.device:
 def generator() -> torch.Generator:
     """A CPU generator with a fixed seed, fresh for every test."""
     return torch.Generator().manual_seed(20240607)
+
+
+@pytest.fixture(scope="session")
+def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny trained HATRPO-UCB run (3 UAVs, 2 epochs), shared by the studies that take a
+    trained policy's formation or decisions (phase errors, patterns, optimality gap)."""
+    from uavcb.train import build_config, train
+
+    overrides = ["epochs=2", "tasks_per_epoch=16", "eval_tasks=16", "scenario.num_uavs=3"]
+    runs = tmp_path_factory.mktemp("tiny_runs")
+    config = build_config("hatrpo-ucb", None, [*overrides, f"runs_dir={runs}", "name=tiny"])
+    return train(config, progress=False)

@@ -28,17 +28,6 @@ LAMBDA = wavelength(2.4e9)
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.fixture(scope="module")
-def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A tiny trained run (3 UAVs, 2 epochs) to take a policy's formation from."""
-    from uavcb.train import build_config, train
-
-    overrides = ["epochs=2", "tasks_per_epoch=16", "eval_tasks=16", "scenario.num_uavs=3"]
-    runs = tmp_path_factory.mktemp("pattern_runs")
-    config = build_config("hatrpo-ucb", None, [*overrides, f"runs_dir={runs}", "name=tiny"])
-    return train(config, progress=False)
-
-
 def _line(n: int, spacing: float, axis: int = 0) -> torch.Tensor:
     positions = torch.zeros(n, 3, dtype=F64)
     positions[:, axis] = (torch.arange(n, dtype=F64) - (n - 1) / 2) * spacing

@@ -30,17 +30,6 @@ def laa() -> list[MissionFormation]:
     return mission_formations("laa")
 
 
-@pytest.fixture(scope="module")
-def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A tiny trained run (3 UAVs, 2 epochs) to take a policy's formation from."""
-    from uavcb.train import build_config, train
-
-    overrides = ["epochs=2", "tasks_per_epoch=16", "eval_tasks=16", "scenario.num_uavs=3"]
-    runs = tmp_path_factory.mktemp("phase_error_runs")
-    config = build_config("hatrpo-ucb", None, [*overrides, f"runs_dir={runs}", "name=tiny"])
-    return train(config, progress=False)
-
-
 def _compact_formation() -> MissionFormation:
     """16 UAVs on a 0.6 m-pitch 4 x 4 grid, heights spread over 1 m, unequal weights, serving
     the BS of mission leg 2 (a non-regular array, unlike LAA and RAA)."""

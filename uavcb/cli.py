@@ -9,6 +9,9 @@ Commands::
     uavcb figure energy-speed  [--out results/]                         # paper Fig. 2
     uavcb reproduce phase-error [--run RUN_DIR] [--preset tiny|quick|paper]  # paper Fig. 10
     uavcb reproduce sync-energy [--formation laa|raa|RUN_DIR] [--preset ...] # paper Fig. 11
+    uavcb reproduce optimality-gap [--run LABEL=RUN_DIR ...] [--preset ...]  # vs per-task optimum
+    uavcb reproduce generalisation [--preset tiny|quick|paper] [--workers 1]  # 0.5-20 km
+    uavcb reproduce scaling [--preset tiny|quick|paper] [--workers 1]  # cost vs N, Sec. 4.2.4
     uavcb plot pattern RUN_DIR|laa|raa [--leg 1|2] [--out results/patterns] # beam pattern
 
 Each figure is saved as ``<out>/<stem>.png`` with its data in ``<out>/<stem>.csv``; a short table
@@ -468,6 +471,56 @@ def _sync_energy(args: argparse.Namespace) -> None:
         )
 
 
+_GENERALISATION_COLUMNS = (
+    Column("method", "method"),
+    Column("azimuths", "azimuths"),
+    Column("distances", "distance_band"),
+    Column("from (km)", "distance_low_m", 1e-3, ".3g"),
+    Column("to (km)", "distance_high_m", 1e-3, ".3g"),
+    Column("rate / LAA", "rate_vs_laa", 1.0, ".4f"),
+    Column("95 % CI", "rate_vs_laa_ci_low", 1.0, ".4f"),
+    Column("", "rate_vs_laa_ci_high", 1.0, ".4f"),
+    Column("energy (J)", "energy_j", 1.0, ".0f"),
+    Column("energy / LAA", "energy_vs_laa", 1.0, ".4f"),
+    Column("gain", "gain", 1.0, ".3f"),
+    Column("reward", "reward", 1.0, ".2f"),
+    Column("violations", "violated_pairs", 1.0, ".2f"),
+)
+
+
+def _generalisation(args: argparse.Namespace) -> None:
+    """``uavcb reproduce generalisation``: BS distances 0.5-20 km, seen and held-out azimuths."""
+    import dataclasses
+    import math
+
+    from uavcb.experiments.generalisation import (
+        GENERALISATION_PRESETS,
+        generalisation_study,
+        headline_rows,
+    )
+    from uavcb.experiments.sweep import Execution
+
+    config = GENERALISATION_PRESETS[args.preset]
+    if args.seeds is not None:
+        config = dataclasses.replace(config, seeds=args.seeds)
+    execution = Execution(backend=args.backend, workers=args.workers, force=args.force)
+    study = generalisation_study(
+        config, args.runs_dir, args.out, execution, progress=not args.no_progress
+    )
+    low, high = (d / 1e3 for d in config.train_distance_range_m)
+    seen, held_out = (
+        " to ".join(f"{math.degrees(a):.0f}" for a in interval) + " deg"
+        for interval in (config.train_azimuth_range_rad, config.heldout_azimuth_range_rad)
+    )
+    print(
+        f"Trained on BS {low:g}-{high:g} km at azimuths {seen} (held out: {held_out}); "
+        "deterministic actions; per distance band the mean over seeds and tasks "
+        "(rate / LAA's rate on the same task with its 95 % bootstrap CI):"
+    )
+    print(format_table(headline_rows(study.summary), _GENERALISATION_COLUMNS))
+    print(f"results in {args.out}")
+
+
 def _pattern(args: argparse.Namespace) -> None:
     """``uavcb plot pattern``: the beam pattern of a formation steered to a mission BS."""
     import dataclasses
@@ -587,6 +640,207 @@ def _add_physical_studies(studies: argparse._SubParsersAction) -> None:
     sync.set_defaults(handler=_sync_energy)
 
 
+def _add_generalisation_study(studies: argparse._SubParsersAction) -> None:
+    """``uavcb reproduce generalisation``: train on 1-10 km, evaluate over 0.5-20 km."""
+    from uavcb.experiments.generalisation import GENERALISATION_PRESETS
+    from uavcb.experiments.sweep import BACKENDS
+
+    parser = studies.add_parser(
+        "generalisation",
+        help="rate and energy vs BS distance 0.5-20 km, seen and held-out azimuths",
+        description="Train HATRPO-UCB and MAPPO on BS distances 1-10 km with a sector of "
+        "azimuths held out; evaluate them, LAA and RAA on BSs 0.5-20 km away at seen and "
+        "held-out azimuths (rate, rate relative to LAA, energy, reward, gain, violations).",
+    )
+    parser.add_argument(
+        "--preset",
+        choices=tuple(GENERALISATION_PRESETS),
+        default="quick",
+        help="; ".join(f"{name}: {c.description}" for name, c in GENERALISATION_PRESETS.items())
+        + " (default %(default)s)",
+    )
+    parser.add_argument(
+        "--seeds", type=int, default=None, help="training seeds (default: the preset's)"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/generalisation"),
+        metavar="DIR",
+        help="output folder (default %(default)s)",
+    )
+    parser.add_argument(
+        "--runs-dir",
+        type=Path,
+        default=Path("runs"),
+        metavar="DIR",
+        help="runs root; runs go to DIR/generalisation-<budget> (default %(default)s)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=tuple(BACKENDS),
+        default="local",
+        help="sweep backend of the training runs (default %(default)s)",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=None, help="parallel training runs (default: CPU count)"
+    )
+    parser.add_argument("--force", action="store_true", help="retrain every run from scratch")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.set_defaults(handler=_generalisation)
+
+
+_SCALING_COLUMNS = (
+    Column("method", "method"),
+    Column("N", "num_uavs"),
+    Column("reward", "reward", 1.0, ".2f"),
+    Column("rate (bit/s)", "rate_bps", 1.0, ".3e"),
+    Column("energy/UAV (J)", "energy_j_per_uav", 1.0, ".0f"),
+    Column("gain", "gain", 1.0, ".2f"),
+    Column("epoch (ms)", "epoch_s", 1e3, ".1f"),
+    Column("peak RSS (MiB)", "peak_rss_mib", 1.0, ".0f"),
+    Column("parameters", "parameters", 1.0, ".0f"),
+    Column("latency/task (us)", "latency_ms_per_task_batched", 1e3, ".2f"),
+)
+
+_SLOPE_COLUMNS = (
+    Column("quantity", "label"),
+    Column("method", "method"),
+    Column("k (y ~ N^k)", "slope", 1.0, ".2f"),
+    Column("95 % CI", "ci_low", 1.0, ".2f"),
+    Column("", "ci_high", 1.0, ".2f"),
+    Column("paper, fixed widths", "exponent_paper_fixed_widths", 1.0, ".0f"),
+    Column("paper formula", "exponent_paper_formula", 1.0, ".2f"),
+    Column("network MACs", "exponent_macs", 1.0, ".2f"),
+)
+
+
+def _scaling(args: argparse.Namespace) -> None:
+    """``uavcb reproduce scaling``: outcome and cost vs swarm size (paper Sec. 4.2.4)."""
+    from uavcb.experiments.scaling import run_from_args
+
+    report = run_from_args(args)
+    print(f"Scaling with the swarm size N (preset {args.preset}), means over seeds:")
+    print(format_table(report.overview, _SCALING_COLUMNS))
+    print(
+        "Fitted exponents k over all N, beside the paper's complexity (Sec. 4.2.4) with fixed "
+        "widths, its formula with the real input widths z_0(N), and the networks' MACs:"
+    )
+    print(format_table([r for r in report.slopes if r["range"] == "all"], _SLOPE_COLUMNS))
+    print(f"results in {report.out_dir}")
+
+
+def _add_scaling_study(studies: argparse._SubParsersAction) -> None:
+    """``uavcb reproduce scaling``: the learning studies' options, its own presets and --out."""
+    from uavcb.experiments.reproduce import add_arguments
+    from uavcb.experiments.scaling import SCALING_PRESETS
+
+    parser = studies.add_parser(
+        "scaling",
+        help="reward, rate, energy, time per epoch, memory and latency vs swarm size N "
+        "(paper Sec. 4.2.4)",
+        description="Train HATRPO-UCB and MAPPO for several swarm sizes N, evaluate them and "
+        "LAA; time per epoch per timer, peak memory and decision latency vs N with fitted "
+        "log-log slopes beside the paper's complexity analysis (Sec. 4.2.4).",
+        conflict_handler="resolve",  # --preset and --out below replace the learning studies'
+    )
+    add_arguments(parser, positional=False)
+    parser.add_argument(
+        "--preset",
+        choices=tuple(SCALING_PRESETS),
+        default="quick",
+        help="; ".join(f"{p.name}: {p.description}" for p in SCALING_PRESETS.values())
+        + " (default %(default)s)",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/scaling"),
+        metavar="DIR",
+        help="output folder (default %(default)s)",
+    )
+    parser.set_defaults(handler=_scaling)
+
+
+_OPTIMALITY_GAP_COLUMNS = (
+    Column("method", "method"),
+    Column("reward (% opt.)", "reward_pct_mean", 1.0, ".2f"),
+    Column("95 % CI", "reward_pct_ci_low", 1.0, ".2f"),
+    Column("", "reward_pct_ci_high", 1.0, ".2f"),
+    Column("rate (% opt.)", "rate_pct_mean", 1.0, ".2f"),
+    Column("energy (J)", "total_energy_j_mean", 1.0, ".0f"),
+    Column("energy (% opt.)", "energy_pct_mean", 1.0, ".4g"),
+    Column("reward", "reward_mean", 1.0, ".3f"),
+    Column("violations", "violated_pairs_mean", 1.0, ".2f"),
+    Column("latency (ms/task)", "latency_ms_per_task", 1.0, ".3g"),
+)
+
+
+def _run_spec(text: str) -> tuple[str, Path]:
+    """``LABEL=RUN_DIR`` of ``--run``."""
+    label, sep, path = text.partition("=")
+    if not (sep and label.strip() and path.strip()):
+        raise argparse.ArgumentTypeError(f"--run must look like LABEL=RUN_DIR, got {text!r}")
+    return label.strip(), Path(path.strip())
+
+
+def _optimality_gap(args: argparse.Namespace) -> None:
+    """``uavcb reproduce optimality-gap``: learned policies against per-task optimisation."""
+    from uavcb.experiments.optimality_gap import (
+        OPTIMALITY_GAP_PRESETS,
+        optimality_gap_study,
+        write_outputs,
+    )
+
+    runs = dict(args.run)
+    if len(runs) != len(args.run):
+        raise UsageError(f"--run labels must be unique, got {[label for label, _ in args.run]}")
+    config = OPTIMALITY_GAP_PRESETS[args.preset]
+    study = optimality_gap_study(config, runs, progress=sys.stderr.isatty())
+    paths = write_outputs(study, args.out, runs)
+    logger.info("wrote %s", ", ".join(str(path) for path in paths))
+    print(
+        f"Optimality gap on {config.tasks} tasks (N = {config.num_uavs}): mean over tasks with "
+        "95 % bootstrap CI, relative to the best of CMA-ES / DE per task "
+        f"({config.cmaes.budget} / {config.de.budget} evaluations per task):"
+    )
+    print(format_table(study.summary, _OPTIMALITY_GAP_COLUMNS))
+    print(f"results in {args.out}")
+
+
+def _add_optimality_gap_study(studies: argparse._SubParsersAction) -> None:
+    """``uavcb reproduce optimality-gap``."""
+    parser = studies.add_parser(
+        "optimality-gap",
+        help="learned policies and LAA/RAA against per-task optimisers (CMA-ES, DE, NSGA-II)",
+        description="Reward, rate and energy of LAA, RAA and trained runs as a percentage of a "
+        "per-task optimiser (best of CMA-ES / DE per task) on seeded tasks, with 95 %% "
+        "bootstrap intervals, decision latency, and NSGA-II rate-energy Pareto fronts.",
+    )
+    parser.add_argument(
+        "--run",
+        type=_run_spec,
+        action="append",
+        default=[],
+        metavar="LABEL=RUN_DIR",
+        help="a trained run to compare, under LABEL (repeatable)",
+    )
+    parser.add_argument(
+        "--preset",
+        choices=("tiny", "quick", "paper"),
+        default="quick",
+        help="tasks and budgets (default %(default)s; tiny is for tests)",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/optimality_gap"),
+        metavar="DIR",
+        help="output folder (default %(default)s)",
+    )
+    parser.set_defaults(handler=_optimality_gap)
+
+
 def _add_plot_command(commands: argparse._SubParsersAction) -> None:
     """``uavcb plot pattern``."""
     plot = commands.add_parser("plot", help="plot a formation's properties (PNG + CSV)")
@@ -633,6 +887,9 @@ def build_parser() -> argparse.ArgumentParser:
     studies = _add_reproduce_command(commands)
     _add_learning_studies(studies)
     _add_physical_studies(studies)
+    _add_optimality_gap_study(studies)
+    _add_generalisation_study(studies)
+    _add_scaling_study(studies)
     _add_plot_command(commands)
     return parser
 

@@ -28,15 +28,19 @@ __all__ = [
     "DPI",
     "PALETTE",
     "palette_for",
+    "plot_bar_intervals",
     "plot_beam_pattern",
     "plot_flight_paths_3d",
     "plot_formations_top_view",
     "plot_interval_estimates",
     "plot_learning_curves",
+    "plot_pareto_fronts",
     "plot_phase_error",
     "plot_power_speed",
     "plot_rate_distance",
     "plot_sync_energy",
+    "plot_versus_distance",
+    "plot_versus_swarm_size",
     "save_table_csv",
     "save_table_markdown",
 ]
@@ -325,6 +329,35 @@ def _grid(count: int, max_columns: int) -> tuple[int, int]:
     return math.ceil(count / columns), columns
 
 
+def _band_line(
+    axes: Axes,
+    x: Sequence[float],
+    rows: Rows,
+    color: str,
+    index: int,
+    label: str,
+    *,
+    alpha: float = 0.2,
+    marker: str | None = None,
+    linewidth: float = 1.7,
+) -> None:
+    """Draw ``rows``' ``mean`` over ``x`` as a line and ``ci_low``..``ci_high`` as a band;
+    ``index`` (the method's place) picks the line style once the palette's colours repeat."""
+    axes.fill_between(
+        x, _column(rows, "ci_low"), _column(rows, "ci_high"), color=color, alpha=alpha, linewidth=0
+    )
+    axes.plot(
+        x,
+        _column(rows, "mean"),
+        color=color,
+        linestyle=_LINESTYLES[index // len(PALETTE) % len(_LINESTYLES)],
+        marker=marker,
+        markersize=3.2,
+        linewidth=linewidth,
+        label=label,
+    )
+
+
 def plot_learning_curves(
     rows: Rows,
     png_path: str | Path,
@@ -359,21 +392,8 @@ def plot_learning_curves(
         mine = [row for row in rows if row["method"] == method]
         epochs = _column(mine, "epoch")
         seeds = int(mine[0]["n_seeds"])  # type: ignore[call-overload]
-        axes.fill_between(
-            epochs,
-            _column(mine, "ci_low"),
-            _column(mine, "ci_high"),
-            color=palette[method],
-            alpha=0.18,
-            linewidth=0,
-        )
-        axes.plot(
-            epochs,
-            _column(mine, "mean"),
-            color=palette[method],
-            linestyle=_LINESTYLES[index // len(PALETTE) % len(_LINESTYLES)],
-            linewidth=1.7,
-            label=f"{method} (n = {seeds})",
+        _band_line(
+            axes, epochs, mine, palette[method], index, f"{method} (n = {seeds})", alpha=0.18
         )
     if log_y and positive and rows:
         axes.set_yscale("log")
@@ -1143,4 +1163,378 @@ def plot_beam_pattern(
         for axis, cut in cuts.items()
         for a, p in zip(cut["angle_rad"], cut["power_db"], strict=True)  # type: ignore[call-overload]
     ]
+    return _save(figure, rows, png_path)
+
+
+# ----------------------------------------------------------------------------- generalisation
+
+
+def plot_versus_distance(
+    rows: Rows,
+    png_path: str | Path,
+    *,
+    ylabel: str,
+    log_y: bool = False,
+    shaded_m: tuple[float, float] | None = None,
+    shaded_label: str = "training distances",
+    legend_title: str = "mean over seeds and tasks, shaded: 95 % bootstrap CI",
+    title: str | None = None,
+    colors: Mapping[str, str] | None = None,
+) -> tuple[Path, Path]:
+    """A metric versus BS distance (log x, in km), one panel per ``panel`` (shared y axis), one
+    line per method: the estimate with its confidence interval as a band.
+
+    Args:
+        rows: columns ``panel`` (panel title, e.g. the azimuth group), ``method``,
+            ``distance_m`` [m], ``mean``, ``ci_low``, ``ci_high``.
+        png_path: where to save the PNG; the CSV goes beside it.
+        ylabel: y-axis label with its unit.
+        log_y: logarithmic y axis (ignored when an interval bound is not positive).
+        shaded_m: ``(low, high)`` distance range shaded on every panel [m] (e.g. training's).
+        shaded_label: legend label of the shaded range.
+        legend_title: title of the legend (what the lines and bands are).
+        title: figure title.
+        colors: method -> colour; others take :data:`PALETTE` in order.
+
+    Returns:
+        ``(png_path, csv_path)``.
+    """
+    panels = _methods(rows, "panel")
+    methods = _methods(rows)
+    palette = _colors(methods, colors)
+    figure = _figure(4.4 * max(len(panels), 1) + 0.8, 4.6)
+    grid = figure.subplots(1, max(len(panels), 1), sharey=True, squeeze=False)[0]
+    distance_km = [d / 1e3 for d in _column(rows, "distance_m")]
+    for axes, panel in zip(grid, panels, strict=False):
+        _gridded(axes)
+        if shaded_m is not None:
+            axes.axvspan(
+                shaded_m[0] / 1e3,
+                shaded_m[1] / 1e3,
+                color="0.92",
+                linewidth=0,
+                zorder=0,
+                label=shaded_label,
+            )
+        for index, method in enumerate(methods):
+            mine = [row for row in rows if row["panel"] == panel and row["method"] == method]
+            if not mine:
+                continue
+            km = [d / 1e3 for d in _column(mine, "distance_m")]
+            _band_line(axes, km, mine, palette[method], index, method, marker="o", linewidth=1.6)
+        axes.set_xscale("log")
+        if distance_km:
+            axes.set_xlim(min(distance_km), max(distance_km))
+            ticks = [t for t in _ROUND_TICKS if min(distance_km) <= t <= max(distance_km)]
+            axes.xaxis.set_major_locator(FixedLocator(ticks))
+            axes.xaxis.set_major_formatter(FixedFormatter([f"{t:g}" for t in ticks]))
+            axes.xaxis.set_minor_formatter(NullFormatter())
+        axes.set_xlabel("BS distance from the area centre (km)")
+        axes.set_title(panel, fontsize=10)
+    if log_y and rows and all(float(row["ci_low"]) > 0 for row in rows):  # type: ignore[arg-type]
+        grid[0].set_yscale("log")
+    grid[0].set_ylabel(ylabel)
+    handles, labels = grid[0].get_legend_handles_labels()
+    if handles:
+        figure.legend(
+            handles,
+            labels,
+            loc="outside lower center",
+            ncols=_legend_columns(labels, 4.4 * max(len(panels), 1), most=4),
+            fontsize=8.5,
+            title=legend_title,
+            title_fontsize=8,
+            frameon=False,
+        )
+    if title:
+        figure.suptitle(title, fontsize=10)
+    return _save(figure, rows, png_path)
+
+
+# ----------------------------------------------------------------------------- scaling
+
+
+def plot_versus_swarm_size(
+    rows: Rows,
+    png_path: str | Path,
+    *,
+    fits: Rows = (),
+    log_y: bool = True,
+    ylabel: str | None = None,
+    title: str | None = None,
+    colors: Mapping[str, str] | None = None,
+    max_columns: int = 3,
+) -> tuple[Path, Path]:
+    """Quantities versus swarm size N (log x), one panel per ``panel``, one line per ``series``:
+    the estimate with its confidence interval as error bars; fitted power laws dashed.
+
+    Args:
+        rows: columns ``panel`` (panel title: the quantity with its unit, or a method),
+            ``series`` (legend label), ``num_uavs``, ``mean``, ``ci_low``, ``ci_high``.
+        png_path: where to save the PNG; the CSV goes beside it.
+        fits: columns ``panel``, ``series``, ``slope`` (exponent k), ``intercept`` (natural
+            log of the prefactor a), ``n_min``, ``n_max``: ``a N^k`` is drawn dashed over
+            [n_min, n_max] and k labels the series.
+        log_y: logarithmic y axes (a panel with a bound <= 0 stays linear).
+        ylabel: y-axis label of every panel (when the panel titles do not give the unit).
+        title: figure title.
+        colors: series -> colour; others take :data:`PALETTE` in order.
+        max_columns: panels per row.
+
+    Returns:
+        ``(png_path, csv_path)``.
+    """
+    panels = _methods(rows, "panel")
+    series = _methods(rows, "series")
+    palette = _colors(series, colors)
+    fitted = {(str(fit["panel"]), str(fit["series"])): fit for fit in fits}
+    nrows, ncols = _grid(max(len(panels), 1), max_columns)
+    figure = _figure(4.3 * ncols, 3.5 * nrows + 0.5)
+    grid = figure.subplots(nrows, ncols, squeeze=False).ravel()
+    sizes = sorted({int(row["num_uavs"]) for row in rows})  # type: ignore[call-overload]
+    for axes, panel in zip(grid, panels, strict=False):
+        _gridded(axes)
+        own = [row for row in rows if row["panel"] == panel]
+        for index, name in enumerate(series):
+            mine = [row for row in own if row["series"] == name]
+            if not mine:
+                continue
+            n = _column(mine, "num_uavs")
+            mean, low, high = (_column(mine, key) for key in ("mean", "ci_low", "ci_high"))
+            label = name
+            fit = fitted.get((panel, name))
+            if fit is not None:
+                slope, intercept = float(fit["slope"]), float(fit["intercept"])  # type: ignore[arg-type]
+                span = [float(fit["n_min"]), float(fit["n_max"])]  # type: ignore[arg-type]
+                axes.plot(
+                    span,
+                    [math.exp(intercept) * x**slope for x in span],
+                    color=palette[name],
+                    linestyle="--",
+                    linewidth=1.0,
+                )
+                label = f"{name}: $N^{{{slope:.2f}}}$"
+            axes.errorbar(
+                n,
+                mean,
+                yerr=[
+                    [m - lo for m, lo in zip(mean, low, strict=True)],
+                    [hi - m for m, hi in zip(mean, high, strict=True)],
+                ],
+                color=palette[name],
+                marker="os^Dv"[index % 5],
+                markersize=4,
+                linewidth=1.4,
+                capsize=2.5,
+                label=label,
+            )
+        axes.set_xscale("log")
+        axes.xaxis.set_major_locator(FixedLocator(sizes))
+        axes.xaxis.set_major_formatter(FixedFormatter([str(n) for n in sizes]))
+        axes.xaxis.set_minor_formatter(NullFormatter())
+        if log_y and own and all(float(row["ci_low"]) > 0 for row in own):  # type: ignore[arg-type]
+            axes.set_yscale("log")
+            plain = FuncFormatter(lambda value, _: f"{value:g}")
+            decades = math.log10(max(_column(own, "ci_high")) / min(_column(own, "ci_low")))
+            axes.yaxis.set_major_formatter(plain)
+            axes.yaxis.set_minor_formatter(plain if decades < 1 else NullFormatter())
+            axes.tick_params(axis="y", which="minor", labelsize=7)
+        axes.set_xlabel("Swarm size N (UAVs)")
+        axes.set_title(str(panel), fontsize=9.5)
+        if ylabel:
+            axes.set_ylabel(ylabel)
+        if fitted:  # the exponents differ by panel: a legend under each
+            axes.legend(
+                fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncols=2, frameon=False
+            )
+    for axes in grid[len(panels) :]:
+        axes.set_visible(False)
+    if series and not fitted:
+        entries: dict[str, object] = {}
+        for axes in grid:
+            for handle, label in zip(*axes.get_legend_handles_labels(), strict=True):
+                entries.setdefault(label, handle)
+        figure.legend(
+            list(entries.values()),
+            list(entries),
+            loc="outside lower center",
+            ncols=_legend_columns(list(entries), 4.3 * ncols, most=5),
+            fontsize=8.5,
+            frameon=False,
+        )
+    if title:
+        figure.suptitle(title, fontsize=10)
+    return _save(figure, rows, png_path)
+
+
+# ----------------------------------------------------------------------------- optimality gap
+
+
+def plot_bar_intervals(
+    rows: Rows,
+    png_path: str | Path,
+    *,
+    log_panels: Sequence[str] = (),
+    bar_origin: Mapping[str, float] | None = None,
+    title: str | None = None,
+    colors: Mapping[str, str] | None = None,
+) -> tuple[Path, Path]:
+    """Horizontal bars with confidence intervals, one panel per quantity, one bar per method.
+
+    A bar runs from the panel's origin to the estimate, the whiskers span the interval. With an
+    origin at a reference (e.g. 100 % of an optimiser) a bar's length is the gap to it; the
+    origin is drawn as a dashed line.
+
+    Args:
+        rows: columns ``panel`` (panel title: the quantity with its unit), ``method``,
+            ``estimate``, ``ci_low``, ``ci_high``.
+        png_path: where to save the PNG; the CSV goes beside it.
+        log_panels: panels with a logarithmic x axis (bars start at the axis' left edge).
+        bar_origin: panel -> where its bars start (default 0).
+        title: figure title.
+        colors: method -> colour; others take :data:`PALETTE` in order.
+
+    Returns:
+        ``(png_path, csv_path)``.
+    """
+    panels = _methods(rows, "panel")
+    methods = _methods(rows)
+    palette = _colors(methods, colors)
+    figure = _figure(3.1 * max(len(panels), 1) + 1.3, 0.36 * len(methods) + 1.6)
+    grid = figure.subplots(1, max(len(panels), 1), sharey=True, squeeze=False)[0]
+    for axes, panel in zip(grid, panels, strict=False):
+        own = [row for row in rows if row["panel"] == panel]
+        if panel in log_panels and min(_column(own, "ci_low")) > 0:
+            axes.set_xscale("log")
+            origin = min(_column(own, "ci_low")) / 3.0
+        else:
+            origin = (bar_origin or {}).get(str(panel), 0.0)
+            axes.axvline(origin, color="0.35", linestyle="--", linewidth=1.0)
+        for row in own:
+            position = methods.index(str(row["method"]))
+            estimate = float(row["estimate"])  # type: ignore[arg-type]
+            low, high = float(row["ci_low"]), float(row["ci_high"])  # type: ignore[arg-type]
+            axes.barh(
+                position,
+                estimate - origin,
+                left=origin,
+                height=0.62,
+                color=palette[str(row["method"])],
+                alpha=0.8,
+                hatch="//" if position >= len(PALETTE) else None,  # the palette came round
+            )
+            if high > low:
+                axes.errorbar(
+                    estimate,
+                    position,
+                    xerr=[[estimate - low], [high - estimate]],
+                    fmt="none",
+                    ecolor="black",
+                    elinewidth=1.1,
+                    capsize=3,
+                )
+        axes.set_title(str(panel), fontsize=9)
+        axes.grid(True, axis="x", which="major", alpha=0.4)
+        axes.tick_params(axis="x", labelsize=8)
+        axes.margins(x=0.08)
+    grid[0].set_yticks(range(len(methods)), methods)
+    grid[0].invert_yaxis()
+    if title:
+        figure.suptitle(title, fontsize=9.5)
+    return _save(figure, rows, png_path)
+
+
+def plot_pareto_fronts(
+    rows: Rows,
+    png_path: str | Path,
+    *,
+    title: str | None = None,
+    colors: Mapping[str, str] | None = None,
+) -> tuple[Path, Path]:
+    """Pareto fronts of rate against flight energy, one panel per task, with method points.
+
+    Args:
+        rows: columns ``task``, ``kind`` (``front`` or ``method``), ``method``,
+            ``total_energy_j`` [J] and ``rate_bps`` [bit/s]; front rows of a task are its
+            non-dominated points; method rows may carry ``violated_pairs`` (> 0: drawn hollow,
+            the point breaks d_min and is not comparable with the feasible front).
+        png_path: where to save the PNG; the CSV goes beside it.
+        title: figure title.
+        colors: method -> colour; others take :data:`PALETTE` in order.
+
+    Returns:
+        ``(png_path, csv_path)``.
+    """
+    tasks = list(dict.fromkeys(int(row["task"]) for row in rows))  # type: ignore[call-overload]
+    points = [row for row in rows if row["kind"] == "method"]
+    methods = _methods(points)
+    palette = _colors(methods, colors)
+    markers = dict(zip(methods, ("o", "s", "^", "D", "v", "P", "X", "*", "<", ">"), strict=False))
+    nrows, ncols = _grid(len(tasks), 3)
+    figure = _figure(4.2 * ncols + 0.4, 3.6 * nrows + 1.0)
+    grid = figure.subplots(nrows, ncols, squeeze=False).ravel()
+    for axes, task in zip(grid, tasks, strict=False):
+        _gridded(axes)
+        front = sorted(
+            (row for row in rows if row["task"] == task and row["kind"] == "front"),
+            key=lambda row: float(row["total_energy_j"]),  # type: ignore[arg-type]
+        )
+        axes.plot(
+            _column(front, "total_energy_j"),
+            [rate / 1e6 for rate in _column(front, "rate_bps")],
+            color="0.2",
+            marker=".",
+            markersize=3.5,
+            linewidth=1.2,
+            drawstyle="steps-post",
+            label="NSGA-II Pareto front",
+        )
+        for row in points:
+            if row["task"] != task:
+                continue
+            method = str(row["method"])
+            violates = float(row.get("violated_pairs", 0.0)) > 0  # type: ignore[arg-type]
+            axes.plot(
+                float(row["total_energy_j"]),  # type: ignore[arg-type]
+                float(row["rate_bps"]) / 1e6,  # type: ignore[arg-type]
+                linestyle="none",
+                marker=markers.get(method, "o"),
+                markersize=7,
+                markerfacecolor="none" if violates else palette[method],
+                markeredgecolor="black",
+                markeredgewidth=0.6,
+                alpha=0.9,
+                label=method,
+            )
+        axes.set_xlabel("Flight energy of the swarm (J)")
+        axes.set_ylabel("Transmission rate (Mbit/s)")
+        axes.set_title(f"Task {task}", fontsize=9.5)
+    for axes in grid[len(tasks) :]:
+        axes.set_visible(False)
+    entries = dict(zip(*reversed(grid[0].get_legend_handles_labels()), strict=True))
+    proxies = {method: palette[method] for method in methods}  # filled, whatever task 0 shows
+    if any(float(row.get("violated_pairs", 0.0)) > 0 for row in points):  # type: ignore[arg-type]
+        proxies["hollow: violates d_min (C5)"] = "none"
+    for label, face in proxies.items():
+        (entries[label],) = grid[0].plot(
+            [],
+            [],
+            linestyle="none",
+            marker=markers.get(label, "o"),
+            markersize=7,
+            markerfacecolor=face,
+            markeredgecolor="black",
+            markeredgewidth=0.6,
+        )
+    labels = list(entries)
+    figure.legend(
+        list(entries.values()),
+        labels,
+        loc="outside lower center",
+        ncols=_legend_columns(labels, 4.2 * ncols, most=5),
+        fontsize=8.5,
+        frameon=False,
+    )
+    if title:
+        figure.suptitle(title, fontsize=9.5)
     return _save(figure, rows, png_path)

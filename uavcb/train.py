@@ -8,7 +8,8 @@ A run lives in ``runs/<name>/``:
   ``eval_every`` epochs, ``eval/*`` (deterministic actions on a fixed seeded task set);
 * ``tb/`` — the same scalars as TensorBoard events;
 * ``checkpoints/latest.pt`` (and ``epoch_<k>.pt``) — everything needed to resume exactly;
-* ``summary.json`` — initial and final evaluation, wall time, when the run finished.
+* ``summary.json`` — initial and final evaluation, wall time, peak memory
+  (:func:`memory_usage`), when the run finished.
 
 An existing run directory is never overwritten without ``force``; ``resume`` continues from the
 latest checkpoint and reproduces an uninterrupted run's metrics (CPU, same seed).
@@ -21,6 +22,7 @@ import json
 import logging
 import math
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -55,6 +57,8 @@ __all__ = [
     "evaluate_on_tasks",
     "train",
     "load_learner",
+    "memory_usage",
+    "peak_rss_mib",
 ]
 
 logger = logging.getLogger(__name__)
@@ -389,6 +393,36 @@ class _MetricsWriter:
         self.tensorboard.close()
 
 
+# ---------------------------------------------------------------------------- memory
+def peak_rss_mib() -> float:
+    """Peak resident set size of this process so far [MiB] (``getrusage`` ``ru_maxrss``)."""
+    unit = 1 if sys.platform == "darwin" else 1024  # ru_maxrss: bytes on macOS, KiB on Linux
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * unit / 2**20
+
+
+def memory_usage(device: str, start_rss_mib: float, rollout_bytes: int) -> dict[str, float]:
+    """The ``memory`` entry of ``summary.json``.
+
+    * ``peak_rss_mib``: peak resident memory of the process that trained (the one that finished
+      a resumed run) [MiB]. It includes the interpreter, torch and its libraries (~300+ MiB
+      before any run) and whatever the process ran earlier: per run only when the process ran
+      nothing else (the sweep's local, Ray and Slurm backends give each run its own process).
+    * ``start_rss_mib``: the same peak when the run started, so that the difference bounds what
+      the run added [MiB].
+    * ``rollout_bytes``: exact size of one epoch's rollout tensors (:class:`Rollout`) [bytes].
+    * ``cuda_max_allocated_mib``: ``torch.cuda.max_memory_allocated`` since the run started, on
+      a CUDA device only [MiB].
+    """
+    usage = {
+        "peak_rss_mib": peak_rss_mib(),
+        "start_rss_mib": start_rss_mib,
+        "rollout_bytes": rollout_bytes,
+    }
+    if torch.device(device).type == "cuda":
+        usage["cuda_max_allocated_mib"] = torch.cuda.max_memory_allocated(device) / 2**20
+    return usage
+
+
 # ---------------------------------------------------------------------------- the loop
 def train(
     config: TrainConfig, resume: bool = False, force: bool = False, progress: bool = True
@@ -400,6 +434,9 @@ def train(
         FileNotFoundError / ValueError: ``resume`` without a (valid) checkpoint.
     """
     torch.set_num_threads(config.num_threads)
+    start_rss_mib = peak_rss_mib()
+    if torch.device(config.device).type == "cuda":
+        torch.cuda.reset_peak_memory_stats(config.device)
     run_dir = _prepare_run_dir(config, resume, force)
     if resume:
         saved = load_config(run_dir / "config.yaml")
@@ -426,6 +463,7 @@ def train(
     (run_dir / "checkpoints").mkdir(exist_ok=True)
     metrics = _MetricsWriter(run_dir, start_epoch)
     wall_start = time.perf_counter() - float(summary.get("wall_time_s", 0.0))
+    rollout_bytes = 0
     bar = tqdm(
         range(start_epoch, config.epochs),
         initial=start_epoch,
@@ -453,6 +491,7 @@ def train(
             tock = time.perf_counter()
             losses = learner.update(rollout)
             done = time.perf_counter()
+            rollout_bytes = sum(tensor.numel() * tensor.element_size() for tensor in rollout)
             row = _outcome_metrics("train", result.reward, result.info)
             row.update(
                 {key if "/" in key else f"losses/{key}": value for key, value in losses.items()}
@@ -484,6 +523,7 @@ def train(
         bar.close()
     summary["final_eval"] = last_eval
     summary["wall_time_s"] = time.perf_counter() - wall_start
+    summary["memory"] = memory_usage(config.device, start_rss_mib, rollout_bytes)
     summary["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return run_dir

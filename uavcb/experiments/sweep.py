@@ -18,16 +18,19 @@ train the same run at once (the second reports the cell busy).
 Backends (:data:`BACKENDS`):
 
 * ``serial`` — in this process, one cell after the other (debugging, tests);
-* ``local`` (default) — a pool of spawned worker processes, ``workers`` = ``os.cpu_count()``;
-* ``ray`` — one Ray task per cell (``num_cpus=1``) on ``ray.init(address=...)``, a local
-  instance of ``workers`` CPUs when no address is given (extra ``uavcb[ray]``);
+* ``local`` (default) — a pool of spawned worker processes, ``workers`` = ``os.cpu_count()``,
+  a fresh process per cell (Python >= 3.11; on 3.10 a worker runs several cells);
+* ``ray`` — one Ray task per cell (``num_cpus=1``, a fresh worker process each) on
+  ``ray.init(address=...)``, a local instance of ``workers`` CPUs when no address is given
+  (extra ``uavcb[ray]``);
 * ``slurm`` — one submitit job per cell, submitted as a job array (extra ``uavcb[slurm]``);
   ``cluster="local"`` runs the jobs as local processes, ``"debug"`` in this process.
 
 The ``local`` backend spawns its workers: a script that calls :func:`run_sweep` needs the usual
 ``if __name__ == "__main__":`` guard (the ``uavcb`` command has it). Every worker runs torch on
 one intra-op thread (DESIGN.md: small networks lose much under contention with more), so the
-sweep parallelises across processes.
+sweep parallelises across processes. A fresh process per cell makes the peak memory a run
+records (``summary.json``, :func:`uavcb.train.memory_usage`) its own.
 
 The grid side of an experiment is declared here too: a :class:`Variant` (algorithm + overrides,
 with a legend label), a budget :class:`Preset` (``tiny`` / ``quick`` / ``paper``) and
@@ -45,6 +48,7 @@ import logging
 import multiprocessing
 import os
 import re
+import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -475,8 +479,10 @@ def _init_worker() -> None:
 def _run_local(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report: Report):
     workers = min(execution.num_workers, len(jobs))
     context = multiprocessing.get_context("spawn")
+    # One cell per process (3.11+). Exactly 1: a larger limit can deadlock (CPython gh-115634).
+    fresh: dict[str, Any] = {"max_tasks_per_child": 1} if sys.version_info >= (3, 11) else {}
     pool = concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers, mp_context=context, initializer=_init_worker
+        max_workers=workers, mp_context=context, initializer=_init_worker, **fresh
     )
     try:
         futures = {
@@ -505,7 +511,7 @@ def _run_ray(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report:
             logging_level=logging.WARNING,
         )
     try:
-        remote: Any = ray.remote(num_cpus=1, max_retries=0)(run_cell)
+        remote: Any = ray.remote(num_cpus=1, max_retries=0, max_calls=1)(run_cell)
         pending = {
             remote.remote(cell, str(sweep_dir), execution.force, config): cell
             for cell, config in jobs

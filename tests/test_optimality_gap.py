@@ -1,0 +1,87 @@
+"""`uavcb reproduce optimality-gap`: methods against per-task optimisers, end to end (tiny)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from uavcb.cli import main
+from uavcb.experiments.optimality_gap import OptimalityGapConfig
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _read(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_cli_tiny_end_to_end(
+    trained_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["reproduce", "optimality-gap", "--preset", "tiny", "--run", f"policy={trained_run}"]
+    assert main([*argv, "--out", str(tmp_path)]) == 0
+    for stem in ("optimality_gap", "optimality_gap_pareto"):
+        assert (tmp_path / f"{stem}.png").read_bytes()[:8] == PNG_MAGIC
+        assert _read(tmp_path / f"{stem}.csv")
+    methods = {"stay", "LAA", "RAA", "policy", "CMA-ES", "DE"}
+    table = {row["method"]: row for row in _read(tmp_path / "optimality_gap_table.csv")}
+    assert set(table) == methods
+    tasks = _read(tmp_path / "optimality_gap_tasks.csv")
+    assert len(tasks) == 4 * len(methods)
+    for task in range(4):
+        mine = {row["method"]: row for row in tasks if int(row["task"]) == task}
+        optimum = max(float(mine[name]["reward_pct"]) for name in ("CMA-ES", "DE"))
+        assert optimum == pytest.approx(100.0, abs=1e-9)  # the reference is the better one
+        assert float(mine["stay"]["reward_pct"]) <= 100.0 + 1e-9  # the optimisers' first seed
+        assert float(mine["stay"]["total_energy_j"]) <= 1e-9
+        assert float(mine["CMA-ES"]["violated_pairs"]) == float(mine["DE"]["violated_pairs"]) == 0
+    assert float(table["CMA-ES"]["latency_ms_per_task"]) > float(
+        table["policy"]["latency_ms_per_task"]
+    )
+    pareto = _read(tmp_path / "optimality_gap_pareto.csv")
+    assert {row["task"] for row in pareto} == {"0", "1"}
+    points = [row for row in pareto if row["kind"] == "method"]
+    assert len(points) == 2 * len(methods)
+    for row in points:  # decisions seed NSGA-II: a feasible one is on the front or dominated
+        if float(row["violated_pairs"]) == 0:
+            assert float(row["front_rate_bps"]) >= float(row["rate_bps"]) * (1 - 1e-12)
+    out = capsys.readouterr().out
+    assert "policy" in out and "CMA-ES" in out and "reward (% opt.)" in out
+
+
+@pytest.mark.parametrize(
+    ("run", "message"),
+    [("no-label", "LABEL=RUN_DIR"), ("x={missing}", "not a run directory")],
+)
+def test_cli_bad_runs_give_one_line(
+    run: str, message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec = run.format(missing=tmp_path / "missing")
+    argv = ["reproduce", "optimality-gap", "--preset", "tiny", "--run", spec]
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("uavcb: error: ") and message in lines[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_run_of_another_scenario_is_an_error(
+    trained_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["reproduce", "optimality-gap", "--preset", "quick", "--run", f"p={trained_run}"]
+    assert main([*argv, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "scenario" in err and "num_uavs=3" in err
+
+
+def test_config_validation() -> None:
+    with pytest.raises(ValueError, match="pareto_tasks"):
+        OptimalityGapConfig(tasks=2, pareto_tasks=3)
+    with pytest.raises(ValueError, match="baselines"):
+        OptimalityGapConfig(baselines=("hexagon",))
+    with pytest.raises(ValueError, match="tasks"):
+        OptimalityGapConfig(tasks=0)
+    with pytest.raises(ValueError, match="energy_floor_j"):
+        OptimalityGapConfig(energy_floor_j=-1.0)

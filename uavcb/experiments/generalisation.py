@@ -1,0 +1,667 @@
+"""Generalisation beyond the training tasks: BS distances outside 1-10 km and unseen azimuths.
+
+The paper trains and evaluates on BSs 1-10 km from the area centre, in every direction
+(Sec. 5.1). This study asks what a trained policy does for a BS outside that range, and in a
+direction it never saw:
+
+* Training: HATRPO-UCB and MAPPO through the sweep (:mod:`uavcb.experiments.sweep`, budget
+  of a sweep preset) on BS distances U[1, 10] km (the paper's) with the BS azimuth uniform in
+  the training range only (default [-pi, pi/2]); the sector (pi/2, pi) is held out. The runs
+  live in ``<runs_dir>/generalisation-<budget>/``: resumable, on any sweep backend.
+* Evaluation: explicit tasks (:meth:`uavcb.env.UVAAEnv.reset` with ``task=``), deterministic
+  actions, all tasks of a method in one env batch: ``num_distances`` log-spaced distances over
+  0.5-20 km x two azimuth groups (``seen``: the training range; ``held-out``: the sector) x
+  ``tasks_per_distance`` tasks. Task k has the same start formation and start weights (seeded,
+  drawn once) and the same place in its sector, azimuth = low + (k + 1/2) / K (high - low)
+  (evenly spread, strictly inside), at every distance and in both groups: a paired design.
+  LAA and RAA (:func:`uavcb.evaluate.formation_policy`) fly the same tasks.
+* Statistics: per method, group and distance the mean over seeds and tasks of the rate
+  [bit/s], the swarm's flight energy [J], the reward per agent, the gain and the d_min
+  violations (UAV pairs), with a 95 % percentile-bootstrap interval resampling seeds and tasks
+  (:func:`seed_task_interval`); and ``rate_vs_laa``, the rate over LAA's rate on the same
+  task: the rate falls with distance (paper Eq. 2-3), the ratio does not, so it is the
+  comparable quantity across distances; ``energy_vs_laa`` likewise pairs each task's energy
+  with LAA's from the same start (the start formation dominates the spread of the energy).
+  The summary averages each task over the distances below, inside and above the training
+  range.
+
+Out-of-range BSs in the env and the observation (checked by tests/test_generalisation.py):
+
+* The env accepts any finite BS of an explicit task (it validates start positions and
+  weights only); the rate, the elevation, the LoS probability and the reward are defined at
+  every distance. Nothing in :mod:`uavcb.env.core` or :mod:`uavcb.env.features` normalises by
+  the training distance range except the *plain* observation's BS coordinates
+  (BS / max training distance, declared unbounded: 2.0 at 20 km, no clip; not used here).
+* The enhanced observation (every method here) holds no BS distance. The distance enters
+  through ``theta_i / pi``, the polar angle of the BS seen from UAV i, pi/2 + atan(z_i / r_i)
+  with r_i the horizontal UAV-BS distance: finite, inside its declared bounds [0, 1] at
+  every distance and never clipped. Training (1-10 km, z 100-120 m) spans theta_i / pi in
+  about [0.503, 0.541]; 20 km gives about 0.502 (the input moves by < 0.002 past 10 km),
+  0.5 km up to about 0.587 (by about as much as the training span's whole width). The
+  reference point (the BS clamped to the flight box) is a corner or edge point of the box for
+  any BS outside its footprint, the same at 0.5 and 20 km except within asin(L / 2d) of an
+  axis. The clamps of :mod:`uavcb.env.features` (d_i, d_io, d_ji over D_box at 1; box
+  coordinates) bound in-box quantities and only absorb float rounding.
+* Held-out azimuths give ``phi_i / pi`` in about (0.5, 1), values training never produced;
+  note the wrap at +-pi: a held-out BS just below azimuth pi stands next to a training BS
+  just above -pi, but phi_i / pi is about +1 for one and -1 for the other.
+
+Outputs (``out``): ``<metric>_vs_distance.png`` with its CSV (rate, relative rate, energy,
+reward, gain, violations; seen and held-out panels, training distances shaded),
+``generalisation.csv`` (every row), ``generalisation_summary.csv`` (below / in / above the
+training range x seen / held-out) and ``sources.csv`` (which run fed which method).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import Tensor
+
+from uavcb.env.core import Observation, Task, UVAAEnv
+from uavcb.evaluate import baseline_config, formation_policy
+from uavcb.experiments.aggregate import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE, Row
+from uavcb.experiments.convergence import LEARNERS
+from uavcb.experiments.sweep import (
+    PRESETS,
+    Cell,
+    Execution,
+    Preset,
+    Sweep,
+    SweepReport,
+    Variant,
+    grid_cells,
+    run_sweep,
+)
+from uavcb.experiments.table3 import FORMATIONS
+from uavcb.plots import palette_for, plot_versus_distance, save_table_csv
+from uavcb.scenario import Scenario
+from uavcb.train import load_learner, make_env
+from uavcb.validation import check_choice, check_int
+
+__all__ = [
+    "FIGURES",
+    "GENERALISATION_PRESETS",
+    "LEARNER_KEYS",
+    "DistanceFigure",
+    "EvaluationTasks",
+    "GeneralisationConfig",
+    "GeneralisationStudy",
+    "distance_rows",
+    "evaluate_methods",
+    "evaluation_tasks",
+    "generalisation_study",
+    "headline_rows",
+    "learner_variants",
+    "seed_task_interval",
+    "summary_rows",
+    "training_cells",
+]
+
+logger = logging.getLogger(__name__)
+
+Interval = tuple[float, float]
+Array = NDArray[np.float64]
+Outcomes = dict[str, dict[str, Array]]
+"""method label -> metric -> ``[S, G, D, K]`` values (seeds, azimuth groups, distances, tasks)."""
+
+LEARNER_KEYS: tuple[str, ...] = ("mappo", "hatrpo-ucb")
+"""The trained methods (keys of :data:`uavcb.experiments.convergence.LEARNERS`)."""
+
+REFERENCE = "LAA"
+"""The method whose rate on the same task normalises ``rate_vs_laa``."""
+
+_FORMATION_GREYS = {"LAA": "0.2", "RAA": "0.55"}
+_F64 = torch.float64
+_TWO_PI = 2 * math.pi
+
+
+def _finite(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _check_interval(
+    config: object, name: str, rule: str, valid: Callable[[float, float], bool]
+) -> None:
+    """``config.name`` is ``(low, high)``, finite, ``low < high`` and ``valid(low, high)``."""
+    value = getattr(config, name)
+    if not (
+        isinstance(value, tuple | list)
+        and len(value) == 2
+        and all(_finite(v) for v in value)
+        and value[0] < value[1]
+        and valid(*value)
+    ):
+        raise ValueError(f"{name} must be (low, high) with low < high and {rule}, got {value!r}")
+
+
+def _arc_overlap_rad(a: Interval, b: Interval) -> float:
+    """Length of the intersection of two azimuth intervals on the circle [rad]."""
+    return sum(
+        max(0.0, min(a[1], b[1] + shift) - max(a[0], b[0] + shift))
+        for shift in (_TWO_PI * turns for turns in range(-2, 3))
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class GeneralisationConfig:
+    """Training split, training budget and evaluation grid of the generalisation study."""
+
+    budget: str = "quick"
+    """Training budget and swarm size: a preset of :data:`uavcb.experiments.sweep.PRESETS`."""
+    seeds: int = 2
+    """Training seeds 0 .. seeds - 1 of each learner."""
+    train_distance_range_m: Interval = (1000.0, 10000.0)
+    """BS distance range of training [m] (the paper's 1-10 km)."""
+    train_azimuth_range_rad: Interval = (-math.pi, math.pi / 2)
+    """BS azimuth range of training [rad], within [-2 pi, 2 pi]."""
+    heldout_azimuth_range_rad: Interval = (math.pi / 2, math.pi)
+    """Sector of BS azimuths never trained on [rad]; must not overlap training's (mod 2 pi)."""
+    eval_distance_range_m: Interval = (500.0, 20000.0)
+    """Evaluation distances span this range [m], log-spaced, both ends included."""
+    num_distances: int = 12
+    """Number of evaluation distances (>= 2)."""
+    tasks_per_distance: int = 32
+    """Evaluation tasks per distance in each azimuth group."""
+    eval_seed: int = 2025
+    """Seed of the evaluation tasks' start formations and start weights."""
+
+    def __post_init__(self) -> None:
+        check_choice(self, "budget", PRESETS)
+        check_int(self, "seeds", "tasks_per_distance")
+        check_int(self, "num_distances", minimum=2)
+        check_int(self, "eval_seed", minimum=0)
+        for name in ("train_distance_range_m", "eval_distance_range_m"):
+            _check_interval(self, name, "low > 0", lambda low, _: low > 0)
+        for name in ("train_azimuth_range_rad", "heldout_azimuth_range_rad"):
+            _check_interval(
+                self,
+                name,
+                "both within [-2 pi, 2 pi]",
+                lambda low, high: -_TWO_PI <= low and high <= _TWO_PI,
+            )
+        overlap = _arc_overlap_rad(self.train_azimuth_range_rad, self.heldout_azimuth_range_rad)
+        if overlap > 1e-9:
+            raise ValueError(
+                f"heldout_azimuth_range_rad must not overlap train_azimuth_range_rad "
+                f"{self.train_azimuth_range_rad!r} modulo 2 pi, got "
+                f"{self.heldout_azimuth_range_rad!r} (overlap {overlap:.3g} rad)"
+            )
+
+    @property
+    def preset(self) -> Preset:
+        """The sweep preset of the training budget."""
+        return PRESETS[self.budget]
+
+    @property
+    def sweep_name(self) -> str:
+        """Folder of the training runs inside the runs root."""
+        return f"generalisation-{self.budget}"
+
+    @property
+    def distances_m(self) -> tuple[float, ...]:
+        """``[D]`` evaluation distances [m], log-spaced."""
+        return tuple(
+            float(d) for d in np.geomspace(*self.eval_distance_range_m, self.num_distances)
+        )
+
+    @property
+    def azimuth_groups(self) -> tuple[tuple[str, Interval], ...]:
+        """``[G]`` (name, azimuth range [rad]): ``seen`` (training's), ``held-out``."""
+        return (
+            ("seen", self.train_azimuth_range_rad),
+            ("held-out", self.heldout_azimuth_range_rad),
+        )
+
+    @property
+    def description(self) -> str:
+        """One line for the CLI help."""
+        return (
+            f"{self.budget} training budget x {self.seeds} seeds; {self.num_distances} "
+            f"distances x 2 azimuth groups x {self.tasks_per_distance} tasks"
+        )
+
+    def distance_band(self, distance_m: float) -> str:
+        """``below``, ``in range`` or ``above`` the training distances."""
+        low, high = self.train_distance_range_m
+        if distance_m < low * (1 - 1e-9):
+            return "below"
+        return "above" if distance_m > high * (1 + 1e-9) else "in range"
+
+
+GENERALISATION_PRESETS: dict[str, GeneralisationConfig] = {
+    "tiny": GeneralisationConfig(budget="tiny", seeds=2, num_distances=4, tasks_per_distance=4),
+    "quick": GeneralisationConfig(),
+    "paper": GeneralisationConfig(
+        budget="paper", seeds=3, num_distances=16, tasks_per_distance=128
+    ),
+}
+"""Presets: ``tiny`` (tests: N = 3, 3 epochs), ``quick`` (N = 16, the sweep's quick budget,
+2 seeds, 12 distances x 2 x 32 tasks), ``paper`` (the paper's budget, 3 seeds, 16 x 2 x 128)."""
+
+
+# ----------------------------------------------------------------------------- training
+def _range_override(key: str, interval: Interval) -> str:
+    return f"{key}=[{float(interval[0])!r},{float(interval[1])!r}]"
+
+
+def learner_variants(config: GeneralisationConfig) -> tuple[Variant, ...]:
+    """HATRPO-UCB and MAPPO on the training distances and azimuths."""
+    overrides = (
+        _range_override("scenario.bs_distance_range_m", config.train_distance_range_m),
+        _range_override("scenario.bs_azimuth_range_rad", config.train_azimuth_range_rad),
+    )
+    return tuple(
+        replace(variant, overrides=(*variant.overrides, *overrides))
+        for variant in LEARNERS
+        if variant.key in LEARNER_KEYS
+    )
+
+
+def training_cells(config: GeneralisationConfig) -> dict[str, list[Cell]]:
+    """The training runs: variant key -> one cell per seed."""
+    return grid_cells(learner_variants(config), config.preset, config.seeds)
+
+
+# ----------------------------------------------------------------------------- evaluation
+@dataclass(frozen=True)
+class EvaluationTasks:
+    """Every evaluation task, flattened in (group, distance, task) order into one batch."""
+
+    task: Task
+    """``B = G D K`` tasks: start ``[B, N, 3]`` [m], weights ``[B, N]``, BS ``[B, 3]`` [m]."""
+    distance_m: Tensor
+    """``[G, D, K]`` horizontal BS distance from the area centre [m] (float64)."""
+    azimuth_rad: Tensor
+    """``[G, D, K]`` BS azimuth around the area centre [rad] (float64)."""
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """``(G, D, K)``."""
+        g, d, k = self.distance_m.shape
+        return g, d, k
+
+    @property
+    def size(self) -> int:
+        """Batch size B."""
+        return self.distance_m.numel()
+
+
+def evaluation_tasks(config: GeneralisationConfig, scenario: Scenario) -> EvaluationTasks:
+    """The evaluation tasks of ``config`` in ``scenario`` (float64, CPU).
+
+    Start positions (uniform in the box, d_min apart) and start weights are drawn once per task
+    index k with ``config.eval_seed`` and shared by every distance and group; the BS of task k
+    in group g at distance d_j stands at ``d_j (cos a_gk, sin a_gk, 0)`` with
+    ``a_gk = low_g + (k + 1/2) / K (high_g - low_g)``.
+    """
+    k = config.tasks_per_distance
+    sampler = UVAAEnv(scenario, num_envs=k, seed=config.eval_seed, dtype=_F64)
+    start = sampler.sample_tasks()
+    fraction = (torch.arange(k, dtype=_F64) + 0.5) / k  # [K]
+    azimuth = torch.stack(
+        [low + (high - low) * fraction for _, (low, high) in config.azimuth_groups]
+    )  # [G, K]
+    distance = torch.tensor(config.distances_m, dtype=_F64)  # [D]
+    shape = (azimuth.shape[0], distance.shape[0], k)
+    distance_grid = distance.view(1, -1, 1).expand(shape)
+    azimuth_grid = azimuth.unsqueeze(1).expand(shape)
+    bs = torch.stack(
+        (
+            distance_grid * torch.cos(azimuth_grid),
+            distance_grid * torch.sin(azimuth_grid),
+            torch.zeros(shape, dtype=_F64),
+        ),
+        dim=-1,
+    )
+    n = scenario.num_uavs
+    task = Task(
+        start.start_positions.expand(*shape, n, 3).reshape(-1, n, 3),
+        start.start_weights.expand(*shape, n).reshape(-1, n),
+        bs.reshape(-1, 3),
+    )
+    return EvaluationTasks(task, distance_grid.contiguous(), azimuth_grid.contiguous())
+
+
+Act = Callable[[Observation], Tensor]
+
+
+def _play(env: UVAAEnv, act: Act, tasks: EvaluationTasks) -> dict[str, Array]:
+    """One deterministic slot of every task: metric -> ``[G, D, K]``."""
+    with torch.no_grad():
+        observation = env.reset(task=tasks.task)
+        result = env.step(act(observation))
+    values = {
+        "rate_bps": result.info["rate_bps"],
+        "energy_j": result.info["total_energy_j"],
+        "reward": result.reward.mean(dim=-1),
+        "gain": result.info["gain"],
+        "violated_pairs": result.info["violated_pairs"],
+    }
+    return {name: v.double().cpu().numpy().reshape(tasks.shape) for name, v in values.items()}
+
+
+def _learner_outcomes(run_dir: Path, tasks: EvaluationTasks) -> dict[str, Array]:
+    config, learner = load_learner(run_dir)
+    env = make_env(config, tasks.size, seed=config.eval_seed)
+
+    def act(observation: Observation) -> Tensor:
+        return learner.act(observation.obs, observation.state, deterministic=True).actions
+
+    return _play(env, act, tasks)
+
+
+def _formation_outcomes(name: str, scenario: Scenario, tasks: EvaluationTasks) -> dict[str, Array]:
+    config = baseline_config(name, scenario)
+    env = make_env(config, tasks.size, seed=config.eval_seed)
+    return _play(env, formation_policy(env, name), tasks)
+
+
+def evaluate_methods(
+    config: GeneralisationConfig, runs: Mapping[str, Sequence[Path]], scenario: Scenario
+) -> Outcomes:
+    """LAA, RAA and every finished run on the evaluation tasks.
+
+    Args:
+        runs: learner variant key -> finished run directories (one per seed; none = left out).
+        scenario: the training scenario (swarm, box; its BS ranges play no part).
+
+    Returns:
+        method label -> metric -> ``[S, G, D, K]``: ``rate_bps``, ``energy_j``, ``reward``,
+        ``gain``, ``violated_pairs``, and ``rate_vs_laa``, ``energy_vs_laa`` (over LAA's on the
+        same task) (S = 1 for the formations).
+    """
+    tasks = evaluation_tasks(config, scenario)
+    per_seed = {label: [_formation_outcomes(name, scenario, tasks)] for name, label in FORMATIONS}
+    for variant in learner_variants(config):
+        if runs.get(variant.key):
+            per_seed[variant.label] = [_learner_outcomes(Path(r), tasks) for r in runs[variant.key]]
+    reference = per_seed[REFERENCE][0]
+    outcomes: Outcomes = {}
+    for label, seeds in per_seed.items():
+        stacked = {metric: np.stack([seed[metric] for seed in seeds]) for metric in seeds[0]}
+        stacked["rate_vs_laa"] = stacked["rate_bps"] / reference["rate_bps"]
+        stacked["energy_vs_laa"] = stacked["energy_j"] / reference["energy_j"]
+        outcomes[label] = stacked
+    return outcomes
+
+
+# ----------------------------------------------------------------------------- statistics
+def seed_task_interval(
+    values: Array,
+    *,
+    confidence: float = CONFIDENCE,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> tuple[float, float, float]:
+    """Mean over seeds and tasks and its percentile-bootstrap interval (crossed design).
+
+    Every seed is evaluated on the same tasks, so seeds and tasks are crossed factors: each
+    resample draws S seeds and K tasks with replacement, independently (the two-way bootstrap;
+    with S = 1, as for a fixed formation, it is the bootstrap over tasks). Resample counts are
+    multinomial, so the resampled means are ``c_S^T V c_K / (S K)`` without copies.
+
+    Args:
+        values: ``[S, K]`` one value per seed and task.
+
+    Returns:
+        ``(mean, ci_low, ci_high)``.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    if values.ndim != 2 or 0 in values.shape:
+        raise ValueError(f"values must be shaped [S, K] with S, K >= 1, got {values.shape}")
+    seeds, tasks = values.shape
+    rng = np.random.default_rng(seed)
+    seed_counts = rng.multinomial(seeds, np.full(seeds, 1 / seeds), size=resamples)  # [R, S]
+    task_counts = rng.multinomial(tasks, np.full(tasks, 1 / tasks), size=resamples)  # [R, K]
+    estimates = ((seed_counts @ values) * task_counts).sum(axis=1) / (seeds * tasks)
+    alpha = 100.0 * (1.0 - confidence) / 2.0
+    low, high = np.percentile(estimates, [alpha, 100.0 - alpha])
+    return float(values.mean()), float(low), float(high)
+
+
+def _degrees(interval: Interval) -> str:
+    return " to ".join(f"{math.degrees(a):.0f}" for a in interval) + " deg"
+
+
+def _panel(group: str, interval: Interval) -> str:
+    return f"{group} azimuths, {_degrees(interval)}"
+
+
+def _series(config: GeneralisationConfig, outcomes: Outcomes) -> Iterator[tuple[Row, Array]]:
+    """Per method, metric and azimuth group: the identifying columns and ``[S, D, K]``."""
+    for method, metrics in outcomes.items():
+        for metric, values in metrics.items():
+            for index, (group, interval) in enumerate(config.azimuth_groups):
+                columns: Row = {
+                    "method": method,
+                    "metric": metric,
+                    "azimuths": group,
+                    "panel": _panel(group, interval),
+                }
+                yield columns, values[:, index]
+
+
+def _statistics(values: Array) -> Row:
+    mean, low, high = seed_task_interval(values)
+    seeds, tasks = values.shape
+    return {"mean": mean, "ci_low": low, "ci_high": high, "n_seeds": seeds, "n_tasks": tasks}
+
+
+def distance_rows(config: GeneralisationConfig, outcomes: Outcomes) -> list[Row]:
+    """Per method, metric, azimuth group and distance: mean and 95 % CI over seeds and tasks.
+
+    Returns:
+        Rows ``method, metric, azimuths, panel, distance_m, distance_band, mean, ci_low,
+        ci_high, n_seeds, n_tasks``.
+    """
+    return [
+        {
+            **columns,
+            "distance_m": distance,
+            "distance_band": config.distance_band(distance),
+            **_statistics(values[:, j]),
+        }
+        for columns, values in _series(config, outcomes)
+        for j, distance in enumerate(config.distances_m)
+    ]
+
+
+def summary_rows(config: GeneralisationConfig, outcomes: Outcomes) -> list[Row]:
+    """Per method, metric, azimuth group and distance band (below / in / above the training
+    range): each task's mean over the band's distances, then mean and 95 % CI over seeds and
+    tasks.
+
+    Returns:
+        Rows ``method, metric, azimuths, distance_band, distance_low_m, distance_high_m,
+        n_distances, mean, ci_low, ci_high, n_seeds, n_tasks``.
+    """
+    bands: dict[str, list[int]] = {}
+    for j, distance in enumerate(config.distances_m):
+        bands.setdefault(config.distance_band(distance), []).append(j)
+    rows: list[Row] = []
+    for columns, values in _series(config, outcomes):
+        for band in ("below", "in range", "above"):
+            chosen = bands.get(band, [])
+            if not chosen:
+                continue
+            rows.append(
+                {
+                    **{key: value for key, value in columns.items() if key != "panel"},
+                    "distance_band": band,
+                    "distance_low_m": config.distances_m[chosen[0]],
+                    "distance_high_m": config.distances_m[chosen[-1]],
+                    "n_distances": len(chosen),
+                    **_statistics(values[:, chosen].mean(axis=1)),
+                }
+            )
+    return rows
+
+
+def headline_rows(summary: Sequence[Row]) -> list[Row]:
+    """Per method, azimuth group and band: every metric's mean, ``rate_vs_laa`` with its CI."""
+    table: dict[tuple[object, object, object], Row] = {}
+    for row in summary:
+        line = table.setdefault(
+            (row["method"], row["azimuths"], row["distance_band"]),
+            {
+                "method": row["method"],
+                "azimuths": row["azimuths"],
+                "distance_band": row["distance_band"],
+                "distance_low_m": row["distance_low_m"],
+                "distance_high_m": row["distance_high_m"],
+            },
+        )
+        line[str(row["metric"])] = row["mean"]
+        if row["metric"] == "rate_vs_laa":
+            line["rate_vs_laa_ci_low"] = row["ci_low"]
+            line["rate_vs_laa_ci_high"] = row["ci_high"]
+    return list(table.values())
+
+
+# ----------------------------------------------------------------------------- outputs
+@dataclass(frozen=True, kw_only=True)
+class DistanceFigure:
+    """One metric versus distance, seen and held-out azimuth panels."""
+
+    stem: str
+    """File stem of the PNG and CSV."""
+    metric: str
+    """Metric of :func:`evaluate_methods`."""
+    ylabel: str
+    """y-axis label with its unit."""
+    log_y: bool = False
+    """Logarithmic y axis."""
+
+
+FIGURES: tuple[DistanceFigure, ...] = (
+    DistanceFigure(
+        stem="rate_vs_distance", metric="rate_bps", ylabel="Transmission rate (bit/s)", log_y=True
+    ),
+    DistanceFigure(
+        stem="relative_rate_vs_distance",
+        metric="rate_vs_laa",
+        ylabel="Rate / LAA's rate on the same task",
+    ),
+    DistanceFigure(
+        stem="energy_vs_distance", metric="energy_j", ylabel="Flight energy of the swarm (J)"
+    ),
+    DistanceFigure(stem="reward_vs_distance", metric="reward", ylabel="Reward per agent"),
+    DistanceFigure(stem="gain_vs_distance", metric="gain", ylabel="Array gain (linear)"),
+    DistanceFigure(
+        stem="violations_vs_distance",
+        metric="violated_pairs",
+        ylabel="UAV pairs closer than $d_{min}$",
+    ),
+)
+"""The figures of the study."""
+
+
+def _write(
+    config: GeneralisationConfig, scenario: Scenario, rows: list[Row], summary: list[Row], out: Path
+) -> list[Path]:
+    colors = {**palette_for([variant.label for variant in LEARNERS]), **_FORMATION_GREYS}
+    low, high = (d / 1e3 for d in config.train_distance_range_m)
+    seeds = max(
+        (int(row["n_seeds"]) for row in rows if row["method"] not in _FORMATION_GREYS), default=0
+    )
+    title = (
+        f"Trained on BS {low:g}-{high:g} km, azimuths {_degrees(config.train_azimuth_range_rad)}"
+        f"; N = {scenario.num_uavs}, {seeds} seeds per learner, "
+        f"{config.tasks_per_distance} tasks per point, deterministic actions"
+    )
+    written = [
+        save_table_csv(rows, out / "generalisation.csv"),
+        save_table_csv(summary, out / "generalisation_summary.csv"),
+    ]
+    for figure in FIGURES:
+        written.extend(
+            plot_versus_distance(
+                [row for row in rows if row["metric"] == figure.metric],
+                out / f"{figure.stem}.png",
+                ylabel=figure.ylabel,
+                log_y=figure.log_y,
+                shaded_m=config.train_distance_range_m,
+                title=title,
+                colors=colors,
+            )
+        )
+    return written
+
+
+def _sources(cells: Mapping[str, list[Cell]], report: SweepReport) -> list[Row]:
+    results = report.by_name()
+    labels = {variant.key: variant.label for variant in LEARNERS}
+    return [
+        {
+            "key": key,
+            "method": labels[key],
+            "seed": cell.seed,
+            "cell": cell.name,
+            "run_dir": results[cell.name].run_dir,
+            "outcome": results[cell.name].outcome,
+            "error": results[cell.name].error,
+        }
+        for key, variant_cells in cells.items()
+        for cell in variant_cells
+    ]
+
+
+@dataclass(frozen=True)
+class GeneralisationStudy:
+    """What the study measured and wrote."""
+
+    rows: list[Row]
+    """:func:`distance_rows`."""
+    summary: list[Row]
+    """:func:`summary_rows`."""
+    written: list[Path]
+    """The files written."""
+
+
+def generalisation_study(
+    config: GeneralisationConfig,
+    runs_dir: str | Path,
+    out: str | Path,
+    execution: Execution | None = None,
+    *,
+    progress: bool = True,
+) -> GeneralisationStudy:
+    """Train (or resume, or skip) the runs, evaluate every method, write the outputs.
+
+    Args:
+        config: the study.
+        runs_dir: runs root; the runs go to ``runs_dir / config.sweep_name``.
+        out: output folder.
+        execution: sweep backend and workers (default: local worker processes).
+        progress: show the sweep's progress bar.
+
+    Raises:
+        SweepFailed: some runs failed (after the outputs of the others were written); the
+            message names each failed run and its error.
+    """
+    cells = training_cells(config)
+    sweep = Sweep(config.sweep_name, tuple(cell for group in cells.values() for cell in group))
+    report = run_sweep(sweep, runs_dir, execution, progress=progress)
+    results = report.by_name()
+    runs = {
+        key: [Path(results[c.name].run_dir) for c in group if results[c.name].ok]
+        for key, group in cells.items()
+    }
+    scenario = sweep.cells[0].config(report.sweep_dir).scenario
+    outcomes = evaluate_methods(config, runs, scenario)
+    rows, summary = distance_rows(config, outcomes), summary_rows(config, outcomes)
+    out = Path(out)
+    written = _write(config, scenario, rows, summary, out)
+    written.append(save_table_csv(_sources(cells, report), out / "sources.csv"))
+    for path in written:
+        logger.info("wrote %s", path)
+    report.raise_for_failures()
+    return GeneralisationStudy(rows, summary, written)
