@@ -90,6 +90,37 @@ def _save(figure: Figure, rows: Rows, png_path: str | Path) -> tuple[Path, Path]
     return png_path, save_table_csv(rows, png_path.with_suffix(".csv"))
 
 
+def _finish_figure(
+    figure: Figure,
+    rows: Rows,
+    png_path: str | Path,
+    legend: Mapping[str, object],
+    width_in: float,
+    title: str | None,
+    legend_title: str | None = None,
+    *,
+    most: int = 5,
+    title_size: float = 10,
+) -> tuple[Path, Path]:
+    """One legend below the panels (label -> handle; none when empty), the figure title, then
+    :func:`_save`."""
+    if legend:
+        labels = list(legend)
+        figure.legend(
+            list(legend.values()),
+            labels,
+            loc="outside lower center",
+            ncols=_legend_columns(labels, width_in, most=most),
+            fontsize=8.5,
+            title=legend_title,
+            title_fontsize=8,
+            frameon=False,
+        )
+    if title:
+        figure.suptitle(title, fontsize=title_size)
+    return _save(figure, rows, png_path)
+
+
 def _column(rows: Rows, name: str) -> list[float]:
     return [float(row[name]) for row in rows]  # type: ignore[arg-type]
 
@@ -1235,20 +1266,9 @@ def plot_versus_distance(
         grid[0].set_yscale("log")
     grid[0].set_ylabel(ylabel)
     handles, labels = grid[0].get_legend_handles_labels()
-    if handles:
-        figure.legend(
-            handles,
-            labels,
-            loc="outside lower center",
-            ncols=_legend_columns(labels, 4.4 * max(len(panels), 1), most=4),
-            fontsize=8.5,
-            title=legend_title,
-            title_fontsize=8,
-            frameon=False,
-        )
-    if title:
-        figure.suptitle(title, fontsize=10)
-    return _save(figure, rows, png_path)
+    legend = dict(zip(labels, handles, strict=True))
+    width_in = 4.4 * max(len(panels), 1)
+    return _finish_figure(figure, rows, png_path, legend, width_in, title, legend_title, most=4)
 
 
 # ----------------------------------------------------------------------------- scaling
@@ -1349,22 +1369,12 @@ def plot_versus_swarm_size(
             )
     for axes in grid[len(panels) :]:
         axes.set_visible(False)
+    entries: dict[str, object] = {}
     if series and not fitted:
-        entries: dict[str, object] = {}
         for axes in grid:
             for handle, label in zip(*axes.get_legend_handles_labels(), strict=True):
                 entries.setdefault(label, handle)
-        figure.legend(
-            list(entries.values()),
-            list(entries),
-            loc="outside lower center",
-            ncols=_legend_columns(list(entries), 4.3 * ncols, most=5),
-            fontsize=8.5,
-            frameon=False,
-        )
-    if title:
-        figure.suptitle(title, fontsize=10)
-    return _save(figure, rows, png_path)
+    return _finish_figure(figure, rows, png_path, entries, 4.3 * ncols, title)
 
 
 # ----------------------------------------------------------------------------- optimality gap
@@ -1526,15 +1536,4 @@ def plot_pareto_fronts(
             markeredgecolor="black",
             markeredgewidth=0.6,
         )
-    labels = list(entries)
-    figure.legend(
-        list(entries.values()),
-        labels,
-        loc="outside lower center",
-        ncols=_legend_columns(labels, 4.2 * ncols, most=5),
-        fontsize=8.5,
-        frameon=False,
-    )
-    if title:
-        figure.suptitle(title, fontsize=9.5)
-    return _save(figure, rows, png_path)
+    return _finish_figure(figure, rows, png_path, entries, 4.2 * ncols, title, title_size=9.5)
