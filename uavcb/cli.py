@@ -498,14 +498,13 @@ def _generalisation(args: argparse.Namespace) -> None:
         generalisation_study,
         headline_rows,
     )
-    from uavcb.experiments.sweep import Execution
+    from uavcb.experiments.reproduce import execution_from_args
 
     config = GENERALISATION_PRESETS[args.preset]
     if args.seeds is not None:
         config = dataclasses.replace(config, seeds=args.seeds)
-    execution = Execution(backend=args.backend, workers=args.workers, force=args.force)
     study = generalisation_study(
-        config, args.runs_dir, args.out, execution, progress=not args.no_progress
+        config, args.runs_dir, args.out, execution_from_args(args), progress=not args.no_progress
     )
     low, high = (d / 1e3 for d in config.train_distance_range_m)
     seen, held_out = (
@@ -641,9 +640,10 @@ def _add_physical_studies(studies: argparse._SubParsersAction) -> None:
 
 
 def _add_generalisation_study(studies: argparse._SubParsersAction) -> None:
-    """``uavcb reproduce generalisation``: train on 1-10 km, evaluate over 0.5-20 km."""
+    """``uavcb reproduce generalisation``: the learning studies' options, its own presets and
+    --out."""
     from uavcb.experiments.generalisation import GENERALISATION_PRESETS
-    from uavcb.experiments.sweep import BACKENDS
+    from uavcb.experiments.reproduce import add_arguments
 
     parser = studies.add_parser(
         "generalisation",
@@ -651,7 +651,9 @@ def _add_generalisation_study(studies: argparse._SubParsersAction) -> None:
         description="Train HATRPO-UCB and MAPPO on BS distances 1-10 km with a sector of "
         "azimuths held out; evaluate them, LAA and RAA on BSs 0.5-20 km away at seen and "
         "held-out azimuths (rate, rate relative to LAA, energy, reward, gain, violations).",
+        conflict_handler="resolve",  # --preset and --out below replace the learning studies'
     )
+    add_arguments(parser, positional=False)
     parser.add_argument(
         "--preset",
         choices=tuple(GENERALISATION_PRESETS),
@@ -660,33 +662,12 @@ def _add_generalisation_study(studies: argparse._SubParsersAction) -> None:
         + " (default %(default)s)",
     )
     parser.add_argument(
-        "--seeds", type=int, default=None, help="training seeds (default: the preset's)"
-    )
-    parser.add_argument(
         "--out",
         type=Path,
         default=Path("results/generalisation"),
         metavar="DIR",
         help="output folder (default %(default)s)",
     )
-    parser.add_argument(
-        "--runs-dir",
-        type=Path,
-        default=Path("runs"),
-        metavar="DIR",
-        help="runs root; runs go to DIR/generalisation-<budget> (default %(default)s)",
-    )
-    parser.add_argument(
-        "--backend",
-        choices=tuple(BACKENDS),
-        default="local",
-        help="sweep backend of the training runs (default %(default)s)",
-    )
-    parser.add_argument(
-        "--workers", type=int, default=None, help="parallel training runs (default: CPU count)"
-    )
-    parser.add_argument("--force", action="store_true", help="retrain every run from scratch")
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.set_defaults(handler=_generalisation)
 
 

@@ -61,6 +61,7 @@ __all__ = [
     "EXPERIMENTS",
     "Experiment",
     "add_arguments",
+    "execution_from_args",
     "reproduce",
     "run_from_args",
     "write_experiment",
@@ -395,6 +396,20 @@ def add_arguments(parser: argparse.ArgumentParser, *, positional: bool = True) -
     )
     parser.add_argument("--force", action="store_true", help="retrain every run from scratch")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def execution_from_args(args: argparse.Namespace) -> Execution:
+    """The sweep :class:`Execution` of the options of :func:`add_arguments` (for the studies
+    that reuse those options with their own presets)."""
+    return Execution(
+        backend=args.backend,
+        workers=args.workers,
+        address=args.address,
+        cluster=args.cluster,
+        slurm_parameters=dict(args.slurm_parameters),
+        timeout_min=args.timeout_min,
+        force=args.force,
+    )
 
 
 def run_from_args(args: argparse.Namespace, name: str | None = None) -> Path:

@@ -62,6 +62,7 @@ from uavcb.algos.base import Learner
 from uavcb.env.core import UVAAEnv
 from uavcb.evaluate import baseline_config, decision_latency_ms
 from uavcb.experiments.aggregate import CONFIDENCE, Row, interval_row, load_metrics
+from uavcb.experiments.reproduce import execution_from_args
 from uavcb.experiments.sweep import (
     PRESETS,
     Execution,
@@ -705,22 +706,15 @@ def reproduce_scaling(
     return result
 
 
-_EXECUTION_OPTIONS = ("backend", "workers", "address", "cluster", "timeout_min", "force")
-"""Options of :func:`uavcb.experiments.reproduce.add_arguments` that are :class:`Execution`
-fields of the same name."""
-
-
 def run_from_args(args: argparse.Namespace) -> ScalingReport:
     """:func:`reproduce_scaling` with the options of
     :func:`uavcb.experiments.reproduce.add_arguments` (``--preset`` of :data:`SCALING_PRESETS`).
     """
-    options = {name: getattr(args, name) for name in _EXECUTION_OPTIONS}
-    execution = Execution(slurm_parameters=dict(args.slurm_parameters), **options)
     return reproduce_scaling(
         args.preset,
         args.seeds,
         args.out,
         args.runs_dir,
-        execution,
+        execution_from_args(args),
         progress=not args.no_progress,
     )
