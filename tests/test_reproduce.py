@@ -25,7 +25,7 @@ from uavcb.experiments.reproduce import (
     reproduce,
     run_from_args,
 )
-from uavcb.experiments.sweep import SweepFailed, Variant
+from uavcb.experiments.sweep import Execution, SweepFailed, Variant
 from uavcb.experiments.table3 import PAPER_TABLE3
 
 SEEDS = 2
@@ -59,9 +59,8 @@ def _rows(path: Path) -> list[dict[str, str]]:
 def reproduced(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     """``(output root, runs root)`` of ``reproduce all`` on the tiny preset."""
     base = tmp_path_factory.mktemp("reproduce")
-    root = reproduce(
-        "all", "tiny", SEEDS, base / "out", base / "runs", backend="serial", progress=False
-    )
+    serial = Execution(backend="serial")
+    root = reproduce("all", "tiny", SEEDS, base / "out", base / "runs", serial, progress=False)
     return root, base / "runs"
 
 
@@ -167,7 +166,7 @@ def test_failed_runs_are_named_after_the_others_are_written(
     )
     monkeypatch.setitem(reproduce_module.EXPERIMENTS, "broken", broken)
     with pytest.raises(SweepFailed, match=r"2 of 4 cells failed: ippo\+learner\.bogus=1-s0: "):
-        reproduce("broken", "tiny", SEEDS, tmp_path, reproduced[1], backend="serial")
+        reproduce("broken", "tiny", SEEDS, tmp_path, reproduced[1], Execution(backend="serial"))
     rows = _rows(tmp_path / "reproduce-tiny" / "broken" / "fig6_energy.csv")
     assert {row["method"] for row in rows} == {"IPPO"}
 

@@ -237,14 +237,8 @@ def reproduce(
     seeds: int | None,
     out: Path,
     runs_dir: Path,
-    backend: str = "local",
-    workers: int | None = None,
-    address: str | None = None,
+    execution: Execution | None = None,
     *,
-    cluster: str | None = None,
-    slurm_parameters: Mapping[str, Any] | None = None,
-    timeout_min: int = 24 * 60,
-    force: bool = False,
     progress: bool = True,
 ) -> Path:
     """Train (or resume, or skip) every run an experiment needs, then write its outputs.
@@ -255,14 +249,8 @@ def reproduce(
         seeds: seeds 0 .. seeds - 1; ``None`` = the preset's number.
         out: output root; files go to ``out / "reproduce-<preset>" / <experiment>``.
         runs_dir: root of run directories; runs go to ``runs_dir / "reproduce-<preset>"``.
-        backend: sweep backend (``serial``, ``local``, ``ray``, ``slurm``).
-        workers: parallel runs (``None`` = ``os.cpu_count()``).
-        address: Ray cluster address (``None`` = a local instance).
-        cluster: submitit cluster of the ``slurm`` backend (``None`` = auto, ``local``,
-            ``debug``).
-        slurm_parameters: extra submitit/Slurm parameters (e.g. ``slurm_partition``).
-        timeout_min: time limit of one Slurm job [min].
-        force: retrain every run from scratch.
+        execution: backend, workers and retraining (default: local worker processes, one
+            per core, finished runs skipped).
         progress: show a progress bar over runs.
 
     Returns:
@@ -280,15 +268,6 @@ def reproduce(
         raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
     budget = PRESETS[preset]
     count = budget.seeds if seeds is None else seeds
-    execution = Execution(
-        backend=backend,
-        workers=workers,
-        address=address,
-        cluster=cluster,
-        slurm_parameters=dict(slurm_parameters or {}),
-        timeout_min=timeout_min,
-        force=force,
-    )
     chosen = list(EXPERIMENTS.values()) if name == ALL else [EXPERIMENTS[name]]
     grids = {
         experiment.name: grid_cells(experiment.variants, budget, count) for experiment in chosen
@@ -421,12 +400,6 @@ def run_from_args(args: argparse.Namespace, name: str | None = None) -> Path:
         args.seeds,
         args.out,
         args.runs_dir,
-        backend=args.backend,
-        workers=args.workers,
-        address=args.address,
-        cluster=args.cluster,
-        slurm_parameters=dict(args.slurm_parameters),
-        timeout_min=args.timeout_min,
-        force=args.force,
+        execution_from_args(args),
         progress=not args.no_progress,
     )
