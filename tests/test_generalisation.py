@@ -16,12 +16,12 @@ import torch
 from uavcb.cli import main
 from uavcb.env.core import EnvConfig, UVAAEnv
 from uavcb.env.features import EnhancedLayout, observation_bounds
+from uavcb.experiments.aggregate import seed_task_interval
 from uavcb.experiments.generalisation import (
     FIGURES,
     GENERALISATION_PRESETS,
     GeneralisationConfig,
     evaluation_tasks,
-    seed_task_interval,
     training_cells,
 )
 from uavcb.scenario import Scenario

@@ -42,6 +42,7 @@ __all__ = [
     "iqm",
     "load_metrics",
     "num_uavs",
+    "seed_task_interval",
     "smooth",
 ]
 
@@ -172,6 +173,39 @@ def interval_row(values: Sequence[float] | Array, **columns: float | int | str) 
         "std": float(np.std(data, ddof=1)) if data.size > 1 else 0.0,
         "n_seeds": int(data.size),
     }
+
+
+def seed_task_interval(
+    values: Array,
+    *,
+    confidence: float = CONFIDENCE,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> tuple[float, float, float]:
+    """Mean over seeds and tasks and its percentile-bootstrap interval (crossed design).
+
+    Every seed is evaluated on the same tasks, so seeds and tasks are crossed factors: each
+    resample draws S seeds and K tasks with replacement, independently (the two-way bootstrap;
+    with S = 1, as for a fixed formation, it is the bootstrap over tasks). Resample counts are
+    multinomial, so the resampled means are ``c_S^T V c_K / (S K)`` without copies.
+
+    Args:
+        values: ``[S, K]`` one value per seed and task.
+
+    Returns:
+        ``(mean, ci_low, ci_high)``.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    if values.ndim != 2 or 0 in values.shape:
+        raise ValueError(f"values must be shaped [S, K] with S, K >= 1, got {values.shape}")
+    seeds, tasks = values.shape
+    rng = np.random.default_rng(seed)
+    seed_counts = rng.multinomial(seeds, np.full(seeds, 1 / seeds), size=resamples)  # [R, S]
+    task_counts = rng.multinomial(tasks, np.full(tasks, 1 / tasks), size=resamples)  # [R, K]
+    estimates = ((seed_counts @ values) * task_counts).sum(axis=1) / (seeds * tasks)
+    alpha = 100.0 * (1.0 - confidence) / 2.0
+    low, high = np.percentile(estimates, [alpha, 100.0 - alpha])
+    return float(values.mean()), float(low), float(high)
 
 
 def smooth(values: Array, window: int) -> Array:

@@ -18,9 +18,9 @@ direction it never saw:
 * Statistics: per method, group and distance the mean over seeds and tasks of the rate
   [bit/s], the swarm's flight energy [J], the reward per agent, the gain and the d_min
   violations (UAV pairs), with a 95 % percentile-bootstrap interval resampling seeds and tasks
-  (:func:`seed_task_interval`); and ``rate_vs_laa``, the rate over LAA's rate on the same
-  task: the rate falls with distance (paper Eq. 2-3), the ratio does not, so it is the
-  comparable quantity across distances; ``energy_vs_laa`` likewise pairs each task's energy
+  (:func:`uavcb.experiments.aggregate.seed_task_interval`); and ``rate_vs_laa``, the rate over
+  LAA's rate on the same task: the rate falls with distance (paper Eq. 2-3), the ratio does
+  not, so it is the comparable quantity across distances; ``energy_vs_laa`` likewise pairs each task's energy
   with LAA's from the same start (the start formation dominates the spread of the energy).
   The summary averages each task over the distances below, inside and above the training
   range.
@@ -67,7 +67,7 @@ from torch import Tensor
 
 from uavcb.env.core import Observation, Task, UVAAEnv
 from uavcb.evaluate import baseline_config, formation_policy
-from uavcb.experiments.aggregate import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE, Row
+from uavcb.experiments.aggregate import Row, seed_task_interval
 from uavcb.experiments.convergence import LEARNERS
 from uavcb.experiments.sweep import (
     PRESETS,
@@ -100,7 +100,6 @@ __all__ = [
     "generalisation_study",
     "headline_rows",
     "learner_variants",
-    "seed_task_interval",
     "summary_rows",
     "training_cells",
 ]
@@ -394,39 +393,6 @@ def evaluate_methods(
 
 
 # ----------------------------------------------------------------------------- statistics
-def seed_task_interval(
-    values: Array,
-    *,
-    confidence: float = CONFIDENCE,
-    resamples: int = BOOTSTRAP_RESAMPLES,
-    seed: int = BOOTSTRAP_SEED,
-) -> tuple[float, float, float]:
-    """Mean over seeds and tasks and its percentile-bootstrap interval (crossed design).
-
-    Every seed is evaluated on the same tasks, so seeds and tasks are crossed factors: each
-    resample draws S seeds and K tasks with replacement, independently (the two-way bootstrap;
-    with S = 1, as for a fixed formation, it is the bootstrap over tasks). Resample counts are
-    multinomial, so the resampled means are ``c_S^T V c_K / (S K)`` without copies.
-
-    Args:
-        values: ``[S, K]`` one value per seed and task.
-
-    Returns:
-        ``(mean, ci_low, ci_high)``.
-    """
-    values = np.asarray(values, dtype=np.float64)
-    if values.ndim != 2 or 0 in values.shape:
-        raise ValueError(f"values must be shaped [S, K] with S, K >= 1, got {values.shape}")
-    seeds, tasks = values.shape
-    rng = np.random.default_rng(seed)
-    seed_counts = rng.multinomial(seeds, np.full(seeds, 1 / seeds), size=resamples)  # [R, S]
-    task_counts = rng.multinomial(tasks, np.full(tasks, 1 / tasks), size=resamples)  # [R, K]
-    estimates = ((seed_counts @ values) * task_counts).sum(axis=1) / (seeds * tasks)
-    alpha = 100.0 * (1.0 - confidence) / 2.0
-    low, high = np.percentile(estimates, [alpha, 100.0 - alpha])
-    return float(values.mean()), float(low), float(high)
-
-
 def _degrees(interval: Interval) -> str:
     return " to ".join(f"{math.degrees(a):.0f}" for a in interval) + " deg"
 
@@ -650,11 +616,7 @@ def generalisation_study(
     cells = training_cells(config)
     sweep = Sweep(config.sweep_name, tuple(cell for group in cells.values() for cell in group))
     report = run_sweep(sweep, runs_dir, execution, progress=progress)
-    results = report.by_name()
-    runs = {
-        key: [Path(results[c.name].run_dir) for c in group if results[c.name].ok]
-        for key, group in cells.items()
-    }
+    runs = report.finished_runs(cells)
     scenario = sweep.cells[0].config(report.sweep_dir).scenario
     outcomes = evaluate_methods(config, runs, scenario)
     rows, summary = distance_rows(config, outcomes), summary_rows(config, outcomes)

@@ -281,16 +281,10 @@ def reproduce(
         execution,
         progress=progress,
     )
-    results = report.by_name()
     root = Path(out) / f"reproduce-{budget.name}"
     for experiment in chosen:
         grid = grids[experiment.name]
-        runs = {
-            key: [
-                Path(results[cell.name].run_dir) for cell in variant_cells if results[cell.name].ok
-            ]
-            for key, variant_cells in grid.items()
-        }
+        runs = report.finished_runs(grid)
         out_dir = root / experiment.name
         written = write_experiment(experiment, runs, out_dir)
         written.append(save_table_csv(_sources(experiment, grid, report), out_dir / "sources.csv"))

@@ -686,14 +686,13 @@ def reproduce_scaling(
     report = run_sweep(
         Sweep(f"scaling-{chosen.name}", cells), runs_dir, execution, progress=progress
     )
-    results = report.by_name()
     labels = dict(LEARNERS)
-    runs: list[Row] = []
-    for variant in scaling_variants(chosen.num_uavs):
-        for cell in grid[variant.key]:
-            if results[cell.name].ok:
-                run = measure_run(Path(results[cell.name].run_dir), chosen)
-                runs.append({"method": labels[variant.algo], "key": variant.key, **run})
+    finished = report.finished_runs(grid)
+    runs: list[Row] = [
+        {"method": labels[variant.algo], "key": variant.key, **measure_run(run_dir, chosen)}
+        for variant in scaling_variants(chosen.num_uavs)
+        for run_dir in finished[variant.key]
+    ]
     name, label = BASELINE
     for n in chosen.num_uavs:
         reference = grid[f"{LEARNERS[0][0]}/n{n}"][0].config(report.sweep_dir)

@@ -582,6 +582,14 @@ class SweepReport:
         """Results by cell name."""
         return {result.name: result for result in self.results}
 
+    def finished_runs(self, grid: Mapping[str, Sequence[Cell]]) -> dict[str, list[Path]]:
+        """Variant key -> run directories of the grid's cells that finished (seed order)."""
+        results = self.by_name()
+        return {
+            key: [Path(results[cell.name].run_dir) for cell in cells if results[cell.name].ok]
+            for key, cells in grid.items()
+        }
+
     @property
     def failures(self) -> tuple[CellResult, ...]:
         """The failed cells."""
