@@ -20,10 +20,10 @@ direction it never saw:
   violations (UAV pairs), with a 95 % percentile-bootstrap interval resampling seeds and tasks
   (:func:`uavcb.experiments.aggregate.seed_task_interval`); and ``rate_vs_laa``, the rate over
   LAA's rate on the same task: the rate falls with distance (paper Eq. 2-3), the ratio does
-  not, so it is the comparable quantity across distances; ``energy_vs_laa`` likewise pairs each task's energy
-  with LAA's from the same start (the start formation dominates the spread of the energy).
-  The summary averages each task over the distances below, inside and above the training
-  range.
+  not, so it is the comparable quantity across distances; ``energy_vs_laa`` likewise pairs
+  each task's energy with LAA's from the same start (the start formation dominates the spread
+  of the energy). The summary averages each task over the distances below, inside and above
+  the training range.
 
 Out-of-range BSs in the env and the observation (checked by tests/test_generalisation.py):
 
