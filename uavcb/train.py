@@ -491,7 +491,8 @@ def train(
             tock = time.perf_counter()
             losses = learner.update(rollout)
             done = time.perf_counter()
-            rollout_bytes = sum(tensor.numel() * tensor.element_size() for tensor in rollout)
+            if not rollout_bytes:  # the same every epoch: measured once
+                rollout_bytes = sum(t.numel() * t.element_size() for t in rollout)
             row = _outcome_metrics("train", result.reward, result.info)
             row.update(
                 {key if "/" in key else f"losses/{key}": value for key, value in losses.items()}

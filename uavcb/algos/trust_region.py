@@ -74,11 +74,15 @@ def flat_grad(
     return flatten(grads)
 
 
+CG_RESIDUAL_TOL = 1e-10
+"""Default stopping threshold of :func:`conjugate_gradient` on the squared residual norm."""
+
+
 def conjugate_gradient(
     fvp: Callable[[Tensor], Tensor],
     b: Tensor,
     iterations: int = 10,
-    residual_tol: float = 1e-10,
+    residual_tol: float = CG_RESIDUAL_TOL,
 ) -> Tensor:
     """Solve ``F x = b`` for symmetric positive-definite ``F`` given only products ``F v``.
 
@@ -225,7 +229,7 @@ def natural_step(
     Returns:
         ``[n]`` step in parameter space.
     """
-    direction, residual = _conjugate_gradient(fvp, gradient, cg_iterations, 1e-10)
+    direction, residual = _conjugate_gradient(fvp, gradient, cg_iterations, CG_RESIDUAL_TOL)
     curvature = direction @ (gradient - residual)  # s^T F s, as F s = g - r: no extra product
     scale = torch.sqrt(2.0 * max_kl / curvature.clamp_min(torch.finfo(curvature.dtype).tiny))
     return scale * direction
