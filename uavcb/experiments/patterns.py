@@ -38,6 +38,7 @@ from uavcb.env.core import Observation, UVAAEnv
 from uavcb.env.missions import PAPER_MISSION, Mission, run_mission
 from uavcb.physics import (
     array_factor,
+    array_gain,
     array_power_integral,
     direction_to,
     elevation_angle_deg,
@@ -269,17 +270,53 @@ class BeamPattern:
     """Carrier wavelength [m]."""
 
 
-def _normalised_power(
-    positions: Tensor,
-    weights: Tensor,
-    phases: Tensor,
-    theta: Tensor,
-    phi: Tensor,
-    wavelength: float,
-) -> Tensor:
-    """``|AF|^2 / (sum I)^2`` at the directions ``[M]``."""
-    af = array_factor(positions, weights, phases, theta, phi, wavelength)
-    return (af.real.square() + af.imag.square()) / weights.sum().square()
+class _SteeredPattern:
+    """``|AF|^2 / (sum I)^2`` of one formation steered to (theta_s, phi_s), in float64.
+
+    The steering phases are computed once; directions are evaluated in chunks.
+    """
+
+    _CHUNK = 1 << 15
+
+    def __init__(
+        self,
+        positions_m: Tensor,
+        weights: Tensor,
+        theta_rad: float,
+        phi_rad: float,
+        wavelength_m: float,
+    ) -> None:
+        self.positions = positions_m.to(_DTYPE)
+        self.weights = weights.to(_DTYPE)
+        self.wavelength_m = wavelength_m
+        self.phases = steering_phases(
+            self.positions,
+            torch.tensor(theta_rad, dtype=_DTYPE),
+            torch.tensor(phi_rad, dtype=_DTYPE),
+            wavelength_m,
+        )
+
+    def power(self, theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """Normalised power at the directions ``theta, phi`` (same shape, [rad])."""
+        flat_theta, flat_phi = np.ravel(theta), np.ravel(phi)
+        power = np.empty(flat_theta.size)
+        norm = self.weights.sum().square()
+        for start in range(0, power.size, self._CHUNK):
+            part = slice(start, start + self._CHUNK)
+            af = array_factor(
+                self.positions,
+                self.weights,
+                self.phases,
+                torch.from_numpy(flat_theta[part]),
+                torch.from_numpy(flat_phi[part]),
+                self.wavelength_m,
+            )
+            power[part] = ((af.real.square() + af.imag.square()) / norm).numpy()
+        return power.reshape(np.shape(theta))
+
+    def db(self, theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """:meth:`power` in dB."""
+        return _to_db(self.power(theta, phi))
 
 
 def _to_db(power: np.ndarray) -> np.ndarray:
@@ -382,35 +419,29 @@ def pattern_cut(
         aperture = float(pairwise_distances(positions).max())
         beam = wavelength_m / max(aperture, wavelength_m)
         num_points = int(min(max(20 * span / beam, 4001), 400_001))
-    steer_theta = torch.tensor(theta_bs_rad, dtype=_DTYPE)
-    steer_phi = torch.tensor(phi_bs_rad, dtype=_DTYPE)
-    phases = steering_phases(positions, steer_theta, steer_phi, wavelength_m)
+    pattern = _SteeredPattern(positions, weights, theta_bs_rad, phi_bs_rad, wavelength_m)
     if axis == "theta":
         angle = _samples(num_points, 0.0, math.pi, theta_bs_rad, endpoint=True)
-        theta = torch.from_numpy(angle)
-        phi = torch.full_like(theta, phi_bs_rad)
-        steer, arc = theta_bs_rad, 1.0
+        steer, arc, fixed = theta_bs_rad, 1.0, phi_bs_rad
     else:
         wrapped = math.remainder(phi_bs_rad, 2 * math.pi)
         angle = _samples(num_points, -math.pi, math.pi, wrapped, endpoint=False)
-        phi = torch.from_numpy(angle)
-        theta = torch.full_like(phi, theta_bs_rad)
-        steer, arc = wrapped, abs(math.sin(theta_bs_rad))
-    power = _normalised_power(positions, weights, phases, theta, phi, wavelength_m).numpy()
+        steer, arc, fixed = wrapped, abs(math.sin(theta_bs_rad)), theta_bs_rad
+
+    def power_along(values: np.ndarray) -> np.ndarray:
+        other = np.full_like(values, fixed)
+        return pattern.power(values, other) if axis == "theta" else pattern.power(other, values)
+
+    power = power_along(angle)
     db = _to_db(power)
     steer_index = int(np.argmin(np.abs(angle - steer)))
 
     def db_at(value: float) -> float:
-        one = torch.tensor([value], dtype=_DTYPE)
-        other = torch.full_like(one, phi_bs_rad if axis == "theta" else theta_bs_rad)
-        at = (one, other) if axis == "theta" else (other, one)
-        return float(
-            _to_db(_normalised_power(positions, weights, phases, *at, wavelength_m).numpy())[0]
-        )
+        return float(_to_db(power_along(np.array([value])))[0])
 
     peak_rad, edges, psl, psl_rad = _cut_metrics(angle, db, steer_index, axis == "phi", db_at)
     peak = int(np.argmin(np.abs(np.angle(np.exp(1j * (angle - peak_rad))))))
-    average = float(array_power_integral(positions, weights, phases, wavelength_m))
+    average = float(array_power_integral(positions, weights, pattern.phases, wavelength_m))
     peak_gain = float(power[peak]) * float(weights.sum()) ** 2 / average
     width = edges[1] - edges[0]
     return PatternCut(
@@ -448,14 +479,7 @@ def pattern_map(
     """
     if resolution < 3:
         raise ValueError(f"resolution must be >= 3, got {resolution}")
-    positions = positions_m.to(_DTYPE)
-    weights = weights.to(_DTYPE)
-    phases = steering_phases(
-        positions,
-        torch.tensor(theta_bs_rad, dtype=_DTYPE),
-        torch.tensor(phi_bs_rad, dtype=_DTYPE),
-        wavelength_m,
-    )
+    pattern = _SteeredPattern(positions_m, weights, theta_bs_rad, phi_bs_rad, wavelength_m)
     axis = np.linspace(-1.0, 1.0, resolution)
     u, v = np.meshgrid(axis, axis)
     rho2 = u**2 + v**2
@@ -463,20 +487,7 @@ def pattern_map(
     theta = np.pi - np.arcsin(np.sqrt(np.minimum(rho2, 1.0)))  # cos(theta) <= 0
     phi = np.arctan2(v, u)
     db = np.full(u.shape, np.nan)
-    power = np.empty(int(inside.sum()))
-    flat_theta, flat_phi = theta[inside], phi[inside]
-    chunk = 1 << 15
-    for start in range(0, power.size, chunk):
-        part = slice(start, start + chunk)
-        power[part] = _normalised_power(
-            positions,
-            weights,
-            phases,
-            torch.from_numpy(flat_theta[part]),
-            torch.from_numpy(flat_phi[part]),
-            wavelength_m,
-        ).numpy()
-    db[inside] = _to_db(power)
+    db[inside] = pattern.db(theta[inside], phi[inside])
     sin_theta = math.sin(theta_bs_rad)
     return PatternMap(
         u=axis,
@@ -506,14 +517,7 @@ def angular_map(
         half_widths_rad: half extents of the window in theta and phi [rad].
         resolution: grid points per axis.
     """
-    positions = positions_m.to(_DTYPE)
-    weights = weights.to(_DTYPE)
-    phases = steering_phases(
-        positions,
-        torch.tensor(theta_bs_rad, dtype=_DTYPE),
-        torch.tensor(phi_bs_rad, dtype=_DTYPE),
-        wavelength_m,
-    )
+    pattern = _SteeredPattern(positions_m, weights, theta_bs_rad, phi_bs_rad, wavelength_m)
     half_theta, half_phi = half_widths_rad
     theta = np.linspace(
         max(theta_bs_rad - half_theta, 0.0), min(theta_bs_rad + half_theta, math.pi), resolution
@@ -522,17 +526,7 @@ def angular_map(
         phi_bs_rad - min(half_phi, math.pi), phi_bs_rad + min(half_phi, math.pi), resolution
     )
     grid_theta, grid_phi = np.meshgrid(theta, phi, indexing="ij")
-    power = _normalised_power(
-        positions,
-        weights,
-        phases,
-        torch.from_numpy(grid_theta.reshape(-1)),
-        torch.from_numpy(grid_phi.reshape(-1)),
-        wavelength_m,
-    ).numpy()
-    return AngularMap(
-        theta_rad=theta, phi_rad=phi, power_db=_to_db(power).reshape(grid_theta.shape)
-    )
+    return AngularMap(theta_rad=theta, phi_rad=phi, power_db=pattern.db(grid_theta, grid_phi))
 
 
 def beam_pattern(
@@ -561,10 +555,7 @@ def beam_pattern(
         axis: pattern_cut(positions, weights, theta, phi, wavelength_m, axis, num_points)
         for axis in ("theta", "phi")
     }
-    phases = steering_phases(positions, link.theta_rad, link.phi_rad, wavelength_m)
-    gain = float(weights.sum()) ** 2 / float(
-        array_power_integral(positions, weights, phases, wavelength_m)
-    )
+    gain = float(array_gain(positions, weights, link.theta_rad, link.phi_rad, wavelength_m))
     half_widths = (3.0 * cuts["theta"].hpbw_rad, 3.0 * cuts["phi"].hpbw_rad)
     return BeamPattern(
         theta_cut=cuts["theta"],
