@@ -17,10 +17,12 @@ __all__ = [
     "check_int",
     "check_unit",
     "check_widths",
+    "is_number",
 ]
 
 
-def _number(value: Any) -> bool:
+def is_number(value: Any) -> bool:
+    """A finite int or float (not a bool)."""
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
@@ -35,7 +37,7 @@ def check_positive(config: Any, *names: str) -> None:
     """Each ``config.name`` is a finite number > 0."""
     for name in names:
         value = getattr(config, name)
-        if not (_number(value) and value > 0):
+        if not (is_number(value) and value > 0):
             raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
 
 
@@ -43,7 +45,7 @@ def check_non_negative(config: Any, *names: str) -> None:
     """Each ``config.name`` is a finite number >= 0."""
     for name in names:
         value = getattr(config, name)
-        if not (_number(value) and value >= 0):
+        if not (is_number(value) and value >= 0):
             raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
 
 
@@ -51,7 +53,7 @@ def check_unit(config: Any, *names: str) -> None:
     """Each ``config.name`` lies in [0, 1]."""
     for name in names:
         value = getattr(config, name)
-        if not (_number(value) and 0 <= value <= 1):
+        if not (is_number(value) and 0 <= value <= 1):
             raise ValueError(f"{name} must be in [0, 1], got {value!r}")
 
 

@@ -84,7 +84,7 @@ from uavcb.experiments.table3 import FORMATIONS
 from uavcb.plots import palette_for, plot_versus_distance, save_table_csv
 from uavcb.scenario import Scenario
 from uavcb.train import load_learner, make_env
-from uavcb.validation import check_choice, check_int
+from uavcb.validation import check_choice, check_int, is_number
 
 __all__ = [
     "FIGURES",
@@ -122,10 +122,6 @@ _F64 = torch.float64
 _TWO_PI = 2 * math.pi
 
 
-def _finite(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
 def _check_interval(
     config: object, name: str, rule: str, valid: Callable[[float, float], bool]
 ) -> None:
@@ -134,7 +130,7 @@ def _check_interval(
     if not (
         isinstance(value, tuple | list)
         and len(value) == 2
-        and all(_finite(v) for v in value)
+        and all(is_number(v) for v in value)
         and value[0] < value[1]
         and valid(*value)
     ):

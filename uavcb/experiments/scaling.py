@@ -75,7 +75,7 @@ from uavcb.experiments.sweep import (
 from uavcb.plots import palette_for, plot_versus_swarm_size, save_table_csv
 from uavcb.policies.stacked import StackedLinear
 from uavcb.train import TrainConfig, build_learner, evaluate_on_tasks, load_learner, make_env
-from uavcb.validation import check_int
+from uavcb.validation import check_int, is_number
 
 __all__ = [
     "BASELINE",
@@ -485,12 +485,8 @@ def _slope_rows(runs: Sequence[Row]) -> list[Row]:
 
 
 # ----------------------------------------------------------------------------- tables
-def _finite(value: object) -> bool:
-    return isinstance(value, int | float) and math.isfinite(value)
-
-
 def _positive(value: object) -> bool:
-    return _finite(value) and float(value) > 0  # type: ignore[arg-type]
+    return is_number(value) and float(value) > 0  # type: ignore[arg-type]
 
 
 def _ordered(values: Iterable[object]) -> list[str]:
@@ -508,7 +504,7 @@ def _summary_rows(runs: Sequence[Row]) -> list[Row]:
                     for row in runs
                     if row["method"] == method
                     and row["num_uavs"] == n
-                    and _finite(row.get(quantity.key))
+                    and is_number(row.get(quantity.key))
                 ]
                 if values:
                     rows.append(
