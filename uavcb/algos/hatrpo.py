@@ -292,11 +292,12 @@ class HATRPO(CheckpointMixin):
             params = leaves if flat is None else _unflatten(flat, leaves)
             return self.actor.forward_agent(agent, obs, params)
 
-        last_log_prob: list[Tensor] = []  # of the latest line-search candidate
+        last_log_prob = old_log_prob  # of the latest candidate evaluated
 
         def surrogate_and_kl(new: Tensor) -> tuple[Tensor, Tensor]:
+            nonlocal last_log_prob
             log_prob = head.log_prob(new, actions)
-            last_log_prob[:] = [log_prob.detach()]
+            last_log_prob = log_prob.detach()
             ratio = torch.exp(log_prob - old_log_prob)
             return (ratio * weighted_advantage).mean(), head.kl(old, new).mean()  # Eq. 19
 
@@ -327,4 +328,4 @@ class HATRPO(CheckpointMixin):
         )
         # The search stops at the accepted candidate, whose log-probabilities it just computed;
         # a rejected step restores the old policy (ratio 1).
-        return result, last_log_prob[0] if result.accepted else old_log_prob
+        return result, last_log_prob if result.accepted else old_log_prob
