@@ -5,10 +5,11 @@ STAMP := $(VENV)/.installed
 
 .PHONY: run figures test test-slow bench lint clean
 
-$(STAMP): pyproject.toml
+# pyproject.toml states ranges; constraints.txt pins the exact versions installed here and in CI.
+$(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev,ray,slurm]'
+	$(BIN)/pip install --quiet -c constraints.txt -e '.[dev,ray,slurm]'
 	touch $(STAMP)
 
 # The main job: HATRPO-UCB on the quick preset (its own run directory, replaced on each call),
@@ -17,8 +18,8 @@ run: $(STAMP)
 	$(BIN)/uavcb train --algo hatrpo-ucb --preset quick --force name=quick-hatrpo-ucb
 
 figures: $(STAMP)
-	$(BIN)/uavcb figure rate-distance
-	$(BIN)/uavcb figure energy-speed
+	$(BIN)/uavcb reproduce rate-distance
+	$(BIN)/uavcb reproduce energy-speed
 
 test: $(STAMP)
 	$(BIN)/pytest

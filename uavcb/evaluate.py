@@ -6,48 +6,53 @@
 * Task set: deterministic actions on the run's fixed seeded evaluation tasks (``eval/*``).
 * Decision latency: wall time of one deterministic forward pass for one task and per task in a
   batch [ms].
+* Mission formations: the formation a policy flies on each leg (positions, weights, the BS),
+  which the physical studies (phase errors, synchronisation energy, beam patterns) examine.
 
-Geometric baselines (LAA, RAA) fly to their formation, slots assigned by minimum energy, and
-keep it for later legs (the paper's "/").
+Every policy comes from :func:`uavcb.runs.policy.load_policy`; geometric baselines (LAA, RAA)
+fly to their formation, slots assigned by minimum energy, and keep it for later legs (the
+paper's "/").
 """
 
 from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
+from numpy.typing import NDArray
 from torch import Tensor
 
-from uavcb.algos.base import Learner
 from uavcb.env.core import Observation, UVAAEnv
 from uavcb.env.missions import MISSIONS, PAPER_MISSION, Mission, run_mission
-from uavcb.registry import ALGORITHMS
+from uavcb.physics import direction_to, elevation_angle_deg
+from uavcb.runs.loop import evaluate_on_tasks
+from uavcb.runs.policy import DeterministicPolicy, load_policy
 from uavcb.scenario import Scenario
-from uavcb.train import (
-    TrainConfig,
-    build_config,
-    build_learner,
-    evaluate_on_tasks,
-    load_learner,
-    make_env,
-)
+from uavcb.validation import InputError
 
 __all__ = [
-    "mission_report",
-    "baseline_config",
-    "formation_policy",
-    "evaluate_formation",
+    "LinkGeometry",
+    "MissionFormation",
+    "MissionTrace",
     "decision_latency_ms",
-    "evaluate_learner",
+    "evaluate_formation",
+    "evaluate_policy",
     "evaluate_run",
+    "link_geometry",
+    "mission_formations",
+    "mission_policy",
+    "mission_trace",
+    "mission_report",
 ]
 
-Act = Callable[[Observation], Tensor]
+_FORMATION_DTYPE = torch.float64
+
+Array = NDArray[np.float64]
 
 
 def mission_report(infos: list[dict[str, Tensor]]) -> list[dict[str, float]]:
@@ -66,49 +71,27 @@ def mission_report(infos: list[dict[str, Tensor]]) -> list[dict[str, float]]:
     ]
 
 
-def formation_policy(env: UVAAEnv, name: str) -> Act:
-    """The fixed baseline ``name`` (``laa``, ``raa``) as a function of ``env``'s observations.
-
-    ``env`` must use the ``ep`` or ``agent_specific`` global state (where positions are read).
-    """
-    config = replace(baseline_config(name, env.scenario), env=env.config)
-    policy = build_learner(config, env)
-
-    def act(observation: Observation) -> Tensor:
-        return policy.act(observation.obs, observation.state, deterministic=True).actions
-
-    return act
-
-
 def evaluate_formation(
     name: str, scenario: Scenario | None = None, mission: Mission = PAPER_MISSION
 ) -> list[dict[str, float]]:
     """Mission report of a geometric baseline (``laa`` or ``raa``), in float64."""
-    config = baseline_config(name, scenario)
-    env = UVAAEnv(config.scenario, dtype=torch.float64, config=config.env)
-    return mission_report(run_mission(env, formation_policy(env, name), mission))
+    policy = load_policy(name, scenario=scenario, dtype="float64")
+    env = UVAAEnv(policy.config.scenario, dtype=_FORMATION_DTYPE, config=policy.config.env)
+    return mission_report(run_mission(env, policy, mission))
 
 
-def baseline_config(name: str, scenario: Scenario | None = None) -> TrainConfig:
-    """The config of a fixed (non-trainable) registry entry, optionally on ``scenario``."""
-    if name not in ALGORITHMS or ALGORITHMS[name].trainable:
-        fixed = sorted(key for key, spec in ALGORITHMS.items() if not spec.trainable)
-        raise ValueError(f"baseline must be one of {fixed}, got {name!r}")
-    config = build_config(name, for_training=False)
-    return config if scenario is None else replace(config, scenario=scenario)
-
-
-def decision_latency_ms(learner: Learner, env: UVAAEnv, repeats: int = 50) -> dict[str, float]:
+def decision_latency_ms(
+    policy: DeterministicPolicy, env: UVAAEnv, repeats: int = 50
+) -> dict[str, float]:
     """Deterministic decision time: one task alone, and per task within ``env``'s batch [ms]."""
     observation = env.reset()
     single = Observation(observation.obs[:1], observation.state[:1])
 
     def timed(obs: Observation) -> float:
-        with torch.no_grad():
-            learner.act(obs.obs, obs.state, deterministic=True)
-            start = time.perf_counter()
-            for _ in range(repeats):
-                learner.act(obs.obs, obs.state, deterministic=True)
+        policy(obs)
+        start = time.perf_counter()
+        for _ in range(repeats):
+            policy(obs)
         return (time.perf_counter() - start) / repeats * 1e3
 
     return {
@@ -117,48 +100,168 @@ def decision_latency_ms(learner: Learner, env: UVAAEnv, repeats: int = 50) -> di
     }
 
 
-def evaluate_learner(
-    config: TrainConfig, learner: Learner, mission: Mission = PAPER_MISSION
+def evaluate_policy(
+    policy: DeterministicPolicy, mission: Mission = PAPER_MISSION
 ) -> dict[str, Any]:
-    """The whole protocol for a trained learner."""
-    mission_env = make_env(config, 1, seed=config.eval_seed)
-
-    def act(observation: Observation) -> Tensor:
-        return learner.act(observation.obs, observation.state, deterministic=True).actions
-
-    with torch.no_grad():
-        legs = mission_report(run_mission(mission_env, act, mission))
-    task_env = make_env(config, config.eval_tasks, seed=config.eval_seed)
-    task_set = evaluate_on_tasks(learner, task_env, task_env.sample_tasks())
+    """The whole protocol for a policy: mission legs, task set, latency, LAA's mission."""
+    config = policy.config
+    legs = mission_report(run_mission(policy.make_env(1, seed=config.eval_seed), policy, mission))
+    task_env = policy.make_env(config.eval_tasks, seed=config.eval_seed)
+    task_set = evaluate_on_tasks(policy.learner, task_env, task_env.sample_tasks())
     return {
         "algo": config.algo,
         "mission": mission.name,
         "legs": legs,
         "task_set": task_set,
-        **decision_latency_ms(learner, task_env),
+        **decision_latency_ms(policy, task_env),
+        "reference_laa": evaluate_formation("laa", config.scenario, mission),
     }
 
 
 def evaluate_run(
-    run_dir: Path | str, mission_name: str = PAPER_MISSION.name, write: bool = True
+    source: Path | str, mission_name: str = PAPER_MISSION.name, write: bool = True
 ) -> dict[str, Any]:
     """Evaluate a run directory, or a fixed baseline by name (``laa``, ``raa``).
 
     A run directory gets ``evaluation.json`` unless ``write`` is False.
     """
     if mission_name not in MISSIONS:
-        raise ValueError(f"mission must be one of {sorted(MISSIONS)}, got {mission_name!r}")
-    mission = MISSIONS[mission_name]
-    name = str(run_dir)
-    if name in ALGORITHMS and not ALGORITHMS[name].trainable:
-        config = baseline_config(name)
-        learner = build_learner(config, make_env(config, 1, seed=0))
-        report = evaluate_learner(config, learner, mission)
-        report["reference_laa"] = evaluate_formation("laa", config.scenario, mission)
-        return report
-    config, learner = load_learner(Path(run_dir))
-    report = evaluate_learner(config, learner, mission)
-    report["reference_laa"] = evaluate_formation("laa", config.scenario, mission)
-    if write:
-        (Path(run_dir) / "evaluation.json").write_text(json.dumps(report, indent=2) + "\n")
+        raise InputError(f"mission must be one of {sorted(MISSIONS)}, got {mission_name!r}")
+    policy = load_policy(source)
+    report = evaluate_policy(policy, MISSIONS[mission_name])
+    if write and Path(source).is_dir():
+        (Path(source) / "evaluation.json").write_text(json.dumps(report, indent=2) + "\n")
     return report
+
+
+# ----------------------------------------------------------------------------- formations
+
+
+@dataclass(frozen=True, kw_only=True)
+class MissionFormation:
+    """The formation one method flies on one leg of a mission (float64, CPU)."""
+
+    method: str
+    """``"LAA"``, ``"RAA"`` or the trained run's algorithm name."""
+    leg: int
+    """Mission leg, 1-based (leg k serves BS k)."""
+    positions_m: Tensor
+    """``[N, 3]`` hover positions [m]."""
+    weights: Tensor
+    """``[N]`` excitation current weights in [0, 1]."""
+    bs_position_m: Tensor
+    """``[3]`` the BS served on this leg [m]."""
+    scenario: Scenario
+    """The scenario the formation was flown in."""
+    rate_bps: float
+    """Rate of the leg as the environment computed it [bit/s]."""
+    gain: float
+    """Array gain of the leg as the environment computed it (linear)."""
+
+
+@dataclass(frozen=True)
+class MissionTrace:
+    """Where the swarm was at each stage of a mission, and the per-leg report."""
+
+    stages: tuple[str, ...]
+    """``start``, then one stage per BS."""
+    positions_m: Array
+    """``[K + 1, N, 3]`` positions [m] at the start and after each leg (float64)."""
+    weights: Array
+    """``[K + 1, N]`` excitation weights (float64)."""
+    legs: list[dict[str, float]]
+    """:func:`mission_report` of the mission."""
+
+
+def mission_trace(policy: DeterministicPolicy, mission: Mission = PAPER_MISSION) -> MissionTrace:
+    """The mission flown by ``policy`` in one task of its own env (seeded by its evaluation
+    seed), from the mission's start."""
+    env = policy.make_env(1, seed=policy.config.eval_seed)
+    start, weights = mission.start(env)
+    infos = run_mission(env, policy, mission)
+    positions = [start, *(info["positions"][0] for info in infos)]
+    excitations = [weights, *(info["weights"][0] for info in infos)]
+    return MissionTrace(
+        stages=("start", *(f"BS {leg + 1} formation" for leg in range(len(infos)))),
+        positions_m=torch.stack(positions).double().cpu().numpy(),
+        weights=torch.stack(excitations).double().cpu().numpy(),
+        legs=mission_report(infos),
+    )
+
+
+def mission_policy(source: str | Path, scenario: Scenario | None = None) -> DeterministicPolicy:
+    """The policy of ``source`` as the mission studies fly it: a geometric baseline in
+    ``scenario`` (default the paper's) in float64, or a trained run as it was trained."""
+    if Path(source).is_dir():
+        return load_policy(source)
+    return load_policy(source, scenario=scenario or Scenario(), dtype="float64")
+
+
+def mission_formations(
+    source: str | Path, mission: Mission = PAPER_MISSION, scenario: Scenario | None = None
+) -> list[MissionFormation]:
+    """The formations ``source`` flies on every leg of ``mission``.
+
+    Args:
+        source: ``"laa"`` or ``"raa"`` (a geometric baseline in ``scenario``, float64), or a run
+            directory (its trained policy with deterministic actions, in the run's scenario).
+        mission: the mission (default the paper's two-BS mission).
+        scenario: the scenario of a geometric baseline (default the paper's); ignored for a run.
+
+    Returns:
+        One :class:`MissionFormation` per leg.
+
+    Raises:
+        ValueError: ``source`` is neither a formation name nor a run directory.
+    """
+    policy = mission_policy(source, scenario)
+    trace = mission_trace(policy, mission)
+    method = policy.algo if Path(source).is_dir() else policy.name.upper()
+    # in the policy's dtype first, as the env saw them
+    bs_positions = torch.tensor(mission.bs_positions_m, dtype=policy.config.torch_dtype)
+    return [
+        MissionFormation(
+            method=method,
+            leg=leg + 1,
+            positions_m=torch.from_numpy(trace.positions_m[leg + 1]),
+            weights=torch.from_numpy(trace.weights[leg + 1]),
+            bs_position_m=bs.to(_FORMATION_DTYPE),
+            scenario=policy.config.scenario,
+            rate_bps=report["rate_bps"],
+            gain=report["gain"],
+        )
+        for leg, (report, bs) in enumerate(zip(trace.legs, bs_positions, strict=True))
+    ]
+
+
+@dataclass(frozen=True, kw_only=True)
+class LinkGeometry:
+    """The link of a formation to its BS, measured from the UVAA origin as the env does."""
+
+    theta_rad: Tensor
+    """Polar angle of the BS seen from the origin [rad] (> pi/2 for a ground BS)."""
+    phi_rad: Tensor
+    """Azimuth of the BS seen from the origin [rad]."""
+    distance_m: Tensor
+    """Origin-BS distance [m]."""
+    elevation_deg: Tensor
+    """Elevation angle of the link [deg] (paper Eq. 1)."""
+
+
+def link_geometry(positions_m: Tensor, bs_position_m: Tensor) -> LinkGeometry:
+    """Direction, distance and elevation of the BS seen from the centroid of ``positions_m``.
+
+    Args:
+        positions_m: ``[..., N, 3]`` UAV positions [m].
+        bs_position_m: ``[..., 3]`` BS position [m].
+    """
+    origin = positions_m.mean(dim=-2)
+    theta, phi, distance = direction_to(origin, bs_position_m)
+    height = origin[..., 2] - bs_position_m[..., 2]
+    horizontal = torch.linalg.vector_norm(bs_position_m[..., :2] - origin[..., :2], dim=-1)
+    return LinkGeometry(
+        theta_rad=theta,
+        phi_rad=phi,
+        distance_m=distance,
+        elevation_deg=elevation_angle_deg(height, horizontal),
+    )

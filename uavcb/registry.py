@@ -21,7 +21,7 @@ from uavcb.algos.maddpg import MADDPG, MADDPGConfig
 from uavcb.algos.ppo import PPO, PPOConfig
 from uavcb.baselines.formation import FormationConfig, FormationPolicy
 
-__all__ = ["AlgorithmSpec", "ALGORITHMS", "get_algorithm"]
+__all__ = ["AlgorithmSpec", "ALGORITHMS", "get_algorithm", "label_of"]
 
 
 @dataclass(frozen=True)
@@ -30,6 +30,8 @@ class AlgorithmSpec:
 
     name: str
     """Registry name (``--algo``)."""
+    label: str
+    """Display name in tables and figure legends (e.g. ``"HATRPO-UCB"``)."""
     description: str
     """One line for ``uavcb list``."""
     learner: Callable[..., Learner]
@@ -58,6 +60,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
     specs = [
         AlgorithmSpec(
             name="hatrpo-ucb",
+            label="HATRPO-UCB",
             description="HATRPO-UCB (paper): Beta policy, enhanced observation, agent-specific "
             "global state",
             learner=HATRPO,
@@ -66,6 +69,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
         ),
         AlgorithmSpec(
             name="hatrpo",
+            label="HATRPO",
             description="conventional HATRPO: Gaussian policy, enhanced observation, EP state",
             learner=HATRPO,
             config_factory=lambda: HATRPOConfig(policy="gaussian"),
@@ -73,6 +77,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
         ),
         AlgorithmSpec(
             name="mappo",
+            label="MAPPO",
             description="MAPPO (Yu et al. 2021): one shared Gaussian actor and critic with agent "
             "ids, EP-state critic",
             learner=PPO,
@@ -81,6 +86,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
         ),
         AlgorithmSpec(
             name="ippo",
+            label="IPPO",
             description="IPPO (de Witt et al. 2020): per-agent Gaussian actors and local "
             "observation critics",
             learner=PPO,
@@ -89,6 +95,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
         ),
         AlgorithmSpec(
             name="maddpg",
+            label="MADDPG",
             description="MADDPG (Lowe et al. 2017): deterministic actors, centralised Q critics "
             "on all observations and actions, replay buffer",
             learner=MADDPG,
@@ -98,6 +105,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
         *(
             AlgorithmSpec(
                 name=formation,
+                label=formation.upper(),
                 description=f"{formation.upper()} baseline: {shape} formation centred in the box, "
                 "uniform excitation, slots by minimum energy, kept for later BSs",
                 learner=FormationPolicy,
@@ -113,6 +121,11 @@ def _entries() -> dict[str, AlgorithmSpec]:
 
 ALGORITHMS: dict[str, AlgorithmSpec] = _entries()
 """Every registered algorithm by name."""
+
+
+def label_of(name: str) -> str:
+    """The display label of the registered algorithm ``name``."""
+    return get_algorithm(name).label
 
 
 def get_algorithm(name: str) -> AlgorithmSpec:

@@ -78,7 +78,7 @@ class UAVParams:
 class ChannelParams:
     """Radio link of the UVAA to a ground BS (paper Sec. 3.1 and 5.1)."""
 
-    carrier_frequency: float = 2.4e9
+    carrier_frequency_hz: float = 2.4e9
     """Carrier frequency f_c [Hz]."""
     tx_power_per_uav_w: float = 0.1
     """Transmit power of one UAV [W]; the UVAA's total is N times this."""
@@ -102,7 +102,7 @@ class ChannelParams:
     def __post_init__(self) -> None:
         check_positive(
             self,
-            "carrier_frequency",
+            "carrier_frequency_hz",
             "tx_power_per_uav_w",
             "bandwidth_hz",
             "path_loss_exponent",
@@ -123,13 +123,13 @@ class ChannelParams:
     @property
     def wavelength(self) -> float:
         """Carrier wavelength [m]."""
-        return wavelength(self.carrier_frequency)
+        return wavelength(self.carrier_frequency_hz)
 
     def rate_kwargs(self) -> dict[str, float]:
         """Keyword arguments of :func:`uavcb.physics.transmission_rate` (except the tensors)."""
         return {
             "bandwidth": self.bandwidth_hz,
-            "carrier_frequency": self.carrier_frequency,
+            "carrier_frequency": self.carrier_frequency_hz,
             "noise_psd_dbm_hz": self.noise_psd_dbm_hz,
             "path_loss_exponent": self.path_loss_exponent,
             "mu_los_db": self.mu_los_db,

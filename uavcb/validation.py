@@ -11,6 +11,7 @@ from collections.abc import Collection
 from typing import Any
 
 __all__ = [
+    "InputError",
     "check_choice",
     "check_positive",
     "check_non_negative",
@@ -19,6 +20,11 @@ __all__ = [
     "check_widths",
     "is_number",
 ]
+
+
+class InputError(ValueError):
+    """Bad input from the user (a config value, a file, a name): the command line reports it as
+    one line, exit status 2. Internal errors are never of this type."""
 
 
 def is_number(value: Any) -> bool:

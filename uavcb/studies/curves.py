@@ -1,0 +1,375 @@
+"""Learning studies: a grid of training runs over seeds, their learning-curve figures and the
+outputs a figure or table needs beyond curves.
+
+:func:`learning_study` makes a :class:`~uavcb.studies.base.Study` from data: the grid of
+variants (from the study's module), its learning-curve figures and, where needed, a function
+writing further outputs (mission tables, formations). Its config is a :class:`LearningConfig`:
+a budget preset of :data:`uavcb.studies.sweep.PRESETS` (``tiny``, ``quick``, ``paper``) and
+the number of seeds. The cells go into one sweep ``<runs_dir>/reproduce-<budget>/`` shared by
+every learning study, so a run needed twice is trained once and an interrupted reproduction
+resumes. Figures are ``<out>/<stem>.png`` with ``<stem>.csv`` beside it, plus ``sources.csv``
+(which run fed which variant). Curves are the mean over seeds with a 95 % percentile-bootstrap
+band; ``<stem>_final.*`` gives the final value's mean and IQM with their intervals.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Generic, TypeVar
+
+from matplotlib.ticker import FuncFormatter, MaxNLocator
+
+from uavcb.plotting import (
+    FIGSIZE_IN,
+    Rows,
+    band_line,
+    colors_for,
+    column,
+    legend_columns,
+    methods_of,
+    new_axes,
+    palette_for,
+    plot_interval_estimates,
+    save_figure,
+    save_table_csv,
+)
+from uavcb.runs import load_config
+from uavcb.scenario import Scenario
+from uavcb.studies.base import Study, StudyContext
+from uavcb.studies.stats import CurveFigure, Row, curve_rows, final_rows
+from uavcb.studies.sweep import PRESETS, Cell, Sweep, SweepReport, Variant, grid_cells, run_sweep
+from uavcb.studies.tables import Column, format_table
+from uavcb.validation import check_choice, check_int
+
+__all__ = [
+    "LearningConfig",
+    "LearningResult",
+    "Outputs",
+    "learning_study",
+    "plot_learning_curves",
+    "scenario_of",
+    "sweep_sources",
+]
+
+logger = logging.getLogger(__name__)
+
+ExtraT = TypeVar("ExtraT")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Outputs(Generic[ExtraT]):
+    """What a learning study computes from its finished runs beyond learning curves."""
+
+    compute: Callable[[Sequence[Variant], Mapping[str, Sequence[Path]]], ExtraT]
+    """``compute(variants, runs by variant key)`` (e.g. every run flown on the mission)."""
+    write: Callable[[ExtraT, Path], list[Path]]
+    """Writes its files into the study's folder; returns them."""
+    table: Callable[[ExtraT], str] = lambda extra: ""
+    """Its printed summary."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class LearningConfig:
+    """The budget of a learning study."""
+
+    budget: str = "quick"
+    """Training budget: a preset of :data:`uavcb.studies.sweep.PRESETS`."""
+    seeds: int = 3
+    """Seeds 0 .. seeds - 1 of every variant."""
+
+    def __post_init__(self) -> None:
+        check_choice(self, "budget", PRESETS)
+        check_int(self, "seeds")
+
+    @property
+    def sweep_name(self) -> str:
+        """The runs folder shared by every learning study of this budget."""
+        return f"reproduce-{self.budget}"
+
+
+LEARNING_PRESETS: dict[str, LearningConfig] = {
+    name: LearningConfig(budget=name, seeds=PRESETS[name].seeds)
+    for name in ("tiny", "quick", "paper")
+}
+"""The presets of every learning study: each budget with its default number of seeds."""
+
+
+@dataclass(frozen=True)
+class LearningResult:
+    """The finished runs of a learning study's grid."""
+
+    variants: tuple[Variant, ...]
+    """The grid."""
+    runs: dict[str, list[Path]]
+    """Variant key -> finished run directories (seed order)."""
+    sources: list[Row]
+    """Which run fed which variant (``sources.csv``)."""
+    report: SweepReport
+    """What became of every cell."""
+    finals: dict[str, list[Row]]
+    """Figure stem -> final value per method (:func:`~uavcb.studies.stats.final_rows`)."""
+    extra: Any = None
+    """What the study's :class:`Outputs` computed (``None`` without)."""
+
+
+def _cells(variants: Sequence[Variant], config: LearningConfig) -> dict[str, list[Cell]]:
+    return grid_cells(variants, PRESETS[config.budget], config.seeds)
+
+
+def sweep_sources(
+    variants: Sequence[Variant], cells: Mapping[str, list[Cell]], report: SweepReport
+) -> list[Row]:
+    """Which run fed which variant, and what became of it (``sources.csv``)."""
+    results = report.by_name()
+    return [
+        {
+            "key": variant.key,
+            "method": variant.label,
+            "seed": cell.seed,
+            "cell": cell.name,
+            "run_dir": results[cell.name].run_dir,
+            "outcome": results[cell.name].outcome,
+            "error": results[cell.name].error,
+        }
+        for variant in variants
+        for cell in cells[variant.key]
+    ]
+
+
+def _final_plot_rows(rows: Sequence[Row]) -> list[Row]:
+    return [
+        {
+            "panel": name,
+            "method": row["method"],
+            "key": row["key"],
+            "metric": row["metric"],
+            "estimate": row[statistic],
+            "ci_low": row[f"{prefix}ci_low"],
+            "ci_high": row[f"{prefix}ci_high"],
+            "n_seeds": row["n_seeds"],
+        }
+        for name, statistic, prefix in (("Mean", "mean", ""), ("IQM", "iqm", "iqm_"))
+        for row in rows
+    ]
+
+
+def _groups(
+    figure: CurveFigure, variants: Sequence[Variant], runs: Mapping[str, Sequence[Path]]
+) -> dict[str, list[Path]]:
+    """The figure's variants -> their finished runs."""
+    keys = figure.variants or tuple(variant.key for variant in variants)
+    return {key: list(runs.get(key, ())) for key in keys}
+
+
+def final_values_by_figure(
+    variants: Sequence[Variant], figures: Sequence[CurveFigure], runs: Mapping[str, Sequence[Path]]
+) -> dict[str, list[Row]]:
+    """Figure stem -> final value of its metric per variant with runs (none: left out)."""
+    labels = {variant.key: variant.label for variant in variants}
+    return {
+        figure.stem: final_rows(
+            groups, labels, figure.metric, fraction=figure.final_fraction, per_uav=figure.per_uav
+        )
+        for figure in figures
+        if any((groups := _groups(figure, variants, runs)).values())
+    }
+
+
+def write_curves(
+    variants: Sequence[Variant],
+    figures: Sequence[CurveFigure],
+    result: LearningResult,
+    out_dir: Path,
+) -> list[Path]:
+    """Write the learning-curve figures (and their final-value intervals) from finished runs.
+
+    Args:
+        variants: the grid (legend labels and colours).
+        figures: the figures.
+        result: the finished runs (a variant without runs is left out of every figure) and
+            the final values.
+        out_dir: the study's output folder.
+
+    Returns:
+        The files written.
+    """
+    labels = {variant.key: variant.label for variant in variants}
+    colors = palette_for([variant.label for variant in variants])
+    written: list[Path] = []
+    for figure in figures:
+        if figure.stem not in result.finals:
+            logger.warning("%s: no finished run; skipped", figure.stem)
+            continue
+        rows = curve_rows(
+            _groups(figure, variants, result.runs),
+            labels,
+            figure.metric,
+            smooth_fraction=figure.smooth,
+            per_uav=figure.per_uav,
+        )
+        written.extend(
+            plot_learning_curves(
+                rows,
+                out_dir / f"{figure.stem}.png",
+                ylabel=figure.ylabel,
+                title=figure.title,
+                log_y=figure.log_y,
+                colors=colors,
+            )
+        )
+        written.extend(
+            plot_interval_estimates(
+                _final_plot_rows(result.finals[figure.stem]),
+                out_dir / f"{figure.stem}_final.png",
+                title=f"{figure.title}\nfinal value (mean of the last {figure.final_fraction:.0%}"
+                " of each run), over seeds with 95 % bootstrap CIs",
+                xlabel=figure.ylabel,
+                colors=colors,
+            )
+        )
+    return written
+
+
+_FINAL_COLUMNS = (
+    Column("method", "method"),
+    Column("final mean", "mean", 1.0, ".4g"),
+    Column("95 % CI", "ci_low", 1.0, ".4g"),
+    Column("", "ci_high", 1.0, ".4g"),
+    Column("IQM", "iqm", 1.0, ".4g"),
+    Column("seeds", "n_seeds", 1.0, ".0f"),
+)
+
+
+def learning_study(
+    *,
+    name: str,
+    description: str,
+    variants: tuple[Variant, ...],
+    figures: tuple[CurveFigure, ...] = (),
+    outputs: Outputs[Any] | None = None,
+) -> Study[LearningConfig, LearningResult]:
+    """A registered study of ``variants`` trained over seeds, drawn as ``figures`` (plus
+    ``outputs``); its table is the final value of each figure's metric per method."""
+
+    def sweeps(config: LearningConfig, context: StudyContext) -> list[Sweep]:
+        cells = _cells(variants, config)
+        return [Sweep(config.sweep_name, tuple(c for group in cells.values() for c in group))]
+
+    def run(config: LearningConfig, context: StudyContext) -> LearningResult:
+        cells = _cells(variants, config)
+        (sweep,) = sweeps(config, context)
+        report = run_sweep(sweep, context.runs_dir, context.execution, progress=context.progress)
+        runs = report.finished_runs(cells)
+        return LearningResult(
+            variants,
+            runs,
+            sweep_sources(variants, cells, report),
+            report,
+            final_values_by_figure(variants, figures, runs),
+            None if outputs is None else outputs.compute(variants, runs),
+        )
+
+    def write(result: LearningResult, out_dir: Path) -> list[Path]:
+        written = write_curves(result.variants, figures, result, out_dir)
+        if outputs is not None:
+            written.extend(outputs.write(result.extra, out_dir))
+        written.append(save_table_csv(result.sources, out_dir / "sources.csv"))
+        return written
+
+    def table(result: LearningResult) -> str:
+        parts = [
+            f"{figure.ylabel}, final {figure.final_fraction:.0%} of each run ({figure.metric}):\n"
+            + format_table(result.finals[figure.stem], _FINAL_COLUMNS)
+            for figure in figures
+            if figure.stem in result.finals
+        ]
+        if outputs is not None:
+            parts.append(outputs.table(result.extra))
+        return "\n".join(part for part in parts if part)
+
+    return Study(
+        name=name,
+        description=description,
+        presets=LEARNING_PRESETS,
+        run=run,
+        write=write,
+        table=table,
+        sweeps=sweeps,
+        failures=lambda result: result.report.failure_message,
+    )
+
+
+def scenario_of(runs: Mapping[str, Sequence[Path]]) -> Scenario:
+    """The scenario of the first run (all runs of a reproduction share it); the default else."""
+    for run_dirs in runs.values():
+        for run_dir in run_dirs:
+            return load_config(Path(run_dir) / "config.yaml").scenario
+    return Scenario()
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def plot_learning_curves(
+    rows: Rows,
+    png_path: str | Path,
+    *,
+    ylabel: str,
+    title: str | None = None,
+    xlabel: str = "Epoch",
+    log_y: bool = False,
+    colors: Mapping[str, str] | None = None,
+) -> tuple[Path, Path]:
+    """Learning curves of several methods on one axes: mean over seeds, shaded 95 % band.
+
+    Args:
+        rows: columns ``method``, ``epoch``, ``mean``, ``ci_low``, ``ci_high``, ``n_seeds``
+            (one row per method and epoch, as :func:`uavcb.studies.stats.curve_rows`).
+        png_path: where to save the PNG; the CSV goes beside it.
+        ylabel: y-axis label with its unit.
+        title: axes title.
+        xlabel: x-axis label.
+        log_y: logarithmic y axis (ignored when a value is not positive).
+        colors: method -> colour (the same method, the same colour in every figure); others
+            take :data:`PALETTE` in order.
+
+    Returns:
+        ``(png_path, csv_path)``.
+    """
+    figure, axes = new_axes()
+    methods = methods_of(rows)
+    palette = colors_for(methods, colors)
+    positive = all(float(row["ci_low"]) > 0 for row in rows)
+    for index, method in enumerate(methods):
+        mine = [row for row in rows if row["method"] == method]
+        epochs = column(mine, "epoch")
+        seeds = int(mine[0]["n_seeds"])
+        band_line(axes, epochs, mine, palette[method], index, f"{method} (n = {seeds})", alpha=0.18)
+    if log_y and positive and rows:
+        axes.set_yscale("log")
+        plain = FuncFormatter(lambda value, _: f"{value:g}")
+        axes.yaxis.set_major_formatter(plain)
+        axes.yaxis.set_minor_formatter(plain)
+        axes.tick_params(axis="y", which="minor", labelsize=7.5)
+    if rows:
+        epochs = column(rows, "epoch")
+        axes.set_xlim(min(epochs), max(epochs))
+        axes.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 2.5, 5, 10]))
+    axes.set_xlabel(xlabel)
+    axes.set_ylabel(ylabel)
+    if title:
+        axes.set_title(title, fontsize=10)
+    if methods:
+        labels = [f"{method} (n = 0)" for method in methods]
+        figure.legend(
+            loc="outside lower center",
+            ncols=legend_columns(labels, FIGSIZE_IN[0]),
+            fontsize=8.5,
+            title="mean over seeds, shaded: 95 % bootstrap CI",
+            title_fontsize=8,
+            frameon=False,
+        )
+    return save_figure(figure, rows, png_path)

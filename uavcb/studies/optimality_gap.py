@@ -1,0 +1,721 @@
+"""Optimality gap (beyond the paper): learned policies against per-task optimisation.
+
+The paper argues that solving each task's optimisation problem (UCBMOP, paper Eq.
+optimization_problem_1..6) is too slow and that MADRL learns a good trade-off instead; it never
+measures how far the learned policies are from what per-task optimisation reaches. Here, on a
+fixed seeded set of evaluation tasks of the paper scenario (random starts, BS 1-10 km away), every
+method decides once per task:
+
+* the geometric baselines LAA and RAA, and every given trained run (deterministic actions);
+* the start formation ("stay": nobody flies, I = 1);
+* the per-task optimisers of :mod:`uavcb.baselines.search`, CMA-ES and differential evolution,
+  maximising the same scalarised reward the learners see (mean over agents of the env's reward).
+
+All decisions are scored in one float64 environment. The reference of a task is the better of
+CMA-ES and DE on it (feasible first, then reward). Per method and task the reward and the rate
+as a percentage of the reference's, the energy [J], its percentage of the reference's energy
+(undefined, and left out, for tasks where the reference spends less than ``energy_floor_j``), the
+reward gap and the excess energy; over tasks the mean with a 95 % percentile-bootstrap interval
+(:func:`uavcb.studies.stats.interval_row`, tasks resampled). Decision latency per task:
+a policy's deterministic forward pass (:func:`uavcb.evaluate.decision_latency_ms`, one task
+alone and per task in a batch of all tasks), an optimiser's wall time per task (CMA-ES runs all
+tasks in one batch, so its time is shared; DE runs them one by one).
+
+For the first few tasks NSGA-II (:func:`uavcb.baselines.search.nsga2_front`) gives the Pareto
+front of rate against flight energy, with every method's (energy, rate) point beside it and the
+best rate the front reaches without spending more energy than the method (and the least energy
+it needs for the method's rate). Every method's decision is in NSGA-II's initial population, so
+the front is the best known one: a feasible decision lies on it or is dominated by it.
+
+Outputs (``OUT/``): ``optimality_gap.png/.csv`` (bars with intervals, tidy rows),
+``optimality_gap_table.csv`` (one row per method), ``optimality_gap_tasks.csv`` (every method
+on every task), ``optimality_gap_pareto.png/.csv`` and ``optimality_gap_config.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from uavcb.baselines.search import (
+    BatchObjective,
+    CMAESConfig,
+    DEConfig,
+    Evaluation,
+    NSGA2Config,
+    ParetoFront,
+    SearchResult,
+    check_formations,
+    cmaes_search,
+    de_search,
+    nsga2_front,
+    start_actions,
+)
+from uavcb.env.core import Task, UVAAEnv
+from uavcb.evaluate import decision_latency_ms
+from uavcb.plotting import (
+    PALETTE,
+    Rows,
+    colors_for,
+    column,
+    finish_figure,
+    grid_shape,
+    gridded,
+    methods_of,
+    new_figure,
+    palette_for,
+    save_figure,
+    save_table_csv,
+)
+from uavcb.registry import label_of
+from uavcb.runs import DeterministicPolicy, load_policy
+from uavcb.scenario import Scenario
+from uavcb.studies.base import Study
+from uavcb.studies.stats import Row, interval_row
+from uavcb.studies.tables import Column, format_table
+from uavcb.validation import check_int, check_positive
+
+__all__ = [
+    "OptimalityGapConfig",
+    "OPTIMALITY_GAP_PRESETS",
+    "MethodDecisions",
+    "OptimalityGapStudy",
+    "evaluation_tasks",
+    "optimality_gap_study",
+    "write_outputs",
+]
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+START = "stay"
+"""Label of the start formation (nobody flies, uniform excitation)."""
+REFERENCE = "optimiser"
+"""What the percentages are relative to: per task the better of CMA-ES and DE."""
+_OPTIMISERS = ("CMA-ES", "DE")
+_QUANTITIES = (
+    "reward_pct",
+    "rate_pct",
+    "energy_pct",
+    "reward",
+    "rate_bps",
+    "total_energy_j",
+    "reward_gap",
+    "energy_excess_j",
+    "violated_pairs",
+)
+_PANELS = (
+    ("reward_pct", "reward (% of optimiser)"),
+    ("rate_pct", "rate (% of optimiser)"),
+    ("total_energy_j", "flight energy (J)"),
+    ("latency_ms_per_task", "decision latency (ms per task, log)"),
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class OptimalityGapConfig:
+    """Tasks, methods and optimiser budgets of the optimality-gap study."""
+
+    num_uavs: int = 16
+    """Swarm size N of the paper scenario; trained runs must share the study's scenario."""
+    tasks: int = 12
+    """Evaluation tasks T (seeded starts and BSs of the training distribution)."""
+    task_seed: int = 31415
+    """Seed of the evaluation tasks (not the training runs' evaluation seed)."""
+    baselines: tuple[str, ...] = ("laa", "raa")
+    """Geometric baselines evaluated beside the runs."""
+    cmaes: CMAESConfig = field(default_factory=lambda: CMAESConfig(budget=100_000, population=32))
+    """CMA-ES budget and settings (per task)."""
+    de: DEConfig = field(default_factory=lambda: DEConfig(budget=100_000))
+    """Differential-evolution budget and settings (per task)."""
+    nsga2: NSGA2Config = field(default_factory=lambda: NSGA2Config(budget=30_000))
+    """NSGA-II budget and settings of the Pareto fronts (per task)."""
+    pareto_tasks: int = 3
+    """The first this many tasks get a Pareto front (0 = none)."""
+    latency_repeats: int = 20
+    """Forward passes averaged per policy latency measurement."""
+    runs: dict[str, str] = field(default_factory=dict)
+    """Trained runs compared, label -> run directory (read only; each must share the study's
+    scenario), e.g. ``runs.HATRPO-UCB=runs/reproduce-quick/hatrpo-ucb-s0``."""
+    energy_floor_j: float = 1.0
+    """A reference spending less than this [J] counts as spending nothing: a method's energy is
+    then no percentage of it (``energy_pct`` NaN, the task left out of that mean)."""
+
+    def __post_init__(self) -> None:
+        check_int(self, "num_uavs", minimum=2)
+        check_int(self, "tasks", "latency_repeats")
+        check_int(self, "task_seed", "pareto_tasks", minimum=0)
+        check_positive(self, "energy_floor_j")
+        if self.pareto_tasks > self.tasks:
+            raise ValueError(
+                f"pareto_tasks must be <= tasks ({self.tasks}), got {self.pareto_tasks}"
+            )
+        check_formations(self, "baselines")
+
+    @property
+    def scenario(self) -> Scenario:
+        """The paper scenario with ``num_uavs`` UAVs."""
+        return Scenario(num_uavs=self.num_uavs)
+
+
+OPTIMALITY_GAP_PRESETS: dict[str, OptimalityGapConfig] = {
+    "tiny": OptimalityGapConfig(
+        num_uavs=3,
+        tasks=4,
+        cmaes=CMAESConfig(budget=400, population=12),
+        de=DEConfig(budget=400, population=20),
+        nsga2=NSGA2Config(budget=400, population=20),
+        pareto_tasks=2,
+        latency_repeats=3,
+    ),
+    "quick": OptimalityGapConfig(),
+    "paper": OptimalityGapConfig(
+        tasks=32,
+        cmaes=CMAESConfig(budget=400_000, population=32),
+        de=DEConfig(budget=400_000),
+        nsga2=NSGA2Config(budget=100_000, population=200),
+        pareto_tasks=4,
+        latency_repeats=50,
+    ),
+}
+"""Presets: ``tiny`` (tests, N = 3, seconds), ``quick`` (N = 16, 12 tasks, 1e5 evaluations per
+task and optimiser, minutes on one core) and ``paper`` (32 tasks, 4e5 evaluations)."""
+
+
+# ----------------------------------------------------------------------------- decisions
+@dataclass(frozen=True)
+class MethodDecisions:
+    """What one method decided on every task, and how long it took."""
+
+    method: str
+    """Label (``LAA``, a run's label, ``CMA-ES``, ...)."""
+    kind: str
+    """``start``, ``formation``, ``learned`` or ``optimiser``."""
+    actions: Array
+    """``[T, N, 4]`` actions in [0, 1] (float64)."""
+    latency_ms_per_task: float
+    """Decision time per task [ms]: a policy's batched forward pass over the T tasks divided by
+    T, an optimiser's wall time per task; NaN for the start formation."""
+    latency_ms_single_task: float = math.nan
+    """A policy's forward pass for one task alone [ms]; NaN for the others."""
+
+
+def evaluation_tasks(config: OptimalityGapConfig) -> Task:
+    """The study's T tasks of the paper scenario, float64, from ``task_seed``."""
+    env = UVAAEnv(
+        config.scenario, num_envs=config.tasks, seed=config.task_seed, dtype=torch.float64
+    )
+    return env.sample_tasks()
+
+
+def _policy_decisions(
+    label: str, kind: str, policy: DeterministicPolicy, tasks: Task, repeats: int
+) -> MethodDecisions:
+    """Deterministic actions of ``policy`` on ``tasks`` in its own env (observations, dtype)."""
+    env = policy.make_env(tasks.start_positions.shape[0], seed=policy.config.eval_seed)
+    actions = policy(env.reset(task=tasks))
+    latency = decision_latency_ms(policy, env, repeats)
+    return MethodDecisions(
+        method=label,
+        kind=kind,
+        actions=actions.clamp(0.0, 1.0).double().cpu().numpy(),
+        latency_ms_per_task=latency["latency_ms_per_task_batched"],
+        latency_ms_single_task=latency["latency_ms_single_task"],
+    )
+
+
+def _baseline_decisions(
+    name: str, scenario: Scenario, tasks: Task, repeats: int
+) -> MethodDecisions:
+    policy = load_policy(name, scenario=scenario)
+    return _policy_decisions(label_of(name), "formation", policy, tasks, repeats)
+
+
+def _run_decisions(
+    label: str, run_dir: Path, scenario: Scenario, tasks: Task, repeats: int
+) -> MethodDecisions:
+    policy = load_policy(run_dir)
+    config = policy.config
+    differences = [
+        f"{name}={getattr(config.scenario, name)!r} (study: {getattr(scenario, name)!r})"
+        for name in (f.name for f in dataclasses.fields(Scenario))
+        if getattr(config.scenario, name) != getattr(scenario, name)
+    ]
+    if differences:
+        raise ValueError(
+            f"run {label} ({run_dir}) was trained on another scenario than the study's: "
+            f"{', '.join(differences)}; choose the matching --preset"
+        )
+    return _policy_decisions(label, "learned", policy, tasks, repeats)
+
+
+def _optimiser_decisions(results: list[SearchResult]) -> MethodDecisions:
+    return MethodDecisions(
+        method=results[0].method,
+        kind="optimiser",
+        actions=np.stack([result.actions for result in results]),
+        latency_ms_per_task=float(np.mean([result.wall_time_s for result in results])) * 1e3,
+    )
+
+
+# ----------------------------------------------------------------------------- the study
+@dataclass(frozen=True)
+class OptimalityGapStudy:
+    """Every method on every task, the statistics over tasks and the Pareto fronts."""
+
+    tasks: list[Row]
+    """Per task and method: reward, rate_bps, total_energy_j, gain, violated_pairs and, against
+    the task's reference, reward_pct, rate_pct, energy_pct (NaN where the reference spends less
+    than ``energy_floor_j``), reward_gap (reference - method) and energy_excess_j (method -
+    reference)."""
+    summary: list[Row]
+    """Per method: ``<quantity>_mean``, ``_ci_low``, ``_ci_high`` (95 % bootstrap over tasks)
+    and ``_n`` (tasks with a finite value) for every quantity of ``tasks``, plus the latencies."""
+    figure: list[Row]
+    """Tidy rows of the bar figure: panel, method, estimate, ci_low, ci_high."""
+    pareto: list[Row]
+    """Pareto fronts (kind ``front``) and method points (kind ``method``): task, method,
+    total_energy_j, rate_bps, reward, gain; method points also carry violated_pairs,
+    ``front_rate_bps`` (the best rate on the front at no more energy), ``front_energy_j`` (the
+    least energy on the front for at least the same rate) and ``dominated`` (1 if a front point
+    is at least as good in both objectives and better in one)."""
+    config: OptimalityGapConfig
+    """The study's configuration."""
+
+
+def _task_rows(
+    decisions: list[MethodDecisions],
+    evaluations: list[Evaluation],
+    reference: Evaluation,
+    energy_floor_j: float,
+) -> list[Row]:
+    rows: list[Row] = []
+    for decision, evaluation in zip(decisions, evaluations, strict=True):
+        for task in range(evaluation.reward.size):
+            energy, ref_energy = evaluation.total_energy_j[task], reference.total_energy_j[task]
+            rows.append(
+                {
+                    "task": task,
+                    "method": decision.method,
+                    "kind": decision.kind,
+                    "reward": float(evaluation.reward[task]),
+                    "rate_bps": float(evaluation.rate_bps[task]),
+                    "total_energy_j": float(energy),
+                    "gain": float(evaluation.gain[task]),
+                    "violated_pairs": float(evaluation.violated_pairs[task]),
+                    "reward_pct": float(100.0 * evaluation.reward[task] / reference.reward[task]),
+                    "rate_pct": float(100.0 * evaluation.rate_bps[task] / reference.rate_bps[task]),
+                    "energy_pct": float(100.0 * energy / ref_energy)
+                    if ref_energy >= energy_floor_j
+                    else math.nan,
+                    "reward_gap": float(reference.reward[task] - evaluation.reward[task]),
+                    "energy_excess_j": float(energy - ref_energy),
+                }
+            )
+    return rows
+
+
+def _summary_rows(decisions: list[MethodDecisions], task_rows: list[Row]) -> list[Row]:
+    summary: list[Row] = []
+    for decision in decisions:
+        mine = [row for row in task_rows if row["method"] == decision.method]
+        row: Row = {"method": decision.method, "kind": decision.kind, "n_tasks": len(mine)}
+        for quantity in _QUANTITIES:
+            values = np.array([float(r[quantity]) for r in mine])
+            values = values[np.isfinite(values)]
+            stats = interval_row(values) if values.size else {}
+            for statistic in ("mean", "ci_low", "ci_high"):
+                row[f"{quantity}_{statistic}"] = float(stats.get(statistic, math.nan))
+            row[f"{quantity}_n"] = int(values.size)
+        row["latency_ms_per_task"] = decision.latency_ms_per_task
+        row["latency_ms_single_task"] = decision.latency_ms_single_task
+        summary.append(row)
+    return summary
+
+
+def _figure_rows(summary: list[Row]) -> list[Row]:
+    rows: list[Row] = []
+    for quantity, panel in _PANELS:
+        for entry in summary:
+            if quantity.startswith("latency"):
+                value = float(entry[quantity])
+                if not math.isfinite(value):
+                    continue
+                estimate = low = high = value
+            else:
+                estimate, low, high = (
+                    float(entry[f"{quantity}_{s}"]) for s in ("mean", "ci_low", "ci_high")
+                )
+            rows.append(
+                {
+                    "panel": panel,
+                    "quantity": quantity,
+                    "method": entry["method"],
+                    "estimate": estimate,
+                    "ci_low": low,
+                    "ci_high": high,
+                }
+            )
+    return rows
+
+
+def _pareto_rows(
+    fronts: list[ParetoFront], decisions: list[MethodDecisions], evaluations: list[Evaluation]
+) -> list[Row]:
+    rows: list[Row] = []
+    for task, front in enumerate(fronts):
+        rows.extend(
+            {
+                "task": task,
+                "kind": "front",
+                "method": "NSGA-II front",
+                "total_energy_j": float(energy),
+                "rate_bps": float(rate),
+                "reward": float(reward),
+                "gain": float(gain),
+            }
+            for energy, rate, reward, gain in zip(
+                front.total_energy_j, front.rate_bps, front.reward, front.gain, strict=True
+            )
+        )
+        for decision, evaluation in zip(decisions, evaluations, strict=True):
+            energy = float(evaluation.total_energy_j[task])
+            rate = float(evaluation.rate_bps[task])
+            cheaper, faster = front.total_energy_j <= energy, front.rate_bps >= rate
+            better = (front.total_energy_j < energy) | (front.rate_bps > rate)
+            dominated = cheaper & faster & better
+            rows.append(
+                {
+                    "task": task,
+                    "kind": "method",
+                    "method": decision.method,
+                    "total_energy_j": energy,
+                    "rate_bps": rate,
+                    "reward": float(evaluation.reward[task]),
+                    "gain": float(evaluation.gain[task]),
+                    "violated_pairs": float(evaluation.violated_pairs[task]),
+                    "front_rate_bps": float(front.rate_bps[cheaper].max())
+                    if cheaper.any()
+                    else math.nan,
+                    "front_energy_j": float(front.total_energy_j[faster].min())
+                    if faster.any()
+                    else math.nan,
+                    "dominated": int(dominated.any()),
+                }
+            )
+    return rows
+
+
+def _reference(results: Mapping[str, list[SearchResult]]) -> list[SearchResult]:
+    """Per task the better optimiser result: feasible first, then the higher reward."""
+    return [
+        max(candidates, key=lambda result: (result.feasible, result.reward))
+        for candidates in zip(*(results[name] for name in _OPTIMISERS), strict=True)
+    ]
+
+
+def optimality_gap_study(config: OptimalityGapConfig, progress: bool = False) -> OptimalityGapStudy:
+    """Run the study.
+
+    Args:
+        config: tasks, budgets and the runs compared (a preset of
+            :data:`OPTIMALITY_GAP_PRESETS` with its overrides).
+        progress: show progress bars of the optimisers.
+
+    Raises:
+        ValueError: a run that is not a run directory or was trained on another scenario.
+    """
+    runs = config.runs
+    scenario = config.scenario
+    tasks = evaluation_tasks(config)
+    repeats = config.latency_repeats
+    decisions = [
+        MethodDecisions(
+            method=START,
+            kind="start",
+            actions=start_actions(tasks, scenario).numpy(),
+            latency_ms_per_task=math.nan,
+        ),
+        *(_baseline_decisions(name, scenario, tasks, repeats) for name in config.baselines),
+        *(
+            _run_decisions(label, Path(path), scenario, tasks, repeats)
+            for label, path in runs.items()
+        ),
+    ]
+    objective = BatchObjective(tasks, scenario)
+    logger.info("optimising %d tasks of N = %d UAVs", config.tasks, config.num_uavs)
+    results = {
+        "CMA-ES": cmaes_search(objective, config.cmaes, progress=progress),
+        "DE": de_search(objective, config.de, progress=progress),
+    }
+    decisions += [_optimiser_decisions(results[name]) for name in _OPTIMISERS]
+    index = np.arange(config.tasks)
+    evaluations = [
+        objective(decision.actions.reshape(config.tasks, -1), index) for decision in decisions
+    ]
+    best = _reference(results)
+    reference = objective(np.stack([result.actions.reshape(-1) for result in best]), index)
+    task_rows = _task_rows(decisions, evaluations, reference, config.energy_floor_j)
+    summary = _summary_rows(decisions, task_rows)
+    fronts: list[ParetoFront] = []
+    if config.pareto_tasks:
+        subset = Task(*(tensor[: config.pareto_tasks] for tensor in tasks))
+        decided = np.stack([d.actions[: config.pareto_tasks] for d in decisions], axis=1)
+        fronts = nsga2_front(
+            BatchObjective(subset, scenario),
+            config.nsga2,
+            progress=progress,
+            initial=decided.reshape(config.pareto_tasks, len(decisions), -1),
+        )
+    return OptimalityGapStudy(
+        tasks=task_rows,
+        summary=summary,
+        figure=_figure_rows(summary),
+        pareto=_pareto_rows(fronts, decisions, evaluations),
+        config=config,
+    )
+
+
+def write_outputs(study: OptimalityGapStudy, out_dir: Path) -> list[Path]:
+    """Write the figures (PNG + CSV), the tables and the config; returns the paths written."""
+    out_dir = Path(out_dir)
+    config = study.config
+    colors = palette_for([str(row["method"]) for row in study.summary])
+    title = (
+        f"Per-task optimality gap: N = {config.num_uavs} UAVs, {config.tasks} tasks; mean over "
+        "tasks with 95 % bootstrap CI; optimiser = best of CMA-ES / DE per task"
+    )
+    paths = [
+        *plot_bar_intervals(
+            study.figure,
+            out_dir / "optimality_gap.png",
+            log_panels=(_PANELS[-1][1],),
+            bar_origin={_PANELS[0][1]: 100.0, _PANELS[1][1]: 100.0},
+            title=title,
+            colors=colors,
+        ),
+        save_table_csv(study.summary, out_dir / "optimality_gap_table.csv"),
+        save_table_csv(study.tasks, out_dir / "optimality_gap_tasks.csv"),
+    ]
+    if study.pareto:
+        paths += plot_pareto_fronts(
+            study.pareto,
+            out_dir / "optimality_gap_pareto.png",
+            title=f"Rate vs flight energy: NSGA-II fronts ({config.nsga2.budget} evaluations "
+            f"per task) and every method's decision, N = {config.num_uavs}",
+            colors=colors,
+        )
+    record = {"config": dataclasses.asdict(config)}
+    config_path = out_dir / "optimality_gap_config.json"
+    config_path.write_text(json.dumps(record, indent=2) + "\n")
+    return [*paths, config_path]
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def plot_bar_intervals(
+    rows: Rows,
+    png_path: str | Path,
+    *,
+    log_panels: Sequence[str] = (),
+    bar_origin: Mapping[str, float] | None = None,
+    title: str | None = None,
+    colors: Mapping[str, str] | None = None,
+) -> tuple[Path, Path]:
+    """Horizontal bars with confidence intervals, one panel per quantity, one bar per method.
+
+    A bar runs from the panel's origin to the estimate, the whiskers span the interval. With an
+    origin at a reference (e.g. 100 % of an optimiser) a bar's length is the gap to it; the
+    origin is drawn as a dashed line.
+
+    Args:
+        rows: columns ``panel`` (panel title: the quantity with its unit), ``method``,
+            ``estimate``, ``ci_low``, ``ci_high``.
+        png_path: where to save the PNG; the CSV goes beside it.
+        log_panels: panels with a logarithmic x axis (bars start at the axis' left edge).
+        bar_origin: panel -> where its bars start (default 0).
+        title: figure title.
+        colors: method -> colour; others take :data:`PALETTE` in order.
+
+    Returns:
+        ``(png_path, csv_path)``.
+    """
+    panels = methods_of(rows, "panel")
+    methods = methods_of(rows)
+    palette = colors_for(methods, colors)
+    figure = new_figure(3.1 * max(len(panels), 1) + 1.3, 0.36 * len(methods) + 1.6)
+    grid = figure.subplots(1, max(len(panels), 1), sharey=True, squeeze=False)[0]
+    for axes, panel in zip(grid, panels, strict=False):
+        own = [row for row in rows if row["panel"] == panel]
+        if panel in log_panels and min(column(own, "ci_low")) > 0:
+            axes.set_xscale("log")
+            origin = min(column(own, "ci_low")) / 3.0
+        else:
+            origin = (bar_origin or {}).get(str(panel), 0.0)
+            axes.axvline(origin, color="0.35", linestyle="--", linewidth=1.0)
+        for row in own:
+            position = methods.index(str(row["method"]))
+            estimate = float(row["estimate"])
+            low, high = float(row["ci_low"]), float(row["ci_high"])
+            axes.barh(
+                position,
+                estimate - origin,
+                left=origin,
+                height=0.62,
+                color=palette[str(row["method"])],
+                alpha=0.8,
+                hatch="//" if position >= len(PALETTE) else None,  # the palette came round
+            )
+            if high > low:
+                axes.errorbar(
+                    estimate,
+                    position,
+                    xerr=[[estimate - low], [high - estimate]],
+                    fmt="none",
+                    ecolor="black",
+                    elinewidth=1.1,
+                    capsize=3,
+                )
+        axes.set_title(str(panel), fontsize=9)
+        axes.grid(True, axis="x", which="major", alpha=0.4)
+        axes.tick_params(axis="x", labelsize=8)
+        axes.margins(x=0.08)
+    grid[0].set_yticks(range(len(methods)), methods)
+    grid[0].invert_yaxis()
+    if title:
+        figure.suptitle(title, fontsize=9.5)
+    return save_figure(figure, rows, png_path)
+
+
+def plot_pareto_fronts(
+    rows: Rows,
+    png_path: str | Path,
+    *,
+    title: str | None = None,
+    colors: Mapping[str, str] | None = None,
+) -> tuple[Path, Path]:
+    """Pareto fronts of rate against flight energy, one panel per task, with method points.
+
+    Args:
+        rows: columns ``task``, ``kind`` (``front`` or ``method``), ``method``,
+            ``total_energy_j`` [J] and ``rate_bps`` [bit/s]; front rows of a task are its
+            non-dominated points; method rows may carry ``violated_pairs`` (> 0: drawn hollow,
+            the point breaks d_min and is not comparable with the feasible front).
+        png_path: where to save the PNG; the CSV goes beside it.
+        title: figure title.
+        colors: method -> colour; others take :data:`PALETTE` in order.
+
+    Returns:
+        ``(png_path, csv_path)``.
+    """
+    tasks = list(dict.fromkeys(int(row["task"]) for row in rows))
+    points = [row for row in rows if row["kind"] == "method"]
+    methods = methods_of(points)
+    palette = colors_for(methods, colors)
+    markers = dict(zip(methods, ("o", "s", "^", "D", "v", "P", "X", "*", "<", ">"), strict=False))
+    nrows, ncols = grid_shape(len(tasks), 3)
+    figure = new_figure(4.2 * ncols + 0.4, 3.6 * nrows + 1.0)
+    grid = figure.subplots(nrows, ncols, squeeze=False).ravel()
+    for axes, task in zip(grid, tasks, strict=False):
+        gridded(axes)
+        front = sorted(
+            (row for row in rows if row["task"] == task and row["kind"] == "front"),
+            key=lambda row: float(row["total_energy_j"]),
+        )
+        axes.plot(
+            column(front, "total_energy_j"),
+            [rate / 1e6 for rate in column(front, "rate_bps")],
+            color="0.2",
+            marker=".",
+            markersize=3.5,
+            linewidth=1.2,
+            drawstyle="steps-post",
+            label="NSGA-II Pareto front",
+        )
+        for row in points:
+            if row["task"] != task:
+                continue
+            method = str(row["method"])
+            violates = float(row.get("violated_pairs", 0.0)) > 0
+            axes.plot(
+                float(row["total_energy_j"]),
+                float(row["rate_bps"]) / 1e6,
+                linestyle="none",
+                marker=markers.get(method, "o"),
+                markersize=7,
+                markerfacecolor="none" if violates else palette[method],
+                markeredgecolor="black",
+                markeredgewidth=0.6,
+                alpha=0.9,
+                label=method,
+            )
+        axes.set_xlabel("Flight energy of the swarm (J)")
+        axes.set_ylabel("Transmission rate (Mbit/s)")
+        axes.set_title(f"Task {task}", fontsize=9.5)
+    for axes in grid[len(tasks) :]:
+        axes.set_visible(False)
+    entries = dict(zip(*reversed(grid[0].get_legend_handles_labels()), strict=True))
+    proxies = {method: palette[method] for method in methods}  # filled, whatever task 0 shows
+    if any(float(row.get("violated_pairs", 0.0)) > 0 for row in points):
+        proxies["hollow: violates d_min (C5)"] = "none"
+    for label, face in proxies.items():
+        (entries[label],) = grid[0].plot(
+            [],
+            [],
+            linestyle="none",
+            marker=markers.get(label, "o"),
+            markersize=7,
+            markerfacecolor=face,
+            markeredgecolor="black",
+            markeredgewidth=0.6,
+        )
+    return finish_figure(figure, rows, png_path, entries, 4.2 * ncols, title, title_size=9.5)
+
+
+# ----------------------------------------------------------------------------- the study
+
+_SUMMARY_COLUMNS = (
+    Column("method", "method"),
+    Column("reward (% opt.)", "reward_pct_mean", 1.0, ".2f"),
+    Column("95 % CI", "reward_pct_ci_low", 1.0, ".2f"),
+    Column("", "reward_pct_ci_high", 1.0, ".2f"),
+    Column("rate (% opt.)", "rate_pct_mean", 1.0, ".2f"),
+    Column("energy (J)", "total_energy_j_mean", 1.0, ".0f"),
+    Column("energy (% opt.)", "energy_pct_mean", 1.0, ".4g"),
+    Column("reward", "reward_mean", 1.0, ".3f"),
+    Column("violations", "violated_pairs_mean", 1.0, ".2f"),
+    Column("latency (ms/task)", "latency_ms_per_task", 1.0, ".3g"),
+)
+
+
+def _table(study: OptimalityGapStudy) -> str:
+    config = study.config
+    return (
+        f"Optimality gap on {config.tasks} tasks (N = {config.num_uavs}): mean over tasks with "
+        "95 % bootstrap CI, relative to the best of CMA-ES / DE per task "
+        f"({config.cmaes.budget} / {config.de.budget} evaluations per task):\n"
+        + format_table(study.summary, _SUMMARY_COLUMNS)
+    )
+
+
+OPTIMALITY_GAP: Study[OptimalityGapConfig, OptimalityGapStudy] = Study(
+    name="optimality-gap",
+    description="LAA/RAA and trained runs (runs.LABEL=RUN_DIR) against per-task optimisers "
+    "(CMA-ES, DE) with NSGA-II rate-energy Pareto fronts",
+    presets=OPTIMALITY_GAP_PRESETS,
+    run=lambda config, context: optimality_gap_study(config, progress=context.progress),
+    write=write_outputs,
+    table=_table,
+)
+"""Learned policies against per-task optimisation."""

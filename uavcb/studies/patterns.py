@@ -1,0 +1,733 @@
+"""Beam patterns of the UVAA steered to a BS, and the formations the methods fly on a mission.
+
+A pattern is ``|AF(theta, phi)|^2`` (paper Eq. 5, isotropic elements) of a formation whose
+phases are compensated toward the BS (Eq. 6), in dB relative to its peak ``(sum I)^2`` (reached
+in the BS direction, since every ``I_i >= 0``). Three views:
+
+* a theta cut (``theta`` in ``[0, pi]`` at ``phi = phi_BS``) and a phi cut (``phi`` in
+  ``[-pi, pi)`` at ``theta = theta_BS``), each with its metrics computed on the samples: the
+  main lobe is the lobe that contains the BS direction; its -3 dB edges are bracketed by the
+  samples and solved on the pattern (Brent's method); the peak side-lobe level (PSL) is the
+  highest local maximum outside the main lobe (bounded by its first minima on either side),
+  in dB;
+* a u-v map of the hemisphere toward the ground (``u = sin t cos p``, ``v = sin t sin p``,
+  ``cos t = -sqrt(1 - u^2 - v^2)``), and a (theta, phi) map of a window around the BS.
+
+Elements 0.5 m = 4 lambda apart (d_min at 2.4 GHz) make every regular formation (LAA, RAA)
+produce grating lobes as strong as the main lobe: their PSL is 0 dB, by physics, not by error.
+
+:func:`mission_formations` gives the formation a method flies on each leg of a mission: LAA or
+RAA (:func:`uavcb.evaluate.formation_policy`) or a trained run's deterministic policy
+(:func:`uavcb.runs.load_learner`), flown through :func:`uavcb.env.run_mission`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from matplotlib.axes import Axes
+from matplotlib.ticker import (
+    MaxNLocator,
+)
+from scipy.optimize import brentq
+from torch import Tensor
+
+from uavcb.env.missions import MISSIONS, PAPER_MISSION
+from uavcb.evaluate import MissionFormation, link_geometry, mission_formations
+from uavcb.physics import (
+    array_factor,
+    array_gain,
+    array_power_integral,
+    pairwise_distances,
+    steering_phases,
+)
+from uavcb.plotting import (
+    PALETTE,
+    gridded,
+    new_figure,
+    save_figure,
+)
+from uavcb.studies.base import Study, StudyContext
+from uavcb.studies.tables import Column, format_table
+from uavcb.validation import check_choice, check_int
+
+__all__ = [
+    "PATTERNS",
+    "PatternsConfig",
+    "PatternCut",
+    "PatternMap",
+    "AngularMap",
+    "BeamPattern",
+    "pattern_cut",
+    "pattern_map",
+    "angular_map",
+    "beam_pattern",
+    "formation_pattern",
+]
+
+_DTYPE = torch.float64
+_DB_FLOOR = -80.0
+"""Patterns are clipped below this level [dB] (nulls are -inf)."""
+_HALF_POWER_DB = 10.0 * math.log10(0.5)
+"""The "-3 dB" level of the beam width: half power, -3.0103 dB."""
+
+
+# ----------------------------------------------------------------------------- patterns
+
+
+@dataclass(frozen=True, kw_only=True)
+class PatternCut:
+    """A 1-D cut of the normalised pattern through the BS direction, with its metrics."""
+
+    axis: str
+    """``"theta"`` (theta varies at phi_BS) or ``"phi"`` (phi varies at theta_BS)."""
+    angle_rad: np.ndarray
+    """``[M]`` the varying angle [rad], increasing (the steering angle is one sample)."""
+    power_db: np.ndarray
+    """``[M]`` ``|AF|^2 / (sum I)^2`` [dB], clipped at -80 dB."""
+    steer_rad: float
+    """The BS direction on this axis [rad]."""
+    peak_rad: float
+    """Angle of the cut's maximum [rad] (with grating lobes: the one nearest the BS)."""
+    peak_gain: float
+    """``|AF|^2 / U_0`` at the cut's maximum (linear directivity, ``U_0 = I^T S I``)."""
+    main_lobe_rad: tuple[float, float]
+    """-3 dB edges of the main lobe [rad] (solved on the pattern, not the samples)."""
+    hpbw_rad: float
+    """Half-power (-3 dB) beam width in this angle [rad]."""
+    hpbw_arc_rad: float
+    """The same width as an arc on the unit sphere [rad] (phi cut: times sin theta_BS)."""
+    psl_db: float
+    """Peak side-lobe level: highest local maximum outside the main lobe [dB] (-inf: none)."""
+    psl_rad: float
+    """Angle of that side lobe [rad] (NaN: none)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class PatternMap:
+    """The normalised pattern over the hemisphere toward the ground, on a u-v grid."""
+
+    u: np.ndarray
+    """``[M]`` ``sin(theta) cos(phi)`` grid."""
+    v: np.ndarray
+    """``[M]`` ``sin(theta) sin(phi)`` grid."""
+    power_db: np.ndarray
+    """``[M, M]`` (rows: v, columns: u) ``|AF|^2 / (sum I)^2`` [dB]; NaN outside the disc."""
+    bs_uv: tuple[float, float]
+    """The BS direction in (u, v)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class AngularMap:
+    """The normalised pattern on a (theta, phi) grid around the BS direction."""
+
+    theta_rad: np.ndarray
+    """``[M]`` polar angles [rad]."""
+    phi_rad: np.ndarray
+    """``[M]`` azimuths [rad]."""
+    power_db: np.ndarray
+    """``[M, M]`` (rows: theta, columns: phi) ``|AF|^2 / (sum I)^2`` [dB]."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class BeamPattern:
+    """Cuts and map of one steered formation."""
+
+    theta_cut: PatternCut
+    """Theta varies at phi = phi_BS."""
+    phi_cut: PatternCut
+    """Phi varies at theta = theta_BS."""
+    uv_map: PatternMap
+    """The lower hemisphere."""
+    local_map: AngularMap
+    """A (theta, phi) window around the BS: 3 -3 dB widths of each cut on either side."""
+    theta_bs_rad: float
+    """Polar angle of the BS [rad]."""
+    phi_bs_rad: float
+    """Azimuth of the BS [rad]."""
+    gain: float
+    """Closed-form gain toward the BS, ``(sum I)^2 / (I^T S I)`` (linear)."""
+    aperture_m: float
+    """Largest distance between two UAVs [m]."""
+    wavelength_m: float
+    """Carrier wavelength [m]."""
+
+
+class _SteeredPattern:
+    """``|AF|^2 / (sum I)^2`` of one formation steered to (theta_s, phi_s), in float64.
+
+    The steering phases are computed once; directions are evaluated in chunks.
+    """
+
+    _CHUNK = 1 << 15
+
+    def __init__(
+        self,
+        positions_m: Tensor,
+        weights: Tensor,
+        theta_rad: float,
+        phi_rad: float,
+        wavelength_m: float,
+    ) -> None:
+        self.positions = positions_m.to(_DTYPE)
+        self.weights = weights.to(_DTYPE)
+        self.wavelength_m = wavelength_m
+        self.phases = steering_phases(
+            self.positions,
+            torch.tensor(theta_rad, dtype=_DTYPE),
+            torch.tensor(phi_rad, dtype=_DTYPE),
+            wavelength_m,
+        )
+
+    def power(self, theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """Normalised power at the directions ``theta, phi`` (same shape, [rad])."""
+        flat_theta, flat_phi = np.ravel(theta), np.ravel(phi)
+        power = np.empty(flat_theta.size)
+        norm = self.weights.sum().square()
+        for start in range(0, power.size, self._CHUNK):
+            part = slice(start, start + self._CHUNK)
+            af = array_factor(
+                self.positions,
+                self.weights,
+                self.phases,
+                torch.from_numpy(flat_theta[part]),
+                torch.from_numpy(flat_phi[part]),
+                self.wavelength_m,
+            )
+            power[part] = ((af.real.square() + af.imag.square()) / norm).numpy()
+        return power.reshape(np.shape(theta))
+
+    def db(self, theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """:meth:`power` in dB."""
+        return _to_db(self.power(theta, phi))
+
+
+def _to_db(power: np.ndarray) -> np.ndarray:
+    with np.errstate(divide="ignore"):
+        return np.maximum(10.0 * np.log10(power), _DB_FLOOR)
+
+
+def _cut_metrics(
+    angle: np.ndarray,
+    db: np.ndarray,
+    steer_index: int,
+    periodic: bool,
+    db_at: Callable[[float], float],
+) -> tuple[float, tuple[float, float], float, float]:
+    """Main-lobe peak angle, -3 dB edges, PSL (relative to that peak) and its angle of a cut.
+
+    The -3 dB edges are bracketed by the samples and then solved on the pattern itself
+    (``db_at``, Brent's method), so their accuracy does not depend on the sampling.
+
+    A periodic cut is first rotated so that the steering sample sits in the middle, with its
+    angles unwrapped around it; the search then never crosses the wrap.
+    """
+    m = angle.size
+    if periodic:
+        period = 2.0 * math.pi
+        shift = m // 2 - steer_index
+        steer = angle[steer_index]
+        angle = steer + np.mod(np.roll(angle, shift) - steer + period / 2, period) - period / 2
+        db = np.roll(db, shift)
+        steer_index = m // 2
+    peak = steer_index  # climb to the top of the lobe that holds the steering direction
+    for step in (1, -1):
+        while 0 <= peak + step < m and db[peak + step] > db[peak]:
+            peak += step
+    level = db[peak] + _HALF_POWER_DB
+    edges, bounds = [], []
+    for step in (-1, 1):
+        i = peak
+        while 0 <= i + step < m and db[i + step] >= level:
+            i += step
+        j = i + step
+        if 0 <= j < m:  # interpolate the crossing in dB between samples i and j
+            low, high = sorted((float(angle[i]), float(angle[j])))
+            edges.append(brentq(lambda a: db_at(a) - level, low, high, xtol=1e-13))
+        else:
+            edges.append(float(angle[i]))
+        while 0 <= i + step < m and db[i + step] <= db[i]:  # on to the first minimum
+            i += step
+        bounds.append(i)
+    left, right = np.roll(db, 1), np.roll(db, -1)
+    if not periodic:
+        left[0], right[-1] = -np.inf, -np.inf
+    side = (db >= left) & (db >= right)
+    side[bounds[0] : bounds[1] + 1] = False
+    if not side.any():
+        return float(angle[peak]), (edges[0], edges[1]), -math.inf, math.nan
+    lobe = int(np.flatnonzero(side)[np.argmax(db[side])])
+    psl_angle = math.remainder(float(angle[lobe]), 2 * math.pi) if periodic else float(angle[lobe])
+    return float(angle[peak]), (edges[0], edges[1]), float(db[lobe] - db[peak]), psl_angle
+
+
+def _samples(count_hint: int, low: float, high: float, steer: float, endpoint: bool) -> np.ndarray:
+    grid = np.linspace(low, high, count_hint, endpoint=endpoint)
+    return np.unique(np.append(grid, steer))
+
+
+def pattern_cut(
+    positions_m: Tensor,
+    weights: Tensor,
+    theta_bs_rad: float,
+    phi_bs_rad: float,
+    wavelength_m: float,
+    axis: str,
+    num_points: int | None = None,
+) -> PatternCut:
+    """A cut of the pattern of the formation steered to (theta_BS, phi_BS), with its metrics.
+
+    Args:
+        positions_m: ``[N, 3]`` UAV positions [m].
+        weights: ``[N]`` excitation current weights, >= 0, not all 0.
+        theta_bs_rad: polar angle of the steering direction [rad].
+        phi_bs_rad: azimuth of the steering direction [rad].
+        wavelength_m: carrier wavelength [m].
+        axis: ``"theta"`` or ``"phi"``.
+        num_points: samples of the cut (theta: over pi, phi: over 2 pi); default 20 per
+            ``lambda / aperture`` rad (the beam-width scale, ~18 per -3 dB width), between
+            4001 and 400001.
+
+    Returns:
+        :class:`PatternCut`.
+    """
+    if axis not in ("theta", "phi"):
+        raise ValueError(f"axis must be 'theta' or 'phi', got {axis!r}")
+    positions = positions_m.to(_DTYPE)
+    weights = weights.to(_DTYPE)
+    if not bool((weights >= 0).all()) or float(weights.sum()) <= 0:
+        raise ValueError("weights must be >= 0 and not all 0")
+    span = math.pi if axis == "theta" else 2.0 * math.pi
+    if num_points is None:
+        aperture = float(pairwise_distances(positions).max())
+        beam = wavelength_m / max(aperture, wavelength_m)
+        num_points = int(min(max(20 * span / beam, 4001), 400_001))
+    pattern = _SteeredPattern(positions, weights, theta_bs_rad, phi_bs_rad, wavelength_m)
+    if axis == "theta":
+        angle = _samples(num_points, 0.0, math.pi, theta_bs_rad, endpoint=True)
+        steer, arc, fixed = theta_bs_rad, 1.0, phi_bs_rad
+    else:
+        wrapped = math.remainder(phi_bs_rad, 2 * math.pi)
+        angle = _samples(num_points, -math.pi, math.pi, wrapped, endpoint=False)
+        steer, arc, fixed = wrapped, abs(math.sin(theta_bs_rad)), theta_bs_rad
+
+    def power_along(values: np.ndarray) -> np.ndarray:
+        other = np.full_like(values, fixed)
+        return pattern.power(values, other) if axis == "theta" else pattern.power(other, values)
+
+    power = power_along(angle)
+    db = _to_db(power)
+    steer_index = int(np.argmin(np.abs(angle - steer)))
+
+    def db_at(value: float) -> float:
+        return float(_to_db(power_along(np.array([value])))[0])
+
+    peak_rad, edges, psl, psl_rad = _cut_metrics(angle, db, steer_index, axis == "phi", db_at)
+    peak = int(np.argmin(np.abs(np.angle(np.exp(1j * (angle - peak_rad))))))
+    average = float(array_power_integral(positions, weights, pattern.phases, wavelength_m))
+    peak_gain = float(power[peak]) * float(weights.sum()) ** 2 / average
+    width = edges[1] - edges[0]
+    return PatternCut(
+        axis=axis,
+        angle_rad=angle,
+        power_db=db,
+        steer_rad=steer,
+        peak_rad=float(angle[peak]),
+        peak_gain=peak_gain,
+        main_lobe_rad=edges,
+        hpbw_rad=width,
+        hpbw_arc_rad=width * arc,
+        psl_db=psl,
+        psl_rad=psl_rad,
+    )
+
+
+def pattern_map(
+    positions_m: Tensor,
+    weights: Tensor,
+    theta_bs_rad: float,
+    phi_bs_rad: float,
+    wavelength_m: float,
+    resolution: int = 401,
+) -> PatternMap:
+    """The normalised pattern over the lower hemisphere on a ``resolution^2`` u-v grid.
+
+    Args:
+        positions_m: ``[N, 3]`` UAV positions [m].
+        weights: ``[N]`` excitation current weights.
+        theta_bs_rad: polar angle of the steering direction [rad].
+        phi_bs_rad: azimuth of the steering direction [rad].
+        wavelength_m: carrier wavelength [m].
+        resolution: grid points per axis (u and v in [-1, 1]).
+    """
+    if resolution < 3:
+        raise ValueError(f"resolution must be >= 3, got {resolution}")
+    pattern = _SteeredPattern(positions_m, weights, theta_bs_rad, phi_bs_rad, wavelength_m)
+    axis = np.linspace(-1.0, 1.0, resolution)
+    u, v = np.meshgrid(axis, axis)
+    rho2 = u**2 + v**2
+    inside = rho2 <= 1.0
+    theta = np.pi - np.arcsin(np.sqrt(np.minimum(rho2, 1.0)))  # cos(theta) <= 0
+    phi = np.arctan2(v, u)
+    db = np.full(u.shape, np.nan)
+    db[inside] = pattern.db(theta[inside], phi[inside])
+    sin_theta = math.sin(theta_bs_rad)
+    return PatternMap(
+        u=axis,
+        v=axis,
+        power_db=db,
+        bs_uv=(sin_theta * math.cos(phi_bs_rad), sin_theta * math.sin(phi_bs_rad)),
+    )
+
+
+def angular_map(
+    positions_m: Tensor,
+    weights: Tensor,
+    theta_bs_rad: float,
+    phi_bs_rad: float,
+    wavelength_m: float,
+    half_widths_rad: tuple[float, float],
+    resolution: int = 201,
+) -> AngularMap:
+    """The normalised pattern on a (theta, phi) grid centred on the steering direction.
+
+    Args:
+        positions_m: ``[N, 3]`` UAV positions [m].
+        weights: ``[N]`` excitation current weights.
+        theta_bs_rad: polar angle of the steering direction [rad].
+        phi_bs_rad: azimuth of the steering direction [rad].
+        wavelength_m: carrier wavelength [m].
+        half_widths_rad: half extents of the window in theta and phi [rad].
+        resolution: grid points per axis.
+    """
+    pattern = _SteeredPattern(positions_m, weights, theta_bs_rad, phi_bs_rad, wavelength_m)
+    half_theta, half_phi = half_widths_rad
+    theta = np.linspace(
+        max(theta_bs_rad - half_theta, 0.0), min(theta_bs_rad + half_theta, math.pi), resolution
+    )
+    phi = np.linspace(
+        phi_bs_rad - min(half_phi, math.pi), phi_bs_rad + min(half_phi, math.pi), resolution
+    )
+    grid_theta, grid_phi = np.meshgrid(theta, phi, indexing="ij")
+    return AngularMap(theta_rad=theta, phi_rad=phi, power_db=pattern.db(grid_theta, grid_phi))
+
+
+def beam_pattern(
+    positions_m: Tensor,
+    weights: Tensor,
+    bs_position_m: Tensor,
+    wavelength_m: float,
+    num_points: int | None = None,
+    resolution: int = 401,
+) -> BeamPattern:
+    """Both cuts and the u-v map of a formation steered to a BS (seen from its centroid).
+
+    Args:
+        positions_m: ``[N, 3]`` UAV positions [m].
+        weights: ``[N]`` excitation current weights.
+        bs_position_m: ``[3]`` BS position [m].
+        wavelength_m: carrier wavelength [m].
+        num_points: samples per cut (see :func:`pattern_cut`).
+        resolution: u-v grid points per axis.
+    """
+    positions = positions_m.to(_DTYPE)
+    weights = weights.to(_DTYPE)
+    link = link_geometry(positions, bs_position_m.to(_DTYPE))
+    theta, phi = float(link.theta_rad), float(link.phi_rad)
+    cuts = {
+        axis: pattern_cut(positions, weights, theta, phi, wavelength_m, axis, num_points)
+        for axis in ("theta", "phi")
+    }
+    gain = float(array_gain(positions, weights, link.theta_rad, link.phi_rad, wavelength_m))
+    half_widths = (3.0 * cuts["theta"].hpbw_rad, 3.0 * cuts["phi"].hpbw_rad)
+    return BeamPattern(
+        theta_cut=cuts["theta"],
+        phi_cut=cuts["phi"],
+        uv_map=pattern_map(positions, weights, theta, phi, wavelength_m, resolution),
+        local_map=angular_map(positions, weights, theta, phi, wavelength_m, half_widths),
+        theta_bs_rad=theta,
+        phi_bs_rad=phi,
+        gain=gain,
+        aperture_m=float(pairwise_distances(positions).max()),
+        wavelength_m=wavelength_m,
+    )
+
+
+def formation_pattern(
+    formation: MissionFormation, num_points: int | None = None, resolution: int = 401
+) -> BeamPattern:
+    """:func:`beam_pattern` of a mission formation toward its leg's BS."""
+    return beam_pattern(
+        formation.positions_m,
+        formation.weights,
+        formation.bs_position_m,
+        formation.scenario.channel.wavelength,
+        num_points,
+        resolution,
+    )
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def _psl_text(psl_db: float) -> str:
+    shown = 0.0 if abs(psl_db) < 0.05 else psl_db  # no "-0.0"
+    return f"{shown:.1f} dB" + (" (grating lobe)" if psl_db > -0.5 else "")
+
+
+def _cut_panels(full: Axes, zoom: Axes, cut: PatternCut, name: str, scale: float = 1.0) -> None:
+    """One pattern cut over its whole range (with the BS and the PSL), and zoomed on the main
+    lobe (with its -3 dB width); ``scale`` converts the zoom's width to an arc (legend)."""
+    angle = [math.degrees(a) for a in cut.angle_rad]
+    power = [float(p) for p in cut.power_db]
+    steer = math.degrees(cut.steer_rad)
+    low, high = (math.degrees(e) for e in cut.main_lobe_rad)
+    hpbw = math.degrees(cut.hpbw_rad)
+    psl = cut.psl_db
+    full.plot(angle, power, color=PALETTE[0], linewidth=0.6, rasterized=True)
+    for axes in (full, zoom):
+        axes.axvline(
+            steer, color=PALETTE[4], linewidth=1.0, linestyle="--", label=f"BS at {steer:.2f}°"
+        )
+        axes.set_ylabel(r"$|AF|^2 / (\sum I)^2$ (dB)")
+        axes.set_xlabel(f"{name} (deg)")
+    if math.isfinite(psl):
+        psl_at = math.degrees(cut.psl_rad)
+        full.plot(
+            psl_at,
+            psl,
+            marker="v",
+            color=PALETTE[1],
+            markersize=7,
+            linestyle="none",
+            label=f"peak side lobe {_psl_text(psl)} at {psl_at:.1f}°",
+        )
+    full.set_xlim(angle[0], angle[-1])
+    full.set_ylim(-40.0, 4.0)
+    full.legend(loc="upper right", fontsize=7.5, framealpha=0.9)
+    half = max(4.0 * hpbw, 0.05)
+    window = [(a, p) for a, p in zip(angle, power, strict=True) if abs(a - steer) <= half]
+    zoom.plot([a for a, _ in window], [p for _, p in window], color=PALETTE[0], linewidth=1.2)
+    zoom.axhline(-3.0, color="0.4", linewidth=0.9, linestyle=":", label="-3 dB")
+    arc = f" ({hpbw * scale:.3g}° of arc)" if abs(scale - 1.0) > 1e-3 else ""
+    zoom.axvspan(
+        low, high, color=PALETTE[2], alpha=0.25, label=f"main lobe, -3 dB width {hpbw:.3g}°{arc}"
+    )
+    zoom.set_xlim(max(steer - half, angle[0]), min(steer + half, angle[-1]))
+    zoom.set_ylim(-30.0, 2.0)
+    zoom.legend(loc="lower right", fontsize=7.5, framealpha=0.9)
+
+
+def plot_beam_pattern(
+    pattern: BeamPattern, png_path: str | Path, *, title: str | None = None
+) -> tuple[Path, Path]:
+    """Beam pattern of a steered formation in dB: two cuts (whole and zoomed), two maps.
+
+    Args:
+        pattern: the cuts (with their metrics), the u-v map of the lower hemisphere and the
+            (theta, phi) map around the BS.
+        png_path: where to save the PNG; the cuts go beside it as CSV (axis, angle_deg to
+            1e-7 deg, power_db to 1e-4 dB).
+        title: figure title.
+
+    Returns:
+        ``(png_path, csv_path)``.
+    """
+    figure = new_figure(15.5, 8.6)
+    panels = figure.subplot_mosaic(
+        [["theta", "phi", "uv"], ["theta_zoom", "phi_zoom", "local"]],
+        width_ratios=(1.0, 1.0, 0.95),
+    )
+    for axes in panels.values():
+        gridded(axes)
+    cuts = {"theta": pattern.theta_cut, "phi": pattern.phi_cut}
+    uv_map, local_map, phi_cut = pattern.uv_map, pattern.local_map, pattern.phi_cut
+    arc = phi_cut.hpbw_arc_rad / max(phi_cut.hpbw_rad, 1e-300)
+    _cut_panels(
+        panels["theta"], panels["theta_zoom"], cuts["theta"], r"Polar angle $\theta$ at $\phi_{BS}$"
+    )
+    _cut_panels(panels["phi"], panels["phi_zoom"], phi_cut, r"Azimuth $\phi$ at $\theta_{BS}$", arc)
+    panels["theta"].set_title(
+        r"(a) $\theta$ cut through the BS ($\theta$ from zenith)", fontsize=10
+    )
+    panels["phi"].set_title(r"(b) $\phi$ cut through the BS", fontsize=10)
+    panels["theta_zoom"].set_title("(d) main lobe of (a)", fontsize=10)
+    panels["phi_zoom"].set_title("(e) main lobe of (b)", fontsize=10)
+    u, v = uv_map.u, uv_map.v
+    image = panels["uv"].imshow(
+        uv_map.power_db,
+        origin="lower",
+        extent=(float(u[0]), float(u[-1]), float(v[0]), float(v[-1])),
+        vmin=-30.0,
+        vmax=0.0,
+        cmap="viridis",
+        interpolation="nearest",
+        rasterized=True,
+    )
+    bs_u, bs_v = uv_map.bs_uv
+    panels["uv"].plot(
+        bs_u,
+        bs_v,
+        marker="x",
+        color=PALETTE[4],
+        markersize=10,
+        markeredgewidth=2.2,
+        linestyle="none",
+        label="BS direction",
+    )
+    panels["uv"].set_aspect("equal")
+    panels["uv"].grid(False)
+    panels["uv"].set_xlabel(r"$u = \sin\theta\cos\phi$")
+    panels["uv"].set_ylabel(r"$v = \sin\theta\sin\phi$")
+    panels["uv"].set_title("(c) Lower hemisphere (toward the ground)", fontsize=10)
+    panels["uv"].legend(loc="upper left", fontsize=7.5)
+    theta = [math.degrees(t) for t in local_map.theta_rad]
+    phi = [math.degrees(p) for p in local_map.phi_rad]
+    panels["local"].imshow(
+        local_map.power_db,
+        origin="lower",
+        extent=(phi[0], phi[-1], theta[0], theta[-1]),
+        vmin=-30.0,
+        vmax=0.0,
+        cmap="viridis",
+        aspect="auto",
+        interpolation="nearest",
+        rasterized=True,
+    )
+    theta_bs = math.degrees(pattern.theta_cut.steer_rad)
+    phi_bs = (phi[0] + phi[-1]) / 2
+    panels["local"].plot(
+        phi_bs, theta_bs, marker="x", color=PALETTE[4], markersize=10, markeredgewidth=2.2
+    )
+    panels["local"].grid(False)
+    panels["local"].xaxis.set_major_locator(MaxNLocator(6))
+    panels["local"].set_xlabel(r"Azimuth $\phi$ (deg)")
+    panels["local"].set_ylabel(r"Polar angle $\theta$ (deg)")
+    panels["local"].set_title(r"(f) Around the BS ($\pm$3 half-power widths)", fontsize=10)
+    figure.colorbar(
+        image,
+        ax=[panels["uv"], panels["local"]],
+        label=r"$|AF|^2 / (\sum I)^2$ (dB)",
+        shrink=0.8,
+    )
+    if title:
+        figure.suptitle(title, fontsize=10.5)
+    rows = [
+        {"axis": axis, "angle_deg": round(math.degrees(a), 7), "power_db": round(float(p), 4)}
+        for axis, cut in cuts.items()
+        for a, p in zip(cut.angle_rad, cut.power_db, strict=True)
+    ]
+    return save_figure(figure, rows, png_path)
+
+
+# ----------------------------------------------------------------------------- the study
+
+
+@dataclass(frozen=True, kw_only=True)
+class PatternsConfig:
+    """Whose formations, on which mission, at what resolution."""
+
+    sources: tuple[str, ...] = ("laa", "raa")
+    """``laa``, ``raa`` or run directories: each source's formation on every leg."""
+    mission: str = PAPER_MISSION.name
+    """The mission whose legs are drawn."""
+    resolution: int = 401
+    """Grid points per axis of the u-v and (theta, phi) maps."""
+
+    def __post_init__(self) -> None:
+        check_choice(self, "mission", MISSIONS)
+        check_int(self, "resolution", minimum=16)
+        if not self.sources:
+            raise ValueError("sources must name at least one formation or run directory")
+
+
+@dataclass(frozen=True)
+class SourcePattern:
+    """The pattern of one source's formation on one leg."""
+
+    formation: MissionFormation
+    pattern: BeamPattern
+
+
+def _run(config: PatternsConfig, context: StudyContext) -> list[SourcePattern]:
+    mission = MISSIONS[config.mission]
+    return [
+        SourcePattern(formation, formation_pattern(formation, resolution=config.resolution))
+        for source in config.sources
+        for formation in mission_formations(source, mission)
+    ]
+
+
+def _write(patterns: list[SourcePattern], out_dir: Path) -> list[Path]:
+    written: list[Path] = []
+    for entry in patterns:
+        formation, pattern = entry.formation, entry.pattern
+        written.extend(
+            plot_beam_pattern(
+                pattern,
+                out_dir / f"pattern_{formation.method.lower()}_leg{formation.leg}.png",
+                title=f"{formation.method} formation on leg {formation.leg}, steered to BS "
+                f"{formation.leg}: N = {formation.weights.numel()}, aperture "
+                f"{pattern.aperture_m:.2f} m = {pattern.aperture_m / pattern.wavelength_m:.1f} "
+                f"$\\lambda$, gain {pattern.gain:.3f}",
+            )
+        )
+    return written
+
+
+_PATTERN_COLUMNS = (
+    Column("method", "method"),
+    Column("leg", "leg"),
+    Column("gain", "gain", 1.0, ".4f"),
+    Column("cut", "axis"),
+    Column("BS (deg)", "steer_deg", 1.0, ".3f"),
+    Column("peak (deg)", "peak_deg", 1.0, ".3f"),
+    Column("-3 dB width (deg)", "hpbw_deg", 1.0, ".4g"),
+    Column("width as arc (deg)", "hpbw_arc_deg", 1.0, ".4g"),
+    Column("PSL (dB)", "psl_db", 1.0, ".2f"),
+    Column("PSL at (deg)", "psl_deg", 1.0, ".2f"),
+)
+
+
+def _table(patterns: list[SourcePattern]) -> str:
+    rows = [
+        {
+            "method": entry.formation.method,
+            "leg": entry.formation.leg,
+            "gain": entry.pattern.gain,
+            "axis": cut.axis,
+            "steer_deg": math.degrees(cut.steer_rad),
+            "peak_deg": math.degrees(cut.peak_rad),
+            "hpbw_deg": math.degrees(cut.hpbw_rad),
+            "hpbw_arc_deg": math.degrees(cut.hpbw_arc_rad),
+            "psl_db": cut.psl_db,
+            "psl_deg": math.degrees(cut.psl_rad),
+        }
+        for entry in patterns
+        for cut in (entry.pattern.theta_cut, entry.pattern.phi_cut)
+    ]
+    return "Beam patterns steered to each leg's BS (cuts through the BS direction):\n" + (
+        format_table(rows, _PATTERN_COLUMNS)
+    )
+
+
+_PATTERNS = PatternsConfig()
+PATTERNS: Study[PatternsConfig, list[SourcePattern]] = Study(
+    name="patterns",
+    description="beam patterns |AF|^2 (dB) of each formation on each mission leg: cuts through "
+    "the BS, -3 dB widths, side lobes, u-v maps (sources=[laa,raa,RUN_DIR])",
+    presets={
+        "tiny": PatternsConfig(sources=("laa",), resolution=41),
+        "quick": _PATTERNS,
+        "paper": _PATTERNS,
+    },
+    run=_run,
+    write=_write,
+    table=_table,
+)
+"""Beam patterns of the mission formations."""

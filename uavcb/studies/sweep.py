@@ -1,0 +1,664 @@
+"""Sweeps: a grid of training runs as data, run on worker processes, Ray or Slurm, resumable.
+
+A sweep is a list of :class:`Cell` s — (algorithm, dotted overrides, seed, name) — and each cell
+is an ordinary training run (:func:`uavcb.runs.build_config` + :func:`uavcb.runs.train`) in
+``<runs_dir>/<sweep name>/<cell name>/``. Running a sweep again is safe and cheap:
+
+* a cell whose ``summary.json`` says ``finished`` and whose saved config equals the cell's
+  config is skipped;
+* a cell with a checkpoint but no finish (interrupted) is resumed (``train(resume=True)``);
+* a cell whose directory holds a different config, or no checkpoint, is trained again from
+  scratch (``force``), with a log line saying so.
+
+So an interrupted sweep resumes where it stopped. A failing cell (bad override, a crash in the
+run) is reported as ``<cell name>: <one-line error>`` and does not stop the other cells. A cell
+runs under an exclusive lock (:func:`cell_lock`), so two sweeps sharing a runs folder never
+train the same run at once (the second reports the cell busy).
+
+Backends (:data:`BACKENDS`):
+
+* ``serial`` — in this process, one cell after the other (debugging, tests);
+* ``local`` (default) — a pool of spawned worker processes, ``workers`` = ``os.cpu_count()``,
+  a fresh process per cell (Python >= 3.11; on 3.10 a worker runs several cells);
+* ``ray`` — one Ray task per cell (``num_cpus=1``, a fresh worker process each) on
+  ``ray.init(address=...)``, a local instance of ``workers`` CPUs when no address is given
+  (extra ``uavcb[ray]``);
+* ``slurm`` — one submitit job per cell, submitted as a job array (extra ``uavcb[slurm]``);
+  ``cluster="local"`` runs the jobs as local processes, ``"debug"`` in this process.
+
+The ``local`` backend spawns its workers: a script that calls :func:`run_sweep` needs the usual
+``if __name__ == "__main__":`` guard (the ``uavcb`` command has it). Every worker runs torch on
+one intra-op thread (DESIGN.md: small networks lose much under contention with more), so the
+sweep parallelises across processes. A fresh process per cell makes the peak memory a run
+records (``summary.json``, :func:`uavcb.runs.memory_usage`) its own.
+
+The grid side of an experiment is declared here too: a :class:`Variant` (algorithm + overrides,
+with a legend label), a budget :class:`Preset` (``tiny`` / ``quick`` / ``paper``) and
+:func:`grid_cells`, which crosses variants, seeds and a preset into cells. Overrides that do not
+change the resolved config are dropped from a cell's identity, so the same run is shared by every
+experiment that needs it (the default HATRPO-UCB run serves Fig. 5, 7 and 9).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import fcntl
+import json
+import logging
+import multiprocessing
+import os
+import re
+import sys
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Literal
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+from tqdm import tqdm
+
+from uavcb.runs import (
+    RUN_PRESETS,
+    ConfigError,
+    TrainConfig,
+    build_config,
+    config_to_yaml,
+    load_config,
+    train,
+)
+
+__all__ = [
+    "BACKENDS",
+    "PRESETS",
+    "Cell",
+    "CellBusy",
+    "CellResult",
+    "Execution",
+    "Preset",
+    "Sweep",
+    "SweepFailed",
+    "SweepReport",
+    "Variant",
+    "canonical_overrides",
+    "cell_name",
+    "cell_lock",
+    "cell_status",
+    "grid_cells",
+    "run_cell",
+    "run_sweep",
+]
+
+logger = logging.getLogger(__name__)
+
+Outcome = Literal["skipped", "trained", "resumed", "failed"]
+"""What became of a cell."""
+Status = Literal["finished", "resume", "fresh", "restart"]
+"""What a cell needs: nothing, resuming its checkpoint, a first run, or a run from scratch over
+a stale directory."""
+
+
+# ----------------------------------------------------------------------------- the grid
+@dataclass(frozen=True, kw_only=True)
+class Variant:
+    """One configuration of an experiment's grid (run for every seed)."""
+
+    key: str
+    """Identifier within the experiment (rows, CSV ``key`` column)."""
+    label: str
+    """Legend label."""
+    algo: str
+    """Registered algorithm name."""
+    overrides: tuple[str, ...] = ()
+    """Dotted ``key=value`` overrides of the run config (after the preset's)."""
+
+    def __post_init__(self) -> None:
+        if not self.key:
+            raise ValueError("key must be a non-empty string")
+        for item in self.overrides:
+            if "=" not in item:
+                raise ValueError(f"overrides must look like key=value, got {item!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Preset:
+    """A training budget shared by every cell of a reproduction."""
+
+    name: str
+    """Preset name (also names the sweep: ``reproduce-<name>``)."""
+    overrides: tuple[str, ...]
+    """Run-config overrides of every cell (budget, swarm size, network width)."""
+    algo_overrides: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    """Extra overrides per algorithm (e.g. MADDPG's replay warm-up at a tiny budget)."""
+    seeds: int = 3
+    """Default number of seeds (0, 1, ..., seeds - 1)."""
+    description: str = ""
+    """One line for the CLI help."""
+
+
+def _budget(name: str, **changes: Any) -> tuple[str, ...]:
+    values = {**RUN_PRESETS[name], **changes}
+    return tuple(f"{key}={value}" for key, value in values.items())
+
+
+PRESETS: dict[str, Preset] = {
+    preset.name: preset
+    for preset in (
+        Preset(
+            name="tiny",
+            overrides=(
+                "scenario.num_uavs=3",
+                "epochs=3",
+                "tasks_per_epoch=16",
+                "eval_tasks=16",
+                "eval_every=1",
+                "checkpoint_every=3",
+                "learner.hidden_sizes=[8,8]",
+            ),
+            algo_overrides={
+                "maddpg": (
+                    "learner.batch_size=16",
+                    "learner.warmup_transitions=16",
+                    "learner.updates_per_epoch=2",
+                )
+            },
+            seeds=2,
+            description="smoke test: N = 3, 3 epochs x 16 tasks, 2 x 8 networks, 2 seeds",
+        ),
+        Preset(
+            name="quick",
+            overrides=_budget("quick", epochs=200, eval_every=10),
+            seeds=3,
+            description="this machine: N = 16, 200 epochs x 200 tasks, 3 seeds",
+        ),
+        Preset(
+            name="paper",
+            overrides=_budget("paper"),
+            seeds=5,
+            description="the paper's budget: N = 16, 2000 epochs x 200 tasks (4e5 episodes), "
+            "5 seeds",
+        ),
+    )
+}
+"""Budget presets of the reproduction experiments."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Cell:
+    """One training run of a sweep."""
+
+    name: str
+    """Run directory name inside the sweep directory."""
+    algo: str
+    """Registered algorithm name."""
+    overrides: tuple[str, ...] = ()
+    """Dotted ``key=value`` overrides (preset and variant)."""
+    seed: int = 0
+    """Run seed."""
+
+    def config(self, sweep_dir: Path) -> TrainConfig:
+        """The cell's resolved config, its run directory ``sweep_dir / name``.
+
+        Raises:
+            ConfigError: a bad algorithm, key or value (one line).
+        """
+        return build_config(
+            self.algo,
+            None,
+            [*self.overrides, f"seed={self.seed}", f"name={self.name}", f"runs_dir={sweep_dir}"],
+        )
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A named list of cells; names are unique."""
+
+    name: str
+    """Sweep name: the folder ``<runs_dir>/<name>``."""
+    cells: tuple[Cell, ...]
+    """The runs."""
+
+    def __post_init__(self) -> None:
+        seen: dict[str, Cell] = {}
+        for cell in self.cells:
+            if seen.setdefault(cell.name, cell) != cell:
+                raise ValueError(f"cells: two different cells are named {cell.name!r}")
+
+
+@lru_cache(maxsize=4096)
+def _resolved(algo: str, overrides: tuple[str, ...]) -> str:
+    return config_to_yaml(build_config(algo, None, list(overrides)))
+
+
+def canonical_overrides(
+    algo: str, base: Sequence[str], overrides: Sequence[str]
+) -> tuple[str, ...]:
+    """``overrides`` less those that leave the config resolved from ``base`` unchanged.
+
+    Raises:
+        ConfigError: a bad key or value in ``base`` or ``overrides``.
+    """
+    reference = _resolved(algo, tuple(base))
+    return tuple(item for item in overrides if _resolved(algo, (*base, item)) != reference)
+
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9._=+-]")
+
+
+def _slug(override: str) -> str:
+    key, value = override.split("=", 1)
+    value = value.replace(",", "-").replace(" ", "")
+    return _UNSAFE.sub("", f"{key.strip()}={value}")
+
+
+def cell_name(algo: str, overrides: Sequence[str], seed: int) -> str:
+    """``<algo>[+<key>=<value>...]-s<seed>``, safe as a folder name."""
+    return algo + "".join(f"+{_slug(item)}" for item in overrides) + f"-s{seed}"
+
+
+def grid_cells(variants: Sequence[Variant], preset: Preset, seeds: int) -> dict[str, list[Cell]]:
+    """Cells of every variant for seeds ``0 .. seeds - 1``: ``{variant key: [cell per seed]}``.
+
+    A variant whose overrides cannot be resolved still gets its cells (named from its raw
+    overrides) so that the sweep reports the error per cell.
+    """
+    if seeds < 1:
+        raise ValueError(f"seeds must be >= 1, got {seeds!r}")
+    cells: dict[str, list[Cell]] = {}
+    for variant in variants:
+        base = (*preset.overrides, *preset.algo_overrides.get(variant.algo, ()))
+        try:
+            own = canonical_overrides(variant.algo, base, variant.overrides)
+        except ConfigError:
+            own = variant.overrides
+        cells[variant.key] = [
+            Cell(
+                name=cell_name(variant.algo, own, seed),
+                algo=variant.algo,
+                overrides=(*base, *own),
+                seed=seed,
+            )
+            for seed in range(seeds)
+        ]
+    return cells
+
+
+# ----------------------------------------------------------------------------- one cell
+@dataclass(frozen=True)
+class CellResult:
+    """What became of one cell."""
+
+    name: str
+    """Cell name."""
+    outcome: Outcome
+    """Already finished, trained (from scratch), resumed from its checkpoint, or failed."""
+    run_dir: str
+    """The cell's run directory."""
+    error: str = ""
+    """One-line error of a failed cell."""
+    wall_s: float = 0.0
+    """Wall time of this attempt [s]."""
+    pid: int = 0
+    """Process id that ran the cell (0 when skipped)."""
+
+    @property
+    def ok(self) -> bool:
+        """The cell's run is finished."""
+        return self.outcome != "failed"
+
+
+def _comparable(config: TrainConfig) -> str:
+    # Where a run lives is not part of what it computes.
+    return config_to_yaml(replace(config, name="", runs_dir=""))
+
+
+def _same_config(path: Path, config: TrainConfig) -> bool:
+    """Whether the ``config.yaml`` at ``path`` describes ``config`` (name and place aside)."""
+    expected = _comparable(config)
+    try:
+        raw = OmegaConf.load(path)
+    except (OSError, ValueError, OmegaConfBaseException):
+        return False
+    if isinstance(raw, DictConfig):
+        raw.name, raw.runs_dir = "", ""
+        if OmegaConf.to_yaml(raw) == expected:  # the usual case: written by this version
+            return True
+    try:  # the schema fills fields that a file of an older version lacks
+        return _comparable(load_config(path)) == expected
+    except ConfigError:
+        return False
+
+
+def cell_status(config: TrainConfig) -> Status:
+    """What the run directory of ``config`` needs for the run to be finished with ``config``."""
+    run_dir = config.run_dir
+    if not run_dir.exists() or not any(run_dir.iterdir()):
+        return "fresh"
+    if not _same_config(run_dir / "config.yaml", config):
+        return "restart"
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text())
+    except (OSError, ValueError):
+        summary = {}
+    if isinstance(summary, dict) and "finished" in summary:
+        return "finished"
+    if (run_dir / "checkpoints" / "latest.pt").is_file():
+        return "resume"
+    return "restart"
+
+
+def _one_line(error: BaseException) -> str:
+    text = str(error).strip().splitlines()
+    return f"{type(error).__name__}: {text[0]}" if text else type(error).__name__
+
+
+class CellBusy(RuntimeError):
+    """Another process is running this cell."""
+
+
+@contextmanager
+def cell_lock(sweep_dir: Path, name: str) -> Iterator[None]:
+    """An exclusive lock on ``<sweep_dir>/.locks/<name>`` while a cell runs (two sweeps sharing
+    a runs folder never train one run at once; POSIX ``flock``, released if the process dies).
+    """
+    folder = sweep_dir / ".locks"
+    folder.mkdir(parents=True, exist_ok=True)
+    with (folder / name).open("w") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError as error:
+            raise CellBusy("another process is running this cell") from error
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def run_cell(
+    cell: Cell, sweep_dir: str, force: bool = False, config: TrainConfig | None = None
+) -> CellResult:
+    """Bring one cell to finished (train, resume or skip); never raises for a failed run.
+
+    Runs on whatever process the backend chose, with one torch thread. ``config`` is the
+    cell's config when the caller has resolved it already (``cell.config(sweep_dir)``).
+    """
+    torch.set_num_threads(1)
+    start = time.perf_counter()
+    run_dir = str(Path(sweep_dir) / cell.name)
+    try:
+        config = config or cell.config(Path(sweep_dir))
+        with cell_lock(Path(sweep_dir), cell.name):
+            status = "restart" if force else cell_status(config)
+            if status == "finished":
+                return CellResult(cell.name, "skipped", run_dir)
+            if status == "restart":
+                logger.warning("%s: stale or incomplete run directory; training anew", run_dir)
+            train(config, resume=status == "resume", force=status == "restart", progress=False)
+    except Exception as error:  # noqa: BLE001 - any failure of a cell is reported, not raised
+        return CellResult(
+            cell.name, "failed", run_dir, _one_line(error), time.perf_counter() - start, os.getpid()
+        )
+    outcome: Outcome = "resumed" if status == "resume" else "trained"
+    return CellResult(cell.name, outcome, run_dir, "", time.perf_counter() - start, os.getpid())
+
+
+# ----------------------------------------------------------------------------- backends
+@dataclass(frozen=True, kw_only=True)
+class Execution:
+    """Where and how the cells of a sweep run."""
+
+    backend: str = "local"
+    """One of :data:`BACKENDS`."""
+    workers: int | None = None
+    """Parallel cells: local pool size / CPUs of a local Ray instance / Slurm array
+    parallelism; ``None`` = ``os.cpu_count()``."""
+    address: str | None = None
+    """Ray cluster address (``ray.init(address=...)``); ``None`` starts a local instance."""
+    cluster: str | None = None
+    """submitit cluster: ``None`` (auto: Slurm when present), ``"slurm"``, ``"local"`` or
+    ``"debug"``."""
+    slurm_parameters: Mapping[str, Any] = field(default_factory=dict)
+    """Extra ``executor.update_parameters(...)`` of the Slurm backend (e.g.
+    ``slurm_partition``)."""
+    timeout_min: int = 24 * 60
+    """Time limit of one Slurm / submitit job [min]."""
+    poll_s: float = 1.0
+    """How often the Slurm backend polls its jobs [s]."""
+    force: bool = False
+    """Train every cell again from scratch, finished or not."""
+
+    def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {sorted(BACKENDS)}, got {self.backend!r}")
+        if self.workers is not None and (not isinstance(self.workers, int) or self.workers < 1):
+            raise ValueError(f"workers must be an integer >= 1, got {self.workers!r}")
+        if self.cluster not in (None, "slurm", "local", "debug"):
+            raise ValueError(
+                f"cluster must be None, 'slurm', 'local' or 'debug', got {self.cluster!r}"
+            )
+        if self.timeout_min < 1 or self.poll_s <= 0:
+            raise ValueError(
+                f"timeout_min must be >= 1 and poll_s > 0, got {self.timeout_min!r}, "
+                f"{self.poll_s!r}"
+            )
+
+    @property
+    def num_workers(self) -> int:
+        """Resolved number of parallel cells."""
+        return self.workers or os.cpu_count() or 1
+
+
+Report = Callable[[CellResult], None]
+Job = tuple[Cell, TrainConfig]
+"""A cell and its resolved config (resolved once, by the sweep)."""
+Backend = Callable[[Sequence[Job], Path, Execution, Report], None]
+
+
+def _failed(cell: Cell, sweep_dir: Path, error: BaseException) -> CellResult:
+    return CellResult(cell.name, "failed", str(sweep_dir / cell.name), _one_line(error))
+
+
+def _run_serial(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report: Report):
+    threads = torch.get_num_threads()
+    try:
+        for cell, config in jobs:
+            report(run_cell(cell, str(sweep_dir), execution.force, config))
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _init_worker() -> None:
+    os.environ["OMP_NUM_THREADS"] = "1"
+    torch.set_num_threads(1)
+
+
+def _run_local(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report: Report):
+    workers = min(execution.num_workers, len(jobs))
+    context = multiprocessing.get_context("spawn")
+    # One cell per process (3.11+). Exactly 1: a larger limit can deadlock (CPython gh-115634).
+    fresh: dict[str, Any] = {"max_tasks_per_child": 1} if sys.version_info >= (3, 11) else {}
+    pool = concurrent.futures.ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=_init_worker, **fresh
+    )
+    try:
+        futures = {
+            pool.submit(run_cell, cell, str(sweep_dir), execution.force, config): cell
+            for cell, config in jobs
+        }
+        for future in concurrent.futures.as_completed(futures):
+            try:
+                report(future.result())
+            except Exception as error:  # noqa: BLE001 - a dead worker fails its cell only
+                report(_failed(futures[future], sweep_dir, error))
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_ray(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report: Report):
+    import ray
+
+    started = not ray.is_initialized()
+    if started:
+        ray.init(
+            address=execution.address,
+            num_cpus=execution.num_workers if execution.address is None else None,
+            include_dashboard=False,
+            log_to_driver=False,
+            logging_level=logging.WARNING,
+        )
+    try:
+        remote: Any = ray.remote(num_cpus=1, max_retries=0, max_calls=1)(run_cell)
+        pending = {
+            remote.remote(cell, str(sweep_dir), execution.force, config): cell
+            for cell, config in jobs
+        }
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                cell = pending.pop(ref)
+                try:
+                    report(ray.get(ref))
+                except Exception as error:  # noqa: BLE001 - a dead worker fails its cell only
+                    report(_failed(cell, sweep_dir, error))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _run_slurm(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report: Report):
+    import submitit
+
+    executor = submitit.AutoExecutor(
+        folder=sweep_dir / ".submitit" / "%j", cluster=execution.cluster
+    )
+    executor.update_parameters(
+        name=sweep_dir.name,
+        timeout_min=execution.timeout_min,
+        cpus_per_task=1,
+        slurm_array_parallelism=execution.num_workers,
+        **dict(execution.slurm_parameters),
+    )
+    with executor.batch():
+        submitted = [
+            executor.submit(run_cell, cell, str(sweep_dir), execution.force, config)
+            for cell, config in jobs
+        ]
+    by_job = {id(job): cell for job, (cell, _) in zip(submitted, jobs, strict=True)}
+    for job in submitit.helpers.as_completed(submitted, poll_frequency=execution.poll_s):
+        try:
+            report(job.result())
+        except Exception as error:  # noqa: BLE001 - a failed job fails its cell only
+            report(_failed(by_job[id(job)], sweep_dir, error))
+
+
+BACKENDS: dict[str, Backend] = {
+    "serial": _run_serial,
+    "local": _run_local,
+    "ray": _run_ray,
+    "slurm": _run_slurm,
+}
+"""Sweep backends by name."""
+
+
+# ----------------------------------------------------------------------------- the sweep
+class SweepFailed(RuntimeError):
+    """Some cells of a sweep failed; the message names them (one line)."""
+
+
+@dataclass(frozen=True)
+class SweepReport:
+    """The outcome of every cell of a sweep, in the sweep's order."""
+
+    sweep_dir: Path
+    """``<runs_dir>/<sweep name>``."""
+    results: tuple[CellResult, ...]
+    """One per cell."""
+
+    def by_name(self) -> dict[str, CellResult]:
+        """Results by cell name."""
+        return {result.name: result for result in self.results}
+
+    def finished_runs(self, grid: Mapping[str, Sequence[Cell]]) -> dict[str, list[Path]]:
+        """Variant key -> run directories of the grid's cells that finished (seed order)."""
+        results = self.by_name()
+        return {
+            key: [Path(results[cell.name].run_dir) for cell in cells if results[cell.name].ok]
+            for key, cells in grid.items()
+        }
+
+    @property
+    def failures(self) -> tuple[CellResult, ...]:
+        """The failed cells."""
+        return tuple(result for result in self.results if not result.ok)
+
+    @property
+    def failure_message(self) -> str:
+        """One line naming each failed cell and its error; empty when none failed."""
+        if not self.failures:
+            return ""
+        listed = "; ".join(f"{result.name}: {result.error}" for result in self.failures)
+        return f"{len(self.failures)} of {len(self.results)} cells failed: {listed}"
+
+    def raise_for_failures(self) -> None:
+        """Raise :class:`SweepFailed` naming the failed cells, if any."""
+        if self.failures:
+            raise SweepFailed(self.failure_message)
+
+
+def run_sweep(
+    sweep: Sweep,
+    runs_dir: str | Path,
+    execution: Execution | None = None,
+    *,
+    progress: bool = True,
+) -> SweepReport:
+    """Bring every cell of ``sweep`` to finished; return what became of each.
+
+    Finished cells are skipped here, before any worker starts; cells with a bad config fail
+    here too. Failures are logged (``<cell>: <error>``) and returned, never raised: call
+    :meth:`SweepReport.raise_for_failures` for that.
+    """
+    execution = execution or Execution()
+    sweep_dir = Path(runs_dir) / sweep.name
+    results: dict[str, CellResult] = {}
+    todo: list[Job] = []
+    for cell in sweep.cells:
+        try:
+            config = cell.config(sweep_dir)
+        except ConfigError as error:
+            results[cell.name] = _failed(cell, sweep_dir, error)
+            continue
+        if not execution.force and cell_status(config) == "finished":
+            results[cell.name] = CellResult(cell.name, "skipped", str(sweep_dir / cell.name))
+        else:
+            todo.append((cell, config))
+    bar = tqdm(
+        total=len(sweep.cells),
+        initial=len(results),
+        desc=sweep.name,
+        unit="run",
+        disable=not progress,
+        dynamic_ncols=True,
+    )
+
+    def report(result: CellResult) -> None:
+        results[result.name] = result
+        if not result.ok:
+            logger.error("%s: %s", result.name, result.error)
+        bar.update(1)
+        bar.set_postfix(failed=sum(not r.ok for r in results.values()))
+
+    for result in list(results.values()):
+        if not result.ok:
+            logger.error("%s: %s", result.name, result.error)
+    try:
+        if todo:
+            sweep_dir.mkdir(parents=True, exist_ok=True)
+            BACKENDS[execution.backend](todo, sweep_dir, execution, report)
+    finally:
+        bar.close()
+    return SweepReport(sweep_dir, tuple(results[cell.name] for cell in sweep.cells))

@@ -1,0 +1,391 @@
+"""Paper Table III (``table:optimization_results``): the two-BS mission, every method.
+
+Per trained run, :func:`uavcb.evaluate.evaluate_run` flies the calibrated two-BS mission
+(:data:`uavcb.env.missions.PAPER_MISSION`): the swarm beamforms to the far BS 1 from a seeded
+start, then flies from that formation to serve the nearer BS 2. Per BS we report the rate
+[bit/s] and the flight energy of the swarm [J] — mean over seeds with a 95 % bootstrap interval
+(and the IQM in the CSV) — for the five learners, beside LAA and RAA
+(:func:`uavcb.evaluate.evaluate_formation`, deterministic: one value) and beside the paper's
+numbers (:data:`PAPER_TABLE3`). The flight paths of the mission (the paper's Appendix B) are
+drawn in 3-D for each method (the first seed's run of each learner).
+
+Outputs: ``table3.csv`` (tidy: method, BS, quantity, statistics, paper value), ``table3.md``
+(the paper's layout, ours with its interval beside the paper's), ``table3_intervals.png/.csv``
+and ``table3_flight_paths.png/.csv``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import (
+    MaxNLocator,
+)
+from numpy.typing import NDArray
+
+from uavcb.env.missions import PAPER_MISSION, Mission
+from uavcb.evaluate import MissionTrace, mission_policy, mission_trace
+from uavcb.plotting import (
+    FORMATION_GREYS,
+    PALETTE,
+    Rows,
+    column,
+    grid_shape,
+    methods_of,
+    palette_for,
+    plot_interval_estimates,
+    save_figure,
+    save_table_csv,
+)
+from uavcb.registry import label_of
+from uavcb.runs import FIXED_POLICIES, load_policy
+from uavcb.scenario import Scenario
+from uavcb.studies.convergence import LEARNERS
+from uavcb.studies.curves import Outputs, learning_study, scenario_of
+from uavcb.studies.stats import Row, interval_row
+from uavcb.studies.sweep import Variant
+from uavcb.studies.tables import Column, format_table
+
+__all__ = [
+    "PAPER_TABLE3",
+    "TABLE3",
+    "VARIANTS",
+    "Table3Result",
+    "evaluate_missions",
+    "table_rows",
+    "write_table3",
+]
+
+PAPER_TABLE3: dict[str, tuple[float, float, float, float]] = {
+    "LAA": (1.020e6, 15208.0, 1.793e7, math.nan),
+    "RAA": (0.998e6, 14217.0, 1.788e7, math.nan),
+    "MADDPG": (1.027e6, 22319.0, 1.904e7, 17913.0),
+    "IPPO": (1.022e6, 15790.0, 1.867e7, 21110.0),
+    "MAPPO": (1.035e6, 15025.0, 1.896e7, 23252.0),
+    "HATRPO": (1.032e6, 13765.0, 1.838e7, 11779.0),
+    "HATRPO-UCB": (1.029e6, 13401.0, 1.825e7, 10261.0),
+}
+"""Liu et al., "UAV-enabled Collaborative Beamforming via Multi-Agent Deep Reinforcement
+Learning", IEEE TMC, Table III: (BS 1 rate [bit/s], BS 1 energy [J], BS 2 rate [bit/s],
+BS 2 energy [J]) per method; NaN where the paper prints "/" (the formation stays)."""
+
+
+VARIANTS: tuple[Variant, ...] = LEARNERS
+"""The learners' runs (the same cells as Fig. 5 and 6)."""
+
+
+_QUANTITIES = (("rate_bps", "rate (bit/s)"), ("energy_j", "energy (J)"))
+
+Array = NDArray[np.float64]
+
+
+# ----------------------------------------------------------------------------- the table
+def table_rows(
+    legs_by_method: Mapping[str, Sequence[Sequence[Mapping[str, float]]]],
+) -> list[Row]:
+    """Tidy Table III rows: per method, BS and quantity the statistics over seeds.
+
+    Args:
+        legs_by_method: method label -> one mission report (list of legs) per seed.
+
+    Returns:
+        Rows ``method, bs, quantity`` + :func:`~uavcb.studies.stats.interval_row`
+        columns + ``paper`` (NaN where the paper gives none).
+    """
+    rows: list[Row] = []
+    for method, reports in legs_by_method.items():
+        if not reports:
+            continue
+        paper = PAPER_TABLE3.get(method, (math.nan,) * 4)
+        for leg in range(len(reports[0])):
+            for position, (quantity, _) in enumerate(_QUANTITIES):
+                values = [report[leg][quantity] for report in reports]
+                rows.append(
+                    interval_row(
+                        values,
+                        method=method,
+                        bs=leg + 1,
+                        quantity=quantity,
+                        paper=paper[2 * leg + position] if leg < 2 else math.nan,
+                    )
+                )
+    return rows
+
+
+def _number(value: float, quantity: str) -> str:
+    if not math.isfinite(value):
+        return "/"
+    if quantity == "energy_j":
+        return f"{value:.0f}"
+    exponent = math.floor(math.log10(abs(value))) if value else 0
+    return f"{value / 10**exponent:.3f}e{exponent}"
+
+
+def _markdown_rows(rows: Sequence[Row]) -> tuple[list[dict[str, str]], list[tuple[str, str]]]:
+    legs = sorted({int(row["bs"]) for row in rows})
+    columns = [("Method", "method")]
+    for leg in legs:
+        for quantity, header in _QUANTITIES:
+            columns.append((f"BS {leg} {header}, ours", f"{leg}{quantity}"))
+            columns.append(("paper", f"{leg}{quantity}paper"))
+    table: dict[str, dict[str, str]] = {}
+    for row in rows:
+        line = table.setdefault(str(row["method"]), {"method": str(row["method"])})
+        quantity = str(row["quantity"])
+        ours = _number(float(row["mean"]), quantity)
+        if int(row["n_seeds"]) > 1:
+            low = _number(float(row["ci_low"]), quantity)
+            high = _number(float(row["ci_high"]), quantity)
+            ours += f" [{low}, {high}]"
+        line[f"{row['bs']}{quantity}"] = ours
+        line[f"{row['bs']}{quantity}paper"] = _number(float(row["paper"]), quantity)
+    return list(table.values()), columns
+
+
+@dataclass(frozen=True)
+class Table3Result:
+    """Every run and formation flown on the mission."""
+
+    rows: list[Row]
+    """:func:`table_rows` of every method."""
+    traces: dict[str, MissionTrace]
+    """Method label -> the mission of its first seed (formations: the formation)."""
+    scenario: Scenario
+    """The runs' scenario."""
+    variants: tuple[Variant, ...]
+    """The learners' grid (colours)."""
+    mission: Mission
+    """The mission flown."""
+
+
+def evaluate_missions(
+    variants: Sequence[Variant], runs: Mapping[str, Sequence[Path]]
+) -> Table3Result:
+    """Fly LAA, RAA and every run (each seed) on the paper's mission."""
+    scenario = scenario_of(runs)
+    mission = PAPER_MISSION
+    traces = {
+        label_of(name): mission_trace(mission_policy(name, scenario), mission)
+        for name in FIXED_POLICIES
+    }
+    legs: dict[str, list[list[dict[str, float]]]] = {
+        label: [trace.legs] for label, trace in traces.items()
+    }
+    for variant in variants:
+        flown = [
+            mission_trace(load_policy(run_dir), mission) for run_dir in runs.get(variant.key, ())
+        ]
+        legs[variant.label] = [trace.legs for trace in flown]
+        if flown:
+            traces[variant.label] = flown[0]
+    return Table3Result(table_rows(legs), traces, scenario, tuple(variants), mission)
+
+
+def write_table3(result: Table3Result, out_dir: Path) -> list[Path]:
+    """The table (CSV, Markdown), its interval figure and the flight paths."""
+    rows, mission, scenario = result.rows, result.mission, result.scenario
+    written = [save_table_csv(rows, out_dir / "table3.csv")]
+    markdown, columns = _markdown_rows(rows)
+    written.append(save_table_markdown(markdown, out_dir / "table3.md", columns))
+    interval = [
+        {
+            "panel": f"BS {row['bs']} {dict(_QUANTITIES)[str(row['quantity'])]}",
+            "method": row["method"],
+            "estimate": row["mean"],
+            "ci_low": row["ci_low"],
+            "ci_high": row["ci_high"],
+            "n_seeds": row["n_seeds"],
+            "reference": row["paper"],
+        }
+        for row in rows
+    ]
+    written.extend(
+        plot_interval_estimates(
+            interval,
+            out_dir / "table3_intervals.png",
+            title="Two-BS mission (paper Table III): mean over seeds, 95 % bootstrap CI",
+            reference_label="paper Table III",
+            colors={
+                **palette_for([variant.label for variant in result.variants]),
+                **FORMATION_GREYS,
+            },
+        )
+    )
+    path_rows: list[Row] = [
+        {
+            "method": method,
+            "uav": uav,
+            "stage": trace.stages[stage],
+            "x_m": float(trace.positions_m[stage, uav, 0]),
+            "y_m": float(trace.positions_m[stage, uav, 1]),
+            "z_m": float(trace.positions_m[stage, uav, 2]),
+            "weight": float(trace.weights[stage, uav]),
+        }
+        for method, trace in result.traces.items()
+        for stage in range(len(trace.stages))
+        for uav in range(trace.positions_m.shape[1])
+    ]
+    first = next(iter(result.traces.values()))
+    written.extend(
+        plot_flight_paths_3d(
+            path_rows,
+            out_dir / "table3_flight_paths.png",
+            stages=first.stages,
+            bs_xy_m=[(bs[0], bs[1]) for bs in mission.bs_positions_m],
+            z_range_m=(scenario.h_min_m, scenario.h_max_m),
+            title="Flight paths of the two-BS mission (first seed): horizontal, then vertical; "
+            "arrows point to BS 1 and BS 2",
+        )
+    )
+    return written
+
+
+def _table3_text(result: Table3Result) -> str:
+    markdown, columns = _markdown_rows(result.rows)
+    return "Two-BS mission (paper Table III), mean over seeds [95 % CI]:\n" + format_table(
+        markdown, [Column(header, key) for header, key in columns]
+    )
+
+
+TABLE3 = learning_study(
+    name="table3",
+    description="paper Table III: two-BS mission rate and energy, LAA/RAA, flight paths",
+    variants=VARIANTS,
+    outputs=Outputs(compute=evaluate_missions, write=write_table3, table=_table3_text),
+)
+"""Paper Table III."""
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def plot_flight_paths_3d(
+    rows: Rows,
+    png_path: str | Path,
+    *,
+    stages: Sequence[str],
+    bs_xy_m: Sequence[tuple[float, float]] = (),
+    z_range_m: tuple[float, float] | None = None,
+    title: str | None = None,
+    max_columns: int = 4,
+) -> tuple[Path, Path]:
+    """Flight paths of the swarm, one 3-D panel per method.
+
+    Each UAV flies between consecutive stages by the paper's flight rule (Eq. 9): horizontally
+    at its altitude, then vertically; the path is drawn so. Stage positions are marked (the
+    first hollow). Arrows on the floor of the box point toward each BS.
+
+    Args:
+        rows: columns ``method``, ``uav``, ``stage``, ``x_m``, ``y_m``, ``z_m``.
+        png_path: where to save the PNG; the CSV goes beside it.
+        stages: stage names in flight order (legend text as given).
+        bs_xy_m: horizontal BS positions [m], one per leg after the first stage.
+        z_range_m: altitude range of every panel [m] (e.g. H_min, H_max); default the data's.
+        title: figure title.
+        max_columns: panels per row.
+
+    Returns:
+        ``(png_path, csv_path)``.
+    """
+    methods = methods_of(rows)
+    nrows, ncols = grid_shape(max(len(methods), 1), max_columns)
+    figure = Figure(figsize=(3.6 * ncols, 3.4 * nrows + 0.6), layout="constrained")
+    FigureCanvasAgg(figure)
+    markers = ("o", "s", "^", "D", "v")
+    stage_colors = ("0.45", PALETTE[0], PALETTE[4], PALETTE[2], PALETTE[1])
+    xs, ys = column(rows, "x_m"), column(rows, "y_m")
+    reach = max((abs(v) for v in (*xs, *ys)), default=1.0) * 1.05
+    for index, method in enumerate(methods):
+        axes = figure.add_subplot(nrows, ncols, index + 1, projection="3d")
+        mine = [row for row in rows if row["method"] == method]
+        by_uav: dict[object, dict[str, tuple[float, float, float]]] = {}
+        for row in mine:
+            by_uav.setdefault(row["uav"], {})[str(row["stage"])] = (
+                float(row["x_m"]),
+                float(row["y_m"]),
+                float(row["z_m"]),
+            )
+        for points in by_uav.values():
+            for here, there in zip(stages, stages[1:], strict=False):
+                if here in points and there in points:
+                    (x0, y0, z0), (x1, y1, z1) = points[here], points[there]
+                    axes.plot([x0, x1, x1], [y0, y1, y1], [z0, z0, z1], color="0.6", linewidth=0.7)
+        low_z = min(column(rows, "z_m")) if z_range_m is None else z_range_m[0]
+        for position, stage in enumerate(stages):
+            at = [row for row in mine if row["stage"] == stage]
+            axes.scatter(
+                column(at, "x_m"),
+                column(at, "y_m"),
+                column(at, "z_m"),
+                marker=markers[position % len(markers)],
+                s=20,
+                facecolors="none" if position == 0 else stage_colors[position % 5],
+                edgecolors=stage_colors[position % len(stage_colors)],
+                linewidths=0.9,
+                depthshade=False,
+                label=stage if index == 0 else None,
+            )
+        for leg, (bx, by) in enumerate(bs_xy_m):
+            norm = math.hypot(bx, by) or 1.0
+            axes.quiver(
+                0.55 * reach * bx / norm,
+                0.55 * reach * by / norm,
+                low_z,
+                0.4 * reach * bx / norm,
+                0.4 * reach * by / norm,
+                0.0,
+                color=stage_colors[(leg + 1) % len(stage_colors)],
+                linewidth=1.2,
+                arrow_length_ratio=0.15,
+            )
+        axes.set_xlim(-reach, reach)
+        axes.set_ylim(-reach, reach)
+        if z_range_m is not None:
+            axes.set_zlim(*z_range_m)
+        axes.set_box_aspect((1.0, 1.0, 0.55))
+        axes.set_title(method, fontsize=9.5)
+        axes.set_xlabel("x (m)", fontsize=8, labelpad=-2)
+        axes.set_ylabel("y (m)", fontsize=8, labelpad=-2)
+        axes.set_zlabel("z (m)", fontsize=8, labelpad=-2)
+        axes.zaxis.set_major_locator(MaxNLocator(nbins=4))
+        axes.tick_params(labelsize=6.5, pad=-1)
+        axes.view_init(elev=24, azim=-60)
+    if title:
+        figure.suptitle(title, fontsize=10.5)
+    if methods:
+        figure.legend(
+            loc="outside lower center", ncols=len(stages) + 1, fontsize=8.5, frameon=False
+        )
+    return save_figure(figure, rows, png_path)
+
+
+def save_table_markdown(
+    rows: Rows, path: str | Path, columns: Sequence[tuple[str, str]] | None = None
+) -> Path:
+    """Write ``rows`` as a GitHub-flavoured markdown table.
+
+    Args:
+        rows: the table rows; values are written with ``str`` (format them before).
+        path: the ``.md`` file (parent folders are created).
+        columns: ``(header, key)`` pairs; default every key, in first-seen order.
+
+    Returns:
+        The path written.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if columns is None:
+        columns = [(name, name) for name in dict.fromkeys(n for row in rows for n in row)]
+    lines = [
+        "| " + " | ".join(header for header, _ in columns) + " |",
+        "|" + "|".join("---" for _ in columns) + "|",
+        *("| " + " | ".join(str(row.get(key, "")) for _, key in columns) + " |" for row in rows),
+    ]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
