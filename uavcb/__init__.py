@@ -1,3 +1,3 @@
 """uavcb: UAV-enabled collaborative beamforming with multi-agent deep reinforcement learning."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

@@ -685,8 +685,7 @@ def _energy_speed_table(result: EnergySpeedResult) -> str:
     data = result.curve
     return (
         f"Propulsion power vs speed: V_me = {data.v_me_mps:.4f} m/s, "
-        f"V_mr = {data.v_mr_mps:.4f} m/s\n"
-        + format_table(result.table.rows, _POWER_COLUMNS)
+        f"V_mr = {data.v_mr_mps:.4f} m/s\n" + format_table(result.table.rows, _POWER_COLUMNS)
     )
 
 
