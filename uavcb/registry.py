@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import torch
@@ -109,7 +110,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
                 description=f"{formation.upper()} baseline: {shape} formation centred in the box, "
                 "uniform excitation, slots by minimum energy, kept for later BSs",
                 learner=FormationPolicy,
-                config_factory=lambda formation=formation: FormationConfig(formation=formation),
+                config_factory=partial(FormationConfig, formation=formation),
                 overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
                 trainable=False,
             )

@@ -8,6 +8,7 @@ square grid in the x-y plane (RAA: 4 x 4 for N = 16), with spacing d_min by defa
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import torch
 from scipy.optimize import linear_sum_assignment
@@ -78,7 +79,7 @@ def rectangular_formation(
     return torch.stack((flat_x, flat_y, torch.full_like(flat_x, altitude)), dim=-1)
 
 
-def assign_slots(start: Tensor, slots: Tensor, **flight: float | str | None) -> Tensor:
+def assign_slots(start: Tensor, slots: Tensor, **flight: Any) -> Tensor:
     """Slots reordered so that UAV i flies to ``result[i]`` at minimum total flight energy.
 
     The Hungarian algorithm (``scipy.optimize.linear_sum_assignment``) on the N x N matrix of

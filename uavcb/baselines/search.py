@@ -33,7 +33,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import cma
 import numpy as np
@@ -75,6 +75,8 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
+Index = NDArray[np.integer[Any]]
+"""Integer index arrays (task of each candidate, evaluation counts)."""
 _DTYPE = torch.float64
 _DE_STRATEGIES = ("best1bin", "best1exp", "rand1bin", "rand1exp", "currenttobest1bin")
 
@@ -265,7 +267,7 @@ class BatchObjective:
             )
         return self._envs[batch]
 
-    def __call__(self, candidates: Array, task_index: Sequence[int] | Array) -> Evaluation:
+    def __call__(self, candidates: Array, task_index: Sequence[int] | Index) -> Evaluation:
         """Fly every candidate from its task's start and score it.
 
         Args:
@@ -397,7 +399,7 @@ class _Incumbent:
         self.actions = np.zeros((num_tasks, dimension))
         self.outcome = np.zeros((num_tasks, 4))  # rate, energy, gain, violated pairs
 
-    def update(self, candidates: Array, task_index: Array, evaluation: Evaluation) -> None:
+    def update(self, candidates: Array, task_index: Index, evaluation: Evaluation) -> None:
         """Keep each task's best of ``candidates [B, D]`` if it beats the incumbent."""
         feasible = evaluation.violated_pairs == 0
         order = np.lexsort((evaluation.reward, feasible, task_index))
@@ -422,7 +424,7 @@ class _Incumbent:
             axis=-1,
         )
 
-    def results(self, method: str, evaluations: Array, wall_time_s: Array) -> list[SearchResult]:
+    def results(self, method: str, evaluations: Index, wall_time_s: Array) -> list[SearchResult]:
         infeasible = np.flatnonzero(~self.feasible)
         if infeasible.size:
             logger.warning(
@@ -678,7 +680,7 @@ def nsga2_front(
         algorithm.setup(problem, termination=NoTermination(), seed=int(rng.integers(2**31)))
         algorithms.append(algorithm)
     threshold = objective.scenario.d_min_m - SEPARATION_TOLERANCE_M
-    archive: list[tuple[Array, Array, Evaluation]] = []
+    archive: list[tuple[Array, Index, Evaluation]] = []
     for _ in tqdm(range(generations), desc="NSGA-II", disable=not progress, dynamic_ncols=True):
         offspring = [algorithm.ask() for algorithm in algorithms]
         sizes = [len(pop) for pop in offspring]

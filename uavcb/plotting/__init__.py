@@ -15,6 +15,7 @@ import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -96,7 +97,7 @@ def finish_figure(
     figure: Figure,
     rows: Rows,
     png_path: str | Path,
-    legend: Mapping[str, object],
+    legend: Mapping[str, Artist],
     width_in: float,
     title: str | None,
     legend_title: str | None = None,

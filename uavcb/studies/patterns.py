@@ -48,6 +48,7 @@ from uavcb.physics import (
 )
 from uavcb.plotting import (
     PALETTE,
+    Row,
     gridded,
     new_figure,
     save_figure,
@@ -617,7 +618,7 @@ def plot_beam_pattern(
     )
     if title:
         figure.suptitle(title, fontsize=10.5)
-    rows = [
+    rows: list[Row] = [
         {"axis": axis, "angle_deg": round(math.degrees(a), 7), "power_db": round(float(p), 4)}
         for axis, cut in cuts.items()
         for a, p in zip(cut.angle_rad, cut.power_db, strict=True)

@@ -478,7 +478,7 @@ def _slope_rows(runs: Sequence[Row]) -> list[Row]:
 
 # ----------------------------------------------------------------------------- tables
 def _positive(value: object) -> bool:
-    return is_number(value) and float(value) > 0
+    return isinstance(value, int | float) and is_number(value) and value > 0
 
 
 def _ordered(values: Iterable[object]) -> list[str]:
@@ -816,7 +816,7 @@ def plot_versus_swarm_size(
             )
     for axes in grid[len(panels) :]:
         axes.set_visible(False)
-    entries: dict[str, object] = {}
+    entries: dict[str, Artist] = {}
     if series and not fitted:
         for axes in grid:
             for handle, label in zip(*axes.get_legend_handles_labels(), strict=True):

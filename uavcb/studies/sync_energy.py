@@ -224,11 +224,11 @@ def sync_energy_study(
             "open_j": float(beacon.total_j),
         }
         for g in range(1, config.generations + 1):
-            row: Row = {"leg": formation.leg, "bs_distance_m": distance, "generation": g}
+            per_leg: Row = {"leg": formation.leg, "bs_distance_m": distance, "generation": g}
             for name, value in per_generation.items():
-                row[name] = value
-                row[name.replace("_j", "_cum_j")] = value * g
-            energy.append(row)
+                per_leg[name] = value
+                per_leg[name.replace("_j", "_cum_j")] = value * g
+            energy.append(per_leg)
         entry: Row = {
             "leg": formation.leg,
             "bs_distance_m": distance,
