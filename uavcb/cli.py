@@ -28,7 +28,6 @@ import logging
 import os
 import sys
 from collections.abc import Sequence
-from dataclasses import fields
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -65,49 +64,20 @@ class _Parser(argparse.ArgumentParser):
 
 def _train(args: argparse.Namespace) -> None:
     """``uavcb train``: train a learner into ``runs/<name>/`` and print its evaluation."""
-    from uavcb.evaluate import evaluate_run
+    from uavcb.evaluate import evaluate_run, format_evaluation
     from uavcb.runs import build_config, train
 
     config = build_config(args.algo, args.preset, args.overrides)
-    if args.force and config.run_dir.exists():
-        logger.info("overwriting %s (--force)", config.run_dir)
     run_dir = train(config, resume=args.resume, force=args.force, progress=not args.no_progress)
     logger.info("run saved in %s", run_dir)
-    _print_evaluation(evaluate_run(run_dir))
+    print(format_evaluation(evaluate_run(run_dir)))
 
 
 def _evaluate(args: argparse.Namespace) -> None:
     """``uavcb evaluate RUN_DIR``."""
-    from uavcb.evaluate import evaluate_run
+    from uavcb.evaluate import evaluate_run, format_evaluation
 
-    _print_evaluation(evaluate_run(args.run_dir, args.mission))
-
-
-def _print_evaluation(report: dict[str, Any]) -> None:
-    from uavcb.registry import label_of
-    from uavcb.studies.tables import Column, format_table
-
-    columns = (
-        Column("method", "method"),
-        Column("leg", "leg"),
-        Column("rate (bit/s)", "rate_bps", 1.0, ".4e"),
-        Column("energy (J)", "energy_j", 1.0, ".0f"),
-        Column("gain", "gain", 1.0, ".3f"),
-        Column("violations", "violated_pairs", 1.0, ".0f"),
-    )
-    rows = [{"method": label_of(report["algo"]), **leg} for leg in report["legs"]]
-    rows += [{"method": label_of("laa"), **leg} for leg in report["reference_laa"]]
-    print(f"Mission {report['mission']} (deterministic actions):")
-    print(format_table(rows, columns))
-    task_set = report["task_set"]
-    print(
-        "Task set: "
-        + ", ".join(f"{key.split('/')[-1]} {value:.4g}" for key, value in task_set.items())
-    )
-    print(
-        f"Decision latency: {report['latency_ms_single_task']:.3f} ms for one task, "
-        f"{report['latency_ms_per_task_batched'] * 1e3:.2f} us per task in a batch"
-    )
+    print(format_evaluation(evaluate_run(args.run_dir, args.mission)))
 
 
 def _list(args: argparse.Namespace) -> None:
@@ -155,44 +125,30 @@ def _reproduce(args: argparse.Namespace) -> None:
         return
     if args.study is None:
         raise UsageError("name a study (uavcb reproduce --list shows them) or all")
-    from uavcb.studies import ALL, STUDIES, StudyContext, get_study, reproduce, reproduce_all
+    from uavcb.studies import ALL, StudyContext, reproduce, reproduce_all, select
     from uavcb.studies.sweep import Execution, SweepFailed
 
-    try:
-        execution = Execution(
-            backend=args.backend,
-            workers=args.workers,
-            address=args.address,
-            cluster=args.cluster,
-            slurm_parameters=dict(args.slurm_parameters),
-            timeout_min=args.timeout_min,
-            force=args.force,
-        )
-    except ValueError as error:
-        raise InputError(str(error)) from error
+    execution = Execution(
+        backend=args.backend,
+        workers=args.workers,
+        address=args.address,
+        cluster=args.cluster,
+        slurm_parameters=dict(args.slurm_parameters),
+        timeout_min=args.timeout_min,
+        force=args.force,
+    )
     context = StudyContext(
         preset=args.preset,
         runs_dir=args.runs_dir,
         execution=execution,
         progress=not args.no_progress,
     )
-    if args.study == ALL and args.overrides:
-        raise UsageError("key=value overrides apply to one study, not to all")
-    studies = list(STUDIES.values()) if args.study == ALL else [get_study(args.study)]
-    configs = []
-    for study in studies:
-        overrides = list(args.overrides)
-        if args.seeds is not None:
-            if "seeds" in {item.name for item in fields(study.presets[args.preset])}:
-                overrides.insert(0, f"seeds={args.seeds}")
-            elif args.study != ALL:
-                raise UsageError(f"--seeds: study {study.name} trains no runs")
-        configs.append((study, study.config(args.preset, overrides)))
+    configs = select(args.study, args.preset, args.overrides, args.seeds)
     root = args.out / args.preset
     outputs = (
         reproduce_all(configs, context, root)
         if args.study == ALL
-        else [reproduce(*configs[0], context, root / studies[0].name)]
+        else [reproduce(*configs[0], context, root / configs[0][0].name)]
     )
     for output in outputs:
         print(output.table)

@@ -30,9 +30,11 @@ from torch import Tensor
 from uavcb.env.core import Observation, UVAAEnv
 from uavcb.env.missions import MISSIONS, PAPER_MISSION, Mission, run_mission
 from uavcb.physics import direction_to, elevation_angle_deg
+from uavcb.registry import label_of
 from uavcb.runs.loop import evaluate_on_tasks
 from uavcb.runs.policy import DeterministicPolicy, load_policy
 from uavcb.scenario import Scenario
+from uavcb.tables import Column, format_table
 from uavcb.validation import InputError
 
 __all__ = [
@@ -43,6 +45,7 @@ __all__ = [
     "evaluate_formation",
     "evaluate_policy",
     "evaluate_run",
+    "format_evaluation",
     "link_geometry",
     "mission_formations",
     "mission_policy",
@@ -132,6 +135,35 @@ def evaluate_run(
     if write and Path(source).is_dir():
         (Path(source) / "evaluation.json").write_text(json.dumps(report, indent=2) + "\n")
     return report
+
+
+_LEG_COLUMNS = (
+    Column("method", "method"),
+    Column("leg", "leg"),
+    Column("rate (bit/s)", "rate_bps", 1.0, ".4e"),
+    Column("energy (J)", "energy_j", 1.0, ".0f"),
+    Column("gain", "gain", 1.0, ".3f"),
+    Column("violations", "violated_pairs", 1.0, ".0f"),
+)
+
+
+def format_evaluation(report: dict[str, Any]) -> str:
+    """The report of :func:`evaluate_policy` as text: the mission legs beside LAA's, the task
+    set's means and the decision latency."""
+    rows = [{"method": label_of(report["algo"]), **leg} for leg in report["legs"]]
+    rows += [{"method": label_of("laa"), **leg} for leg in report["reference_laa"]]
+    task_set = ", ".join(
+        f"{key.split('/')[-1]} {value:.4g}" for key, value in report["task_set"].items()
+    )
+    return "\n".join(
+        (
+            f"Mission {report['mission']} (deterministic actions):",
+            format_table(rows, _LEG_COLUMNS),
+            f"Task set: {task_set}",
+            f"Decision latency: {report['latency_ms_single_task']:.3f} ms for one task, "
+            f"{report['latency_ms_per_task_batched'] * 1e3:.2f} us per task in a batch",
+        )
+    )
 
 
 # ----------------------------------------------------------------------------- formations

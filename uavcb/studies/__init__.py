@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +38,7 @@ __all__ = [
     "get_study",
     "reproduce",
     "reproduce_all",
+    "select",
 ]
 
 logger = logging.getLogger(__name__)
@@ -71,6 +72,36 @@ def get_study(name: str) -> Study[Any, Any]:
     if name not in STUDIES:
         raise InputError(f"unknown study {name!r}; known: {', '.join(STUDIES)}, {ALL}")
     return STUDIES[name]
+
+
+def select(
+    name: str, preset: str, overrides: Sequence[str] = (), seeds: int | None = None
+) -> list[tuple[Study[Any, Any], Any]]:
+    """The studies ``name`` names (one, or every study for :data:`ALL`) with their configs.
+
+    Args:
+        name: a study's name or :data:`ALL`.
+        preset: ``tiny``, ``quick`` or ``paper``.
+        overrides: ``key=value`` overrides of one study's config (none with :data:`ALL`).
+        seeds: the number of seeds of the studies that train runs (``None``: the preset's).
+
+    Raises:
+        InputError: an unknown study, preset or key, overrides with :data:`ALL`, or ``seeds``
+            for a study that trains nothing (one line).
+    """
+    if name == ALL and overrides:
+        raise InputError("key=value overrides apply to one study, not to all")
+    studies = list(STUDIES.values()) if name == ALL else [get_study(name)]
+    chosen = []
+    for study in studies:
+        own = list(overrides)
+        if seeds is not None:
+            if "seeds" in {item.name for item in fields(study.presets[preset])}:
+                own.insert(0, f"seeds={seeds}")
+            elif name != ALL:
+                raise InputError(f"--seeds: study {study.name} trains no runs")
+        chosen.append((study, study.config(preset, own)))
+    return chosen
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ from uavcb.scenario import Scenario
 from uavcb.studies.base import Study, StudyContext
 from uavcb.studies.stats import CurveFigure, Row, curve_rows, final_rows
 from uavcb.studies.sweep import PRESETS, Cell, Sweep, SweepReport, Variant, grid_cells, run_sweep
-from uavcb.studies.tables import Column, format_table
+from uavcb.tables import Column, format_table
 from uavcb.validation import check_choice, check_int
 
 __all__ = [

@@ -102,7 +102,7 @@ from uavcb.studies.sweep import (
     grid_cells,
     run_sweep,
 )
-from uavcb.studies.tables import Column, format_table
+from uavcb.tables import Column, format_table
 from uavcb.validation import check_choice, check_int, is_number
 
 __all__ = [

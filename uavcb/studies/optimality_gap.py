@@ -81,7 +81,7 @@ from uavcb.runs import DeterministicPolicy, load_policy
 from uavcb.scenario import Scenario
 from uavcb.studies.base import Study
 from uavcb.studies.stats import Row, interval_row
-from uavcb.studies.tables import Column, format_table
+from uavcb.tables import Column, format_table
 from uavcb.validation import check_int, check_positive
 
 __all__ = [

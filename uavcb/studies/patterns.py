@@ -54,7 +54,7 @@ from uavcb.plotting import (
     save_figure,
 )
 from uavcb.studies.base import Study, StudyContext
-from uavcb.studies.tables import Column, format_table
+from uavcb.tables import Column, format_table
 from uavcb.validation import check_choice, check_int
 
 __all__ = [

@@ -46,7 +46,7 @@ from uavcb.plotting import (
     save_table_csv,
 )
 from uavcb.studies.base import Study, StudyContext
-from uavcb.studies.tables import Column, format_table
+from uavcb.tables import Column, format_table
 from uavcb.validation import check_choice
 
 __all__ = [

@@ -51,7 +51,7 @@ from uavcb.plotting import (
 )
 from uavcb.scenario import ChannelParams, Scenario
 from uavcb.studies.base import Study, StudyContext
-from uavcb.studies.tables import Column, format_table
+from uavcb.tables import Column, format_table
 from uavcb.validation import check_positive
 
 __all__ = [

@@ -85,7 +85,7 @@ from uavcb.runs import DeterministicPolicy, TrainConfig, evaluate_on_tasks, load
 from uavcb.studies.base import Study, StudyContext
 from uavcb.studies.stats import CONFIDENCE, Row, interval_row, load_metrics
 from uavcb.studies.sweep import PRESETS, Cell, Sweep, SweepReport, Variant, grid_cells, run_sweep
-from uavcb.studies.tables import Column, format_table
+from uavcb.tables import Column, format_table
 from uavcb.validation import check_choice, check_int, is_number
 
 __all__ = [

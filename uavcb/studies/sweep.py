@@ -71,6 +71,7 @@ from uavcb.runs import (
     load_config,
     train,
 )
+from uavcb.validation import InputError
 
 __all__ = [
     "BACKENDS",
@@ -433,15 +434,15 @@ class Execution:
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {sorted(BACKENDS)}, got {self.backend!r}")
+            raise InputError(f"backend must be one of {sorted(BACKENDS)}, got {self.backend!r}")
         if self.workers is not None and (not isinstance(self.workers, int) or self.workers < 1):
-            raise ValueError(f"workers must be an integer >= 1, got {self.workers!r}")
+            raise InputError(f"workers must be an integer >= 1, got {self.workers!r}")
         if self.cluster not in (None, "slurm", "local", "debug"):
-            raise ValueError(
+            raise InputError(
                 f"cluster must be None, 'slurm', 'local' or 'debug', got {self.cluster!r}"
             )
         if self.timeout_min < 1 or self.poll_s <= 0:
-            raise ValueError(
+            raise InputError(
                 f"timeout_min must be >= 1 and poll_s > 0, got {self.timeout_min!r}, "
                 f"{self.poll_s!r}"
             )

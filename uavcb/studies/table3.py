@@ -50,7 +50,7 @@ from uavcb.studies.convergence import LEARNERS
 from uavcb.studies.curves import Outputs, learning_study, scenario_of
 from uavcb.studies.stats import Row, interval_row
 from uavcb.studies.sweep import Variant
-from uavcb.studies.tables import Column, format_table
+from uavcb.tables import Column, format_table
 
 __all__ = [
     "PAPER_TABLE3",
