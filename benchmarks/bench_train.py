@@ -13,7 +13,7 @@ import time
 import torch
 
 from uavcb.algos.base import Rollout
-from uavcb.train import build_config, build_learner, make_env
+from uavcb.runs import build_config, build_learner, make_env
 
 PAPER_EPOCHS = 2000
 

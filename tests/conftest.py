@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 import torch
+
+if TYPE_CHECKING:
+    from uavcb.studies import StudyContext
 
 DEVICES = ["cpu", *(["cuda"] if torch.cuda.is_available() else [])]
 
@@ -31,9 +35,25 @@ def generator() -> torch.Generator:
 def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A tiny trained HATRPO-UCB run (3 UAVs, 2 epochs), shared by the studies that take a
     trained policy's formation or decisions (phase errors, patterns, optimality gap)."""
-    from uavcb.train import build_config, train
+    from uavcb.runs import build_config, train
 
     overrides = ["epochs=2", "tasks_per_epoch=16", "eval_tasks=16", "scenario.num_uavs=3"]
     runs = tmp_path_factory.mktemp("tiny_runs")
     config = build_config("hatrpo-ucb", None, [*overrides, f"runs_dir={runs}", "name=tiny"])
     return train(config, progress=False)
+
+
+@pytest.fixture(scope="session")
+def tiny_context(tmp_path_factory: pytest.TempPathFactory) -> StudyContext:
+    """The context of the tiny studies of the whole session: serial sweeps into one runs root,
+    so a tiny training run that several studies share (the learning studies') is trained once
+    and skipped by every later sweep."""
+    from uavcb.studies import StudyContext
+    from uavcb.studies.sweep import Execution
+
+    return StudyContext(
+        preset="tiny",
+        runs_dir=tmp_path_factory.mktemp("study_runs"),
+        execution=Execution(backend="serial"),
+        progress=False,
+    )

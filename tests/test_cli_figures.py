@@ -1,4 +1,5 @@
-"""The ``uavcb figure`` commands: files written, their content, and one-line input errors."""
+"""The physics figures through ``uavcb reproduce rate-distance|energy-speed``: files written into
+``<out>/<preset>/<study>/``, their content, and one-line input errors."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 from uavcb.cli import main
-from uavcb.plots import save_table_csv
+from uavcb.plotting import save_table_csv
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SPEED_OF_LIGHT = 299_792_458.0
@@ -45,11 +46,18 @@ def _nearest(rows: list[dict[str, str]], key: str, value: float) -> dict[str, st
     return min(rows, key=lambda row: abs(float(row[key]) - value))
 
 
+def _reproduce(study: str, out: Path, *overrides: str) -> int:
+    """``uavcb reproduce STUDY key=value ... --out OUT`` (the overrides right after the study:
+    see :func:`test_overrides_may_follow_the_options`)."""
+    return main(["reproduce", study, *overrides, "--out", str(out), "--no-progress"])
+
+
 def test_rate_distance_writes_png_csv_and_table(tmp_path: Path, capsys) -> None:
-    assert main(["figure", "rate-distance", "--out", str(tmp_path)]) == 0
-    png = tmp_path / "rate_distance.png"
+    assert _reproduce("rate-distance", tmp_path) == 0
+    folder = tmp_path / "quick" / "rate-distance"
+    png = folder / "rate_distance.png"
     assert png.read_bytes()[:8] == PNG_MAGIC and png.stat().st_size > 20_000
-    rows = _read_csv(tmp_path / "rate_distance.csv")
+    rows = _read_csv(folder / "rate_distance.csv")
     distance = np.array([float(r["distance_m"]) for r in rows])
     cb = np.array([float(r["rate_bps_cb"]) for r in rows])
     single = np.array([float(r["rate_bps_single"]) for r in rows])
@@ -64,13 +72,14 @@ def test_rate_distance_writes_png_csv_and_table(tmp_path: Path, capsys) -> None:
         assert band[0] < rate < band[1]
         assert rate == pytest.approx(_reference_rate(float(row["distance_m"])), rel=1e-9)
     table = capsys.readouterr().out
+    assert table.splitlines()[-1] == f"results in {folder}"
     for km in ("1.0", "2.0", "5.0", "10.0", "20.0"):
         assert any(line.split()[:1] == [km] for line in table.splitlines()), km
 
 
 def test_rate_distance_table_iii_distances(tmp_path: Path, capsys) -> None:
     """With B = 10 MHz the paper's LAA rates fall at ~9.32 km (BS 1) and ~1.60 km (BS 2)."""
-    assert main(["figure", "rate-distance", "--out", str(tmp_path)]) == 0
+    assert _reproduce("rate-distance", tmp_path) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if "Table III" in line]
     far_km, near_km = (float(line.split(" at ")[1].split()[0]) for line in lines)
     assert far_km == pytest.approx(9.32, abs=0.05)
@@ -78,9 +87,10 @@ def test_rate_distance_table_iii_distances(tmp_path: Path, capsys) -> None:
 
 
 def test_energy_speed_csv_minimum_at_v_me(tmp_path: Path) -> None:
-    assert main(["figure", "energy-speed", "--out", str(tmp_path)]) == 0
-    assert (tmp_path / "energy_speed.png").read_bytes()[:8] == PNG_MAGIC
-    rows = _read_csv(tmp_path / "energy_speed.csv")
+    assert _reproduce("energy-speed", tmp_path) == 0
+    folder = tmp_path / "quick" / "energy-speed"
+    assert (folder / "energy_speed.png").read_bytes()[:8] == PNG_MAGIC
+    rows = _read_csv(folder / "energy_speed.csv")
     speed = np.array([float(r["speed_mps"]) for r in rows])
     horizontal = np.array([float(r["power_w_horizontal"]) for r in rows])
     assert speed[0] == 0.0 and speed[-1] == pytest.approx(30.0)
@@ -106,20 +116,40 @@ def _one_error_line(capsys) -> str:
     return lines[0]
 
 
-def test_unknown_figure_is_one_line_usage_error(tmp_path: Path, capsys) -> None:
-    assert main(["figure", "no-such-figure", "--out", str(tmp_path)]) == 2
+def test_unknown_study_is_one_line_usage_error(tmp_path: Path, capsys) -> None:
+    assert _reproduce("no-such-figure", tmp_path) == 2
     assert "no-such-figure" in _one_error_line(capsys)
+    assert not any(tmp_path.iterdir())
 
 
 def test_negative_bandwidth_names_the_field(tmp_path: Path, capsys) -> None:
-    assert main(["figure", "rate-distance", "--bandwidth-hz", "-1", "--out", str(tmp_path)]) == 2
-    assert "bandwidth_hz" in _one_error_line(capsys)
+    assert _reproduce("rate-distance", tmp_path, "bandwidth_hz=-1") == 2
+    assert "bandwidth_hz must be" in _one_error_line(capsys)
     assert not any(tmp_path.iterdir())
+
+
+def test_bandwidth_override_scales_the_rates(tmp_path: Path, capsys) -> None:
+    """``bandwidth_hz=2e7`` doubles B: the rate B log2(1 + SNR) with the noise power N0 B
+    doubled, checked against the paper's equations at every distance of the figure."""
+    assert _reproduce("rate-distance", tmp_path, "bandwidth_hz=2e7") == 0
+    rows = _read_csv(tmp_path / "quick" / "rate-distance" / "rate_distance.csv")
+    for row in rows[::40]:
+        distance = float(row["distance_m"])
+        at_10_mhz = _reference_rate(distance)
+        snr = 2 ** (at_10_mhz / 10e6) - 1
+        assert float(row["rate_bps_cb"]) == pytest.approx(2e7 * math.log2(1 + snr / 2), rel=1e-9)
+    assert "B = 20 MHz" in capsys.readouterr().out
+
+
+def test_overrides_may_follow_the_options(tmp_path: Path, capsys) -> None:
+    argv = ["reproduce", "rate-distance", "--out", str(tmp_path), "bandwidth_hz=2e7"]
+    assert main(argv) == 0, capsys.readouterr().err
+    assert "B = 20 MHz" in capsys.readouterr().out
 
 
 def test_bad_thread_count_is_one_line_error(monkeypatch, tmp_path: Path, capsys) -> None:
     monkeypatch.setenv("UAVCB_NUM_THREADS", "zero")
-    assert main(["figure", "energy-speed", "--out", str(tmp_path)]) == 2
+    assert _reproduce("energy-speed", tmp_path) == 2
     assert "UAVCB_NUM_THREADS" in _one_error_line(capsys)
 
 

@@ -1,19 +1,25 @@
-"""``uavcb list``, ``uavcb train`` and ``uavcb evaluate`` through :func:`uavcb.cli.main`."""
+"""``uavcb list``, ``uavcb train`` and ``uavcb evaluate`` through :func:`uavcb.cli.main`: the
+outputs, the one-line errors of bad input (corrupt run files, a missing CUDA device, refused
+resume changes), internal errors that stay tracebacks, and a ``--help`` that imports no torch."""
 
 from __future__ import annotations
 
 import contextlib
 import io
 import shutil
+import subprocess
+import sys
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, NoReturn
 
 import pytest
+import torch
 
+import uavcb
 from uavcb.cli import main
 from uavcb.env.missions import MISSIONS
 from uavcb.registry import ALGORITHMS
-from uavcb.train import RUN_PRESETS
+from uavcb.runs import RUN_PRESETS
 
 TINY = [
     "epochs=3",
@@ -66,8 +72,9 @@ def _assert_mission_table(out: str) -> None:
     table = out.splitlines()
     header = next(line for line in table if "rate (bit/s)" in line)
     assert "method" in header and "energy (J)" in header
-    assert sum(line.split()[:2] == ["hatrpo-ucb", "1"] for line in table) == 1
-    assert sum(line.split()[:2] == ["hatrpo-ucb", "2"] for line in table) == 1
+    label = ALGORITHMS["hatrpo-ucb"].label  # "HATRPO-UCB"
+    assert sum(line.split()[:2] == [label, "1"] for line in table) == 1
+    assert sum(line.split()[:2] == [label, "2"] for line in table) == 1
     assert sum(line.split()[:1] == ["LAA"] for line in table) == 2
     assert "Task set:" in out and "Decision latency:" in out
 
@@ -87,7 +94,7 @@ def test_list_prints_algorithms_presets_and_missions() -> None:
     names = {line.split()[0] for line in outcome.out.splitlines() if line.startswith("  ")}
     assert {"hatrpo-ucb", "hatrpo"} <= names
     assert set(ALGORITHMS) | set(RUN_PRESETS) | set(MISSIONS) <= names
-    assert "epochs=300" in outcome.out and "epochs=2000" in outcome.out
+    assert "epochs=200" in outcome.out and "epochs=2000" in outcome.out
 
 
 def test_train_writes_the_run_and_prints_the_mission_table(trained: tuple[Path, Outcome]) -> None:
@@ -176,3 +183,116 @@ def test_evaluate_a_corrupt_checkpoint_exits_2(
 def test_evaluate_unknown_mission_exits_2(trained: tuple[Path, Outcome]) -> None:
     outcome = _run(["evaluate", str(trained[0] / "x"), "--mission", "moon"])
     _assert_one_error_line(outcome, "moon")
+
+
+# ----------------------------------------------------------------------------- reliability
+
+
+@pytest.fixture
+def run_copy(trained: tuple[Path, Outcome], tmp_path: Path) -> Path:
+    """A private copy of the trained run ``x`` in its own runs directory."""
+    return Path(shutil.copytree(trained[0] / "x", tmp_path / "runs" / "x"))
+
+
+def test_corrupt_config_yaml_is_one_line_naming_the_file(run_copy: Path) -> None:
+    """A damaged ``config.yaml`` is a one-line usage error naming the file for ``evaluate`` and
+    for ``train --resume``, and the run is left as it was."""
+    config = run_copy / "config.yaml"
+    config.write_text("epochs: [unclosed\nseed: {\n")
+    metrics = (run_copy / "metrics.csv").read_bytes()
+    _assert_one_error_line(_run(["evaluate", str(run_copy)]), str(config))
+    argv = ["train", "--algo", "hatrpo-ucb", "--resume", "--no-progress"]
+    resumed = _run([*argv, "name=x", f"runs_dir={run_copy.parent}"])
+    _assert_one_error_line(resumed, str(config))
+    assert resumed.out == ""
+    assert (run_copy / "metrics.csv").read_bytes() == metrics
+
+
+def test_cuda_device_without_cuda_is_one_line_and_loses_nothing(
+    tmp_path: Path, run_copy: Path
+) -> None:
+    """``device=cuda`` without CUDA is one line mentioning CUDA, for a new run (nothing is
+    written) and under ``--force`` for an existing one (which stays as it was)."""
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    fresh = tmp_path / "fresh"
+    outcome = _run(_train_argv(fresh, "device=cuda"))
+    _assert_one_error_line(outcome, "CUDA")
+    assert outcome.out == "" and not fresh.exists()
+    before = {path: path.read_bytes() for path in run_copy.rglob("*") if path.is_file()}
+    forced = _run(_train_argv(run_copy.parent, "--force", "device=cuda"))
+    _assert_one_error_line(forced, "CUDA")
+    assert {path: path.read_bytes() for path in run_copy.rglob("*") if path.is_file()} == before
+
+
+def test_resume_with_a_changed_hyperparameter_exits_2_naming_it(run_copy: Path) -> None:
+    metrics = (run_copy / "metrics.csv").read_bytes()
+    outcome = _run(_train_argv(run_copy.parent, "--resume", "learner.max_kl=0.01"))
+    _assert_one_error_line(outcome, "learner.max_kl")
+    assert outcome.out == ""
+    assert (run_copy / "metrics.csv").read_bytes() == metrics
+
+
+def test_resume_with_more_epochs_continues_the_run(run_copy: Path) -> None:
+    """``--resume epochs=5`` continues the 3-epoch run to epoch 5, says so on stderr, and
+    prints the new evaluation."""
+    outcome = _run([*_train_argv(run_copy.parent, "--resume"), "epochs=5"])
+    assert outcome.code == 0, outcome.err
+    _assert_mission_table(outcome.out)
+    assert "epochs" in outcome.err  # the applied change is logged
+    epochs = [line.split(",")[0] for line in (run_copy / "metrics.csv").read_text().split()]
+    assert epochs == ["epoch", "0", "1", "2", "3", "4"]
+    checkpoint = torch.load(run_copy / "checkpoints" / "latest.pt", weights_only=False)
+    assert checkpoint["epoch"] == 5
+
+
+def test_resume_needs_only_the_run_name(run_copy: Path) -> None:
+    """``--resume name=... runs_dir=...`` continues a run in its saved config: a finished run
+    has nothing left to train and is evaluated again."""
+    argv = ["train", "--algo", "hatrpo-ucb", "--resume", "--no-progress"]
+    outcome = _run([*argv, f"runs_dir={run_copy.parent}", "name=x"])
+    assert outcome.code == 0, outcome.err
+    _assert_mission_table(outcome.out)
+    assert len((run_copy / "metrics.csv").read_text().split()) == 1 + 3  # header, 3 epochs
+
+
+def test_an_internal_error_is_not_a_usage_error(
+    trained: tuple[Path, Outcome], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A plain ValueError from inside a command is a bug: it propagates (a traceback), it is not
+    turned into ``uavcb: error: ...`` with exit status 2."""
+    import uavcb.evaluate
+    import uavcb.runs
+
+    def broken(*args: object, **kwargs: object) -> NoReturn:
+        raise ValueError("boom")
+
+    monkeypatch.setattr(uavcb.evaluate, "evaluate_run", broken)
+    with pytest.raises(ValueError, match="boom"):
+        main(["evaluate", str(trained[0] / "x")])
+    monkeypatch.setattr(uavcb.runs, "build_config", broken)
+    with pytest.raises(ValueError, match="boom"):
+        main(_train_argv(trained[0] / "never"))
+
+
+@pytest.mark.parametrize("flag", ["--version", "--help"])
+def test_version_and_help_import_neither_torch_nor_matplotlib(flag: str) -> None:
+    """``uavcb --version`` and ``--help`` answer in a fresh interpreter without importing the
+    heavy libraries (the last line: exit status, torch imported, matplotlib imported)."""
+    code = (
+        "import sys\n"
+        "from uavcb.cli import main\n"
+        f"status = main([{flag!r}])\n"
+        "print(status, 'torch' in sys.modules, 'matplotlib' in sys.modules)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.strip().splitlines()
+    assert lines[-1] == "0 False False", done.stdout
+    if flag == "--version":
+        assert lines[0] == f"uavcb {uavcb.__version__}"
+    else:
+        for command in ("train", "evaluate", "list", "reproduce"):
+            assert command in done.stdout, command

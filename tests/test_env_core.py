@@ -175,7 +175,7 @@ def independent_outcome(
         elevation,
         gain * n * ch.tx_power_per_uav_w,
         bandwidth=ch.bandwidth_hz,
-        carrier_frequency=ch.carrier_frequency,
+        carrier_frequency=ch.carrier_frequency_hz,
         noise_psd_dbm_hz=ch.noise_psd_dbm_hz,
         path_loss_exponent=ch.path_loss_exponent,
         mu_los_db=ch.mu_los_db,

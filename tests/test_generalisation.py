@@ -16,16 +16,16 @@ import torch
 from uavcb.cli import main
 from uavcb.env.core import EnvConfig, UVAAEnv
 from uavcb.env.features import EnhancedLayout, observation_bounds
-from uavcb.experiments.aggregate import seed_task_interval
-from uavcb.experiments.generalisation import (
+from uavcb.runs import make_env
+from uavcb.scenario import Scenario
+from uavcb.studies.generalisation import (
     FIGURES,
     GENERALISATION_PRESETS,
     GeneralisationConfig,
     evaluation_tasks,
     training_cells,
 )
-from uavcb.scenario import Scenario
-from uavcb.train import make_env
+from uavcb.studies.stats import seed_task_interval
 
 TINY = GENERALISATION_PRESETS["tiny"]
 WRAPPED = replace(  # a held-out sector across azimuth 0, training across +-pi
@@ -62,7 +62,7 @@ def study(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, str]:
     stdout = io.StringIO()
     with redirect_stdout(stdout):
         assert main([*argv, *paths, "--backend", "serial", "--no-progress"]) == 0
-    return base / "out", base / "runs", stdout.getvalue()
+    return base / "out" / "tiny" / "generalisation", base / "runs", stdout.getvalue()
 
 
 def test_tiny_preset_writes_every_figure_with_its_csv(study: tuple[Path, Path, str]) -> None:
@@ -84,6 +84,7 @@ def test_tiny_preset_writes_every_figure_with_its_csv(study: tuple[Path, Path, s
     assert {row["outcome"] for row in sources} == {"trained"}
     assert all(Path(row["run_dir"]).parent == runs / "generalisation-tiny" for row in sources)
     assert "rate / LAA" in stdout and "HATRPO-UCB" in stdout
+    assert stdout.splitlines()[-1] == f"results in {out}"
 
 
 def test_summary_splits_distances_below_inside_and_above_training(

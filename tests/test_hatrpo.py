@@ -17,11 +17,12 @@ import torch
 from uavcb.algos.base import EnvSpec, Rollout
 from uavcb.algos.common import ValueNormalizer, clip_grad_norm_per_agent, clipped_value_loss
 from uavcb.algos.hatrpo import HATRPO, HATRPOConfig
+from uavcb.algos.rollout import collect_rollout
 from uavcb.env.core import ACTION_DIM, UVAAEnv
 from uavcb.policies.actor import StackedActor
 from uavcb.policies.critic import StackedCritic
+from uavcb.runs import build_config, build_learner, evaluate_on_tasks, make_env
 from uavcb.scenario import Scenario
-from uavcb.train import build_config, build_learner, evaluate_on_tasks, make_env
 
 DTYPE = torch.float64
 NUM_UAVS = 4
@@ -48,18 +49,7 @@ def _learner(
 
 def _rollout(env: UVAAEnv, learner: HATRPO) -> Rollout:
     """One batch of one-slot episodes under the learner's stochastic policy."""
-    observation = env.reset()
-    output = learner.act(observation.obs, observation.state)
-    result = env.step(output.actions)
-    return Rollout(
-        observation.obs,
-        observation.state,
-        output.actions,
-        output.log_prob,
-        result.reward,
-        result.obs,
-        result.state,
-    )
+    return collect_rollout(env, learner)[0]
 
 
 def _agent_log_prob(actor: StackedActor, rollout: Rollout) -> torch.Tensor:

@@ -19,9 +19,10 @@ import torch
 from uavcb.algos.base import EnvSpec, Rollout
 from uavcb.algos.maddpg import MADDPG, MADDPGConfig, soft_update, td_target
 from uavcb.algos.replay import ReplayBuffer
+from uavcb.algos.rollout import collect_rollout
 from uavcb.env.core import ACTION_DIM, UVAAEnv
+from uavcb.runs import build_config, build_learner, evaluate_on_tasks, make_env, train
 from uavcb.scenario import Scenario
-from uavcb.train import build_config, build_learner, evaluate_on_tasks, make_env, train
 
 DTYPE = torch.float64
 NUM_UAVS = 3
@@ -47,20 +48,9 @@ def _learner(seed: int = 0, **options: object) -> tuple[UVAAEnv, MADDPG]:
     return env, MADDPG(spec, config, seed=seed, dtype=DTYPE)
 
 
-def _rollout(env: UVAAEnv, learner: MADDPG, deterministic: bool = False) -> Rollout:
+def _rollout(env: UVAAEnv, learner: MADDPG) -> Rollout:
     """One batch of one-slot episodes under the learner's (exploring) policy."""
-    observation = env.reset()
-    output = learner.act(observation.obs, observation.state, deterministic)
-    result = env.step(output.actions)
-    return Rollout(
-        observation.obs,
-        observation.state,
-        output.actions,
-        output.log_prob,
-        result.reward,
-        result.obs,
-        result.state,
-    )
+    return collect_rollout(env, learner)[0]
 
 
 def _without_timers(stats: dict[str, float]) -> dict[str, float]:

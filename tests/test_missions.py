@@ -149,9 +149,9 @@ def test_baselines_are_registry_entries_evaluated_like_learners() -> None:
     assert report["algo"] == "raa" and len(report["legs"]) == 2
     assert report["legs"][1]["energy_j"] == pytest.approx(0.0, abs=1e-6)
     assert report["task_set"]["eval/violations"] == 0.0
-    with pytest.raises(ValueError, match="baseline"):
-        from uavcb.evaluate import baseline_config
+    from uavcb.runs import baseline_config
 
+    with pytest.raises(ValueError, match="baseline"):
         baseline_config("hatrpo-ucb")
 
 

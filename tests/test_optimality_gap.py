@@ -8,7 +8,11 @@ from pathlib import Path
 import pytest
 
 from uavcb.cli import main
-from uavcb.experiments.optimality_gap import OptimalityGapConfig
+from uavcb.studies.optimality_gap import (
+    OPTIMALITY_GAP,
+    OPTIMALITY_GAP_PRESETS,
+    OptimalityGapConfig,
+)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -21,8 +25,9 @@ def _read(path: Path) -> list[dict[str, str]]:
 def test_cli_tiny_end_to_end(
     trained_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    argv = ["reproduce", "optimality-gap", "--preset", "tiny", "--run", f"policy={trained_run}"]
-    assert main([*argv, "--out", str(tmp_path)]) == 0
+    argv = ["reproduce", "optimality-gap", f"runs.policy={trained_run}", "--preset", "tiny"]
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 0
+    tmp_path = tmp_path / "out" / "tiny" / "optimality-gap"  # <out>/<preset>/<study>/
     for stem in ("optimality_gap", "optimality_gap_pareto"):
         assert (tmp_path / f"{stem}.png").read_bytes()[:8] == PNG_MAGIC
         assert _read(tmp_path / f"{stem}.csv")
@@ -54,26 +59,40 @@ def test_cli_tiny_end_to_end(
 
 @pytest.mark.parametrize(
     ("run", "message"),
-    [("no-label", "LABEL=RUN_DIR"), ("x={missing}", "not a run directory")],
+    [
+        ("{missing}", "key=value"),
+        ("runs={missing}", "runs"),
+        ("runs.x={missing}", "a run directory, got '{missing}'"),
+    ],
+    ids=["no_label", "no_dict", "missing_run"],
 )
 def test_cli_bad_runs_give_one_line(
     run: str, message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    spec = run.format(missing=tmp_path / "missing")
-    argv = ["reproduce", "optimality-gap", "--preset", "tiny", "--run", spec]
+    missing = tmp_path / "missing"
+    argv = ["reproduce", "optimality-gap", run.format(missing=missing), "--preset", "tiny"]
     assert main([*argv, "--out", str(tmp_path / "out")]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("uavcb: error: ") and message in lines[0]
+    assert len(lines) == 1 and lines[0].startswith("uavcb: error: ")
+    assert message.format(missing=missing) in lines[0]
     assert not (tmp_path / "out").exists()
 
 
 def test_cli_run_of_another_scenario_is_an_error(
     trained_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    argv = ["reproduce", "optimality-gap", "--preset", "quick", "--run", f"p={trained_run}"]
+    argv = ["reproduce", "optimality-gap", f"runs.p={trained_run}", "--preset", "quick"]
     assert main([*argv, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "scenario" in err and "num_uavs=3" in err
+    assert not any(tmp_path.iterdir())
+
+
+def test_runs_override_maps_labels_to_run_directories() -> None:
+    config = OPTIMALITY_GAP.config("tiny", ["runs.HATRPO-UCB=runs/a", "runs.MAPPO=runs/b"])
+    assert config.runs == {"HATRPO-UCB": "runs/a", "MAPPO": "runs/b"}
+    assert config.tasks == OPTIMALITY_GAP_PRESETS["tiny"].tasks  # the rest of the preset
+    assert OPTIMALITY_GAP_PRESETS["tiny"].runs == {}  # the preset itself is unchanged
 
 
 def test_config_validation() -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -14,14 +15,16 @@ from scipy.optimize import brentq
 from uavcb.baselines.geometric import linear_formation
 from uavcb.cli import main
 from uavcb.env.missions import PAPER_MISSION
-from uavcb.experiments.patterns import (
+from uavcb.evaluate import mission_formations
+from uavcb.physics import array_gain, directivity_quadrature, wavelength
+from uavcb.scenario import Scenario
+from uavcb.studies.patterns import (
+    PATTERNS,
     beam_pattern,
-    mission_formations,
     pattern_cut,
     pattern_map,
 )
-from uavcb.physics import array_gain, directivity_quadrature, wavelength
-from uavcb.scenario import Scenario
+from uavcb.validation import InputError
 
 F64 = torch.float64
 LAMBDA = wavelength(2.4e9)
@@ -144,44 +147,81 @@ def test_mission_formations_of_the_laa() -> None:
 
 
 def test_bad_source_and_axis() -> None:
-    with pytest.raises(ValueError, match="formation must be one of"):
+    with pytest.raises(InputError, match=r"must be one of \['laa', 'raa'\] or a run directory"):
         mission_formations("no/such/run")
     with pytest.raises(ValueError, match="axis"):
         pattern_cut(_line(2, 0.5), torch.ones(2, dtype=F64), 1.0, 0.0, LAMBDA, "psi")
 
 
-def test_cli_plot_pattern(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    code = main(
-        ["plot", "pattern", "laa", "--leg", "2", "--resolution", "61", "--out", str(tmp_path)]
-    )
-    assert code == 0
-    png = tmp_path / "pattern_laa_leg2.png"
-    assert png.read_bytes()[:8] == PNG_MAGIC
-    with (tmp_path / "pattern_laa_leg2.csv").open(newline="") as handle:
-        rows = list(csv.DictReader(handle))
-    assert {row["axis"] for row in rows} == {"theta", "phi"}
-    assert max(float(row["power_db"]) for row in rows) == pytest.approx(0.0, abs=1e-9)
+def _reproduce_patterns(out: Path, *overrides: str) -> int:
+    """``uavcb reproduce patterns key=value ... --preset tiny --out OUT``."""
+    return main(["reproduce", "patterns", *overrides, "--preset", "tiny", "--out", str(out)])
+
+
+def _read(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_cli_reproduce_patterns(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """One figure per source and leg, each cut normalised to its 0 dB peak; the table lists
+    both cuts of every leg with their -3 dB widths."""
+    assert _reproduce_patterns(tmp_path, "sources=[laa]", "resolution=61") == 0
+    folder = tmp_path / "tiny" / "patterns"
+    for leg in (1, 2):
+        png = folder / f"pattern_laa_leg{leg}.png"
+        assert png.read_bytes()[:8] == PNG_MAGIC
+        rows = _read(folder / f"pattern_laa_leg{leg}.csv")
+        assert {row["axis"] for row in rows} == {"theta", "phi"}
+        assert max(float(row["power_db"]) for row in rows) == pytest.approx(0.0, abs=1e-9)
+    assert sorted(path.name for path in folder.glob("*.png")) == [
+        "pattern_laa_leg1.png",
+        "pattern_laa_leg2.png",
+    ]
     out = capsys.readouterr().out
-    assert "Beam pattern of LAA, leg 2" in out and "-3 dB width (deg)" in out
+    assert "Beam patterns steered to each leg's BS" in out and "-3 dB width (deg)" in out
+    table = [line.split() for line in out.splitlines()]
+    for leg in ("1", "2"):
+        assert sum(words[:2] == ["LAA", leg] for words in table) == 2  # theta and phi cuts
+    assert out.splitlines()[-1] == f"results in {folder}"
 
 
-def test_cli_plot_pattern_of_a_run(trained_run: Path, tmp_path: Path) -> None:
-    argv = ["plot", "pattern", str(trained_run), "--resolution", "41", "--out", str(tmp_path)]
-    assert main(argv) == 0
-    assert (tmp_path / "pattern_hatrpo-ucb_leg1.png").read_bytes()[:8] == PNG_MAGIC
+def test_cli_reproduce_patterns_of_a_run(trained_run: Path, tmp_path: Path) -> None:
+    assert _reproduce_patterns(tmp_path, f"sources=[laa,{trained_run}]", "resolution=41") == 0
+    folder = tmp_path / "tiny" / "patterns"
+    for source in ("laa", trained_run.name):
+        for leg in (1, 2):
+            assert (folder / f"pattern_{source}_leg{leg}.png").read_bytes()[:8] == PNG_MAGIC
+
+
+def test_two_runs_of_one_algorithm_keep_their_own_figures(
+    trained_run: Path, tmp_path: Path
+) -> None:
+    other = Path(shutil.copytree(trained_run, tmp_path / "other"))
+    sources = f"sources=[{trained_run},{other}]"
+    assert _reproduce_patterns(tmp_path / "out", sources, "resolution=41") == 0
+    assert len(list((tmp_path / "out" / "tiny" / "patterns").glob("*.png"))) == 2 * 2
+
+
+def test_patterns_config_overrides() -> None:
+    config = PATTERNS.config("tiny", ["sources=[laa,raa]", "resolution=101"])
+    assert (config.sources, config.resolution) == (("laa", "raa"), 101)
+    assert PATTERNS.config("quick").sources == ("laa", "raa")
 
 
 @pytest.mark.parametrize(
-    ("argv", "named"),
+    ("overrides", "named"),
     [
-        (["plot", "pattern", "laa", "--leg", "3"], "leg must be one of [1, 2], got 3"),
-        (["plot", "pattern", "laa", "--leg", "one"], "--leg"),
-        (["plot", "pattern", "missing_run_dir"], "missing_run_dir"),
+        (["sources=[]"], "sources must name at least one"),
+        (["resolution=3"], "resolution must be an integer >= 16, got 3"),
+        (["resolution=one"], "resolution"),
+        (["mission=moon"], "moon"),
+        (["sources=[missing_run_dir]"], "missing_run_dir"),
     ],
 )
-def test_cli_plot_pattern_bad_input(
-    argv: list[str], named: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+def test_cli_reproduce_patterns_bad_input(
+    overrides: list[str], named: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main([*argv, "--out", str(tmp_path)]) == 2
+    assert _reproduce_patterns(tmp_path, *overrides) == 2
     assert named in _one_error_line(capsys)
     assert not any(tmp_path.iterdir())

@@ -11,15 +11,16 @@ import torch
 
 from uavcb.cli import main
 from uavcb.env.missions import PAPER_MISSION
-from uavcb.experiments.patterns import MissionFormation, link_geometry, mission_formations
-from uavcb.experiments.phase_error import (
+from uavcb.evaluate import MissionFormation, link_geometry, mission_formations
+from uavcb.physics import array_gain, transmission_rate
+from uavcb.physics.sync import expected_gain
+from uavcb.scenario import Scenario
+from uavcb.studies.phase_error import (
+    PHASE_ERROR,
     PhaseErrorConfig,
     concentration_for_fraction,
     phase_error_study,
 )
-from uavcb.physics import array_gain, transmission_rate
-from uavcb.physics.sync import expected_gain
-from uavcb.scenario import Scenario
 
 F64 = torch.float64
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -127,6 +128,10 @@ def test_config_validation() -> None:
         PhaseErrorConfig(concentrations=(1.0, -2.0))
     with pytest.raises(ValueError, match="draws"):
         PhaseErrorConfig(draws=1)
+    with pytest.raises(ValueError, match="mission"):
+        PhaseErrorConfig(mission="moon")
+    assert PHASE_ERROR.config("tiny", ["run=runs/x"]).run == "runs/x"
+    assert PHASE_ERROR.config("tiny").run == ""  # baselines only by default
 
 
 def _read(path: Path) -> list[dict[str, str]]:
@@ -137,28 +142,31 @@ def _read(path: Path) -> list[dict[str, str]]:
 def test_cli_reproduce_phase_error_with_a_run(
     trained_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    argv = ["reproduce", "phase-error", "--preset", "tiny", "--run", str(trained_run)]
+    argv = ["reproduce", "phase-error", f"run={trained_run}", "--preset", "tiny"]
     assert main([*argv, "--out", str(tmp_path)]) == 0
-    assert (tmp_path / "phase_error.png").read_bytes()[:8] == PNG_MAGIC
-    rows = _read(tmp_path / "phase_error.csv")
+    folder = tmp_path / "tiny" / "phase-error"
+    assert (folder / "phase_error.png").read_bytes()[:8] == PNG_MAGIC
+    rows = _read(folder / "phase_error.csv")
     assert {row["method"] for row in rows} == {"LAA", "RAA", "hatrpo-ucb"}
     assert len(rows) == 3 * 2 * 4  # methods x legs x tiny gammas
-    summary = _read(tmp_path / "phase_error_summary.csv")
+    summary = _read(folder / "phase_error_summary.csv")
     assert len(summary) == 6
     out = capsys.readouterr().out
     assert "hatrpo-ucb" in out and "gamma_90" in out
+    assert out.splitlines()[-1] == f"results in {folder}"
 
 
 def test_cli_reproduce_phase_error_baselines_only(tmp_path: Path) -> None:
     assert main(["reproduce", "phase-error", "--preset", "tiny", "--out", str(tmp_path)]) == 0
-    assert {row["method"] for row in _read(tmp_path / "phase_error.csv")} == {"LAA", "RAA"}
+    rows = _read(tmp_path / "tiny" / "phase-error" / "phase_error.csv")
+    assert {row["method"] for row in rows} == {"LAA", "RAA"}
 
 
 def test_cli_reproduce_phase_error_missing_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     missing = tmp_path / "no_run"
-    argv = ["reproduce", "phase-error", "--preset", "tiny", "--run", str(missing)]
+    argv = ["reproduce", "phase-error", f"run={missing}", "--preset", "tiny"]
     assert main([*argv, "--out", str(tmp_path / "out")]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("uavcb: error: ") and "no_run" in lines[0]

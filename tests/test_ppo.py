@@ -15,10 +15,11 @@ import torch
 
 from uavcb.algos.base import EnvSpec, Rollout
 from uavcb.algos.ppo import PPO, PPOConfig, clipped_surrogate
+from uavcb.algos.rollout import collect_rollout
 from uavcb.env.core import ACTION_DIM, EnvConfig, UVAAEnv
 from uavcb.registry import get_algorithm
+from uavcb.runs import build_config, build_learner, evaluate_on_tasks, make_env
 from uavcb.scenario import Scenario
-from uavcb.train import build_config, build_learner, evaluate_on_tasks, make_env
 
 DTYPE = torch.float64
 NUM_UAVS = 3
@@ -53,18 +54,7 @@ def _learner(
 
 def _rollout(env: UVAAEnv, learner: PPO) -> Rollout:
     """One batch of one-slot episodes under the learner's stochastic policy."""
-    observation = env.reset()
-    output = learner.act(observation.obs, observation.state)
-    result = env.step(output.actions)
-    return Rollout(
-        observation.obs,
-        observation.state,
-        output.actions,
-        output.log_prob,
-        result.reward,
-        result.obs,
-        result.state,
-    )
+    return collect_rollout(env, learner)[0]
 
 
 def _rows(module: torch.nn.Module, agent: int) -> list[torch.Tensor]:

@@ -1,4 +1,4 @@
-"""Scaling study (``uavcb.experiments.scaling``): the tiny preset end to end through the CLI, the
+"""Scaling study (``uavcb.studies.scaling``): the tiny preset end to end through the CLI, the
 power-law fit, the peak memory in ``summary.json``, one process per cell on the local backend,
 and the N = 64 scenario with the documented observation and state sizes."""
 
@@ -19,13 +19,14 @@ import torch
 
 from uavcb.cli import main
 from uavcb.env.core import UVAAEnv
-from uavcb.experiments.scaling import SCALING_PRESETS, ScalingPreset, fit_power_law
-from uavcb.experiments.sweep import Cell, Execution, Sweep, run_sweep
 from uavcb.physics.array import pairwise_distances
+from uavcb.runs import build_config, train
 from uavcb.scenario import Scenario
-from uavcb.train import build_config, train
+from uavcb.studies.scaling import SCALING_PRESETS, ScalingConfig, fit_power_law
+from uavcb.studies.sweep import PRESETS, Cell, Execution, Sweep, run_sweep
 
 TINY = SCALING_PRESETS["tiny"]
+TINY_BUDGET = PRESETS[TINY.budget].overrides
 
 
 def _read(path: Path) -> list[dict[str, str]]:
@@ -42,7 +43,7 @@ def tiny(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
     with contextlib.redirect_stdout(stdout):
         status = main([*argv, "--out", str(root / "out"), "--runs-dir", str(root / "runs")])
     assert status == 0
-    return root / "out", stdout.getvalue()
+    return root / "out" / "tiny" / "scaling", stdout.getvalue()
 
 
 def test_tiny_preset_writes_every_figure_and_table(tiny: tuple[Path, str]) -> None:
@@ -52,12 +53,14 @@ def test_tiny_preset_writes_every_figure_and_table(tiny: tuple[Path, str]) -> No
     runs = _read(out / "runs.csv")
     methods = {(row["method"], int(row["num_uavs"])) for row in runs}
     assert methods == {(m, n) for m in ("HATRPO-UCB", "MAPPO", "LAA") for n in TINY.num_uavs}
-    assert {Path(row["run_dir"]).parent.name for row in runs if row["run_dir"]} == {"scaling-tiny"}
+    sweep_folders = {Path(row["run_dir"]).parent.name for row in runs if row["run_dir"]}
+    assert sweep_folders == {TINY.sweep_name} == {"scaling-tiny"}
     slopes = _read(out / "slopes.csv")
     fitted = {(row["quantity"], row["method"]) for row in slopes if row["range"] == "all"}
     assert {("actor_update_s", "HATRPO-UCB"), ("parameters", "MAPPO")} <= fitted
     assert ("latency_ms_single_task", "LAA") in fitted
     assert "Fitted exponents" in stdout and "HATRPO-UCB" in stdout
+    assert stdout.splitlines()[-1] == f"results in {out}"
 
 
 def test_sizes_follow_the_documented_layouts(tiny: tuple[Path, str]) -> None:
@@ -99,7 +102,7 @@ def test_power_law_fit_recovers_a_known_exponent_with_calibrated_intervals() -> 
 
 
 def test_summary_records_peak_memory(tmp_path: Path) -> None:
-    overrides = [*TINY.budget.overrides, "scenario.num_uavs=2", f"runs_dir={tmp_path}"]
+    overrides = [*TINY_BUDGET, "scenario.num_uavs=2", f"runs_dir={tmp_path}"]
     run_dir = train(build_config("mappo", None, overrides), progress=False)
     memory = json.loads((run_dir / "summary.json").read_text())["memory"]
     assert 100 < memory["start_rss_mib"] <= memory["peak_rss_mib"] < 1e5
@@ -108,7 +111,7 @@ def test_summary_records_peak_memory(tmp_path: Path) -> None:
 
 @pytest.mark.slow  # two worker start-ups (torch imports): ~5 s
 def test_local_backend_runs_every_cell_in_a_fresh_process(tmp_path: Path) -> None:
-    overrides = (*TINY.budget.overrides, "scenario.num_uavs=2", "epochs=1", "checkpoint_every=1")
+    overrides = (*TINY_BUDGET, "scenario.num_uavs=2", "epochs=1", "checkpoint_every=1")
     cells = tuple(
         Cell(name=f"mappo-s{seed}", algo="mappo", overrides=overrides, seed=seed)
         for seed in range(2)
@@ -134,9 +137,13 @@ def test_the_paper_box_holds_64_uavs_apart_by_d_min() -> None:
     assert (env.observation_dim, env.state_dim) == (5 + 2 * 63 + 3, 4 * 64 + 3 + 4 + 63)
 
 
-def test_bad_presets_are_rejected() -> None:
+def test_bad_configs_are_rejected(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="num_uavs"):
-        ScalingPreset(name="x", num_uavs=(8, 4), budget=TINY.budget)
+        ScalingConfig(num_uavs=(8, 4), budget=TINY.budget)
     with pytest.raises(ValueError, match="num_uavs"):
-        ScalingPreset(name="x", num_uavs=(1, 4), budget=TINY.budget)
-    assert main(["reproduce", "scaling", "--preset", "huge"]) == 2
+        ScalingConfig(num_uavs=(1, 4), budget=TINY.budget)
+    with pytest.raises(ValueError, match="budget"):
+        ScalingConfig(budget="huge")
+    assert main(["reproduce", "scaling", "--preset", "huge", "--out", str(tmp_path)]) == 2
+    assert main(["reproduce", "scaling", "num_uavs=[8,4]", "--out", str(tmp_path)]) == 2
+    assert not any(tmp_path.iterdir())

@@ -23,7 +23,7 @@ def test_paper_defaults() -> None:
     assert scenario.uav.vertical_model == "heuristic"
     channel = scenario.channel
     assert channel.tx_power_per_uav_w == 0.1
-    assert channel.carrier_frequency == 2.4e9
+    assert channel.carrier_frequency_hz == 2.4e9
     assert channel.noise_psd_dbm_hz == -157.0
     assert channel.bandwidth_hz == 10e6
     assert channel.efficiency == 1.0

@@ -111,7 +111,7 @@ def _reduced_task() -> tuple[Scenario, Task]:
         area_length_m=4.0,
         h_min_m=100.0,
         h_max_m=100.0,
-        channel=ChannelParams(carrier_frequency=SPEED_OF_LIGHT / 5.0),
+        channel=ChannelParams(carrier_frequency_hz=SPEED_OF_LIGHT / 5.0),
     )
     tasks = Task(
         torch.tensor([[[-0.5, 0.0, 100.0], [0.5, 0.0, 100.0]]], dtype=F64),

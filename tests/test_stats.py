@@ -1,4 +1,4 @@
-"""Multi-seed statistics (``uavcb.experiments.aggregate``) on synthetic data with known answers."""
+"""Multi-seed statistics (``uavcb.studies.stats``) on synthetic data with known answers."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uavcb.experiments.aggregate import (
+from uavcb.studies.stats import (
     BOOTSTRAP_RESAMPLES,
     BOOTSTRAP_SEED,
     aligned_curves,

@@ -10,12 +10,7 @@ import pytest
 import torch
 
 from uavcb.cli import main
-from uavcb.experiments.patterns import mission_formations
-from uavcb.experiments.sync_energy import (
-    SYNC_ENERGY_PRESETS,
-    SyncEnergyConfig,
-    sync_energy_study,
-)
+from uavcb.evaluate import mission_formations
 from uavcb.physics.sync import (
     closed_loop_energy,
     coherent_power,
@@ -23,6 +18,11 @@ from uavcb.physics.sync import (
     one_bit_feedback,
     radio_rx_energy,
     radio_tx_energy,
+)
+from uavcb.studies.sync_energy import (
+    SYNC_ENERGY_PRESETS,
+    SyncEnergyConfig,
+    sync_energy_study,
 )
 
 F64 = torch.float64
@@ -151,6 +151,7 @@ def test_study_accounts_energy_per_generation_and_cumulatively() -> None:
     config = SyncEnergyConfig(runs=4, generations=120, energy_generations=100)
     study = sync_energy_study(formations, config)
     assert len(study.convergence) == 121 and len(study.energy) == 2 * 120
+    assert study.config == config and study.method == "LAA"
     for formation, entry in zip(formations, study.summary, strict=True):
         distance = float(
             torch.linalg.vector_norm(formation.positions_m.mean(0) - formation.bs_position_m)
@@ -176,6 +177,7 @@ def test_study_accounts_energy_per_generation_and_cumulatively() -> None:
 
 def test_cli_reproduce_sync_energy(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["reproduce", "sync-energy", "--preset", "tiny", "--out", str(tmp_path)]) == 0
+    tmp_path = tmp_path / "tiny" / "sync-energy"  # <out>/<preset>/<study>/
     assert (tmp_path / "sync_energy.png").read_bytes()[:8] == PNG_MAGIC
     for name in ("sync_energy.csv", "sync_energy_convergence.csv", "sync_energy_summary.csv"):
         with (tmp_path / name).open(newline="") as handle:
@@ -187,13 +189,32 @@ def test_cli_reproduce_sync_energy(tmp_path: Path, capsys: pytest.CaptureFixture
     assert all(b >= a for a, b in zip(mean, mean[1:], strict=False))
     out = capsys.readouterr().out
     assert "95% of coherent" in out and "100 generations" in out
+    assert "(LAA formation)" in out and out.splitlines()[-1] == f"results in {tmp_path}"
+
+
+def test_cli_reproduce_sync_energy_of_the_raa_formation(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``formation=raa``: the beacon distances are RAA's 4 x 4 grid of 0.5 m pitch, whose best
+    master (an inner element) reaches the far corner two pitches away in x and y: sqrt(2) m
+    (LAA's 7.5 m line needs 4 m)."""
+    argv = ["reproduce", "sync-energy", "formation=raa", "--preset", "tiny"]
+    assert main([*argv, "--out", str(tmp_path)]) == 0
+    assert "(RAA formation)" in capsys.readouterr().out
+    path = tmp_path / "tiny" / "sync-energy" / "sync_energy_summary.csv"
+    with path.open(newline="") as handle:
+        summary = list(csv.DictReader(handle))
+    assert len(summary) == 2
+    for row in summary:
+        assert float(row["beacon_range_m"]) == pytest.approx(math.sqrt(2.0), rel=1e-9)
 
 
 @pytest.mark.parametrize(
     ("argv", "named"),
     [
         (["--preset", "huge"], "--preset"),
-        (["--formation", "nowhere"], "nowhere"),
+        (["formation=nowhere"], "nowhere"),
+        (["mission=moon"], "mission"),
     ],
 )
 def test_cli_reproduce_sync_energy_bad_input(

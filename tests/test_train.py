@@ -1,4 +1,4 @@
-"""The training loop (``uavcb.train``) and the evaluation protocol (``uavcb.evaluate``), tiny runs.
+"""The training loop (``uavcb.runs``) and the evaluation protocol (``uavcb.evaluate``), tiny runs.
 
 A tiny run is N = 3 UAVs, 32 tasks per epoch, 8-unit networks: about 0.1 s an epoch on one core.
 """
@@ -8,7 +8,9 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -17,16 +19,20 @@ import torch
 from uavcb.algos.base import Rollout
 from uavcb.algos.hatrpo import HATRPO
 from uavcb.env.missions import PAPER_MISSION
-from uavcb.evaluate import evaluate_formation, evaluate_run
-from uavcb.train import (
+from uavcb.evaluate import decision_latency_ms, evaluate_formation, evaluate_run
+from uavcb.runs import (
     ConfigError,
     TrainConfig,
     build_config,
     config_to_yaml,
     load_config,
     load_learner,
+    load_policy,
     train,
 )
+from uavcb.runs.loop import RESUMABLE_CHANGES
+from uavcb.scenario import Scenario
+from uavcb.validation import InputError
 
 TINY = ["scenario.num_uavs=3", "tasks_per_epoch=32", "eval_tasks=32", "learner.hidden_sizes=[8,8]"]
 """Overrides of a tiny run."""
@@ -177,13 +183,47 @@ def test_resume_reproduces_an_uninterrupted_run(
     assert summary["final_eval"] == reference["final_eval"]
 
 
-def test_resume_uses_the_saved_config(run_copy: Path) -> None:
-    """``resume`` reloads ``config.yaml``: a larger ``epochs`` does not extend a run (by design:
-    a run is one config). A finished run therefore has nothing left to train."""
+def test_resume_applies_a_larger_epoch_budget(finished_run: Path, run_copy: Path) -> None:
+    """``resume`` with ``epochs=8`` continues the finished 6-epoch run to epoch 8: the first six
+    metric rows are kept bit-identical and the checkpoint records epoch 8 and the new budget."""
     longer = _config(run_copy.parent, "tiny", "epochs=8")
     train(longer, resume=True, progress=False)
-    assert len(_rows(run_copy)) == 6
-    assert load_config(run_copy / "config.yaml").epochs == 6
+    rows = _rows(run_copy)
+    assert [int(row["epoch"]) for row in rows] == list(range(8))
+    assert _deterministic(rows[:6]) == _deterministic(_rows(finished_run))
+    assert math.isfinite(float(rows[-1]["eval/rate_bps"]))  # the last epoch is evaluated
+    checkpoint = torch.load(run_copy / "checkpoints" / "latest.pt", weights_only=False)
+    assert checkpoint["epoch"] == 8
+    assert "epochs: 8" in checkpoint["config"].splitlines()
+
+
+@pytest.mark.parametrize(
+    ("override", "named"),
+    [("learner.max_kl=0.02", "learner.max_kl"), ("scenario.num_uavs=4", "scenario.num_uavs")],
+)
+def test_resume_refuses_changes_to_what_the_run_learns(
+    run_copy: Path, override: str, named: str
+) -> None:
+    """A resumed run is one experiment: a changed hyperparameter or scenario is a ConfigError
+    naming the key, and nothing in the run directory changes."""
+    before = _snapshot(run_copy)
+    with pytest.raises(ConfigError, match=re.escape(named)) as raised:
+        train(_config(run_copy.parent, "tiny", override, "epochs=8"), resume=True, progress=False)
+    assert "\n" not in str(raised.value)
+    assert "epochs" not in str(raised.value).split(";")[0]  # epochs may change: not refused
+    assert _snapshot(run_copy) == before
+
+
+def test_resumable_changes_are_the_budget_and_the_bookkeeping() -> None:
+    assert set(RESUMABLE_CHANGES) == {
+        "name",
+        "runs_dir",
+        "epochs",
+        "eval_every",
+        "checkpoint_every",
+        "keep_checkpoints",
+        "num_threads",
+    }
 
 
 def test_resume_of_a_finished_run_keeps_its_summary(finished_run: Path, run_copy: Path) -> None:
@@ -202,23 +242,57 @@ def test_resume_without_checkpoint_fails(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("damage", ["garbage", "truncated"])
-def test_corrupt_checkpoint_raises_value_error_and_keeps_the_run(
+def test_corrupt_checkpoint_raises_input_error_and_keeps_the_run(
     run_copy: Path, damage: str
 ) -> None:
+    """A damaged checkpoint is bad input (InputError, a ValueError, naming the file) for every
+    reader, and no reader changes the run."""
     checkpoint = run_copy / "checkpoints" / "latest.pt"
     data = checkpoint.read_bytes()
     checkpoint.write_bytes(
         b"\x00not a checkpoint\xff" * 64 if damage == "garbage" else data[: len(data) // 2]
     )
     before = _snapshot(run_copy)
-    with pytest.raises(ValueError, match="latest.pt"):
+    with pytest.raises(InputError, match="latest.pt"):
         train(_config(run_copy.parent), resume=True, progress=False)
     assert _snapshot(run_copy) == before
-    with pytest.raises(ValueError, match="latest.pt"):
+    with pytest.raises(InputError, match="latest.pt"):
         load_learner(run_copy)
-    with pytest.raises(ValueError, match="latest.pt"):
+    with pytest.raises(InputError, match="latest.pt"):
         evaluate_run(run_copy)
     assert _snapshot(run_copy) == before
+
+
+@pytest.mark.parametrize(
+    "text", ["epochs: [unclosed\n", "- just\n- a list\n", "algo: no-such-algo\n"]
+)
+def test_corrupt_config_yaml_is_one_config_error_naming_the_file(run_copy: Path, text: str) -> None:
+    path = run_copy / "config.yaml"
+    path.write_text(text)
+    for read in (lambda: load_config(path), lambda: load_learner(run_copy)):
+        with pytest.raises(ConfigError, match=re.escape(str(path))) as raised:
+            read()
+        assert "\n" not in str(raised.value)
+
+
+def test_config_of_an_older_version_loads_with_renamed_keys(
+    finished_run: Path, run_copy: Path
+) -> None:
+    """A ``config.yaml`` of version 0.1.0 names ``scenario.channel.carrier_frequency``; it
+    loads as ``carrier_frequency_hz`` (with its value), and the run still evaluates."""
+    path = run_copy / "config.yaml"
+    text = path.read_text()
+    assert text.count("carrier_frequency_hz: 2400000000.0") == 1
+    path.write_text(text.replace("carrier_frequency_hz: 2400000000.0", "carrier_frequency: 2.5e9"))
+    config = load_config(path)
+    assert config.scenario.channel.carrier_frequency_hz == 2.5e9
+    assert config == replace(
+        _config(finished_run.parent),
+        scenario=replace(
+            config.scenario, channel=replace(config.scenario.channel, carrier_frequency_hz=2.5e9)
+        ),
+    )
+    assert load_learner(run_copy)[0] == config
 
 
 def test_load_learner_restores_the_trained_policy(finished_run: Path) -> None:
@@ -281,7 +355,8 @@ def test_build_config_rejects_unknown_algorithm_and_preset() -> None:
 
 
 def test_presets_and_algorithm_entries() -> None:
-    assert build_config("hatrpo-ucb", "quick").epochs == 300
+    quick = build_config("hatrpo-ucb", "quick")
+    assert (quick.epochs, quick.eval_every, quick.checkpoint_every) == (200, 10, 50)
     assert build_config("hatrpo-ucb", "paper").epochs == 2000
     assert build_config("hatrpo-ucb", "quick", ["epochs=5"]).epochs == 5  # overrides win
     ucb, plain = build_config("hatrpo-ucb"), build_config("hatrpo")
@@ -306,6 +381,39 @@ def test_evaluate_run_reports_mission_task_set_and_latency(run_copy: Path) -> No
     assert report["latency_ms_single_task"] > 0 and report["latency_ms_per_task_batched"] > 0
     assert len(report["reference_laa"]) == 2
     assert json.loads((run_copy / "evaluation.json").read_text())["legs"] == report["legs"]
+
+
+def test_load_policy_acts_deterministically_in_the_runs_own_env(finished_run: Path) -> None:
+    policy = load_policy(finished_run)
+    assert (policy.name, policy.algo) == (str(finished_run), "hatrpo-ucb")
+    assert policy.config == load_config(finished_run / "config.yaml")
+    env = policy.make_env(5, seed=3)
+    assert (env.num_envs, env.num_agents) == (5, 3)
+    observation = env.reset()
+    actions = policy(observation)
+    assert actions.shape == (5, 3, 4)
+    assert float(actions.min()) >= 0.0 and float(actions.max()) <= 1.0
+    assert torch.equal(actions, policy(observation))  # deterministic
+    expected = policy.learner.act(observation.obs, observation.state, deterministic=True)
+    assert torch.equal(actions, expected.actions)
+    latency = decision_latency_ms(policy, env, repeats=3)
+    assert latency["latency_ms_single_task"] > 0 and latency["latency_ms_per_task_batched"] > 0
+    with pytest.raises(InputError, match="scenario"):
+        load_policy(finished_run, scenario=Scenario(num_uavs=3))
+    with pytest.raises(InputError, match="run directory"):
+        load_policy(finished_run / "missing")
+
+
+def test_load_policy_of_a_fixed_formation() -> None:
+    policy = load_policy("LAA", scenario=Scenario(num_uavs=4), dtype="float64")
+    assert (policy.name, policy.algo) == ("laa", "laa")
+    env = policy.make_env(2, seed=0)
+    assert env.dtype == torch.float64 and env.num_agents == 4
+    observation = env.reset()
+    actions = policy(observation)
+    assert actions.shape == (2, 4, 4) and torch.equal(actions, policy(observation))
+    with pytest.raises(InputError, match="baseline must be one of|run directory"):
+        load_policy("hexagon")
 
 
 def test_laa_reference_reproduces_the_calibrated_paper_rates() -> None:

@@ -35,7 +35,7 @@ from uavcb import __version__
 from uavcb.presets import RUN_PRESETS, STUDY_PRESETS
 from uavcb.validation import InputError
 
-__all__ = ["NUM_THREADS_ENV", "build_parser", "main"]
+__all__ = ["NUM_THREADS_ENV", "build_parser", "main", "parse_args"]
 
 NUM_THREADS_ENV = "UAVCB_NUM_THREADS"
 """Environment variable overriding the number of torch intra-op threads (default 1)."""
@@ -53,10 +53,28 @@ class UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors raise :class:`UsageError` instead of printing usage."""
+    """An ArgumentParser whose errors raise :class:`UsageError` instead of printing usage, and
+    that takes no abbreviated options (an old ``--run`` must not pass for ``--runs-dir``)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         raise UsageError(message)
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """Parse ``argv``; ``key=value`` overrides may stand anywhere after the command, also
+    after its options (argparse alone takes positionals in one run only)."""
+    args, extra = build_parser().parse_known_args(argv)
+    overrides = [item for item in extra if "=" in item and not item.startswith("-")]
+    unknown = [item for item in extra if item not in overrides]
+    if unknown or (overrides and not hasattr(args, "overrides")):
+        raise UsageError(f"unrecognized arguments: {' '.join(unknown or overrides)}")
+    if overrides:
+        args.overrides = [*args.overrides, *overrides]
+    return args
 
 
 # ----------------------------------------------------------------------------- train, evaluate
@@ -65,9 +83,15 @@ class _Parser(argparse.ArgumentParser):
 def _train(args: argparse.Namespace) -> None:
     """``uavcb train``: train a learner into ``runs/<name>/`` and print its evaluation."""
     from uavcb.evaluate import evaluate_run, format_evaluation
-    from uavcb.runs import build_config, train
+    from uavcb.runs import build_config, resume_config, train
+    from uavcb.runs.store import check_resumable
 
     config = build_config(args.algo, args.preset, args.overrides)
+    if args.resume:  # the saved run with only the changes asked for
+        check_resumable(config.run_dir)
+        config = resume_config(config.run_dir, args.preset, args.overrides)
+        if config.algo != args.algo:
+            raise UsageError(f"{config.run_dir} is a run of {config.algo}, not of {args.algo}")
     run_dir = train(config, resume=args.resume, force=args.force, progress=not args.no_progress)
     logger.info("run saved in %s", run_dir)
     print(format_evaluation(evaluate_run(run_dir)))
@@ -286,7 +310,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     stderr_handler.setFormatter(logging.Formatter("uavcb: %(message)s"))
     logger.addHandler(stderr_handler)
     try:
-        args = build_parser().parse_args(argv)
+        args = parse_args(argv)
         logger.setLevel(args.log_level.upper())
         _set_num_threads()
         args.handler(args)

@@ -82,7 +82,7 @@ from uavcb.scenario import Scenario
 from uavcb.studies.base import Study
 from uavcb.studies.stats import Row, interval_row
 from uavcb.tables import Column, format_table
-from uavcb.validation import check_int, check_positive
+from uavcb.validation import InputError, check_int, check_positive
 
 __all__ = [
     "OptimalityGapConfig",
@@ -252,7 +252,7 @@ def _run_decisions(
         if getattr(config.scenario, name) != getattr(scenario, name)
     ]
     if differences:
-        raise ValueError(
+        raise InputError(
             f"run {label} ({run_dir}) was trained on another scenario than the study's: "
             f"{', '.join(differences)}; choose the matching --preset"
         )

@@ -55,7 +55,7 @@ from uavcb.plotting import (
 )
 from uavcb.studies.base import Study, StudyContext
 from uavcb.tables import Column, format_table
-from uavcb.validation import check_choice, check_int
+from uavcb.validation import InputError, check_choice, check_int
 
 __all__ = [
     "PATTERNS",
@@ -651,15 +651,20 @@ class PatternsConfig:
 class SourcePattern:
     """The pattern of one source's formation on one leg."""
 
+    source: str
+    """Names the source in file names: the formation (``laa``) or the run directory's name."""
     formation: MissionFormation
     pattern: BeamPattern
 
 
 def _run(config: PatternsConfig, context: StudyContext) -> list[SourcePattern]:
     mission = MISSIONS[config.mission]
+    names = [Path(source).name.lower() for source in config.sources]
+    if len(set(names)) < len(names):
+        raise InputError(f"sources must have distinct names (file names), got {names}")
     return [
-        SourcePattern(formation, formation_pattern(formation, resolution=config.resolution))
-        for source in config.sources
+        SourcePattern(name, formation, formation_pattern(formation, resolution=config.resolution))
+        for name, source in zip(names, config.sources, strict=True)
         for formation in mission_formations(source, mission)
     ]
 
@@ -671,7 +676,7 @@ def _write(patterns: list[SourcePattern], out_dir: Path) -> list[Path]:
         written.extend(
             plot_beam_pattern(
                 pattern,
-                out_dir / f"pattern_{formation.method.lower()}_leg{formation.leg}.png",
+                out_dir / f"pattern_{entry.source}_leg{formation.leg}.png",
                 title=f"{formation.method} formation on leg {formation.leg}, steered to BS "
                 f"{formation.leg}: N = {formation.weights.numel()}, aperture "
                 f"{pattern.aperture_m:.2f} m = {pattern.aperture_m / pattern.wavelength_m:.1f} "
