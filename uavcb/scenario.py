@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Literal
+from typing import Any, get_args
 
 from uavcb.physics.channel import wavelength
-from uavcb.physics.energy import RotorParams, max_endurance_speed
-from uavcb.validation import check_positive
+from uavcb.physics.energy import RotorParams, VerticalModel, max_endurance_speed
+from uavcb.validation import check_choice, check_positive
 
 __all__ = ["UAVParams", "ChannelParams", "Scenario"]
 
@@ -41,8 +41,10 @@ class UAVParams:
     """Climb speed v_C [m/s]; None = the horizontal maximum-endurance speed (assumption)."""
     descent_speed: float | None = None
     """Descent speed v_D [m/s]; None = the horizontal maximum-endurance speed (assumption)."""
-    vertical_model: Literal["heuristic", "momentum"] = "heuristic"
-    """Vertical flight power: Zeng's heuristic (paper Eq. 8) or axial momentum theory."""
+    vertical_model: str = "heuristic"
+    """Vertical flight power: 'heuristic' (Zeng, paper Eq. 8) or 'momentum' (axial momentum
+    theory). A plain ``str`` checked here, not a ``Literal``: OmegaConf < 2.4 (pinned by hydra)
+    rejects ``Literal`` fields of structured configs."""
 
     def __post_init__(self) -> None:
         check_positive(self, "mass_kg")
@@ -50,12 +52,7 @@ class UAVParams:
         for name in ("horizontal_speed", "climb_speed", "descent_speed"):
             if getattr(self, name) is not None:
                 check_positive(self, name)
-        _require(
-            self.vertical_model in ("heuristic", "momentum"),
-            "vertical_model",
-            self.vertical_model,
-            "'heuristic' or 'momentum'",
-        )
+        check_choice(self, "vertical_model", get_args(VerticalModel))
 
     @property
     def max_endurance_speed(self) -> float:

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 from tqdm import tqdm
 
@@ -152,8 +152,18 @@ RUN_PRESETS: dict[str, dict[str, Any]] = {
 def _schema(spec: AlgorithmSpec) -> Any:
     """The structured OmegaConf schema of a run of ``spec`` with its preset applied."""
     base = TrainConfig(algo=spec.name, learner=spec.config_factory())
-    schema = OmegaConf.structured(base)
+    schema = _writable(OmegaConf.structured(base))
     return OmegaConf.merge(schema, OmegaConf.create(spec.overrides))
+
+
+def _writable(node: DictConfig) -> DictConfig:
+    """``node`` with its read-only flags cleared, recursively: OmegaConf 2.3 (hydra's pin) marks
+    the nodes of frozen dataclasses read-only, which would refuse every override."""
+    OmegaConf.set_readonly(node, None)
+    for value in node.values():
+        if isinstance(value, DictConfig):
+            _writable(value)
+    return node
 
 
 def _to_config(node: Any) -> TrainConfig:

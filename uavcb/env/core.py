@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import partial
-from typing import Any, Literal, NamedTuple
+from typing import Any, Literal, NamedTuple, get_args
 
 import torch
 from torch import Tensor
@@ -30,6 +30,7 @@ from uavcb.physics.array import array_gain, direction_to, pairwise_distances
 from uavcb.physics.channel import elevation_angle_deg, transmission_rate
 from uavcb.physics.energy import flight_energy
 from uavcb.scenario import Scenario
+from uavcb.validation import check_choice
 
 __all__ = ["ACTION_DIM", "EnvConfig", "Task", "Observation", "StepResult", "UVAAEnv"]
 
@@ -38,31 +39,32 @@ ACTION_DIM = 4
 
 _MAX_RESAMPLING_ROUNDS = 1000
 
+InitialWeights = Literal["uniform", "ones"]
+"""Excitation weights of a sampled task's start (:attr:`EnvConfig.initial_weights`)."""
+
 
 @dataclass(frozen=True, kw_only=True)
 class EnvConfig:
     """What the agents observe and how they are rewarded."""
 
-    observation: ObservationKind = "enhanced"
+    observation: str = "enhanced"
     """Local observation: 'enhanced' (paper Eq. 10) or 'plain' (Cartesian, ablation)."""
-    global_state: GlobalStateKind = "agent_specific"
+    global_state: str = "agent_specific"
     """Critic input: 'agent_specific' (HATRPO-UCB), 'ep' (environment-provided) or 'fp'."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """Reward weights and penalty."""
-    initial_weights: Literal["uniform", "ones"] = "uniform"
-    """Excitation weights at a sampled task's start: U[0, 1] per UAV or all 1 (assumption)."""
+    initial_weights: str = "uniform"
+    """Excitation weights at a sampled task's start: 'uniform' (U[0, 1] per UAV) or 'ones'
+    (assumption)."""
     check_actions: bool = True
     """Raise ValueError on non-finite actions (one host sync per step; off for speed)."""
 
     def __post_init__(self) -> None:
-        for name, allowed in (
-            ("observation", ("enhanced", "plain")),
-            ("global_state", ("agent_specific", "ep", "fp")),
-            ("initial_weights", ("uniform", "ones")),
-        ):
-            value = getattr(self, name)
-            if value not in allowed:
-                raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
+        # Plain ``str`` fields checked here, not ``Literal``: OmegaConf < 2.4 (hydra's pin)
+        # rejects ``Literal`` annotations of structured configs.
+        check_choice(self, "observation", get_args(ObservationKind))
+        check_choice(self, "global_state", get_args(GlobalStateKind))
+        check_choice(self, "initial_weights", get_args(InitialWeights))
 
 
 class Task(NamedTuple):
