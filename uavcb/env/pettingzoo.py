@@ -5,6 +5,13 @@ A thin layer over :class:`~uavcb.env.core.UVAAEnv` with ``num_envs=1``: agents `
 One episode is one time slot, so every agent terminates after the first :meth:`step` and
 ``agents`` becomes empty, as PettingZoo asks.
 
+Infos have one fixed schema per agent (:mod:`uavcb.env.schema`): the same keys and shapes at
+``reset()`` and ``step()``, scalars as Python floats and vectors as float64 arrays; the outcome
+keys are NaN at reset, the start keys are repeated at step, and ``global_state`` (float32
+``[S]``) is the agent's own global state, agent-specific by default (what HATRPO-UCB's critic
+reads; also :meth:`UVAAParallelEnv.global_state`). So TorchRL's ``PettingZooWrapper``, which
+builds its info spec from the reset infos, sees every key it is later given.
+
 Seeding:
 
 * ``parallel_env(seed=s)`` seeds the task generator (a ``torch.Generator`` on the env's device)
@@ -24,24 +31,16 @@ from typing import Any
 import gymnasium
 import numpy as np
 import torch
-from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from uavcb.env import features
-from uavcb.env.core import ACTION_DIM, EnvConfig, Task, UVAAEnv
+from uavcb.env import features, schema
+from uavcb.env.core import ACTION_DIM, EnvConfig, Observation, Task, UVAAEnv
 from uavcb.scenario import Scenario
 
 __all__ = ["UVAAParallelEnv", "parallel_env"]
 
-_PER_AGENT_NAMES = {"positions": "position_m", "weights": "weight"}
-"""Per-agent ``info`` entries of the core env renamed for one agent (the rest keep their key)."""
-
 _FIGURE_SIZE_IN = (9.0, 4.0)
 _FIGURE_DPI = 80
-
-
-def _box(low: np.ndarray, high: np.ndarray) -> spaces.Box:
-    return spaces.Box(low=low.astype(np.float32), high=high.astype(np.float32), dtype=np.float32)
 
 
 class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
@@ -51,18 +50,27 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
     :func:`~uavcb.env.features.observation_bounds` (enhanced: ``O = 5 + 2 (N - 1) + 3``).
     Action: ``Box(float32, [4], 0, 1)``, ``(x, y, z, I)`` mapped affinely to the flight box and
     the excitation weight (values outside [0, 1] are clipped by the core env and counted in
-    ``info["clipped_fraction"]``). :meth:`state` is the EP global state ``[4 N + 3]``.
+    ``info["clipped_fraction"]``). :meth:`state` is the EP global state ``[4 N + 3]``;
+    :meth:`global_state` (and ``info["global_state"]``) the agent's own, in
+    :meth:`global_state_space`.
 
     Args:
         scenario: physical scenario; ``None`` = the paper's (16 UAVs).
         config: observation, global state and reward of the core env; ``None`` = HATRPO-UCB's.
         seed: seed of the task generator (see the module docstring); ``None`` = from the OS.
-        render_mode: ``None`` or ``"rgb_array"``.
+        render_mode: ``None``, ``"rgb_array"`` (:meth:`render` returns the picture) or
+            ``"human"`` (drawn in a matplotlib window at reset, step and :meth:`render`, at
+            most ``metadata["render_fps"]`` frames per second; needs an interactive backend).
         device: torch device of the core env.
         dtype: floating dtype of the core env (observations are returned as float32).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "name": "uavcb_uvaa_v0", "is_parallelizable": True}
+    metadata = {
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 4,
+        "name": "uavcb_uvaa_v0",
+        "is_parallelizable": True,
+    }
 
     def __init__(
         self,
@@ -84,22 +92,21 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         self.scenario = self.core.scenario
         self.render_mode = render_mode
         n = self.core.num_agents
+        config = self.core.config
         self.possible_agents = [f"uav_{i}" for i in range(n)]
         self.agents: list[str] = []
-        low, high = (
-            bound.numpy() for bound in features.observation_bounds(self.core.config.observation, n)
-        )
-        self.observation_spaces = {agent: _box(low, high) for agent in self.possible_agents}
-        self.action_spaces = {
-            agent: _box(np.zeros(ACTION_DIM), np.ones(ACTION_DIM)) for agent in self.possible_agents
+        self.observation_spaces = {
+            agent: schema.observation_box(config, n) for agent in self.possible_agents
         }
-        layout = features.StateLayout(n)  # normalised (x, y, z, I) per UAV, then (x', y', z')
-        state_low, state_high = np.zeros(layout.environment_size), np.ones(layout.environment_size)
-        state_low[layout.uavs] = np.tile([-1.0, -1.0, 0.0, 0.0], n)
-        state_low[layout.reference] = [-1.0, -1.0, 0.0]
-        self.state_space = _box(state_low, state_high)
-        self._formation: tuple[torch.Tensor, torch.Tensor] | None = None
+        self.action_spaces = {agent: schema.action_box() for agent in self.possible_agents}
+        self.global_state_spaces = {
+            agent: schema.state_box(config, n) for agent in self.possible_agents
+        }
+        self.state_space = schema.state_box(config, n, kind="ep")
+        self._formation: tuple[torch.Tensor, torch.Tensor, Observation] | None = None
+        """Positions ``[1, N, 3]``, weights ``[1, N]`` and observations of the current formation."""
         self._outcome: dict[str, float] | None = None
+        self._window: Any = None
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Space:
         """The observation ``Box`` of ``agent`` (the same object at every call)."""
@@ -108,6 +115,10 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
     def action_space(self, agent: str) -> gymnasium.spaces.Space:
         """The action ``Box`` [0, 1]^4 of ``agent`` (the same object at every call)."""
         return self.action_spaces[agent]
+
+    def global_state_space(self, agent: str) -> gymnasium.spaces.Space:
+        """The ``Box`` of ``agent``'s own global state (:func:`~uavcb.env.schema.state_box`)."""
+        return self.global_state_spaces[agent]
 
     # ------------------------------------------------------------------ episode
     def reset(
@@ -122,8 +133,9 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
                 ignored (PettingZoo's API test passes arbitrary options).
 
         Returns:
-            Observations per agent and infos per agent (``start_position_m [3]``,
-            ``start_weight``, ``bs_position_m [3]``).
+            Observations per agent and infos per agent (module docstring: the start keys
+            ``start_position_m [3]``, ``start_weight``, ``bs_position_m [3]``, the outcome keys
+            NaN and ``global_state [S]``).
         """
         task = None if options is None else options.get("task")
         if task is not None and not isinstance(task, Task):
@@ -131,19 +143,11 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         observation = self.core.reset(seed=seed, task=task)
         task = self.core.task
         self.agents = list(self.possible_agents)
-        self._formation = (task.start_positions, task.start_weights)
+        self._formation = (task.start_positions, task.start_weights, observation)
         self._outcome = None
-        positions = task.start_positions[0].double().cpu().numpy().copy()  # not a view
-        weights = task.start_weights[0].tolist()
-        bs = task.bs_position[0].double().cpu().numpy().copy()
-        infos = {
-            agent: {
-                "start_position_m": positions[i],
-                "start_weight": weights[i],
-                "bs_position_m": bs.copy(),
-            }
-            for i, agent in enumerate(self.possible_agents)
-        }
+        infos = self._per_agent_infos(schema.agent_infos(task, observation, None))
+        if self.render_mode == "human":
+            self.render()
         return self._per_agent_obs(observation.obs), infos
 
     def step(
@@ -163,10 +167,12 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         Returns:
             ``(obs, rewards, terminations, truncations, infos)`` per agent: observations of the
             new formation, rewards (paper Eq. 14), all terminated, none truncated, and infos
-            holding the task's outcome (``rate_bps``, ``gain``, ``total_energy_j``,
-            ``bs_distance_m``, ``elevation_deg``, ``min_distance_m``, ``violated_pairs``,
-            ``clipped_fraction``, ``reward/transmission``) and the agent's own (``energy_j``,
-            ``flight_time_s``, ``position_m [3]``, ``weight`` and its ``reward/<term>``).
+            (module docstring) holding the task, the agent's ``global_state`` in the new
+            formation and the slot's outcome: the swarm's (``rate_bps``, ``gain``,
+            ``total_energy_j``, ``bs_distance_m``, ``elevation_deg``, ``min_distance_m``,
+            ``violated_pairs``, ``clipped_fraction``, ``reward/transmission``) and the agent's
+            own (``energy_j``, ``flight_time_s``, ``position_m [3]``, ``weight`` and its
+            ``reward/<term>``).
         """
         if not self.agents:
             raise RuntimeError("the episode is over: call reset() first")
@@ -189,27 +195,18 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
             np.stack(rows)[None], dtype=self.core.dtype, device=self.core.device
         )
         result = self.core.step(joint)
-        info = result.info
-        self._formation = (info["positions"], info["weights"])
-
-        shared: dict[str, Any] = {}
-        own: list[dict[str, Any]] = [{} for _ in self.possible_agents]
-        for key, value in info.items():
-            value = value[0].double().cpu()
-            if value.ndim == 0:
-                shared[key] = value.item()
-                continue
-            name = _PER_AGENT_NAMES.get(key, key)
-            values = value.numpy().copy() if value.ndim == 2 else value.tolist()
-            for i, entry in enumerate(own):
-                entry[name] = values[i]
-        self._outcome = shared
-        infos = {agent: {**shared, **own[i]} for i, agent in enumerate(self.possible_agents)}
+        self._formation = (result.info["positions"], result.info["weights"], result.observation)
+        infos = self._per_agent_infos(
+            schema.agent_infos(self.core.task, result.observation, result.info)
+        )
+        self._outcome = infos[self.possible_agents[0]]
         rewards = dict(zip(self.possible_agents, result.reward[0].double().tolist(), strict=True))
         obs = self._per_agent_obs(result.obs)
         terminations = dict.fromkeys(self.possible_agents, True)
         truncations = dict.fromkeys(self.possible_agents, False)
         self.agents = []
+        if self.render_mode == "human":
+            self.render()
         return obs, rewards, terminations, truncations, infos
 
     def _per_agent_obs(self, obs: torch.Tensor) -> dict[str, np.ndarray]:
@@ -217,10 +214,23 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         array = obs[0].to(torch.float32).cpu().numpy()
         return {agent: array[i].copy() for i, agent in enumerate(self.possible_agents)}
 
+    def _per_agent_infos(self, infos: dict[str, torch.Tensor]) -> dict[str, dict[str, Any]]:
+        """``{key: [1, N, *shape]}`` -> one info dict per agent: scalars as floats, vectors as
+        float64 arrays (``global_state`` float32)."""
+        columns: dict[str, list[Any]] = {}
+        for key, value in infos.items():
+            dtype = torch.float32 if key == "global_state" else torch.float64
+            value = value[0].to(dtype).cpu()
+            columns[key] = value.tolist() if value.ndim == 1 else list(value.numpy().copy())
+        return {
+            agent: {key: column[i] for key, column in columns.items()}
+            for i, agent in enumerate(self.possible_agents)
+        }
+
     def state(self) -> np.ndarray:
         """EP global state of the current formation: every UAV's normalised (x, y, z, I) in
         index order and the reference point (``float32 [4 N + 3]``, :class:`StateLayout`)."""
-        positions, weights = self._current_formation()
+        positions, weights, _ = self._current_formation()
         bs = self.core.task.bs_position
         geo = features.geometry(positions, bs, self.scenario)
         obs = features.observe(
@@ -229,32 +239,63 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         ep = features.global_state("ep", obs, positions, weights, geo, self.scenario)
         return ep[0, 0].to(torch.float32).cpu().numpy().copy()
 
-    def _current_formation(self) -> tuple[torch.Tensor, torch.Tensor]:
+    def global_state(self, agent: str) -> np.ndarray:
+        """``agent``'s own global state of the current formation (``float32 [S]``, the kind of
+        ``config.global_state``: agent-specific by default), as in ``info["global_state"]``."""
+        observation = self._current_formation()[2]
+        index = self.possible_agents.index(agent)
+        return observation.state[0, index].to(torch.float32).cpu().numpy().copy()
+
+    def _current_formation(self) -> tuple[torch.Tensor, torch.Tensor, Observation]:
         if self._formation is None:
             raise RuntimeError("call reset() before using the environment")
         return self._formation
 
     def close(self) -> None:
-        """Nothing to release (rendering draws on a fresh offscreen canvas each call)."""
+        """Close the ``"human"`` window, if one was opened."""
+        if self._window is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._window[0])
+            self._window = None
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> np.ndarray | None:
-        """``[H, W, 3]`` uint8 picture of the current formation (``render_mode="rgb_array"``).
+        """Draw the current formation: ``"rgb_array"`` returns the ``[H, W, 3]`` uint8 picture,
+        ``"human"`` shows it in a matplotlib window and returns ``None``.
 
         Left: top view (x, y) of the flight box, UAVs coloured by excitation weight, an arrow
         toward the BS and the reference point. Right: side view along the BS bearing
         (horizontal distance toward the BS, z). After a step, the title shows rate, gain and
-        energy. Drawn on an offscreen Agg canvas (no pyplot state, no display).
+        energy. Drawn on an offscreen Agg canvas (no pyplot state, no display); ``"human"`` then
+        shows that picture in one pyplot window, kept until :meth:`close`.
         """
         if self.render_mode is None:
             gymnasium.logger.warn(
                 "render() called without a render_mode; create the env with render_mode='rgb_array'"
             )
             return None
+        image = self._draw()
+        if self.render_mode == "rgb_array":
+            return image
+        import matplotlib.pyplot as plt
+
+        if self._window is None:
+            figure = plt.figure(figsize=_FIGURE_SIZE_IN, dpi=_FIGURE_DPI)
+            axes = figure.add_axes((0.0, 0.0, 1.0, 1.0))
+            axes.set_axis_off()
+            self._window = (figure, axes.imshow(image))
+        else:
+            self._window[1].set_data(image)
+        plt.pause(1.0 / self.metadata["render_fps"])
+        return None
+
+    def _draw(self) -> np.ndarray:
+        """``[H, W, 3]`` uint8 picture of the current formation (:meth:`render`)."""
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
-        positions, weights = (t[0].double().cpu().numpy() for t in self._current_formation())
+        positions, weights = (t[0].double().cpu().numpy() for t in self._current_formation()[:2])
         bs = self.core.task.bs_position[0].double().cpu().numpy()
         reference = (
             features.reference_point(self.core.task.bs_position, self.scenario)[0]

@@ -1,0 +1,147 @@
+"""The outside interface of the UVAA game: spaces and the per-agent info schema.
+
+The PettingZoo adapter (:mod:`uavcb.env.pettingzoo`) and the TorchRL env (:mod:`uavcb.env.torchrl`)
+build their spaces and their ``info`` from here, so both expose the same bounds and the same keys.
+
+Info schema (:data:`INFO_SHAPES`): every agent gets every key, at reset as at step, with the
+trailing shape given there (``()`` a scalar, ``(3,)`` a point in metres, ``(S,)`` the global
+state). The start keys describe the task and are filled at reset and at step; the outcome keys
+are NaN at reset (nothing has been flown yet) and hold the slot's outcome after the step. Values
+shared by the swarm (rate, gain, ...) are repeated for every agent. ``global_state`` is the
+agent's own global state of :attr:`~uavcb.env.core.EnvConfig.global_state` (agent-specific by
+default, what HATRPO-UCB's critic reads) for the start formation at reset and for the new
+formation at step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from gymnasium import spaces
+from torch import Tensor
+
+from uavcb.env import features
+from uavcb.env.core import ACTION_DIM, EnvConfig, Observation, Task
+
+__all__ = [
+    "START_SHAPES",
+    "OUTCOME_SHAPES",
+    "INFO_SHAPES",
+    "action_box",
+    "observation_box",
+    "state_box",
+    "info_shapes",
+    "agent_infos",
+]
+
+START_SHAPES: dict[str, tuple[int, ...]] = {
+    "start_position_m": (3,),
+    "start_weight": (),
+    "bs_position_m": (3,),
+}
+"""The task: the agent's start position [m] and weight, the BS position [m]."""
+
+OUTCOME_SHAPES: dict[str, tuple[int, ...]] = {
+    "rate_bps": (),
+    "gain": (),
+    "total_energy_j": (),
+    "bs_distance_m": (),
+    "elevation_deg": (),
+    "min_distance_m": (),
+    "violated_pairs": (),
+    "clipped_fraction": (),
+    "reward/transmission": (),
+    "energy_j": (),
+    "flight_time_s": (),
+    "position_m": (3,),
+    "weight": (),
+    "reward/height": (),
+    "reward/energy": (),
+    "reward/to_bs": (),
+    "reward/cohesion": (),
+    "reward/violations": (),
+}
+"""The slot's outcome (:meth:`~uavcb.env.core.UVAAEnv.step` ``info``, the swarm's values repeated
+per agent; ``position_m`` and ``weight`` are the core's ``positions`` and ``weights``)."""
+
+INFO_SHAPES: dict[str, tuple[int, ...]] = {**START_SHAPES, **OUTCOME_SHAPES}
+"""Every info key but ``global_state`` and its trailing shape per agent."""
+
+_CORE_NAMES = {"position_m": "positions", "weight": "weights"}
+"""Info keys whose core ``info`` entry has another name."""
+
+
+def _box(low: np.ndarray, high: np.ndarray) -> spaces.Box:
+    return spaces.Box(low=low.astype(np.float32), high=high.astype(np.float32), dtype=np.float32)
+
+
+def action_box() -> spaces.Box:
+    """One agent's action ``Box(float32, [4], 0, 1)``: (x, y, z, I) mapped affinely to the
+    flight box and the excitation weight."""
+    return _box(np.zeros(ACTION_DIM), np.ones(ACTION_DIM))
+
+
+def observation_box(config: EnvConfig, num_agents: int) -> spaces.Box:
+    """One agent's observation ``Box(float32, [O])`` (:func:`features.observation_bounds`)."""
+    low, high = features.observation_bounds(config.observation, num_agents)
+    return _box(low.numpy(), high.numpy())
+
+
+def state_box(config: EnvConfig, num_agents: int, kind: str | None = None) -> spaces.Box:
+    """One agent's global state ``Box(float32, [S])`` of ``kind`` (``None`` = the config's).
+
+    EP (:class:`~uavcb.env.features.StateLayout`): normalised UAV x, y in [-1, 1], z and I in
+    [0, 1], the reference point likewise; agent-specific adds theta / pi in [0, 1], phi / pi in
+    [-1, 1] and distances / D_box in [0, 1]; FP is every agent's observation bounds.
+    """
+    kind = config.global_state if kind is None else kind
+    if kind == "fp":
+        low, high = features.observation_bounds(config.observation, num_agents)
+        return _box(np.tile(low.numpy(), num_agents), np.tile(high.numpy(), num_agents))
+    layout = features.StateLayout(num_agents)
+    size = layout.agent_specific_size if kind == "agent_specific" else layout.environment_size
+    low, high = np.zeros(size), np.ones(size)
+    low[layout.uavs] = np.tile([-1.0, -1.0, 0.0, 0.0], num_agents)
+    low[layout.reference] = [-1.0, -1.0, 0.0]
+    if kind == "agent_specific":
+        low[layout.own.start + 1] = -1.0  # phi_i / pi
+    return _box(low, high)
+
+
+def info_shapes(config: EnvConfig, num_agents: int) -> dict[str, tuple[int, ...]]:
+    """Every info key and its trailing shape per agent, ``global_state`` included."""
+    size = features.state_dim(config.global_state, config.observation, num_agents)
+    return {**INFO_SHAPES, "global_state": (size,)}
+
+
+def agent_infos(
+    task: Task, observation: Observation, outcome: dict[str, Tensor] | None
+) -> dict[str, Tensor]:
+    """The info of every agent of B tasks, ``{key: [B, N, *shape]}`` (module docstring).
+
+    Args:
+        task: the tasks being played (start ``[B, N, 3]``, weights ``[B, N]``, BS ``[B, 3]``).
+        observation: observations of the formation the info describes (its ``state``
+            ``[B, N, S]`` becomes ``global_state``).
+        outcome: the core's step ``info``; ``None`` at reset (outcome keys become NaN).
+
+    Returns:
+        Tensors of the task's dtype and device; values shared by the swarm and the NaN
+        placeholders are expanded (read-only) views.
+    """
+    batch, n = task.start_weights.shape
+    nan = task.start_weights.new_full((), math.nan)
+    infos = {
+        "start_position_m": task.start_positions,
+        "start_weight": task.start_weights,
+        "bs_position_m": task.bs_position.unsqueeze(1).expand(batch, n, 3),
+    }
+    for key, shape in OUTCOME_SHAPES.items():
+        if outcome is None:
+            infos[key] = nan.expand(batch, n, *shape)
+            continue
+        value = outcome[_CORE_NAMES.get(key, key)]
+        infos[key] = value.unsqueeze(1).expand(batch, n) if value.ndim == 1 else value
+    infos["global_state"] = observation.state
+    return infos
