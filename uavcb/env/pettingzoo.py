@@ -145,7 +145,9 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         self.agents = list(self.possible_agents)
         self._formation = (task.start_positions, task.start_weights, observation)
         self._outcome = None
-        infos = self._per_agent_infos(schema.agent_infos(task, observation, None))
+        infos = self._per_agent_infos(
+            {**schema.agent_infos(task, None), "global_state": observation.state}
+        )
         if self.render_mode == "human":
             self.render()
         return self._per_agent_obs(observation.obs), infos
@@ -197,7 +199,7 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         result = self.core.step(joint)
         self._formation = (result.info["positions"], result.info["weights"], result.observation)
         infos = self._per_agent_infos(
-            schema.agent_infos(self.core.task, result.observation, result.info)
+            {**schema.agent_infos(self.core.task, result.info), "global_state": result.state}
         )
         self._outcome = infos[self.possible_agents[0]]
         rewards = dict(zip(self.possible_agents, result.reward[0].double().tolist(), strict=True))

@@ -4,13 +4,12 @@ The PettingZoo adapter (:mod:`uavcb.env.pettingzoo`) and the TorchRL env (:mod:`
 build their spaces and their ``info`` from here, so both expose the same bounds and the same keys.
 
 Info schema (:data:`INFO_SHAPES`): every agent gets every key, at reset as at step, with the
-trailing shape given there (``()`` a scalar, ``(3,)`` a point in metres, ``(S,)`` the global
-state). The start keys describe the task and are filled at reset and at step; the outcome keys
-are NaN at reset (nothing has been flown yet) and hold the slot's outcome after the step. Values
-shared by the swarm (rate, gain, ...) are repeated for every agent. ``global_state`` is the
-agent's own global state of :attr:`~uavcb.env.core.EnvConfig.global_state` (agent-specific by
-default, what HATRPO-UCB's critic reads) for the start formation at reset and for the new
-formation at step.
+trailing shape given there (``()`` a scalar, ``(3,)`` a point in metres). The start keys
+describe the task and are filled at reset and at step; the outcome keys are NaN at reset
+(nothing has been flown yet) and hold the slot's outcome after the step. Values shared by the
+swarm (rate, gain, ...) are repeated for every agent. Beside the info, both adapters give each
+agent its own global state of :attr:`~uavcb.env.core.EnvConfig.global_state` (agent-specific by
+default, what HATRPO-UCB's critic reads) in :func:`state_box`.
 """
 
 from __future__ import annotations
@@ -22,7 +21,7 @@ from gymnasium import spaces
 from torch import Tensor
 
 from uavcb.env import features
-from uavcb.env.core import ACTION_DIM, EnvConfig, Observation, Task
+from uavcb.env.core import ACTION_DIM, EnvConfig, Task
 
 __all__ = [
     "START_SHAPES",
@@ -31,7 +30,6 @@ __all__ = [
     "action_box",
     "observation_box",
     "state_box",
-    "info_shapes",
     "agent_infos",
 ]
 
@@ -66,7 +64,7 @@ OUTCOME_SHAPES: dict[str, tuple[int, ...]] = {
 per agent; ``position_m`` and ``weight`` are the core's ``positions`` and ``weights``)."""
 
 INFO_SHAPES: dict[str, tuple[int, ...]] = {**START_SHAPES, **OUTCOME_SHAPES}
-"""Every info key but ``global_state`` and its trailing shape per agent."""
+"""Every info key and its trailing shape per agent."""
 
 _CORE_NAMES = {"position_m": "positions", "weight": "weights"}
 """Info keys whose core ``info`` entry has another name."""
@@ -109,21 +107,11 @@ def state_box(config: EnvConfig, num_agents: int, kind: str | None = None) -> sp
     return _box(low, high)
 
 
-def info_shapes(config: EnvConfig, num_agents: int) -> dict[str, tuple[int, ...]]:
-    """Every info key and its trailing shape per agent, ``global_state`` included."""
-    size = features.state_dim(config.global_state, config.observation, num_agents)
-    return {**INFO_SHAPES, "global_state": (size,)}
-
-
-def agent_infos(
-    task: Task, observation: Observation, outcome: dict[str, Tensor] | None
-) -> dict[str, Tensor]:
-    """The info of every agent of B tasks, ``{key: [B, N, *shape]}`` (module docstring).
+def agent_infos(task: Task, outcome: dict[str, Tensor] | None) -> dict[str, Tensor]:
+    """The info of every agent of B tasks, ``{key: [B, N, *shape]}`` (:data:`INFO_SHAPES`).
 
     Args:
         task: the tasks being played (start ``[B, N, 3]``, weights ``[B, N]``, BS ``[B, 3]``).
-        observation: observations of the formation the info describes (its ``state``
-            ``[B, N, S]`` becomes ``global_state``).
         outcome: the core's step ``info``; ``None`` at reset (outcome keys become NaN).
 
     Returns:
@@ -143,5 +131,4 @@ def agent_infos(
             continue
         value = outcome[_CORE_NAMES.get(key, key)]
         infos[key] = value.unsqueeze(1).expand(batch, n) if value.ndim == 1 else value
-    infos["global_state"] = observation.state
     return infos
