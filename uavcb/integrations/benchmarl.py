@@ -1,0 +1,266 @@
+"""The UVAA game as a BenchMARL task, so BenchMARL's learners (MAPPO, IPPO, MADDPG, MASAC, ...)
+train on it.
+
+BenchMARL's pattern: a :class:`UVAATask` enum (one member, ``UVAA``) whose associated
+:class:`UVAAClass` builds the env, here the native batched TorchRL env of
+:mod:`uavcb.env.torchrl` (one agent group ``"uav"``, continuous actions, one step per episode).
+BenchMARL's models read ``("uav", "observation")``; the agent's global state and the info stay in
+the env's data (``info`` is logged by BenchMARL under ``collection/uav/info/...``).
+
+From Python::
+
+    from benchmarl.algorithms import MappoConfig
+    from benchmarl.experiment import Experiment, ExperimentConfig
+    from benchmarl.models import MlpConfig
+    from uavcb.integrations.benchmarl import UVAATask
+
+    experiment = Experiment(
+        task=UVAATask.UVAA.get_from_yaml(),
+        algorithm_config=MappoConfig.get_from_yaml(),
+        model_config=MlpConfig.get_from_yaml(),
+        critic_model_config=MlpConfig.get_from_yaml(),
+        seed=0,
+        config=ExperimentConfig.get_from_yaml(),
+    )
+    experiment.run()
+
+From the shell, BenchMARL's hydra CLI with this task registered::
+
+    python -m uavcb.integrations.benchmarl algorithm=mappo task=uavcb/uvaa task.num_uavs=8
+
+:func:`evaluate_on_tasks` scores a trained policy deterministically on a fixed seeded task set,
+the way ``uavcb train`` evaluates its own learners.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+import yaml
+from benchmarl.environments import Task, TaskClass, task_config_registry
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModuleBase
+from torchrl.data import Composite
+from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from uavcb.env.core import EnvConfig, UVAAEnv
+from uavcb.env.torchrl import GROUP, make_torchrl_env
+from uavcb.scenario import Scenario
+
+__all__ = [
+    "TASK_NAME",
+    "UVAATaskConfig",
+    "UVAAClass",
+    "UVAATask",
+    "evaluate_on_tasks",
+    "register",
+    "main",
+]
+
+TASK_NAME = "uavcb/uvaa"
+"""The task's name in BenchMARL's hydra CLI (``task=uavcb/uvaa``)."""
+
+CONF_DIR = Path(__file__).resolve().parent / "conf"
+"""Hydra search path holding ``task/uavcb/uvaa.yaml``."""
+
+
+@dataclass(kw_only=True)
+class UVAATaskConfig:
+    """What BenchMARL's task builds: the paper's scenario with N UAVs and the env's features.
+
+    Not frozen: hydra merges the yaml into this schema, which OmegaConf 2.3 refuses for frozen
+    dataclasses."""
+
+    num_uavs: int = 16
+    """Number N of UAVs (agents)."""
+    observation: str = "enhanced"
+    """Local observation: 'enhanced' (paper Eq. 10) or 'plain' (Cartesian, ablation)."""
+    global_state: str = "agent_specific"
+    """Kind of ``("uav", "global_state")``: 'agent_specific', 'ep' or 'fp'."""
+    terminal_observation: bool = False
+    """Compute the observation after the (terminal) step instead of zeros."""
+
+    def __post_init__(self) -> None:
+        self.scenario()
+        self.env_config()
+
+    def scenario(self) -> Scenario:
+        """The paper's scenario with ``num_uavs`` UAVs."""
+        return Scenario(num_uavs=self.num_uavs)
+
+    def env_config(self) -> EnvConfig:
+        """Observation and global state of the env (the paper's reward)."""
+        return EnvConfig(observation=self.observation, global_state=self.global_state)
+
+
+class UVAAClass(TaskClass):
+    """BenchMARL's view of the UVAA game (:class:`UVAATask` builds it with a config dict)."""
+
+    def _task_config(self) -> UVAATaskConfig:
+        return UVAATaskConfig(**self.config)
+
+    def get_env_fun(
+        self,
+        num_envs: int,
+        continuous_actions: bool,
+        seed: int | None,
+        device: torch.device | str,
+    ) -> Callable[[], EnvBase]:
+        """A function building ``num_envs`` tasks as one batched TorchRL env on ``device``."""
+        if not continuous_actions:
+            raise ValueError("the UVAA task has continuous actions only: choose such an algorithm")
+        config = self._task_config()
+        return lambda: make_torchrl_env(
+            num_envs,
+            seed=seed,
+            device=device,
+            scenario=config.scenario(),
+            config=config.env_config(),
+            terminal_observation=config.terminal_observation,
+        )
+
+    def supports_continuous_actions(self) -> bool:
+        return True
+
+    def supports_discrete_actions(self) -> bool:
+        return False
+
+    def max_steps(self, env: EnvBase) -> int:
+        """One slot per episode."""
+        return 1
+
+    def has_render(self, env: EnvBase) -> bool:
+        return False
+
+    def group_map(self, env: EnvBase) -> dict[str, list[str]]:
+        return env.group_map
+
+    def observation_spec(self, env: EnvBase) -> Composite:
+        """``("uav", "observation")`` only: what BenchMARL's models read."""
+        return _group_entry(env, "observation")
+
+    def info_spec(self, env: EnvBase) -> Composite:
+        """``("uav", "info")``: the fixed info schema of :mod:`uavcb.env.schema`."""
+        return _group_entry(env, "info")
+
+    def state_spec(self, env: EnvBase) -> None:
+        """No root-level state: BenchMARL's centralised critics read every agent's observation."""
+        return None
+
+    def action_mask_spec(self, env: EnvBase) -> None:
+        return None
+
+    def action_spec(self, env: EnvBase) -> Composite:
+        return env.full_action_spec_unbatched
+
+    @staticmethod
+    def env_name() -> str:
+        return "uavcb"
+
+
+def _group_entry(env: EnvBase, key: str) -> Composite:
+    """The unbatched spec of ``("uav", key)`` alone."""
+    group = env.full_observation_spec_unbatched[GROUP]
+    return Composite(
+        {GROUP: Composite({key: group[key].clone()}, shape=group.shape, device=group.device)},
+        device=group.device,
+    )
+
+
+class UVAATask(Task):
+    """BenchMARL's enum of this environment's tasks."""
+
+    UVAA = None
+
+    @staticmethod
+    def associated_class() -> type[UVAAClass]:
+        return UVAAClass
+
+    def get_from_yaml(self, path: str | None = None) -> UVAAClass:
+        """The task with its config read (and checked) from ``path``, by default
+        ``uavcb/integrations/conf/task/uavcb/uvaa.yaml``."""
+        default = CONF_DIR / "task" / f"{TASK_NAME}.yaml"
+        raw = yaml.safe_load(Path(path or default).read_text()) or {}
+        raw.pop("defaults", None)
+        config = UVAATaskConfig(**raw)
+        return self.get_task(config=dataclasses.asdict(config))
+
+
+def evaluate_on_tasks(
+    policy: TensorDictModuleBase,
+    num_tasks: int = 256,
+    seed: int = 12345,
+    scenario: Scenario | None = None,
+    config: EnvConfig | None = None,
+) -> dict[str, float]:
+    """Deterministic actions of a BenchMARL (or any TorchRL) policy on a fixed seeded task set.
+
+    The tasks are the ``num_tasks`` first draws of a core env seeded with ``seed``: with the
+    defaults, the evaluation tasks of ``uavcb train`` (``eval_tasks=256``, ``eval_seed=12345``).
+
+    Args:
+        policy: reads ``("uav", "observation")`` ``[T, N, O]``, writes ``("uav", "action")``
+            ``[T, N, 4]`` in [0, 1] (e.g. ``experiment.policy``).
+        num_tasks: number T of tasks.
+        seed: seed of the task set.
+        scenario: physical scenario; ``None`` = the paper's.
+        config: the env's observation and global state; ``None`` = HATRPO-UCB's.
+
+    Returns:
+        ``eval/reward`` (mean over tasks and agents, paper Eq. 14), ``eval/rate_bps``,
+        ``eval/energy_j`` (total per task) and ``eval/violations`` (pairs per task).
+    """
+    device = next(iter(policy.parameters())).device
+    env = UVAAEnv(scenario, num_envs=num_tasks, device=device, seed=seed, config=config)
+    observation = env.reset(task=env.sample_tasks())
+    tensordict = TensorDict(
+        {GROUP: TensorDict({"observation": observation.obs}, batch_size=observation.obs.shape[:2])},
+        batch_size=[num_tasks],
+        device=device,
+    )
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        actions = policy(tensordict).get((GROUP, "action"))
+    result = env.step(actions)
+    return {
+        "eval/reward": float(result.reward.mean()),
+        "eval/rate_bps": float(result.info["rate_bps"].mean()),
+        "eval/energy_j": float(result.info["total_energy_j"].mean()),
+        "eval/violations": float(result.info["violated_pairs"].mean()),
+    }
+
+
+def register() -> None:
+    """Make ``task=uavcb/uvaa`` known to BenchMARL's hydra CLI: the task in BenchMARL's registry
+    and its config schema in hydra's ConfigStore (as ``uavcb_uvaa_config``)."""
+    from hydra.core.config_store import ConfigStore
+
+    task_config_registry[TASK_NAME] = UVAATask.UVAA
+    ConfigStore.instance().store(
+        name=f"{TASK_NAME.replace('/', '_')}_config", group="task", node=UVAATaskConfig
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """BenchMARL's hydra CLI (``benchmarl/run.py``) with this task registered and on the search
+    path: ``python -m uavcb.integrations.benchmarl algorithm=mappo task=uavcb/uvaa``."""
+    from benchmarl.run import hydra_experiment
+
+    register()
+    arguments = list(sys.argv[1:] if argv is None else argv)
+    sys.argv = [sys.argv[0], *arguments, f"hydra.searchpath=[file://{CONF_DIR}]"]
+    with warnings.catch_warnings():
+        # BenchMARL looks for a TaskConfig inside its own package only; hydra has already
+        # checked the task's config against UVAATaskConfig.
+        warnings.filterwarnings("ignore", "TaskConfig python dataclass not found")
+        hydra_experiment()
+
+
+if __name__ == "__main__":
+    main()
