@@ -5,10 +5,20 @@ STAMP := $(VENV)/.installed
 
 .PHONY: run figures test test-slow bench lint clean
 
+# The integration tests need TorchRL, BenchMARL and hydra. BenchMARL goes in with --no-deps and
+# its runtime dependencies by hand: it also lists torchvision and av (video logging only), and
+# PyPI's torchvision is a CUDA build that does not import beside the CPU torch. `pip check` must
+# then report nothing but those two.
+BENCHMARL_DEPS := 'torchrl>=0.11.1,<0.12' 'tensordict>=0.11' 'hydra-core>=1.3'
+PIP_CHECK_ALLOWED := ^No broken requirements found|^benchmarl [0-9.]+ requires (torchvision|av),
+
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev,ray,slurm]'
+	$(BIN)/pip install --quiet -e '.[dev,ray,slurm,torchrl]' $(BENCHMARL_DEPS)
+	$(BIN)/pip install --quiet --no-deps benchmarl==1.5.2
+	$(BIN)/pip check | grep -v -E '$(PIP_CHECK_ALLOWED)'; test $$? -eq 1 \
+		|| { echo 'pip check: broken requirements (above)'; exit 1; }
 	touch $(STAMP)
 
 # The main job: HATRPO-UCB on the quick preset (its own run directory, replaced on each call),
