@@ -1,4 +1,7 @@
-"""The UVAA Markov game: a batched torch environment and its PettingZoo adapter."""
+"""The UVAA Markov game: a batched torch environment and its PettingZoo adapter.
+
+The native TorchRL env, :mod:`uavcb.env.torchrl`, is imported on its own (extra ``[torchrl]``).
+"""
 
 from uavcb.env.core import ACTION_DIM, EnvConfig, Observation, StepResult, Task, UVAAEnv
 from uavcb.env.features import RewardConfig

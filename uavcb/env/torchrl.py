@@ -1,4 +1,4 @@
-"""Native batched TorchRL env of the UVAA game: B tasks at once over the core env, no copies.
+"""Native batched TorchRL env of the UVAA game: B tasks at once over the core env.
 
 :func:`make_torchrl_env` builds a :class:`UVAATorchRLEnv`, a TorchRL ``EnvBase`` following the
 conventions of TorchRL's ``VmasEnv``: ``batch_size = [B]``, batch-locked, one agent group
@@ -21,7 +21,7 @@ False) and TorchRL resets all of them; a reset of only some tasks is refused wit
 ``ValueError``. The observation after the step belongs to the terminal state, which no learner
 reads (one-step episodes): by default it is zero-filled and only the ``info`` carries the
 outcome, so the env runs as fast as the core; ``terminal_observation=True`` computes the new
-formation's observations and states (about 1.5x the cost of a step).
+formation's observations and states (the step then costs about 1.4x).
 
 Seeding: ``seed`` (or ``env.set_seed(s)``) seeds the core's ``torch.Generator``; resets draw
 the next tasks of its stream. Everything lives on ``device``.
