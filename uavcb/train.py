@@ -18,6 +18,7 @@ latest checkpoint and reproduces an uninterrupted run's metrics (CPU, same seed)
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import logging
 import math
@@ -168,7 +169,7 @@ def _writable(node: DictConfig) -> DictConfig:
 
 def _to_config(node: Any) -> TrainConfig:
     try:
-        config = OmegaConf.to_object(node)
+        config = _with_tuples(OmegaConf.to_object(node))
     except OmegaConfBaseException as error:
         raise ConfigError(_one_line(error)) from error
     except ValueError as error:  # a dataclass's own validation
@@ -176,6 +177,19 @@ def _to_config(node: Any) -> TrainConfig:
     if not isinstance(config, TrainConfig):
         raise ConfigError("configuration does not describe a TrainConfig")
     return config
+
+
+def _with_tuples(config: Any) -> Any:
+    """``config`` with its ``tuple`` fields as tuples, through nested dataclasses: OmegaConf 2.3
+    (hydra's pin) returns them as lists, 2.4 as tuples."""
+    changes = {}
+    for item in dataclasses.fields(config):
+        value = getattr(config, item.name)
+        if isinstance(value, list) and str(item.type).startswith("tuple"):
+            changes[item.name] = tuple(value)
+        elif dataclasses.is_dataclass(value):
+            changes[item.name] = _with_tuples(value)
+    return dataclasses.replace(config, **changes)
 
 
 def _one_line(error: OmegaConfBaseException) -> str:
