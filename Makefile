@@ -6,10 +6,20 @@ STAMP := $(VENV)/.installed
 .PHONY: run figures test test-slow bench lint clean
 
 # pyproject.toml states ranges; constraints.txt pins the exact versions installed here and in CI.
+# The integration tests need TorchRL, BenchMARL and hydra. BenchMARL goes in with --no-deps and
+# its runtime dependencies by hand: it also lists torchvision and av (video logging only), and
+# PyPI's torchvision is a CUDA build that does not import beside the CPU torch. `pip check` must
+# then report nothing but those two.
+BENCHMARL_DEPS := 'torchrl>=0.11.1,<0.12' 'tensordict>=0.11' 'hydra-core>=1.3'
+PIP_CHECK_ALLOWED := ^No broken requirements found|^benchmarl [0-9.]+ requires (torchvision|av),
+
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -c constraints.txt -e '.[dev,ray,slurm]'
+	$(BIN)/pip install --quiet -c constraints.txt -e '.[dev,ray,slurm,torchrl]' $(BENCHMARL_DEPS)
+	$(BIN)/pip install --quiet -c constraints.txt --no-deps benchmarl
+	$(BIN)/pip check | grep -v -E '$(PIP_CHECK_ALLOWED)'; test $$? -eq 1 \
+		|| { echo 'pip check: broken requirements (above)'; exit 1; }
 	touch $(STAMP)
 
 # The main job: HATRPO-UCB on the quick preset (its own run directory, replaced on each call),

@@ -27,7 +27,7 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from uavcb.presets import STUDY_PRESETS
-from uavcb.runs.config import one_line
+from uavcb.runs.config import one_line, structured, to_dataclass
 from uavcb.studies.sweep import Execution, Sweep
 from uavcb.validation import InputError
 
@@ -109,10 +109,8 @@ def override(config: ConfigT, overrides: Sequence[str]) -> ConfigT:
         if "=" not in item:
             raise InputError(f"override must look like key=value, got {item!r}")
     try:
-        node = OmegaConf.merge(
-            OmegaConf.structured(config), OmegaConf.from_dotlist(list(overrides))
-        )
-        result = OmegaConf.to_object(node)
+        node = OmegaConf.merge(structured(config), OmegaConf.from_dotlist(list(overrides)))
+        result = to_dataclass(node)
     except OmegaConfBaseException as error:
         raise InputError(one_line(error)) from error
     except ValueError as error:  # the config's own validation

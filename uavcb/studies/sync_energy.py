@@ -33,7 +33,6 @@ import torch
 from uavcb.env.missions import MISSIONS, PAPER_MISSION
 from uavcb.evaluate import MissionFormation, link_geometry, mission_formations
 from uavcb.physics.sync import (
-    Perturbation,
     closed_loop_energy,
     master_slave_energy,
     one_bit_feedback,
@@ -82,7 +81,7 @@ class SyncEnergyConfig:
     """The paper's horizon: energies are summarised at this generation."""
     step_rad: float = 0.2
     """Perturbation size: uniform on [-step, step] (von Mises of equal variance) [rad]."""
-    perturbations: tuple[Perturbation, ...] = ("uniform", "von_mises")
+    perturbations: tuple[str, ...] = ("uniform", "von_mises")
     """Perturbation laws simulated."""
     feedback_bits: int = 88
     """Feedback frame: 1 payload bit in an 802.15.4 ACK frame (11 bytes) [bit]."""

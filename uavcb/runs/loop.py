@@ -1,0 +1,219 @@
+"""The training loop of every learner: collect -> update -> log -> evaluate -> checkpoint.
+
+:func:`train` reads top to bottom; the run directory (provenance, checkpoints, metrics) is
+:mod:`uavcb.runs.store` and the config is :mod:`uavcb.runs.config`. Resuming continues from the
+latest checkpoint and reproduces an uninterrupted run's metrics (CPU, same seed).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import OmegaConf
+from tqdm import tqdm
+
+from uavcb.algos.base import Learner
+from uavcb.algos.rollout import collect_rollout
+from uavcb.env.core import Task, UVAAEnv
+from uavcb.runs.config import (
+    ConfigError,
+    TrainConfig,
+    build_learner,
+    config_to_yaml,
+    load_config,
+    make_env,
+)
+from uavcb.runs.store import (
+    CHECKPOINT,
+    MetricsWriter,
+    check_resumable,
+    create_run_dir,
+    load_checkpoint,
+    memory_usage,
+    peak_rss_mib,
+    save_checkpoint,
+    write_config,
+    write_summary,
+)
+
+__all__ = ["RESUMABLE_CHANGES", "evaluate_on_tasks", "outcome_metrics", "train"]
+
+logger = logging.getLogger(__name__)
+
+RESUMABLE_CHANGES: tuple[str, ...] = (
+    "name",
+    "runs_dir",
+    "epochs",
+    "eval_every",
+    "checkpoint_every",
+    "keep_checkpoints",
+    "num_threads",
+)
+"""Config keys a resumed run may change: where it lives (the directory was found through them),
+its budget and its bookkeeping, not what it learns."""
+
+
+def outcome_metrics(
+    prefix: str, reward: torch.Tensor, info: Mapping[str, torch.Tensor]
+) -> dict[str, float]:
+    """Mean physical outcome of a batch of slots under ``prefix/``."""
+    values = {
+        "reward": reward.mean(),
+        "rate_bps": info["rate_bps"].mean(),
+        "energy_j": info["total_energy_j"].mean(),
+        "gain": info["gain"].mean(),
+        "violations": info["violated_pairs"].mean(),
+        "clipped_fraction": info["clipped_fraction"].mean(),
+    }
+    return {f"{prefix}/{name}": float(value) for name, value in values.items()}
+
+
+@torch.no_grad()
+def evaluate_on_tasks(learner: Learner, env: UVAAEnv, tasks: Task) -> dict[str, float]:
+    """Deterministic actions on a fixed task set: ``eval/reward``, ``eval/rate_bps``, ..."""
+    observation = env.reset(task=tasks)
+    output = learner.act(observation.obs, observation.state, deterministic=True)
+    result = env.step(output.actions)
+    return outcome_metrics("eval", result.reward, result.info)
+
+
+def _flat(config: TrainConfig) -> dict[str, Any]:
+    """``config`` as dotted key -> value."""
+
+    def walk(node: Any, prefix: str) -> dict[str, Any]:
+        if not isinstance(node, dict):
+            return {prefix.rstrip("."): node}
+        return {
+            key: value
+            for name, child in node.items()
+            for key, value in walk(child, f"{prefix}{name}.").items()
+        }
+
+    return walk(OmegaConf.to_container(OmegaConf.structured(config)), "")
+
+
+def resumed_config(requested: TrainConfig, saved: TrainConfig) -> TrainConfig:
+    """The config a resumed run continues with: the saved one, with the requested changes of
+    :data:`RESUMABLE_CHANGES` applied (and logged).
+
+    Raises:
+        ConfigError: the request changes anything else; the message names each key.
+    """
+    wanted, kept = _flat(requested), _flat(saved)
+    changed = sorted(key for key in wanted if wanted[key] != kept.get(key))
+    refused = [key for key in changed if key not in RESUMABLE_CHANGES]
+    if refused:
+        raise ConfigError(
+            f"cannot resume {saved.run_dir} with other values of "
+            + ", ".join(f"{key} ({kept.get(key)!r} -> {wanted[key]!r})" for key in refused)
+            + f"; only {', '.join(RESUMABLE_CHANGES)} may change on --resume"
+        )
+    for key in changed:
+        logger.info("resuming %s with %s = %r (was %r)", saved.run_dir, key, wanted[key], kept[key])
+    return replace(saved, **{key: getattr(requested, key) for key in changed})
+
+
+def train(
+    config: TrainConfig, resume: bool = False, force: bool = False, progress: bool = True
+) -> Path:
+    """Train ``config`` into its run directory and return the directory.
+
+    Raises:
+        FileExistsError: the run directory exists and neither ``resume`` nor ``force``.
+        FileNotFoundError / ValueError: ``resume`` without a (valid) checkpoint.
+        ConfigError: ``resume`` with changes other than :data:`RESUMABLE_CHANGES`, or a CUDA
+            device on a machine without one.
+    """
+    torch.set_num_threads(config.num_threads)
+    start_rss_mib = peak_rss_mib()
+    run_dir = config.run_dir
+    if resume:
+        check_resumable(run_dir)
+        saved = load_config(run_dir / "config.yaml")
+        config = resumed_config(config, saved)
+    env = make_env(config, config.tasks_per_epoch, seed=config.seed)
+    eval_env = make_env(config, config.eval_tasks, seed=config.eval_seed)
+    eval_tasks = eval_env.sample_tasks()
+    learner = build_learner(config, env)
+    if not resume:  # only now that the config proved buildable: nothing is lost on bad input
+        create_run_dir(config, force)
+    if env.device.type == "cuda":
+        torch.cuda.reset_peak_memory_stats(env.device)
+
+    start_epoch, summary, last_eval = 0, {}, {}
+    if resume:
+        checkpoint = load_checkpoint(run_dir / "checkpoints" / CHECKPOINT)
+        learner.load_state_dict(checkpoint["learner"])
+        if config != saved:  # the applied budget changes, once the checkpoint has loaded
+            write_config(run_dir, config)
+        env.generator.set_state(checkpoint["env_generator"])
+        start_epoch = int(checkpoint["epoch"])
+        summary = dict(checkpoint.get("summary", {}))
+        last_eval = dict(checkpoint.get("last_eval", {}))
+    else:
+        summary["initial_eval"] = evaluate_on_tasks(learner, eval_env, eval_tasks)
+    metrics = MetricsWriter(run_dir, start_epoch)
+    wall_start = time.perf_counter() - float(summary.get("wall_time_s", 0.0))
+    rollout_bytes = 0
+    bar = tqdm(
+        range(start_epoch, config.epochs),
+        initial=start_epoch,
+        total=config.epochs,
+        disable=not progress,
+        desc=config.run_name,
+        dynamic_ncols=True,
+    )
+    try:
+        for epoch in bar:
+            tick = time.perf_counter()
+            rollout, result = collect_rollout(env, learner)
+            tock = time.perf_counter()
+            losses = learner.update(rollout)
+            done = time.perf_counter()
+            if not rollout_bytes:  # the same every epoch: measured once
+                rollout_bytes = sum(t.numel() * t.element_size() for t in rollout)
+
+            row = outcome_metrics("train", result.reward, result.info)
+            row.update({k if "/" in k else f"losses/{k}": v for k, v in losses.items()})
+            row["timers/rollout_s"] = tock - tick
+            row["timers/update_s"] = done - tock
+            row["train/episodes_per_s"] = config.tasks_per_epoch / max(done - tick, 1e-9)
+            is_last = epoch == config.epochs - 1
+            evaluated = epoch % config.eval_every == 0 or is_last
+            if evaluated:
+                last_eval = evaluate_on_tasks(learner, eval_env, eval_tasks)
+            row.update({key: value if evaluated else math.nan for key, value in last_eval.items()})
+            metrics.write(epoch, row)
+            bar.set_postfix(
+                reward=f"{row['train/reward']:.1f}",
+                rate=f"{row['train/rate_bps']:.3g}",
+                energy=f"{row['train/energy_j']:.0f}",
+                eps=f"{row['train/episodes_per_s']:.0f}",
+            )
+
+            if (epoch + 1) % config.checkpoint_every == 0 or is_last:
+                summary["wall_time_s"] = time.perf_counter() - wall_start
+                checkpoint = {
+                    "epoch": epoch + 1,
+                    "learner": learner.state_dict(),
+                    "env_generator": env.generator.get_state(),
+                    "config": config_to_yaml(config),
+                    "summary": summary,
+                    "last_eval": last_eval,
+                }
+                save_checkpoint(run_dir, checkpoint, keep_epoch=config.keep_checkpoints)
+    finally:
+        metrics.close()
+        bar.close()
+    summary["final_eval"] = last_eval
+    summary["wall_time_s"] = time.perf_counter() - wall_start
+    summary["memory"] = memory_usage(config.device, start_rss_mib, rollout_bytes)
+    write_summary(run_dir, summary)
+    return run_dir

@@ -1,0 +1,139 @@
+"""Deployed decisions: a fixed baseline or a trained run as one deterministic policy.
+
+Every study and ``uavcb evaluate`` gets its decision rule from :func:`load_policy`, so a
+formation and a learned policy are used the same way: ``policy(observation) -> actions``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import torch
+from torch import Tensor
+
+from uavcb.algos.base import Learner
+from uavcb.env.core import EnvConfig, Observation, UVAAEnv
+from uavcb.registry import ALGORITHMS
+from uavcb.runs.config import TrainConfig, build_config, build_learner, load_config, make_env
+from uavcb.runs.store import CHECKPOINT, load_checkpoint
+from uavcb.scenario import Scenario
+from uavcb.validation import InputError
+
+__all__ = [
+    "FIXED_POLICIES",
+    "DeterministicPolicy",
+    "baseline_config",
+    "load_learner",
+    "load_policy",
+]
+
+FIXED_POLICIES: tuple[str, ...] = tuple(
+    name for name, spec in ALGORITHMS.items() if not spec.trainable
+)
+"""Registry names of the fixed (non-trainable) policies: the geometric formations."""
+
+
+@dataclass(frozen=True)
+class DeterministicPolicy:
+    """A decision rule with deterministic actions, and the run config it acts in."""
+
+    name: str
+    """The source it was loaded from: a fixed policy's name or the run directory."""
+    config: TrainConfig
+    """Its config: scenario, env (observation, global state), dtype, device."""
+    learner: Learner
+    """The learner (or formation) that acts."""
+
+    @property
+    def algo(self) -> str:
+        """The registry name of the algorithm."""
+        return self.config.algo
+
+    @torch.no_grad()
+    def __call__(self, observation: Observation) -> Tensor:
+        """Actions ``[B, N, 4]`` in [0, 1] for observations ``([B, N, O], [B, N, S])``."""
+        return self.learner.act(observation.obs, observation.state, deterministic=True).actions
+
+    def make_env(self, num_envs: int, seed: int) -> UVAAEnv:
+        """An env of ``num_envs`` tasks in which this policy acts."""
+        return make_env(self.config, num_envs, seed)
+
+
+def baseline_config(name: str, scenario: Scenario | None = None) -> TrainConfig:
+    """The config of a fixed (non-trainable) registry entry, optionally on ``scenario``."""
+    if name not in FIXED_POLICIES:
+        raise InputError(f"baseline must be one of {sorted(FIXED_POLICIES)}, got {name!r}")
+    config = build_config(name, for_training=False)
+    return config if scenario is None else replace(config, scenario=scenario)
+
+
+def load_learner(run_dir: Path, checkpoint: str = CHECKPOINT) -> tuple[TrainConfig, Learner]:
+    """The config and trained learner of a run directory.
+
+    Raises:
+        InputError: not a run directory, a corrupt config or checkpoint, or a checkpoint that
+            does not fit its config (one line naming the file).
+    """
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.yaml").is_file():
+        raise InputError(f"not a run directory (no config.yaml): {run_dir}")
+    config = load_config(run_dir / "config.yaml")
+    path = run_dir / "checkpoints" / checkpoint
+    state = load_checkpoint(path)
+    learner = build_learner(config, make_env(config, 1, seed=0))
+    try:
+        learner.load_state_dict(state["learner"])
+    except (KeyError, RuntimeError, ValueError) as error:
+        raise InputError(
+            f"checkpoint {path} does not match its config: {str(error).splitlines()[0]}"
+        ) from error
+    return config, learner
+
+
+def load_policy(
+    source: str | Path,
+    *,
+    scenario: Scenario | None = None,
+    env_config: EnvConfig | None = None,
+    dtype: str | None = None,
+) -> DeterministicPolicy:
+    """The deterministic policy of ``source``.
+
+    Args:
+        source: a fixed policy's name (``"laa"``, ``"raa"``; any case) or a run directory.
+        scenario: the scenario of a fixed policy (default the paper's).
+        env_config: the env config of a fixed policy (default its registry entry's).
+        dtype: ``"float32"`` or ``"float64"`` for a fixed policy (default float32).
+        A trained run always acts in its own saved scenario, env and dtype; giving any of the
+        three with a run directory is an error.
+
+    Raises:
+        InputError: ``source`` is neither a fixed policy nor a run directory, or a run
+            directory does not load (one line).
+    """
+    name = str(source)
+    if name.lower() in FIXED_POLICIES:
+        config = baseline_config(name.lower(), scenario)
+        if env_config is not None:
+            config = replace(config, env=env_config)
+        if dtype is not None:
+            config = replace(config, dtype=dtype)
+        return DeterministicPolicy(
+            name.lower(), config, build_learner(config, make_env(config, 1, 0))
+        )
+    if not Path(source).is_dir():
+        raise InputError(
+            f"policy must be one of {sorted(FIXED_POLICIES)} or a run directory, got {name!r}"
+        )
+    given = [
+        key
+        for key, value in (("scenario", scenario), ("env_config", env_config), ("dtype", dtype))
+        if value is not None
+    ]
+    if given:
+        raise InputError(
+            f"a trained run acts in its own saved config; do not give {', '.join(given)}"
+        )
+    config, learner = load_learner(Path(source))
+    return DeterministicPolicy(name, config, learner)
