@@ -1,5 +1,7 @@
 """Training throughput: wall time per epoch split into rollout / actor update / critic update,
-and the projected time of the paper-scale run (2000 epochs x 200 episodes, N = 16).
+the projected time of the paper-scale run (2000 epochs x 200 episodes, N = 16), and the update's
+matmul FLOPs against a batched matmul's FLOP rate measured in the same run (the roofline ratio:
+measured time / time at that rate; 1 = arithmetic-bound).
 
     python benchmarks/bench_train.py [--algo hatrpo-ucb] [--epochs 20] [--threads 1] [key=value ...]
 """
@@ -11,8 +13,9 @@ import statistics
 import time
 
 import torch
+from roofline import count_flops, matmul_flops_per_s
 
-from uavcb.algos.base import Rollout
+from uavcb.algos.base import Rollout, collect_rollout
 from uavcb.train import build_config, build_learner, make_env
 
 PAPER_EPOCHS = 2000
@@ -21,7 +24,10 @@ PAPER_EPOCHS = 2000
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algo", default="hatrpo-ucb")
-    parser.add_argument("--epochs", type=int, default=20, help="timed epochs (after 3 warm-up)")
+    parser.add_argument("--epochs", type=int, default=20, help="timed epochs (after the warm-up)")
+    parser.add_argument(
+        "--warmup", type=int, default=6, help="untimed epochs first (MADDPG: 5 fill its buffer)"
+    )
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("overrides", nargs="*", metavar="key=value")
     args = parser.parse_args()
@@ -30,26 +36,19 @@ def main() -> None:
     env = make_env(config, config.tasks_per_epoch, seed=config.seed)
     learner = build_learner(config, env)
     rows: list[dict[str, float]] = []
-    for epoch in range(args.epochs + 3):
+
+    def collect() -> Rollout:
+        return collect_rollout(env, learner)[0]
+
+    for epoch in range(args.epochs + args.warmup):
         tick = time.perf_counter()
-        with torch.no_grad():
-            observation = env.reset()
-            policy = learner.act(observation.obs, observation.state)
-            result = env.step(policy.actions)
+        rollout = collect()
         rollout_s = time.perf_counter() - tick
-        stats = learner.update(
-            Rollout(
-                observation.obs,
-                observation.state,
-                policy.actions,
-                policy.log_prob,
-                result.reward,
-                result.obs,
-                result.state,
-            )
-        )
+        stats = learner.update(rollout)
+        if config.device.startswith("cuda"):
+            torch.cuda.synchronize()
         total_s = time.perf_counter() - tick
-        if epoch >= 3:
+        if epoch >= args.warmup:
             rows.append(
                 {
                     "rollout": rollout_s,
@@ -58,6 +57,8 @@ def main() -> None:
                     "total": total_s,
                 }
             )
+    rollout = collect()
+    flops = count_flops(lambda: learner.update(rollout))  # one more update: its arithmetic
     median = {key: statistics.median(row[key] for row in rows) for key in rows[0]}
     print(
         f"{args.algo}: N={config.scenario.num_uavs}, {config.tasks_per_epoch} tasks/epoch, "
@@ -66,11 +67,19 @@ def main() -> None:
     for key in ("rollout", "actor", "critic", "total"):
         share = median[key] / median["total"]
         print(f"  {key:8s} {median[key] * 1e3:8.1f} ms/epoch  ({share:5.1%})")
+    n = config.scenario.num_uavs
+    rate = matmul_flops_per_s((n, config.tasks_per_epoch, 64, 64), config.device)
+    update_s = median["actor"] + median["critic"]
+    print(
+        f"  update: {flops / 1e9:.3f} GFLOP of matmuls; roofline {rate / 1e9:.0f} GFLOP/s "
+        f"({n} x {config.tasks_per_epoch}x64 @ 64x64 bmm) -> {flops / rate * 1e3:.1f} ms; "
+        f"measured {update_s * 1e3:.1f} ms = {update_s * rate / max(flops, 1):.1f}x the roofline"
+    )
     projected = median["total"] * PAPER_EPOCHS
     print(f"  episodes/s {config.tasks_per_epoch / median['total']:,.0f}")
     print(
         f"projected paper-scale run ({PAPER_EPOCHS} x {config.tasks_per_epoch} episodes, "
-        f"without evaluation/logging): {projected / 60:.1f} min (target <= 5 min)"
+        f"without evaluation/logging): {projected:.0f} s"
     )
 
 

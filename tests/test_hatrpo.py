@@ -167,12 +167,12 @@ def test_compound_ratio_is_product_of_earlier_agents_ratios(policy: str) -> None
         permutation = learner.last_permutation.tolist()
         assert len(learner.last_compound_ratios) == NUM_UAVS
         first = learner.last_compound_ratios[0]
-        assert first.shape == (TASKS, 1)
+        assert first.shape == (TASKS,)
         assert torch.equal(first, torch.ones_like(first))
         for k in range(1, NUM_UAVS):
             expected = ratio[:, permutation[:k]].prod(dim=1)
             torch.testing.assert_close(
-                learner.last_compound_ratios[k][:, 0], expected, rtol=1e-5, atol=0.0
+                learner.last_compound_ratios[k], expected, rtol=1e-5, atol=0.0
             )
             assert not torch.equal(expected, torch.ones_like(expected))
 

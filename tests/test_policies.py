@@ -12,6 +12,7 @@ from torch.distributions import Beta, Normal, kl_divergence
 
 from uavcb.policies import (
     HEADS,
+    AgentLinearisation,
     StackedActor,
     StackedCritic,
     StackedMLP,
@@ -102,22 +103,27 @@ def test_flat_agent_params_write_one_agent_only() -> None:
 
 
 @pytest.mark.parametrize("name", sorted(HEADS))
-def test_one_agents_loss_has_gradient_in_its_row_only(name: str) -> None:
+def test_agent_linearisation_is_the_agents_policy_and_its_jacobian(name: str) -> None:
     torch.manual_seed(4)
-    actor = StackedActor(3, 5, 4, head=name).to(DTYPE)
+    actor = StackedActor(3, 5, 4, head=name, hidden_sizes=(6, 7), output_gain=1.0).to(DTYPE)
     obs = torch.randn(16, 3, 5, dtype=DTYPE)
-    params = list(actor.parameters())
-    alone = actor.forward_agent(1, obs[:, 1:2])
-    torch.testing.assert_close(alone, actor(obs)[:, 1:2], rtol=0, atol=1e-12)
-    grads = torch.autograd.grad(actor(obs)[:, 1].square().sum(), params)
-    grads_alone = torch.autograd.grad(alone.square().sum(), params)
+    agent = 1
+    theta = actor.flat_agent_params(agent)
+    policy = AgentLinearisation(actor, obs[:, agent], theta)
+    torch.testing.assert_close(policy.params, actor(obs)[:, agent], rtol=0, atol=1e-12)
+
+    def params_of(flat: torch.Tensor) -> torch.Tensor:
+        return AgentLinearisation(actor, obs[:, agent], flat).params
+
+    jacobian = torch.autograd.functional.jacobian(params_of, theta).reshape(-1, theta.numel())
+    vector = torch.randn(theta.numel(), dtype=DTYPE)
+    cotangent = torch.randn_like(policy.params)
+    torch.testing.assert_close(policy.jvp(vector).reshape(-1), jacobian @ vector)
+    torch.testing.assert_close(policy.vjp(cotangent), jacobian.T @ cotangent.reshape(-1))
+    # the other agents' rows do not move the agent's policy
+    grads = torch.autograd.grad(actor(obs)[:, agent].square().sum(), list(actor.parameters()))
     for other in (0, 2):
         assert torch.count_nonzero(agent_rows(grads, other)) == 0
-        assert torch.count_nonzero(agent_rows(grads_alone, other)) == 0
-    assert torch.count_nonzero(agent_rows(grads, 1)) > 0
-    torch.testing.assert_close(agent_rows(grads_alone, 1), agent_rows(grads, 1))
-    with pytest.raises(ValueError, match="x.shape"):
-        actor.forward_agent(1, obs)
 
 
 def _beta_params(n: int, act_dim: int) -> torch.Tensor:

@@ -13,9 +13,10 @@ from uavcb.algos.trust_region import (
     backtracking_line_search,
     conjugate_gradient,
     fisher_vector_product,
+    gauss_newton_fvp,
     natural_step,
 )
-from uavcb.policies import HEADS, StackedActor, agent_rows
+from uavcb.policies import HEADS, AgentLinearisation, StackedActor, agent_rows
 
 DTYPE = torch.float64
 
@@ -55,9 +56,9 @@ def _with_agent_row(actor: StackedActor, agent: int, flat: torch.Tensor) -> dict
     return params
 
 
-@pytest.mark.parametrize("alone", [False, True], ids=["all_agents", "forward_agent"])
+@pytest.mark.parametrize("form", ["all_agents", "alone", "gauss_newton"])
 @pytest.mark.parametrize("head", sorted(HEADS))
-def test_fisher_vector_product_equals_explicit_kl_hessian(head: str, alone: bool) -> None:
+def test_fisher_vector_product_equals_explicit_kl_hessian(head: str, form: str) -> None:
     torch.manual_seed(0)
     agent, damping = 1, 0.1
     actor = StackedActor(2, 3, 2, head=head, hidden_sizes=(4,), output_gain=1.0).to(DTYPE)
@@ -68,18 +69,22 @@ def test_fisher_vector_product_equals_explicit_kl_hessian(head: str, alone: bool
         new = functional_call(actor, _with_agent_row(actor, agent, flat), (obs,))
         return actor.head.kl(old, new)[:, agent].mean()
 
-    hessian = torch.autograd.functional.hessian(mean_kl, actor.flat_agent_params(agent))
-    rows = slice(agent, agent + 1)
-    if alone:
-        kl = actor.head.kl(old[:, rows], actor.forward_agent(agent, obs[:, rows])).mean()
-    else:
+    theta = actor.flat_agent_params(agent)
+    hessian = torch.autograd.functional.hessian(mean_kl, theta)
+    if form == "all_agents":
         kl = actor.kl(obs, old)[:, agent].mean()
-    fvp = fisher_vector_product(
-        kl,
-        list(actor.parameters()),
-        damping,
-        flatten=partial(agent_rows, agent=agent),
-    )
+        fvp = fisher_vector_product(
+            kl, list(actor.parameters()), damping, flatten=partial(agent_rows, agent=agent)
+        )
+    elif form == "alone":
+        leaf = theta.clone().requires_grad_()
+        policy = AgentLinearisation(actor, obs[:, agent], leaf)
+        fvp = fisher_vector_product(
+            actor.head.kl(old[:, agent], policy.params).mean(), [leaf], damping
+        )
+    else:
+        policy = AgentLinearisation(actor, obs[:, agent], theta)
+        fvp = gauss_newton_fvp(policy.jvp, policy.vjp, actor.head.fisher(old[:, agent]), damping)
     vector = torch.randn(actor.n_agent_params, dtype=DTYPE)
     expected = hessian @ vector + damping * vector
     assert torch.linalg.norm(hessian @ vector) > 1e-2 * torch.linalg.norm(vector)

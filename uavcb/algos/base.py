@@ -12,9 +12,17 @@ from typing import Any, ClassVar, NamedTuple, Protocol
 import torch
 from torch import Tensor
 
+from uavcb.env.core import UVAAEnv
 from uavcb.scenario import Scenario
 
-__all__ = ["EnvSpec", "PolicyOutput", "Rollout", "Learner", "CheckpointMixin"]
+__all__ = [
+    "EnvSpec",
+    "PolicyOutput",
+    "Rollout",
+    "Learner",
+    "CheckpointMixin",
+    "collect_rollout",
+]
 
 
 @dataclass(frozen=True)
@@ -100,3 +108,25 @@ class CheckpointMixin:
         for name in self.checkpointed:
             getattr(self, name).load_state_dict(state[name])
         self.generator.set_state(state["generator"])
+
+
+@torch.no_grad()
+def collect_rollout(env: UVAAEnv, learner: Learner) -> tuple[Rollout, dict[str, Tensor]]:
+    """One batch of ``env.num_envs`` one-slot episodes: new tasks, the learner's actions, the slot.
+
+    Returns:
+        The rollout and the slot's physical outcome (:meth:`UVAAEnv.step`'s ``info``).
+    """
+    observation = env.reset()
+    policy = learner.act(observation.obs, observation.state)
+    result = env.step(policy.actions)
+    rollout = Rollout(
+        observation.obs,
+        observation.state,
+        policy.actions,
+        policy.log_prob,
+        result.reward,
+        result.obs,
+        result.state,
+    )
+    return rollout, result.info

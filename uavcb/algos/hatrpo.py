@@ -38,12 +38,10 @@ from uavcb.algos.trust_region import (
     LineSearchResult,
     backtracking_line_search,
     fisher_vector_product,
-    flat_concat,
-    flat_grad,
     gauss_newton_fvp,
     natural_step,
 )
-from uavcb.policies.actor import StackedActor
+from uavcb.policies.actor import AgentLinearisation, StackedActor
 from uavcb.policies.critic import StackedCritic
 from uavcb.policies.heads import HEADS
 from uavcb.validation import (
@@ -115,15 +113,6 @@ class HATRPOConfig:
         check_non_negative(self, "fvp_damping", "accept_ratio", "value_clip", "huber_delta")
         if not 0 < self.backtrack_decay < 1:
             raise ValueError(f"backtrack_decay must be in (0, 1), got {self.backtrack_decay!r}")
-
-
-def _unflatten(flat: Tensor, like: dict[str, Tensor]) -> dict[str, Tensor]:
-    """Split a flat vector into tensors shaped like ``like`` (same names, same order)."""
-    out, offset = {}, 0
-    for name, tensor in like.items():
-        out[name] = flat[offset : offset + tensor.numel()].view_as(tensor)
-        offset += tensor.numel()
-    return out
 
 
 class HATRPO(CheckpointMixin):
@@ -230,7 +219,7 @@ class HATRPO(CheckpointMixin):
         with torch.no_grad():
             old_params = self.actor(rollout.obs)  # [B, N, A, 2], the policy that acted
             old_log_prob = head.log_prob(old_params, rollout.actions)  # [B, N]
-        compound = torch.ones_like(old_log_prob[:, :1])  # M_{i_{1:0}} = 1, [B, 1]
+        compound = torch.ones_like(old_log_prob[:, 0])  # M_{i_{1:0}} = 1, [B]
         permutation = torch.randperm(
             self.spec.num_agents, generator=self.generator, device=self.generator.device
         ).tolist()
@@ -238,11 +227,10 @@ class HATRPO(CheckpointMixin):
         self.last_compound_ratios = []
         kls, fractions, accepted, gains = [], [], [], []
         for agent in permutation:
-            agent_slice = slice(agent, agent + 1)
-            obs, actions = rollout.obs[:, agent_slice], rollout.actions[:, agent_slice]
-            old, old_lp = old_params[:, agent_slice], old_log_prob[:, agent_slice]
+            obs, actions = rollout.obs[:, agent], rollout.actions[:, agent]
+            old, old_lp = old_params[:, agent], old_log_prob[:, agent]
             self.last_compound_ratios.append(compound.clone())
-            weighted_advantage = compound * advantages[:, agent_slice]  # M A, Eq. 21
+            weighted_advantage = compound * advantages[:, agent]  # M A, Eq. 21
             result, new_lp = self._trust_region_step(
                 agent, obs, actions, old, old_lp, weighted_advantage
             )
@@ -274,24 +262,18 @@ class HATRPO(CheckpointMixin):
         """Agent ``agent``'s natural-gradient step and line search (Eq. 19-20).
 
         Args:
-            obs: ``[B, 1, O]`` the agent's observations.
-            actions: ``[B, 1, A]`` its actions.
-            old: ``[B, 1, A, 2]`` its old distribution parameters.
-            old_log_prob: ``[B, 1]`` log-probabilities of ``actions`` under ``old``.
-            weighted_advantage: ``[B, 1]`` compound ratio times advantage, ``M A``.
+            obs: ``[B, O]`` the agent's observations.
+            actions: ``[B, A]`` its actions.
+            old: ``[B, A, 2]`` its old distribution parameters.
+            old_log_prob: ``[B]`` log-probabilities of ``actions`` under ``old``.
+            weighted_advantage: ``[B]`` compound ratio times advantage, ``M A``.
 
         Returns:
             The line-search result (its ``params`` are to be loaded into the agent's rows) and
-            the ``[B, 1]`` log-probabilities of ``actions`` under those parameters.
+            the ``[B]`` log-probabilities of ``actions`` under those parameters.
         """
         cfg, head = self.config, self.actor.head
-        leaves = self.actor.agent_leaves(agent)
-        parameters = list(leaves.values())
-
-        def policy(flat: Tensor | None = None) -> Tensor:
-            params = leaves if flat is None else _unflatten(flat, leaves)
-            return self.actor.forward_agent(agent, obs, params)
-
+        theta = self.actor.flat_agent_params(agent)
         last_log_prob = old_log_prob  # of the latest candidate evaluated
 
         def surrogate_and_kl(new: Tensor) -> tuple[Tensor, Tensor]:
@@ -301,23 +283,30 @@ class HATRPO(CheckpointMixin):
             ratio = torch.exp(log_prob - old_log_prob)
             return (ratio * weighted_advantage).mean(), head.kl(old, new).mean()  # Eq. 19
 
-        new = policy()
-        surrogate, kl = surrogate_and_kl(new)
-        gradient = flat_grad(surrogate, parameters, retain_graph=True)  # g, Eq. 21
         # H = Hessian of the KL at the old policy (the Fisher information), Eq. 20
         if cfg.fvp == "gauss_newton":
-            fvp = gauss_newton_fvp(new, head.fisher(old), parameters, cfg.fvp_damping)
+            policy = AgentLinearisation(self.actor, obs, theta)
+            fvp = gauss_newton_fvp(policy.jvp, policy.vjp, head.fisher(old), cfg.fvp_damping)
         else:
-            fvp = fisher_vector_product(kl, parameters, cfg.fvp_damping)
+            leaf = theta.clone().requires_grad_()
+            policy = AgentLinearisation(self.actor, obs, leaf)
+            fvp = fisher_vector_product(head.kl(old, policy.params).mean(), [leaf], cfg.fvp_damping)
+        # g = J^T dL/dp, Eq. 21: the surrogate's gradient in the distribution parameters p,
+        # back through the network
+        new = policy.params.detach().requires_grad_()
+        surrogate, _ = surrogate_and_kl(new)
+        (surrogate_grad,) = torch.autograd.grad(surrogate, new)
+        with torch.no_grad():
+            gradient = policy.vjp(surrogate_grad)
         step = natural_step(gradient, fvp, cfg.max_kl, cfg.cg_iterations)
 
         @torch.no_grad()
-        def evaluate(flat: Tensor) -> tuple[Tensor, Tensor]:
-            return surrogate_and_kl(policy(flat))
+        def evaluate(candidate: Tensor) -> tuple[Tensor, Tensor]:
+            return surrogate_and_kl(AgentLinearisation(self.actor, obs, candidate).params)
 
         result = backtracking_line_search(
             evaluate,
-            flat_concat(parameters).detach(),
+            theta,
             step,
             gradient @ step,
             cfg.max_kl,

@@ -316,14 +316,16 @@ class MADDPG(CheckpointMixin):
         """One Adam step of every critic on ``(Q_i(x, a) - y_i)^2`` (Lowe et al. Eq. 6)."""
         cfg = self.config
         with torch.no_grad():
-            next_actions = self.policy(batch["next_obs"], self.target_actor)  # mu'(o'), [B, N, A]
-            next_input = self.critic_input(
-                batch["next_obs"], batch.get("next_state"), self._joint(next_actions)
-            )
-            next_q = self.target_critic(next_input).squeeze(-1)  # Q'_i(x', mu'(o')), [B, N]
-            target = td_target(
-                cfg.reward_scale * batch["reward"], batch["done"][:, None], next_q, cfg.gamma
-            )
+            reward = cfg.reward_scale * batch["reward"]
+            if bool(batch["done"].all()):  # one-slot episodes: y = c r, no bootstrap to compute
+                target = reward
+            else:
+                next_actions = self.policy(batch["next_obs"], self.target_actor)  # mu'(o')
+                next_input = self.critic_input(
+                    batch["next_obs"], batch.get("next_state"), self._joint(next_actions)
+                )
+                next_q = self.target_critic(next_input).squeeze(-1)  # Q'_i(x', mu'(o')), [B, N]
+                target = td_target(reward, batch["done"][:, None], next_q, cfg.gamma)
         q = self.critic(
             self.critic_input(batch["obs"], batch.get("state"), self._joint(batch["actions"]))
         ).squeeze(-1)  # Q_i(x, a), [B, N]

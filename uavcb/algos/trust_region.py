@@ -13,9 +13,9 @@ with ``g`` the surrogate gradient (Eq. 21-22), ``H`` the Hessian of the mean KL 
 Parameters may be the stacked tensors of all agents: a ``flatten`` callable (for agent ``i``,
 ``functools.partial(uavcb.policies.stacked.agent_rows, agent=i)``) selects the flat sub-vector
 that is updated, so gradients and Fisher-vector products live in that agent's parameter space.
-Compute agent ``i``'s losses with ``StackedModule.forward_agent`` (its rows only): the result is
-the same, and each Fisher-vector product costs one agent's network instead of all of them
-(~25x faster for 16 agents).
+HATRPO evaluates agent ``i`` alone on its own flat vector
+(:class:`~uavcb.policies.actor.AgentLinearisation`): each Fisher-vector product then costs one
+agent's network instead of all of them.
 """
 
 from __future__ import annotations
@@ -160,50 +160,39 @@ def fisher_vector_product(
 
 
 def gauss_newton_fvp(
-    output: Tensor,
+    jvp: Callable[[Tensor], Tensor],
+    vjp: Callable[[Tensor], Tensor],
     fisher: Tensor,
-    params: Sequence[Tensor],
     damping: float,
-    flatten: Flatten = flat_concat,
 ) -> Callable[[Tensor], Tensor]:
     """Damped Fisher-vector product in Gauss-Newton form, ``v -> (J^T F J / B + damping I) v``.
 
     At the old policy the Hessian of the mean KL is exactly ``J^T F J / B``, with ``J`` the
     Jacobian of the distribution parameters with respect to the network parameters and ``F`` the
     distribution's Fisher information (closed form, :meth:`DistributionHead.fisher`). The product
-    needs two first-order passes through the network (``J v`` by the double-vjp trick, then
-    ``J^T (F J v)``) instead of a second derivative of the KL, which for the Beta head runs
-    through digamma/trigamma graphs: it is the same matrix at a fraction of the cost.
+    needs one forward-mode and one reverse-mode product with ``J``
+    (:class:`~uavcb.policies.actor.AgentLinearisation`) instead of a second derivative of the KL,
+    which for the Beta head runs through digamma/trigamma graphs: the same matrix at a fraction
+    of the cost.
 
     Args:
-        output: ``[B, ..., 2]`` distribution parameters with their graph to ``params``.
-        fisher: ``[B, ..., 2, 2]`` Fisher information at ``output`` (detached).
-        params: leaf tensors the policy depends on.
+        jvp: ``v [n] -> J v [B, ..., 2]``.
+        vjp: ``u [B, ..., 2] -> J^T u [n]``.
+        fisher: ``[B, ..., 2, 2]`` Fisher information at the old distribution parameters.
         damping: Tikhonov term, ``>= 0``.
-        flatten: selection of the optimised flat vector.
 
     Returns:
         ``v [n] -> (H + damping I) v [n]``.
     """
     if damping < 0.0:
         raise ValueError(f"damping={damping}: must be >= 0")
-    batch = output.shape[0]
-    probe = torch.zeros_like(output, requires_grad=True)
-    transpose_probe = flatten(
-        torch.autograd.grad(
-            output, params, grad_outputs=probe, create_graph=True, materialize_grads=True
-        )
-    )
+    weight = fisher / fisher.shape[0]  # F / B
 
     def fvp(vector: Tensor) -> Tensor:
-        (jacobian_vector,) = torch.autograd.grad(
-            transpose_probe @ vector, probe, retain_graph=True
-        )  # J v
-        weighted = (fisher @ jacobian_vector.unsqueeze(-1)).squeeze(-1) / batch  # F J v / B
-        product = torch.autograd.grad(
-            output, params, grad_outputs=weighted, retain_graph=True, materialize_grads=True
-        )  # J^T F J v / B
-        return flatten(product) + damping * vector
+        jacobian_vector = jvp(vector)  # J v
+        # F J v / B: 2 x 2 blocks, as a broadcast product (a batched matmul is ~5x slower)
+        weighted = (weight * jacobian_vector.unsqueeze(-2)).sum(dim=-1)
+        return vjp(weighted) + damping * vector  # J^T F J v / B + damping v
 
     return fvp
 

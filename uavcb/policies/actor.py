@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from functools import cached_property
 
 import torch
 from torch import Tensor
@@ -10,7 +11,7 @@ from torch import Tensor
 from uavcb.policies.heads import make_head
 from uavcb.policies.stacked import StackedMLP, StackedModule
 
-__all__ = ["StackedActor"]
+__all__ = ["StackedActor", "AgentLinearisation"]
 
 
 class StackedActor(StackedModule):
@@ -20,8 +21,7 @@ class StackedActor(StackedModule):
     :class:`~uavcb.policies.stacked.StackedModule` for the flat per-agent layout used by the
     trust-region step). Distribution parameters are ``[batch, n_agents, act_dim, 2]``; store them
     detached as the old policy and pass them back to :meth:`kl`. For one agent's update,
-    ``head.log_prob(forward_agent(i, obs[:, i:i+1]), actions[:, i:i+1])`` and
-    ``head.kl(old[:, i:i+1], forward_agent(i, obs[:, i:i+1]))`` evaluate agent ``i`` alone.
+    :class:`AgentLinearisation` evaluates agent ``i`` alone, with its Jacobian.
 
     Args:
         n_agents: number of agents (``1``: one policy shared by all agents).
@@ -56,6 +56,21 @@ class StackedActor(StackedModule):
             output_gain=output_gain,
             generator=generator,
         )
+
+    def split_agent_params(self, flat: Tensor) -> tuple[list[Tensor], list[tuple[Tensor, Tensor]]]:
+        """Views of one agent's flat parameters (layout of :meth:`flat_agent_params`).
+
+        Returns:
+            The head's parameter rows and the MLP's ``(weight [in, out], bias [out])`` layers.
+        """
+        shapes = [parameter.shape[1:] for parameter in self.parameters()]
+        views = [
+            chunk.view(shape)
+            for chunk, shape in zip(flat.split([s.numel() for s in shapes]), shapes, strict=True)
+        ]
+        n_own = len(list(self.head.parameters()))
+        body = views[n_own:]
+        return views[:n_own], list(zip(body[0::2], body[1::2], strict=True))
 
     def forward(self, obs: Tensor) -> Tensor:
         """Distribution parameters ``[batch, n_agents, act_dim, 2]`` of observations
@@ -101,3 +116,65 @@ class StackedActor(StackedModule):
             old_params: ``[batch, n_agents, act_dim, 2]`` detached parameters of the old policy.
         """
         return self.head.kl(old_params, self(obs))
+
+
+class AgentLinearisation:
+    """One agent's policy on a fixed batch at flat parameters ``theta``, with its Jacobian.
+
+    The trust-region step of agent ``i`` (HATRPO, paper Eq. 20-21) needs the distribution
+    parameters ``p(theta) [batch, act_dim, 2]`` and products with their Jacobian
+    ``J = dp / dtheta``: ``J v`` (forward mode) and ``J^T u`` (reverse mode). They are written out
+    for the ReLU MLP (``h_k = relu(h_{k-1} W_k + b_k)``, so ``dh_k = m_k (h_{k-1} dW_k + db_k +
+    dh_{k-1} W_k)`` with ``m_k`` the ReLU mask) and the head (:meth:`DistributionHead.agent_jvp`),
+    on that agent's weights alone: no autograd graph and ~10 small matmuls per product, about
+    half the cost of double back-propagation. ``theta`` may require gradients: then ``params``
+    carries its autograd graph (for the KL-Hessian Fisher-vector product).
+
+    Args:
+        actor: the stacked actor (ReLU hidden layers).
+        obs: ``[batch, obs_dim]`` the agent's observations.
+        theta: ``[n_agent_params]`` the agent's flat parameters (:meth:`flat_agent_params`).
+    """
+
+    def __init__(self, actor: StackedActor, obs: Tensor, theta: Tensor) -> None:
+        self.actor, self.head = actor, actor.head
+        self.own, self.layers = actor.split_agent_params(theta)
+        self.inputs: list[Tensor] = []
+        """Input of each layer, ``[batch, in_k]``."""
+        h = obs
+        for weight, bias in self.layers[:-1]:
+            self.inputs.append(h)
+            h = torch.relu(torch.addmm(bias, h, weight))
+        self.inputs.append(h)
+        weight, bias = self.layers[-1]
+        self.raw = torch.addmm(bias, h, weight)
+        """``[batch, n_inputs]`` MLP output."""
+        self.params = self.head.agent_forward(self.raw, self.own)
+        """``[batch, act_dim, 2]`` distribution parameters."""
+
+    @cached_property
+    def masks(self) -> list[Tensor]:
+        """ReLU mask of each hidden layer (0 or 1 in the float dtype), ``[batch, out_k]``."""
+        return [(h > 0).to(h.dtype) for h in self.inputs[1:]]
+
+    def jvp(self, vector: Tensor) -> Tensor:
+        """``J v``: ``[n_agent_params] -> [batch, act_dim, 2]``."""
+        own_tangent, tangents = self.actor.split_agent_params(vector)
+        (d_weight, d_bias), *deeper = tangents
+        tangent = torch.addmm(d_bias, self.inputs[0], d_weight)
+        for k, ((d_weight, d_bias), (weight, _)) in enumerate(
+            zip(deeper, self.layers[1:], strict=True), start=1
+        ):
+            tangent = tangent * self.masks[k - 1]  # dh_{k-1}
+            tangent = torch.addmm(d_bias, self.inputs[k], d_weight).addmm_(tangent, weight)
+        return self.head.agent_jvp(self.raw, self.params, tangent, own_tangent)
+
+    def vjp(self, cotangent: Tensor) -> Tensor:
+        """``J^T u``: ``[batch, act_dim, 2] -> [n_agent_params]`` (flat layout)."""
+        u, own_grads = self.head.agent_vjp(self.raw, self.params, cotangent)
+        grads: list[Tensor] = []
+        for k in reversed(range(len(self.layers))):
+            grads += [u.sum(dim=0), self.inputs[k].T @ u]  # bias, weight of layer k
+            if k:
+                u = (u @ self.layers[k][0].T) * self.masks[k - 1]
+        return torch.cat([grad.reshape(-1) for grad in (*own_grads, *reversed(grads))])

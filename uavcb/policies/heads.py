@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 
 import torch
 from torch import Tensor, nn
@@ -90,6 +91,38 @@ class DistributionHead(nn.Module, ABC):
         the Gauss-Newton form ``H = J^T F J`` of the Fisher-vector product.
         """
 
+    @abstractmethod
+    def agent_forward(self, raw: Tensor, own: Sequence[Tensor]) -> Tensor:
+        """:meth:`forward` of one agent from its own parameter rows.
+
+        Args:
+            raw: ``[batch, n_inputs]`` that agent's MLP output.
+            own: that agent's rows of the head's parameters, in ``parameters()`` order.
+
+        Returns:
+            ``[batch, act_dim, 2]`` distribution parameters.
+        """
+
+    @abstractmethod
+    def agent_jvp(
+        self, raw: Tensor, params: Tensor, raw_tangent: Tensor, own_tangent: Sequence[Tensor]
+    ) -> Tensor:
+        """Forward-mode derivative of :meth:`agent_forward` at ``raw``: ``[batch, act_dim, 2]``.
+
+        Args:
+            raw: ``[batch, n_inputs]`` the point; ``params`` its :meth:`agent_forward`.
+            raw_tangent: ``[batch, n_inputs]`` tangent of ``raw``.
+            own_tangent: tangents of the agent's head parameters.
+        """
+
+    @abstractmethod
+    def agent_vjp(
+        self, raw: Tensor, params: Tensor, cotangent: Tensor
+    ) -> tuple[Tensor, list[Tensor]]:
+        """Reverse-mode derivative of :meth:`agent_forward`: cotangent ``[batch, act_dim, 2]`` ->
+        (``[batch, n_inputs]`` cotangent of ``raw``, gradients of the agent's head parameters).
+        """
+
 
 def _log_beta_function(alpha: Tensor, beta: Tensor) -> Tensor:
     """``log B(alpha, beta) = lgamma(alpha) + lgamma(beta) - lgamma(alpha + beta)``."""
@@ -127,6 +160,22 @@ class BetaHead(DistributionHead):
     def forward(self, raw: Tensor) -> Tensor:
         """``softplus(raw) + 1`` reshaped to ``[batch, n_agents, act_dim, 2]`` = (alpha, beta)."""
         return F.softplus(raw.unflatten(-1, (self.act_dim, 2))) + 1.0
+
+    def agent_forward(self, raw: Tensor, own: Sequence[Tensor]) -> Tensor:
+        """As :meth:`forward` (the Beta head has no parameters of its own)."""
+        return self(raw)
+
+    def agent_jvp(
+        self, raw: Tensor, params: Tensor, raw_tangent: Tensor, own_tangent: Sequence[Tensor]
+    ) -> Tensor:
+        """``sigmoid(raw) * raw_tangent``: softplus' derivative, element by element."""
+        return (torch.sigmoid(raw) * raw_tangent).unflatten(-1, (self.act_dim, 2))
+
+    def agent_vjp(
+        self, raw: Tensor, params: Tensor, cotangent: Tensor
+    ) -> tuple[Tensor, list[Tensor]]:
+        """``sigmoid(raw) * cotangent`` and no head parameters."""
+        return torch.sigmoid(raw) * cotangent.flatten(-2), []
 
     def log_prob(self, params: Tensor, actions: Tensor) -> Tensor:
         """``sum_d (alpha-1) log x + (beta-1) log(1-x) - log B(alpha, beta)``, ``x`` clamped."""
@@ -218,6 +267,24 @@ class GaussianHead(DistributionHead):
         """``(ACTION_CENTRE + raw, exp(log_std))`` stacked to ``[batch, n_agents, act_dim, 2]``."""
         mean = ACTION_CENTRE + raw
         return torch.stack((mean, self.log_std.exp().expand_as(mean)), dim=-1)
+
+    def agent_forward(self, raw: Tensor, own: Sequence[Tensor]) -> Tensor:
+        """``(ACTION_CENTRE + raw, exp(log_std_i))`` for one agent's ``log_std_i = own[0]``."""
+        mean = ACTION_CENTRE + raw
+        return torch.stack((mean, own[0].exp().expand_as(mean)), dim=-1)
+
+    def agent_jvp(
+        self, raw: Tensor, params: Tensor, raw_tangent: Tensor, own_tangent: Sequence[Tensor]
+    ) -> Tensor:
+        """``(raw_tangent, std * log_std_tangent)``."""
+        std = params[..., 1]
+        return torch.stack((raw_tangent, std * own_tangent[0]), dim=-1)
+
+    def agent_vjp(
+        self, raw: Tensor, params: Tensor, cotangent: Tensor
+    ) -> tuple[Tensor, list[Tensor]]:
+        """Mean cotangent to ``raw``; ``sum_batch cotangent_std * std`` to ``log_std_i``."""
+        return cotangent[..., 0], [(cotangent[..., 1] * params[..., 1]).sum(dim=0)]
 
     def log_prob(self, params: Tensor, actions: Tensor) -> Tensor:
         """``sum_d -(x - mu)^2 / (2 sigma^2) - log sigma - log(2 pi) / 2``."""

@@ -6,11 +6,10 @@ Python loop over agents. With ``n_agents == 1`` the single network is shared by 
 (MAPPO-style parameter sharing): the agents are folded into the batch.
 
 The trust-region update of agent ``i`` (HATRPO, paper Eq. 20,
-``eq:closed_form_policy_update_of_HATRPO``) differentiates a loss of agent ``i`` alone with
-respect to the full stacked tensors; the rows of the other agents then hold zero gradient, and
-:func:`agent_rows` slices row ``i`` out into a flat vector.
+``eq:closed_form_policy_update_of_HATRPO``) works on agent ``i``'s parameters as one flat vector:
+:func:`agent_rows` slices row ``i`` of every stacked tensor (or of its gradient) out into it, and
 :meth:`StackedModule.flat_agent_params` / :meth:`StackedModule.set_flat_agent_params` read and
-write agent ``i``'s parameters in the same flat layout.
+write agent ``i``'s parameters in that layout.
 """
 
 from __future__ import annotations
@@ -21,7 +20,6 @@ from typing import cast
 
 import torch
 from torch import Tensor, nn
-from torch.func import functional_call
 
 __all__ = ["agent_rows", "StackedModule", "StackedLinear", "StackedMLP"]
 
@@ -73,49 +71,6 @@ class StackedModule(nn.Module):
                 row = parameter[agent]
                 row.copy_(flat[offset : offset + row.numel()].view_as(row))
                 offset += row.numel()
-
-    def agent_params(self, agent: int) -> dict[str, Tensor]:
-        """Row ``agent`` of every parameter as a ``[1, ...]`` view of the stacked leaf, by name.
-
-        The views are differentiable: a loss computed from them back-propagates into row
-        ``agent`` of the stacked parameters only.
-        """
-        return {name: parameter[agent : agent + 1] for name, parameter in self.named_parameters()}
-
-    def agent_leaves(self, agent: int) -> dict[str, Tensor]:
-        """Row ``agent`` of every parameter as fresh ``[1, ...]`` leaves requiring gradients.
-
-        Differentiating :meth:`forward_agent` with respect to these leaves (instead of the
-        stacked parameters) never touches the other agents' rows: about a third cheaper per
-        backward pass in the trust-region step.
-        """
-        return {
-            name: tensor.detach().clone().requires_grad_()
-            for name, tensor in self.agent_params(agent).items()
-        }
-
-    def forward_agent(
-        self, agent: int, x: Tensor, params: dict[str, Tensor] | None = None
-    ) -> Tensor:
-        """``forward`` of agent ``agent`` alone, at ``1 / n_agents`` of the cost of all agents.
-
-        Runs the module with :meth:`agent_params` (or the given ``params``, e.g. from
-        :meth:`agent_leaves`) substituted (``torch.func.functional_call``), so the trust-region
-        step of one agent (HATRPO, Eq. 20) neither computes nor back-propagates through the
-        other agents' networks. Gradients with respect to the stacked parameters are zero
-        outside row ``agent``.
-
-        Args:
-            agent: agent index in ``[0, n_agents)`` (``0`` for a shared network).
-            x: that agent's inputs, ``[batch, 1, ...]`` (the agent axis kept).
-            params: ``[1, ...]`` tensors by parameter name replacing row ``agent``.
-
-        Returns:
-            ``forward``'s output for that agent, ``[batch, 1, ...]``.
-        """
-        if x.shape[1] != 1:
-            raise ValueError(f"x.shape={tuple(x.shape)}: expected [batch, 1, ...]")
-        return functional_call(self, self.agent_params(agent) if params is None else params, (x,))
 
 
 class StackedLinear(StackedModule):
@@ -201,8 +156,8 @@ class StackedMLP(StackedModule):
 
         Args:
             x: ``[batch, n_agents, in_features]``. With one row of weights (a shared network,
-                ``n_agents == 1``, or one agent's rows in :meth:`StackedModule.forward_agent`) any
-                number of agents is accepted and all go through the same weights.
+                ``n_agents == 1``) any number of agents is accepted and all go through the same
+                weights.
 
         Returns:
             ``[batch, n_agents, out_features]``.
