@@ -1,5 +1,6 @@
-"""Pieces shared by the on-policy learners: value normalisation, the clipped value loss,
-per-agent gradient clipping and the critic update.
+"""Pieces shared by the learners: the hyperparameters they share (:class:`NetworkConfig`,
+:class:`OnPolicyConfig`), the on-policy update frame (:class:`OnPolicyLearner`), value
+normalisation, the clipped value loss, per-agent gradient clipping and the critic update.
 
 With one-slot episodes the return of agent i is its reward ``r_i``, so the value target is the
 reward itself and the advantage is ``A_i = r_i - V_i(s_i)``.
@@ -8,14 +9,25 @@ reward itself and the advantage is ``A_i = r_i - V_i(s_i)``.
 from __future__ import annotations
 
 import math
+import time
+from abc import abstractmethod
+from dataclasses import dataclass
 from typing import Any
 
 import torch
 from torch import Tensor, nn
 
+from uavcb.algos.base import CheckpointMixin, PolicyOutput, Rollout
+from uavcb.policies.actor import StackedActor
+from uavcb.policies.critic import StackedCritic
+from uavcb.policies.heads import HEADS
 from uavcb.policies.stacked import StackedModule
+from uavcb.validation import check_choice, check_non_negative, check_positive, check_widths
 
 __all__ = [
+    "NetworkConfig",
+    "OnPolicyConfig",
+    "OnPolicyLearner",
     "OPTIMIZERS",
     "ValueNormalizer",
     "clipped_value_loss",
@@ -33,6 +45,48 @@ OPTIMIZERS: dict[str, type[torch.optim.Optimizer]] = {
     "rmsprop": torch.optim.RMSprop,
 }
 """Critic optimisers by name (paper Fig. 9a compares these four)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class NetworkConfig:
+    """The networks every learner builds: stacked per-agent MLPs (paper Sec. 5.1)."""
+
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    """Hidden widths of actors and critics (paper: 2 x 64 ReLU; Lowe et al.: 2 x 64)."""
+    actor_output_gain: float = 0.01
+    """Orthogonal-init gain of the actor output layer (Table II; Yu et al.: 0.01): initial
+    actions near the centre of the box, barely dependent on the input."""
+
+    def __post_init__(self) -> None:
+        check_widths(self, "hidden_sizes")
+        check_positive(self, "actor_output_gain")
+
+
+@dataclass(frozen=True, kw_only=True)
+class OnPolicyConfig(NetworkConfig):
+    """What the on-policy learners (HATRPO, MAPPO / IPPO) share: the action distribution and the
+    critic's regression (HARL's and Yu et al.'s defaults agree on every value here)."""
+
+    policy: str = "beta"
+    """Action distribution: 'beta' (HATRPO-UCB) or 'gaussian' (HATRPO, MAPPO, IPPO)."""
+    gaussian_init_std: float = 0.25
+    """Initial standard deviation of the Gaussian policy [action units]."""
+    value_clip: float = 0.2
+    """Clip parameter of the value loss (Table II; Yu et al.: 0.2)."""
+    huber_delta: float = 10.0
+    """Huber width of the value loss; 0 = squared error (HARL, Yu et al.: 10)."""
+    max_grad_norm: float = 10.0
+    """Max gradient norm of each network (a shared one as a whole; Table II, Yu et al.: 10)."""
+    value_normalization: bool = True
+    """Regress normalised value targets (HARL's and Yu et al.'s ValueNorm)."""
+    normalize_advantages: bool = True
+    """Standardise advantages over the batch (per network: pooled when shared)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_choice(self, "policy", HEADS)
+        check_positive(self, "gaussian_init_std", "max_grad_norm")
+        check_non_negative(self, "value_clip", "huber_delta")
 
 
 def make_optimizer(name: str, parameters: Any, lr: float) -> torch.optim.Optimizer:
@@ -225,3 +279,126 @@ def fit_critic(
             optimizer.step()
             losses.append(float(per_agent.detach().mean()))
     return {"value_loss": sum(losses) / len(losses), "critic_grad_norm": sum(norms) / len(norms)}
+
+
+class OnPolicyLearner(CheckpointMixin):
+    """The frame of an on-policy update on one-slot episodes, shared by HATRPO and PPO.
+
+    ``update``: the critic's values give the advantages ``A = r - V`` and the normalised targets
+    (:func:`one_slot_advantages`), the subclass's actor step uses the advantages, then the critic
+    regresses the targets (:func:`fit_critic`). A subclass builds its networks with
+    :meth:`_build`, says what its critic reads (:meth:`_critic_batch`) and steps its actor
+    (:meth:`_update_actor`).
+    """
+
+    config: OnPolicyConfig
+    generator: torch.Generator
+    critic_epochs: int
+    """Critic passes over each batch."""
+    critic_minibatches: int
+    """Critic minibatches per pass."""
+
+    def _build(
+        self,
+        n_networks: int,
+        actor_inputs: int,
+        critic_inputs: int,
+        *,
+        action_dim: int,
+        critic_optimizer: str,
+        critic_lr: float,
+        critic_epochs: int,
+        critic_minibatches: int,
+        seed: int,
+        device: torch.device | str,
+        dtype: torch.dtype,
+    ) -> None:
+        """Stacked actor and critic of ``n_networks`` rows, value statistics, critic optimiser
+        and schedule, and the sampling generator (seeded ``seed + 1``; the weights from
+        ``seed``)."""
+        cfg = self.config
+        self.critic_epochs, self.critic_minibatches = critic_epochs, critic_minibatches
+        self.device = torch.device(device)
+        init = torch.Generator().manual_seed(seed)
+        head_options = {"init_std": cfg.gaussian_init_std} if cfg.policy == "gaussian" else {}
+        self.actor = StackedActor(
+            n_networks,
+            actor_inputs,
+            action_dim,
+            cfg.policy,
+            cfg.hidden_sizes,
+            cfg.actor_output_gain,
+            head_options=head_options,
+            generator=init,
+        )
+        self.critic = StackedCritic(n_networks, critic_inputs, cfg.hidden_sizes, generator=init)
+        self.actor.to(device=self.device, dtype=dtype)
+        self.critic.to(device=self.device, dtype=dtype)
+        self.value_normalizer = ValueNormalizer(n_networks).to(self.device)
+        self.critic_optimizer = make_optimizer(
+            critic_optimizer, self.critic.parameters(), critic_lr
+        )
+        self.generator = torch.Generator(device=self.device).manual_seed(seed + 1)
+
+    def actor_input(self, obs: Tensor) -> Tensor:
+        """What the actor reads for observations ``obs [B, N, O]`` (the observations)."""
+        return obs
+
+    @torch.no_grad()
+    def act(self, obs: Tensor, state: Tensor, deterministic: bool = False) -> PolicyOutput:
+        """Sample (or take the mean of) each agent's policy at ``obs [B, N, O]``."""
+        inputs = self.actor_input(obs)
+        if deterministic:
+            actions = self.actor.deterministic(inputs)
+            return PolicyOutput(
+                actions, torch.zeros(actions.shape[:-1], dtype=actions.dtype, device=actions.device)
+            )
+        actions, log_prob = self.actor.sample(inputs, self.generator)
+        return PolicyOutput(actions, log_prob)
+
+    @abstractmethod
+    def _critic_batch(self, rollout: Rollout) -> tuple[Tensor, Tensor]:
+        """The critic's inputs ``[M, G, D]`` and the returns ``[M, G]`` it regresses."""
+
+    @abstractmethod
+    def _update_actor(self, rollout: Rollout, advantages: Tensor) -> dict[str, float]:
+        """The actor step on ``advantages [M, G]``; returns named statistics."""
+
+    def update(self, rollout: Rollout) -> dict[str, float]:
+        """One iteration: values -> advantages -> actor step -> critic epochs.
+
+        Returns:
+            the actor's and the critic's statistics and the timers ``timers/actor_update_s``,
+            ``timers/critic_update_s``.
+        """
+        cfg = self.config
+        tick = time.perf_counter()
+        value_input, returns = self._critic_batch(rollout)  # one slot: return = reward
+        with torch.no_grad():
+            advantages, targets = one_slot_advantages(
+                self.critic(value_input),
+                returns,
+                self.value_normalizer if cfg.value_normalization else None,
+                cfg.normalize_advantages,
+            )
+        actor_stats = self._update_actor(rollout, advantages)
+        tock = time.perf_counter()
+        critic_stats = fit_critic(
+            self.critic,
+            self.critic_optimizer,
+            value_input,
+            targets,
+            epochs=self.critic_epochs,
+            minibatches=self.critic_minibatches,
+            value_clip=cfg.value_clip,
+            huber_delta=cfg.huber_delta or None,
+            max_grad_norm=cfg.max_grad_norm,
+            generator=self.generator,
+        )
+        done = time.perf_counter()
+        return {
+            **actor_stats,
+            **critic_stats,
+            "timers/actor_update_s": tock - tick,
+            "timers/critic_update_s": done - tock,
+        }

@@ -20,20 +20,13 @@ slot, so the return is the reward and ``A_i = r_i - V_i(s_i)``.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
-from uavcb.algos.base import CheckpointMixin, EnvSpec, PolicyOutput, Rollout
-from uavcb.algos.common import (
-    OPTIMIZERS,
-    ValueNormalizer,
-    fit_critic,
-    make_optimizer,
-    one_slot_advantages,
-)
+from uavcb.algos.base import EnvSpec, Rollout
+from uavcb.algos.common import OPTIMIZERS, OnPolicyConfig, OnPolicyLearner
 from uavcb.algos.trust_region import (
     LineSearchResult,
     backtracking_line_search,
@@ -41,32 +34,20 @@ from uavcb.algos.trust_region import (
     gauss_newton_fvp,
     natural_step,
 )
-from uavcb.policies.actor import AgentLinearisation, StackedActor
-from uavcb.policies.critic import StackedCritic
-from uavcb.policies.heads import HEADS
-from uavcb.validation import (
-    check_choice,
-    check_int,
-    check_non_negative,
-    check_positive,
-    check_widths,
-)
+from uavcb.policies.actor import AgentLinearisation
+from uavcb.validation import check_choice, check_int, check_non_negative, check_positive
 
 __all__ = ["HATRPOConfig", "HATRPO"]
 
 
 @dataclass(frozen=True, kw_only=True)
-class HATRPOConfig:
-    """HATRPO(-UCB) hyperparameters; defaults from the paper (Sec. 5.1, Table II) and HARL."""
+class HATRPOConfig(OnPolicyConfig):
+    """HATRPO(-UCB) hyperparameters; defaults from the paper (Sec. 5.1, Table II) and HARL.
 
-    policy: str = "beta"
-    """Action distribution: 'beta' (HATRPO-UCB) or 'gaussian' (HATRPO)."""
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    """Hidden widths of actors and critics (paper: 2 x 64 ReLU)."""
-    actor_output_gain: float = 0.01
-    """Orthogonal-init gain of the actor output layer (Table II)."""
-    gaussian_init_std: float = 0.25
-    """Initial standard deviation of the Gaussian policy (action units)."""
+    The networks, the action distribution and the critic's regression are
+    :class:`~uavcb.algos.common.OnPolicyConfig`'s fields.
+    """
+
     max_kl: float = 0.001
     """KL threshold delta of the trust region (Sec. 5.1)."""
     cg_iterations: int = 10
@@ -81,7 +62,8 @@ class HATRPOConfig:
     accept_ratio: float = 0.5
     """Accept ratio of loss improvement (Table II)."""
     backtrack_decay: float = 0.5
-    """Step fraction decay between line-search steps (HARL default)."""
+    """Step fraction decay between line-search steps (the original TRPO's 0.5; HARL's hatrpo.yaml
+    sets backtrack_coeff 0.8, see docs/assumptions.md)."""
     critic_optimizer: str = "adam"
     """Critic optimiser: adam, sgd, adagrad or rmsprop (Fig. 9a)."""
     critic_lr: float = 0.005
@@ -90,32 +72,19 @@ class HATRPOConfig:
     """Critic passes over each batch (HARL default)."""
     critic_minibatches: int = 1
     """Critic minibatches per pass (HARL default)."""
-    value_clip: float = 0.2
-    """Clip parameter of the value loss (Table II)."""
-    huber_delta: float = 10.0
-    """Huber width of the value loss; 0 = squared error (HARL default 10)."""
-    max_grad_norm: float = 10.0
-    """Max norm of each critic's gradient (Table II)."""
-    value_normalization: bool = True
-    """Regress normalised value targets (HARL's ValueNorm)."""
-    normalize_advantages: bool = True
-    """Standardise advantages over the batch, per agent (HARL default)."""
 
     def __post_init__(self) -> None:
-        check_choice(self, "policy", HEADS)
+        super().__post_init__()
         check_choice(self, "critic_optimizer", OPTIMIZERS)
         check_choice(self, "fvp", ("gauss_newton", "autograd"))
-        check_widths(self, "hidden_sizes")
-        check_positive(
-            self, "actor_output_gain", "gaussian_init_std", "max_kl", "critic_lr", "max_grad_norm"
-        )
+        check_positive(self, "max_kl", "critic_lr")
         check_int(self, "cg_iterations", "line_search_steps", "critic_epochs", "critic_minibatches")
-        check_non_negative(self, "fvp_damping", "accept_ratio", "value_clip", "huber_delta")
+        check_non_negative(self, "fvp_damping", "accept_ratio")
         if not 0 < self.backtrack_decay < 1:
             raise ValueError(f"backtrack_decay must be in (0, 1), got {self.backtrack_decay!r}")
 
 
-class HATRPO(CheckpointMixin):
+class HATRPO(OnPolicyLearner):
     """Per-agent actors and critics (stacked weights) trained by sequential trust-region steps.
 
     Args:
@@ -137,83 +106,28 @@ class HATRPO(CheckpointMixin):
         dtype: torch.dtype = torch.float32,
     ) -> None:
         self.spec, self.config = spec, config
-        self.device = torch.device(device)
-        init = torch.Generator().manual_seed(seed)
-        head_options = {"init_std": config.gaussian_init_std} if config.policy == "gaussian" else {}
-        self.actor = StackedActor(
+        self._build(
             spec.num_agents,
             spec.obs_dim,
-            spec.action_dim,
-            config.policy,
-            config.hidden_sizes,
-            config.actor_output_gain,
-            head_options=head_options,
-            generator=init,
+            spec.state_dim,
+            action_dim=spec.action_dim,
+            critic_optimizer=config.critic_optimizer,
+            critic_lr=config.critic_lr,
+            critic_epochs=config.critic_epochs,
+            critic_minibatches=config.critic_minibatches,
+            seed=seed,
+            device=device,
+            dtype=dtype,
         )
-        self.critic = StackedCritic(
-            spec.num_agents, spec.state_dim, config.hidden_sizes, generator=init
-        )
-        self.actor.to(device=self.device, dtype=dtype)
-        self.critic.to(device=self.device, dtype=dtype)
-        self.value_normalizer = ValueNormalizer(spec.num_agents).to(self.device)
-        self.critic_optimizer = make_optimizer(
-            config.critic_optimizer, self.critic.parameters(), config.critic_lr
-        )
-        self.generator = torch.Generator(device=self.device).manual_seed(seed + 1)
         self.last_permutation: Tensor | None = None
         self.last_compound_ratios: list[Tensor] = []
 
-    # ------------------------------------------------------------------ acting
-    @torch.no_grad()
-    def act(self, obs: Tensor, state: Tensor, deterministic: bool = False) -> PolicyOutput:
-        """Sample (or take the mean of) each agent's policy at ``obs [B, N, O]``."""
-        if deterministic:
-            actions = self.actor.deterministic(obs)
-            return PolicyOutput(
-                actions, torch.zeros(actions.shape[:-1], dtype=actions.dtype, device=actions.device)
-            )
-        actions, log_prob = self.actor.sample(obs, self.generator)
-        return PolicyOutput(actions, log_prob)
-
     # ------------------------------------------------------------------ learning
-    def update(self, rollout: Rollout) -> dict[str, float]:
-        """One HATRPO iteration: critics' values -> advantages -> sequential actor steps -> critics.
+    def _critic_batch(self, rollout: Rollout) -> tuple[Tensor, Tensor]:
+        """Each agent's critic reads its global state ``[B, N, S]``; returns ``[B, N]``."""
+        return rollout.state, rollout.reward
 
-        Returns:
-            named statistics (KL, step fractions, acceptance, surrogate gains, value loss, timers).
-        """
-        cfg = self.config
-        tick = time.perf_counter()
-        with torch.no_grad():
-            advantages, targets = one_slot_advantages(
-                self.critic(rollout.state),
-                rollout.reward,
-                self.value_normalizer if cfg.value_normalization else None,
-                cfg.normalize_advantages,
-            )
-        actor_stats = self._update_actors(rollout, advantages)
-        tock = time.perf_counter()
-        critic_stats = fit_critic(
-            self.critic,
-            self.critic_optimizer,
-            rollout.state,
-            targets,
-            epochs=cfg.critic_epochs,
-            minibatches=cfg.critic_minibatches,
-            value_clip=cfg.value_clip,
-            huber_delta=cfg.huber_delta or None,
-            max_grad_norm=cfg.max_grad_norm,
-            generator=self.generator,
-        )
-        done = time.perf_counter()
-        return {
-            **actor_stats,
-            **critic_stats,
-            "timers/actor_update_s": tock - tick,
-            "timers/critic_update_s": done - tock,
-        }
-
-    def _update_actors(self, rollout: Rollout, advantages: Tensor) -> dict[str, float]:
+    def _update_actor(self, rollout: Rollout, advantages: Tensor) -> dict[str, float]:
         """Sequential trust-region steps in a random agent order (Algorithm 1, Eq. 19-22)."""
         head = self.actor.head
         with torch.no_grad():

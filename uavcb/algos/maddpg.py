@@ -31,7 +31,7 @@ import torch
 from torch import Tensor
 
 from uavcb.algos.base import CheckpointMixin, EnvSpec, PolicyOutput, Rollout
-from uavcb.algos.common import clip_grad_norm_per_agent
+from uavcb.algos.common import NetworkConfig, clip_grad_norm_per_agent
 from uavcb.algos.replay import ReplayBuffer
 from uavcb.policies.stacked import StackedMLP, StackedModule
 from uavcb.validation import (
@@ -40,7 +40,6 @@ from uavcb.validation import (
     check_non_negative,
     check_positive,
     check_unit,
-    check_widths,
 )
 
 __all__ = ["CRITIC_INPUTS", "MADDPGConfig", "MADDPG", "td_target", "soft_update"]
@@ -51,14 +50,11 @@ agent's own global state."""
 
 
 @dataclass(frozen=True, kw_only=True)
-class MADDPGConfig:
+class MADDPGConfig(NetworkConfig):
     """MADDPG hyperparameters; sources in the comments (Lowe et al. 2017 = the MADDPG paper and
-    its code ``openai/maddpg``; DDPG = Lillicrap et al. 2016)."""
+    its code ``openai/maddpg``; DDPG = Lillicrap et al. 2016). The networks are
+    :class:`~uavcb.algos.common.NetworkConfig`'s fields."""
 
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    """Hidden widths of actors and critics (Lowe et al.: 2 x 64 ReLU; the paper's 2 x 64)."""
-    actor_output_gain: float = 0.01
-    """Orthogonal-init gain of the actor output layer: initial actions ~0.5 (as HATRPO)."""
     actor_lr: float = 1e-4
     """Adam learning rate of the actors (DDPG 1e-4; Lowe et al. 1e-2 on MPE, unstable here)."""
     critic_lr: float = 1e-3
@@ -87,8 +83,8 @@ class MADDPGConfig:
     """Critic input besides all actions: 'observations' (all o_j, Lowe et al.) or 'state' (s_i)."""
 
     def __post_init__(self) -> None:
-        check_widths(self, "hidden_sizes")
-        check_positive(self, "actor_output_gain", "actor_lr", "critic_lr", "reward_scale")
+        super().__post_init__()
+        check_positive(self, "actor_lr", "critic_lr", "reward_scale")
         check_non_negative(self, "exploration_std", "max_grad_norm")
         check_unit(self, "gamma", "tau")
         check_int(self, "buffer_capacity", "batch_size", "updates_per_epoch")

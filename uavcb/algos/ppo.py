@@ -24,31 +24,20 @@ code); per-agent networks keep them per agent, so each agent is an independent P
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
-from uavcb.algos.base import CheckpointMixin, EnvSpec, PolicyOutput, Rollout
+from uavcb.algos.base import EnvSpec, Rollout
 from uavcb.algos.common import (
     OPTIMIZERS,
-    ValueNormalizer,
+    OnPolicyConfig,
+    OnPolicyLearner,
     clip_grad_norm_per_agent,
-    fit_critic,
     make_optimizer,
-    one_slot_advantages,
 )
-from uavcb.policies.actor import StackedActor
-from uavcb.policies.critic import StackedCritic
-from uavcb.policies.heads import HEADS
-from uavcb.validation import (
-    check_choice,
-    check_int,
-    check_non_negative,
-    check_positive,
-    check_widths,
-)
+from uavcb.validation import check_choice, check_int, check_non_negative, check_positive
 
 __all__ = ["PPOConfig", "PPO", "clipped_surrogate"]
 
@@ -57,11 +46,13 @@ CRITIC_INPUTS = ("state", "observation")
 
 
 @dataclass(frozen=True, kw_only=True)
-class PPOConfig:
+class PPOConfig(OnPolicyConfig):
     """MAPPO / IPPO hyperparameters; defaults from MAPPO's code (Yu et al. 2021; HARL's mappo.yaml).
 
     The paper (Sec. 5.2) says only that its baselines were "tuned continuously"; these are the
-    published defaults, not the paper's (unreported) tuned values.
+    published defaults, not the paper's (unreported) tuned values. The networks, the action
+    distribution and the critic's regression are :class:`~uavcb.algos.common.OnPolicyConfig`'s
+    fields.
     """
 
     policy: str = "gaussian"
@@ -71,12 +62,6 @@ class PPOConfig:
     (IPPO)."""
     critic_input: str = "state"
     """Critic input: 'state' (global state, MAPPO) or 'observation' (local, IPPO)."""
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    """Hidden widths of actors and critics (as HATRPO-UCB: 2 x 64 ReLU)."""
-    actor_output_gain: float = 0.01
-    """Orthogonal-init gain of the actor output layer (Yu et al.: 0.01)."""
-    gaussian_init_std: float = 0.25
-    """Initial standard deviation of the Gaussian policy [action units] (as HATRPO)."""
     clip_ratio: float = 0.2
     """PPO clip eps of the probability ratio (Yu et al.: 0.2)."""
     ppo_epochs: int = 5
@@ -91,37 +76,18 @@ class PPOConfig:
     entropy_coef: float = 0.01
     """Weight c_H of the entropy bonus [1 / nat] (Yu et al. and HARL, continuous tasks too:
     0.01)."""
-    value_clip: float = 0.2
-    """Clip parameter of the value loss (Yu et al.: 0.2)."""
-    huber_delta: float = 10.0
-    """Huber width of the value loss; 0 = squared error (Yu et al.: 10)."""
-    max_grad_norm: float = 10.0
-    """Max gradient norm of each network (a shared one as a whole; Yu et al.: 10)."""
-    value_normalization: bool = True
-    """Regress normalised value targets (Yu et al.'s ValueNorm)."""
-    normalize_advantages: bool = True
-    """Standardise advantages over the batch (per network: pooled when shared)."""
     optimizer: str = "adam"
     """Optimiser of actor and critic: adam, sgd, adagrad or rmsprop."""
 
     def __post_init__(self) -> None:
-        check_choice(self, "policy", HEADS)
+        super().__post_init__()
         check_choice(self, "critic_input", CRITIC_INPUTS)
         check_choice(self, "optimizer", OPTIMIZERS)
         if not isinstance(self.parameter_sharing, bool):
             raise ValueError(f"parameter_sharing must be a bool, got {self.parameter_sharing!r}")
-        check_widths(self, "hidden_sizes")
-        check_positive(
-            self,
-            "actor_output_gain",
-            "gaussian_init_std",
-            "clip_ratio",
-            "actor_lr",
-            "critic_lr",
-            "max_grad_norm",
-        )
+        check_positive(self, "clip_ratio", "actor_lr", "critic_lr")
         check_int(self, "ppo_epochs", "minibatches")
-        check_non_negative(self, "entropy_coef", "value_clip", "huber_delta")
+        check_non_negative(self, "entropy_coef")
 
 
 def clipped_surrogate(ratio: Tensor, advantages: Tensor, clip: float) -> Tensor:
@@ -138,7 +104,7 @@ def clipped_surrogate(ratio: Tensor, advantages: Tensor, clip: float) -> Tensor:
     return torch.minimum(ratio * advantages, ratio.clamp(1.0 - clip, 1.0 + clip) * advantages)
 
 
-class PPO(CheckpointMixin):
+class PPO(OnPolicyLearner):
     """MAPPO (shared networks, agent ids) or IPPO (stacked per-agent networks).
 
     Args:
@@ -161,38 +127,28 @@ class PPO(CheckpointMixin):
         dtype: torch.dtype = torch.float32,
     ) -> None:
         self.spec, self.config = spec, config
-        self.device = torch.device(device)
         self.n_networks = 1 if config.parameter_sharing else spec.num_agents
         """Rows of the stacked networks: 1 (shared by all agents) or N."""
         id_dim = spec.num_agents if config.parameter_sharing else 0
         critic_dim = spec.state_dim if config.critic_input == "state" else spec.obs_dim
-        init = torch.Generator().manual_seed(seed)
-        head_options = {"init_std": config.gaussian_init_std} if config.policy == "gaussian" else {}
-        self.actor = StackedActor(
+        self._build(
             self.n_networks,
             spec.obs_dim + id_dim,
-            spec.action_dim,
-            config.policy,
-            config.hidden_sizes,
-            config.actor_output_gain,
-            head_options=head_options,
-            generator=init,
+            critic_dim + id_dim,
+            action_dim=spec.action_dim,
+            critic_optimizer=config.optimizer,
+            critic_lr=config.critic_lr,
+            critic_epochs=config.ppo_epochs,
+            critic_minibatches=config.minibatches,
+            seed=seed,
+            device=device,
+            dtype=dtype,
         )
-        self.critic = StackedCritic(
-            self.n_networks, critic_dim + id_dim, config.hidden_sizes, generator=init
-        )
-        self.actor.to(device=self.device, dtype=dtype)
-        self.critic.to(device=self.device, dtype=dtype)
         self.agent_ids = torch.eye(spec.num_agents, device=self.device, dtype=dtype)
         """``[N, N]`` one-hot agent ids appended to shared networks' inputs."""
-        self.value_normalizer = ValueNormalizer(self.n_networks).to(self.device)
         self.actor_optimizer = make_optimizer(
             config.optimizer, self.actor.parameters(), config.actor_lr
         )
-        self.critic_optimizer = make_optimizer(
-            config.optimizer, self.critic.parameters(), config.critic_lr
-        )
-        self.generator = torch.Generator(device=self.device).manual_seed(seed + 1)
 
     # ------------------------------------------------------------------ inputs
     def _with_ids(self, x: Tensor) -> Tensor:
@@ -220,80 +176,28 @@ class PPO(CheckpointMixin):
         """
         return x.reshape(-1, self.n_networks, *x.shape[2:])
 
-    # ------------------------------------------------------------------ acting
-    @torch.no_grad()
-    def act(self, obs: Tensor, state: Tensor, deterministic: bool = False) -> PolicyOutput:
-        """Sample (or take the mean of) each agent's policy at ``obs [B, N, O]``."""
-        inputs = self.actor_input(obs)
-        if deterministic:
-            actions = self.actor.deterministic(inputs)
-            return PolicyOutput(
-                actions, torch.zeros(actions.shape[:-1], dtype=actions.dtype, device=actions.device)
-            )
-        actions, log_prob = self.actor.sample(inputs, self.generator)
-        return PolicyOutput(actions, log_prob)
-
     # ------------------------------------------------------------------ learning
-    def update(self, rollout: Rollout) -> dict[str, float]:
-        """One PPO iteration: values -> advantages -> clipped-surrogate epochs -> critic epochs.
+    def _critic_batch(self, rollout: Rollout) -> tuple[Tensor, Tensor]:
+        """The critic's inputs and the returns viewed per network, ``[M, G, ...]`` with
+        ``M = B N / G`` samples of each of the ``G`` networks (:meth:`_per_network`)."""
+        return self._per_network(self.critic_input(rollout)), self._per_network(rollout.reward)
 
-        Every tensor is viewed per network, ``[M, G, ...]`` with ``M = B N / G`` samples of each
-        of the ``G`` networks (:meth:`_per_network`).
-
-        Returns:
-            ``policy_loss``, ``entropy``, ``approx_kl``, ``clip_fraction``, ``value_loss``,
-            ``actor_grad_norm``, ``critic_grad_norm`` and the two update timers.
-        """
-        cfg = self.config
-        tick = time.perf_counter()
-        value_input = self._per_network(self.critic_input(rollout))  # [M, G, S (+N)]
-        returns = self._per_network(rollout.reward)  # [M, G]; one slot: return = reward
-        with torch.no_grad():
-            advantages, targets = one_slot_advantages(
-                self.critic(value_input),
-                returns,
-                self.value_normalizer if cfg.value_normalization else None,
-                cfg.normalize_advantages,
-            )
-        actor_stats = self._update_actor(
-            self._per_network(self.actor_input(rollout.obs)),
-            self._per_network(rollout.actions),
-            self._per_network(rollout.log_prob),
-            advantages,
-        )
-        tock = time.perf_counter()
-        critic_stats = fit_critic(
-            self.critic,
-            self.critic_optimizer,
-            value_input,
-            targets,
-            epochs=cfg.ppo_epochs,
-            minibatches=cfg.minibatches,
-            value_clip=cfg.value_clip,
-            huber_delta=cfg.huber_delta or None,
-            max_grad_norm=cfg.max_grad_norm,
-            generator=self.generator,
-        )
-        done = time.perf_counter()
-        return {
-            **actor_stats,
-            **critic_stats,
-            "timers/actor_update_s": tock - tick,
-            "timers/critic_update_s": done - tock,
-        }
-
-    def _update_actor(
-        self, obs: Tensor, actions: Tensor, old_log_prob: Tensor, advantages: Tensor
-    ) -> dict[str, float]:
+    def _update_actor(self, rollout: Rollout, advantages: Tensor) -> dict[str, float]:
         """``ppo_epochs`` passes of minibatch gradient steps on ``-(L^CLIP + c_H H)``.
 
         Args:
-            obs: ``[M, G, O (+N)]`` actor inputs.
-            actions: ``[M, G, A]`` actions taken.
-            old_log_prob: ``[M, G]`` their log-probabilities under the behaviour policy [nats].
+            rollout: the batch; actor inputs ``[M, G, O (+N)]``, actions ``[M, G, A]`` and their
+                behaviour log-probabilities ``[M, G]`` [nats] are viewed per network.
             advantages: ``[M, G]`` (standardised) advantages.
+
+        Returns:
+            ``policy_loss``, ``entropy``, ``approx_kl``, ``clip_fraction`` and
+            ``actor_grad_norm``.
         """
         cfg, head = self.config, self.actor.head
+        obs = self._per_network(self.actor_input(rollout.obs))
+        actions = self._per_network(rollout.actions)
+        old_log_prob = self._per_network(rollout.log_prob)
         samples = obs.shape[0]
         size = math.ceil(samples / cfg.minibatches)
         policy_losses: list[float] = []
