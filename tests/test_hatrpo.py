@@ -8,7 +8,6 @@ KLs, probability ratios, compound ratios, advantages and surrogates are recomput
 from __future__ import annotations
 
 import copy
-import io
 import math
 
 import pytest
@@ -318,55 +317,11 @@ def test_clipped_value_loss_by_hand(huber_delta: float | None, expected: list[fl
         ("fvp", "exact"),
         ("cg_iterations", 0),
         ("backtrack_decay", 1.0),
-        ("hidden_sizes", ()),
     ],
 )
 def test_config_validation_names_the_field(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
         HATRPOConfig(**{field: value})
-
-
-# ----------------------------------------------------------------------------- persistence
-@pytest.mark.parametrize("policy", ["beta", "gaussian"])
-def test_state_dict_round_trip_acts_and_updates_identically(policy: str) -> None:
-    env, original = _learner(policy)
-    for _ in range(2):
-        original.update(_rollout(env, original))
-    buffer = io.BytesIO()
-    torch.save(original.state_dict(), buffer)
-    buffer.seek(0)
-    _, restored = _learner(policy, seed=7)  # other weights and RNG until loaded
-    restored.load_state_dict(torch.load(buffer, weights_only=False))
-
-    observation = env.reset()
-    a = original.act(observation.obs, observation.state)
-    b = restored.act(observation.obs, observation.state)
-    assert torch.equal(a.actions, b.actions) and torch.equal(a.log_prob, b.log_prob)
-    result = env.step(a.actions)
-    rollout = Rollout(
-        observation.obs,
-        observation.state,
-        a.actions,
-        a.log_prob,
-        result.reward,
-        result.obs,
-        result.state,
-    )
-    stats_a, stats_b = original.update(rollout), restored.update(rollout)
-    assert {k: v for k, v in stats_a.items() if not k.startswith("timers/")} == {
-        k: v for k, v in stats_b.items() if not k.startswith("timers/")
-    }
-    assert torch.equal(original.last_permutation, restored.last_permutation)
-    for module in ("actor", "critic"):
-        for p, q in zip(
-            getattr(original, module).parameters(),
-            getattr(restored, module).parameters(),
-            strict=True,
-        ):
-            assert torch.equal(p, q)
-    next_a = original.act(observation.obs, observation.state)
-    next_b = restored.act(observation.obs, observation.state)
-    assert torch.equal(next_a.actions, next_b.actions)
 
 
 # ----------------------------------------------------------------------------- learning

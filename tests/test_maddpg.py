@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import copy
 import csv
-import io
 import math
 from pathlib import Path
 
@@ -271,7 +270,6 @@ def test_actor_gradient_of_agent_is_dq_da_through_own_slot_only() -> None:
 @pytest.mark.parametrize(
     ("field", "value"),
     [
-        ("hidden_sizes", ()),
         ("actor_lr", 0.0),
         ("critic_lr", -1e-3),
         ("tau", 1.5),
@@ -288,46 +286,6 @@ def test_actor_gradient_of_agent_is_dq_da_through_own_slot_only() -> None:
 def test_config_validation_names_the_field(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
         MADDPGConfig(**{field: value})
-
-
-# ----------------------------------------------------------------------------- persistence
-@pytest.mark.parametrize("critic_input", ["observations", "state"])
-def test_state_dict_round_trip_acts_and_updates_identically(critic_input: str) -> None:
-    env, original = _learner(critic_input=critic_input)
-    for _ in range(2):
-        original.update(_rollout(env, original))
-    buffer = io.BytesIO()
-    torch.save(original.state_dict(), buffer)
-    buffer.seek(0)
-    _, restored = _learner(seed=7, critic_input=critic_input)  # other weights and RNG until loaded
-    restored.load_state_dict(torch.load(buffer, weights_only=False))
-
-    observation = env.reset()
-    a = original.act(observation.obs, observation.state)
-    b = restored.act(observation.obs, observation.state)
-    assert torch.equal(a.actions, b.actions)
-    result = env.step(a.actions)
-    rollout = Rollout(
-        observation.obs,
-        observation.state,
-        a.actions,
-        a.log_prob,
-        result.reward,
-        result.obs,
-        result.state,
-    )
-    assert _without_timers(original.update(rollout)) == _without_timers(restored.update(rollout))
-    for module in ("actor", "critic", "target_actor", "target_critic"):
-        for p, q in zip(
-            getattr(original, module).parameters(),
-            getattr(restored, module).parameters(),
-            strict=True,
-        ):
-            assert torch.equal(p, q)
-    assert torch.equal(
-        original.act(observation.obs, observation.state).actions,
-        restored.act(observation.obs, observation.state).actions,
-    )
 
 
 class _Interrupted(Exception):

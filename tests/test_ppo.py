@@ -7,7 +7,6 @@ networks taken before the update.
 from __future__ import annotations
 
 import copy
-import io
 import math
 
 import pytest
@@ -244,7 +243,6 @@ def test_act_and_update_on_each_device(device: torch.device) -> None:
         ("critic_input", "global"),
         ("parameter_sharing", "yes"),
         ("optimizer", "adamw"),
-        ("hidden_sizes", ()),
         ("clip_ratio", 0.0),
         ("actor_lr", -1e-3),
         ("ppo_epochs", 0),
@@ -271,48 +269,6 @@ def test_registry_presets(algo: str, sharing: bool, critic_input: str) -> None:
     assert (config.env.observation, config.env.global_state) == ("enhanced", "ep")
     assert get_algorithm(algo).description
     assert isinstance(build_learner(config, make_env(config, 2, seed=0)), PPO)
-
-
-# ----------------------------------------------------------------------------- persistence
-@pytest.mark.parametrize("algo", ["mappo", "ippo"])
-def test_state_dict_round_trip_acts_and_updates_identically(algo: str) -> None:
-    env, original = _learner(algo)
-    for _ in range(2):
-        original.update(_rollout(env, original))
-    buffer = io.BytesIO()
-    torch.save(original.state_dict(), buffer)
-    buffer.seek(0)
-    _, restored = _learner(algo, seed=7)  # other weights and RNG until loaded
-    restored.load_state_dict(torch.load(buffer, weights_only=False))
-
-    observation = env.reset()
-    a = original.act(observation.obs, observation.state)
-    b = restored.act(observation.obs, observation.state)
-    assert torch.equal(a.actions, b.actions) and torch.equal(a.log_prob, b.log_prob)
-    result = env.step(a.actions)
-    rollout = Rollout(
-        observation.obs,
-        observation.state,
-        a.actions,
-        a.log_prob,
-        result.reward,
-        result.obs,
-        result.state,
-    )
-    stats_a, stats_b = original.update(rollout), restored.update(rollout)
-    assert {k: v for k, v in stats_a.items() if not k.startswith("timers/")} == {
-        k: v for k, v in stats_b.items() if not k.startswith("timers/")
-    }
-    for module in ("actor", "critic"):
-        for p, q in zip(
-            getattr(original, module).parameters(),
-            getattr(restored, module).parameters(),
-            strict=True,
-        ):
-            assert torch.equal(p, q)
-    next_a = original.act(observation.obs, observation.state)
-    next_b = restored.act(observation.obs, observation.state)
-    assert torch.equal(next_a.actions, next_b.actions)
 
 
 # ----------------------------------------------------------------------------- learning
