@@ -1,7 +1,9 @@
 """Environment throughput: task-steps per second of reset + step, one CPU thread by default.
 
-Prints the headline (B = 4096, N = 16, float32), B and N scaling rows, and the PettingZoo adapter
-stepping one task at a time, with the ratio of the two.
+Prints the headline (B = 4096, N = 16, float32), B and N scaling rows (N = 4..64), the PettingZoo
+adapter stepping one task at a time, with the ratio of the two, and the memory-bandwidth roofline
+measured in the same run: the bytes of a task's outputs (observations, states, rewards) times
+task-steps/s, over a large copy's bytes/s.
 
     python benchmarks/bench_env.py [--device cpu] [--threads 1] [--repeats 10]
 """
@@ -13,6 +15,7 @@ import time
 
 import numpy as np
 import torch
+from roofline import copy_bytes_per_s
 
 from uavcb.env import UVAAEnv
 from uavcb.env.pettingzoo import parallel_env
@@ -42,6 +45,15 @@ def batched_throughput(
     return num_envs * repeats / (time.perf_counter() - start)
 
 
+def output_bytes_per_task(num_uavs: int) -> int:
+    """Bytes of one task's reset and step outputs: observations, global states, rewards."""
+    env = UVAAEnv(Scenario(num_uavs=num_uavs), num_envs=1, seed=0)
+    observation = env.reset()
+    result = env.step(torch.rand(1, num_uavs, 4))
+    tensors = (*observation, result.reward, result.obs, result.state)
+    return sum(t.numel() * t.element_size() for t in tensors)
+
+
 def adapter_throughput(num_uavs: int, episodes: int) -> float:
     """Task-steps per second of the PettingZoo adapter, one task per reset/step."""
     env = parallel_env(scenario=Scenario(num_uavs=num_uavs), seed=0)
@@ -64,19 +76,26 @@ def main() -> None:
 
     headline = batched_throughput(4096, 16, args.device, args.repeats)
     print(f"device={args.device} threads={args.threads} float32")
-    print(f"{'B':>6} {'N':>4} {'task-steps/s':>14}")
-    print(f"{4096:>6} {16:>4} {headline:>14,.0f}   <- headline (target >= 1e5)")
+    bandwidth = copy_bytes_per_s(64 * 2**20, args.device)
+    print(f"copy bandwidth (64 MiB, same run): {bandwidth / 1e9:.1f} GB/s")
+    print(f"{'B':>6} {'N':>4} {'task-steps/s':>14} {'bytes/task':>11} {'x roofline':>11}")
+
+    def row(num_envs: int, num_uavs: int, rate: float, note: str = "") -> None:
+        size = output_bytes_per_task(num_uavs)
+        ratio = bandwidth / (rate * size)
+        print(f"{num_envs:>6} {num_uavs:>4} {rate:>14,.0f} {size:>11,} {ratio:>10.1f}x{note}")
+
+    row(4096, 16, headline, "   <- headline (target >= 5e5)")
     for num_envs, num_uavs in (
         (256, 16),
         (1024, 16),
         (16384, 16),
         (4096, 4),
         (4096, 8),
-        (1024, 32),
-        (256, 64),
+        (4096, 32),
+        (4096, 64),
     ):
-        rate = batched_throughput(num_envs, num_uavs, args.device, args.repeats)
-        print(f"{num_envs:>6} {num_uavs:>4} {rate:>14,.0f}")
+        row(num_envs, num_uavs, batched_throughput(num_envs, num_uavs, args.device, args.repeats))
     adapter = adapter_throughput(16, 300)
     print(f"PettingZoo adapter, one task at a time (N=16): {adapter:,.0f} task-steps/s")
     print(f"batched / adapter ratio: {headline / adapter:,.0f}x")
