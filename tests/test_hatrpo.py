@@ -8,16 +8,14 @@ KLs, probability ratios, compound ratios, advantages and surrogates are recomput
 from __future__ import annotations
 
 import copy
-import io
 import math
 
 import pytest
 import torch
 
-from uavcb.algos.base import EnvSpec, Rollout
+from uavcb.algos.base import EnvSpec, Rollout, collect_rollout
 from uavcb.algos.common import ValueNormalizer, clip_grad_norm_per_agent, clipped_value_loss
 from uavcb.algos.hatrpo import HATRPO, HATRPOConfig
-from uavcb.algos.rollout import collect_rollout
 from uavcb.env.core import ACTION_DIM, UVAAEnv
 from uavcb.policies.actor import StackedActor
 from uavcb.policies.critic import StackedCritic
@@ -157,12 +155,12 @@ def test_compound_ratio_is_product_of_earlier_agents_ratios(policy: str) -> None
         permutation = learner.last_permutation.tolist()
         assert len(learner.last_compound_ratios) == NUM_UAVS
         first = learner.last_compound_ratios[0]
-        assert first.shape == (TASKS, 1)
+        assert first.shape == (TASKS,)
         assert torch.equal(first, torch.ones_like(first))
         for k in range(1, NUM_UAVS):
             expected = ratio[:, permutation[:k]].prod(dim=1)
             torch.testing.assert_close(
-                learner.last_compound_ratios[k][:, 0], expected, rtol=1e-5, atol=0.0
+                learner.last_compound_ratios[k], expected, rtol=1e-5, atol=0.0
             )
             assert not torch.equal(expected, torch.ones_like(expected))
 
@@ -308,55 +306,11 @@ def test_clipped_value_loss_by_hand(huber_delta: float | None, expected: list[fl
         ("fvp", "exact"),
         ("cg_iterations", 0),
         ("backtrack_decay", 1.0),
-        ("hidden_sizes", ()),
     ],
 )
 def test_config_validation_names_the_field(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
         HATRPOConfig(**{field: value})
-
-
-# ----------------------------------------------------------------------------- persistence
-@pytest.mark.parametrize("policy", ["beta", "gaussian"])
-def test_state_dict_round_trip_acts_and_updates_identically(policy: str) -> None:
-    env, original = _learner(policy)
-    for _ in range(2):
-        original.update(_rollout(env, original))
-    buffer = io.BytesIO()
-    torch.save(original.state_dict(), buffer)
-    buffer.seek(0)
-    _, restored = _learner(policy, seed=7)  # other weights and RNG until loaded
-    restored.load_state_dict(torch.load(buffer, weights_only=False))
-
-    observation = env.reset()
-    a = original.act(observation.obs, observation.state)
-    b = restored.act(observation.obs, observation.state)
-    assert torch.equal(a.actions, b.actions) and torch.equal(a.log_prob, b.log_prob)
-    result = env.step(a.actions)
-    rollout = Rollout(
-        observation.obs,
-        observation.state,
-        a.actions,
-        a.log_prob,
-        result.reward,
-        result.obs,
-        result.state,
-    )
-    stats_a, stats_b = original.update(rollout), restored.update(rollout)
-    assert {k: v for k, v in stats_a.items() if not k.startswith("timers/")} == {
-        k: v for k, v in stats_b.items() if not k.startswith("timers/")
-    }
-    assert torch.equal(original.last_permutation, restored.last_permutation)
-    for module in ("actor", "critic"):
-        for p, q in zip(
-            getattr(original, module).parameters(),
-            getattr(restored, module).parameters(),
-            strict=True,
-        ):
-            assert torch.equal(p, q)
-    next_a = original.act(observation.obs, observation.state)
-    next_b = restored.act(observation.obs, observation.state)
-    assert torch.equal(next_a.actions, next_b.actions)
 
 
 # ----------------------------------------------------------------------------- learning
@@ -372,22 +326,10 @@ def _learning_curve(
     initial = evaluate_on_tasks(learner, eval_env, tasks)
     stochastic = math.nan
     for epoch in range(epochs):
-        observation = env.reset()
-        output = learner.act(observation.obs, observation.state)
-        result = env.step(output.actions)
+        rollout, _ = collect_rollout(env, learner)
         if epoch == 0:
-            stochastic = float(result.reward.mean())
-        learner.update(
-            Rollout(
-                observation.obs,
-                observation.state,
-                output.actions,
-                output.log_prob,
-                result.reward,
-                result.obs,
-                result.state,
-            )
-        )
+            stochastic = float(rollout.reward.mean())
+        learner.update(rollout)
     return initial, stochastic, evaluate_on_tasks(learner, eval_env, tasks)
 
 

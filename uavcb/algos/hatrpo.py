@@ -20,55 +20,34 @@ slot, so the return is the reward and ``A_i = r_i - V_i(s_i)``.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
-from uavcb.algos.base import CheckpointMixin, EnvSpec, PolicyOutput, Rollout
-from uavcb.algos.common import (
-    OPTIMIZERS,
-    ValueNormalizer,
-    fit_critic,
-    make_optimizer,
-    one_slot_advantages,
-)
+from uavcb.algos.base import EnvSpec, Rollout
+from uavcb.algos.common import OPTIMIZERS, OnPolicyConfig, OnPolicyLearner
 from uavcb.algos.trust_region import (
     LineSearchResult,
     backtracking_line_search,
     fisher_vector_product,
-    flat_concat,
-    flat_grad,
     gauss_newton_fvp,
     natural_step,
 )
-from uavcb.policies.actor import StackedActor
-from uavcb.policies.critic import StackedCritic
-from uavcb.policies.heads import HEADS
-from uavcb.validation import (
-    check_choice,
-    check_int,
-    check_non_negative,
-    check_positive,
-    check_widths,
-)
+from uavcb.policies.actor import AgentLinearisation
+from uavcb.validation import check_choice, check_int, check_non_negative, check_positive
 
 __all__ = ["HATRPOConfig", "HATRPO"]
 
 
 @dataclass(frozen=True, kw_only=True)
-class HATRPOConfig:
-    """HATRPO(-UCB) hyperparameters; defaults from the paper (Sec. 5.1, Table II) and HARL."""
+class HATRPOConfig(OnPolicyConfig):
+    """HATRPO(-UCB) hyperparameters; defaults from the paper (Sec. 5.1, Table II) and HARL.
 
-    policy: str = "beta"
-    """Action distribution: 'beta' (HATRPO-UCB) or 'gaussian' (HATRPO)."""
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    """Hidden widths of actors and critics (paper: 2 x 64 ReLU)."""
-    actor_output_gain: float = 0.01
-    """Orthogonal-init gain of the actor output layer (Table II)."""
-    gaussian_init_std: float = 0.25
-    """Initial standard deviation of the Gaussian policy (action units)."""
+    The networks, the action distribution and the critic's regression are
+    :class:`~uavcb.algos.common.OnPolicyConfig`'s fields.
+    """
+
     max_kl: float = 0.001
     """KL threshold delta of the trust region (Sec. 5.1)."""
     cg_iterations: int = 10
@@ -83,7 +62,8 @@ class HATRPOConfig:
     accept_ratio: float = 0.5
     """Accept ratio of loss improvement (Table II)."""
     backtrack_decay: float = 0.5
-    """Step fraction decay between line-search steps (HARL default)."""
+    """Step fraction decay between line-search steps (the original TRPO's 0.5; HARL's hatrpo.yaml
+    sets backtrack_coeff 0.8, see docs/assumptions.md)."""
     critic_optimizer: str = "adam"
     """Critic optimiser: adam, sgd, adagrad or rmsprop (Fig. 9a)."""
     critic_lr: float = 0.005
@@ -92,41 +72,19 @@ class HATRPOConfig:
     """Critic passes over each batch (HARL default)."""
     critic_minibatches: int = 1
     """Critic minibatches per pass (HARL default)."""
-    value_clip: float = 0.2
-    """Clip parameter of the value loss (Table II)."""
-    huber_delta: float = 10.0
-    """Huber width of the value loss; 0 = squared error (HARL default 10)."""
-    max_grad_norm: float = 10.0
-    """Max norm of each critic's gradient (Table II)."""
-    value_normalization: bool = True
-    """Regress normalised value targets (HARL's ValueNorm)."""
-    normalize_advantages: bool = True
-    """Standardise advantages over the batch, per agent (HARL default)."""
 
     def __post_init__(self) -> None:
-        check_choice(self, "policy", HEADS)
+        super().__post_init__()
         check_choice(self, "critic_optimizer", OPTIMIZERS)
         check_choice(self, "fvp", ("gauss_newton", "autograd"))
-        check_widths(self, "hidden_sizes")
-        check_positive(
-            self, "actor_output_gain", "gaussian_init_std", "max_kl", "critic_lr", "max_grad_norm"
-        )
+        check_positive(self, "max_kl", "critic_lr")
         check_int(self, "cg_iterations", "line_search_steps", "critic_epochs", "critic_minibatches")
-        check_non_negative(self, "fvp_damping", "accept_ratio", "value_clip", "huber_delta")
+        check_non_negative(self, "fvp_damping", "accept_ratio")
         if not 0 < self.backtrack_decay < 1:
             raise ValueError(f"backtrack_decay must be in (0, 1), got {self.backtrack_decay!r}")
 
 
-def _unflatten(flat: Tensor, like: dict[str, Tensor]) -> dict[str, Tensor]:
-    """Split a flat vector into tensors shaped like ``like`` (same names, same order)."""
-    out, offset = {}, 0
-    for name, tensor in like.items():
-        out[name] = flat[offset : offset + tensor.numel()].view_as(tensor)
-        offset += tensor.numel()
-    return out
-
-
-class HATRPO(CheckpointMixin):
+class HATRPO(OnPolicyLearner):
     """Per-agent actors and critics (stacked weights) trained by sequential trust-region steps.
 
     Args:
@@ -148,89 +106,34 @@ class HATRPO(CheckpointMixin):
         dtype: torch.dtype = torch.float32,
     ) -> None:
         self.spec, self.config = spec, config
-        self.device = torch.device(device)
-        init = torch.Generator().manual_seed(seed)
-        head_options = {"init_std": config.gaussian_init_std} if config.policy == "gaussian" else {}
-        self.actor = StackedActor(
+        self._build(
             spec.num_agents,
             spec.obs_dim,
-            spec.action_dim,
-            config.policy,
-            config.hidden_sizes,
-            config.actor_output_gain,
-            head_options=head_options,
-            generator=init,
+            spec.state_dim,
+            action_dim=spec.action_dim,
+            critic_optimizer=config.critic_optimizer,
+            critic_lr=config.critic_lr,
+            critic_epochs=config.critic_epochs,
+            critic_minibatches=config.critic_minibatches,
+            seed=seed,
+            device=device,
+            dtype=dtype,
         )
-        self.critic = StackedCritic(
-            spec.num_agents, spec.state_dim, config.hidden_sizes, generator=init
-        )
-        self.actor.to(device=self.device, dtype=dtype)
-        self.critic.to(device=self.device, dtype=dtype)
-        self.value_normalizer = ValueNormalizer(spec.num_agents).to(self.device)
-        self.critic_optimizer = make_optimizer(
-            config.critic_optimizer, self.critic.parameters(), config.critic_lr
-        )
-        self.generator = torch.Generator(device=self.device).manual_seed(seed + 1)
         self.last_permutation: Tensor | None = None
         self.last_compound_ratios: list[Tensor] = []
 
-    # ------------------------------------------------------------------ acting
-    @torch.no_grad()
-    def act(self, obs: Tensor, state: Tensor, deterministic: bool = False) -> PolicyOutput:
-        """Sample (or take the mean of) each agent's policy at ``obs [B, N, O]``."""
-        if deterministic:
-            actions = self.actor.deterministic(obs)
-            return PolicyOutput(
-                actions, torch.zeros(actions.shape[:-1], dtype=actions.dtype, device=actions.device)
-            )
-        actions, log_prob = self.actor.sample(obs, self.generator)
-        return PolicyOutput(actions, log_prob)
-
     # ------------------------------------------------------------------ learning
-    def update(self, rollout: Rollout) -> dict[str, float]:
-        """One HATRPO iteration: critics' values -> advantages -> sequential actor steps -> critics.
+    def _critic_batch(self, rollout: Rollout) -> tuple[Tensor, Tensor]:
+        """Each agent's critic reads its global state ``[B, N, S]``; returns ``[B, N]``."""
+        return rollout.state, rollout.reward
 
-        Returns:
-            named statistics (KL, step fractions, acceptance, surrogate gains, value loss, timers).
-        """
-        cfg = self.config
-        tick = time.perf_counter()
-        with torch.no_grad():
-            advantages, targets = one_slot_advantages(
-                self.critic(rollout.state),
-                rollout.reward,
-                self.value_normalizer if cfg.value_normalization else None,
-                cfg.normalize_advantages,
-            )
-        actor_stats = self._update_actors(rollout, advantages)
-        tock = time.perf_counter()
-        critic_stats = fit_critic(
-            self.critic,
-            self.critic_optimizer,
-            rollout.state,
-            targets,
-            epochs=cfg.critic_epochs,
-            minibatches=cfg.critic_minibatches,
-            value_clip=cfg.value_clip,
-            huber_delta=cfg.huber_delta or None,
-            max_grad_norm=cfg.max_grad_norm,
-            generator=self.generator,
-        )
-        done = time.perf_counter()
-        return {
-            **actor_stats,
-            **critic_stats,
-            "timers/actor_update_s": tock - tick,
-            "timers/critic_update_s": done - tock,
-        }
-
-    def _update_actors(self, rollout: Rollout, advantages: Tensor) -> dict[str, float]:
+    def _update_actor(self, rollout: Rollout, advantages: Tensor) -> dict[str, float]:
         """Sequential trust-region steps in a random agent order (Algorithm 1, Eq. 19-22)."""
         head = self.actor.head
         with torch.no_grad():
             old_params = self.actor(rollout.obs)  # [B, N, A, 2], the policy that acted
             old_log_prob = head.log_prob(old_params, rollout.actions)  # [B, N]
-        compound = torch.ones_like(old_log_prob[:, :1])  # M_{i_{1:0}} = 1, [B, 1]
+        compound = torch.ones_like(old_log_prob[:, 0])  # M_{i_{1:0}} = 1, [B]
         permutation = torch.randperm(
             self.spec.num_agents, generator=self.generator, device=self.generator.device
         ).tolist()
@@ -238,11 +141,10 @@ class HATRPO(CheckpointMixin):
         self.last_compound_ratios = []
         kls, fractions, accepted, gains = [], [], [], []
         for agent in permutation:
-            agent_slice = slice(agent, agent + 1)
-            obs, actions = rollout.obs[:, agent_slice], rollout.actions[:, agent_slice]
-            old, old_lp = old_params[:, agent_slice], old_log_prob[:, agent_slice]
+            obs, actions = rollout.obs[:, agent], rollout.actions[:, agent]
+            old, old_lp = old_params[:, agent], old_log_prob[:, agent]
             self.last_compound_ratios.append(compound.clone())
-            weighted_advantage = compound * advantages[:, agent_slice]  # M A, Eq. 21
+            weighted_advantage = compound * advantages[:, agent]  # M A, Eq. 21
             result, new_lp = self._trust_region_step(
                 agent, obs, actions, old, old_lp, weighted_advantage
             )
@@ -274,24 +176,18 @@ class HATRPO(CheckpointMixin):
         """Agent ``agent``'s natural-gradient step and line search (Eq. 19-20).
 
         Args:
-            obs: ``[B, 1, O]`` the agent's observations.
-            actions: ``[B, 1, A]`` its actions.
-            old: ``[B, 1, A, 2]`` its old distribution parameters.
-            old_log_prob: ``[B, 1]`` log-probabilities of ``actions`` under ``old``.
-            weighted_advantage: ``[B, 1]`` compound ratio times advantage, ``M A``.
+            obs: ``[B, O]`` the agent's observations.
+            actions: ``[B, A]`` its actions.
+            old: ``[B, A, 2]`` its old distribution parameters.
+            old_log_prob: ``[B]`` log-probabilities of ``actions`` under ``old``.
+            weighted_advantage: ``[B]`` compound ratio times advantage, ``M A``.
 
         Returns:
             The line-search result (its ``params`` are to be loaded into the agent's rows) and
-            the ``[B, 1]`` log-probabilities of ``actions`` under those parameters.
+            the ``[B]`` log-probabilities of ``actions`` under those parameters.
         """
         cfg, head = self.config, self.actor.head
-        leaves = self.actor.agent_leaves(agent)
-        parameters = list(leaves.values())
-
-        def policy(flat: Tensor | None = None) -> Tensor:
-            params = leaves if flat is None else _unflatten(flat, leaves)
-            return self.actor.forward_agent(agent, obs, params)
-
+        theta = self.actor.flat_agent_params(agent)
         last_log_prob = old_log_prob  # of the latest candidate evaluated
 
         def surrogate_and_kl(new: Tensor) -> tuple[Tensor, Tensor]:
@@ -301,23 +197,30 @@ class HATRPO(CheckpointMixin):
             ratio = torch.exp(log_prob - old_log_prob)
             return (ratio * weighted_advantage).mean(), head.kl(old, new).mean()  # Eq. 19
 
-        new = policy()
-        surrogate, kl = surrogate_and_kl(new)
-        gradient = flat_grad(surrogate, parameters, retain_graph=True)  # g, Eq. 21
         # H = Hessian of the KL at the old policy (the Fisher information), Eq. 20
         if cfg.fvp == "gauss_newton":
-            fvp = gauss_newton_fvp(new, head.fisher(old), parameters, cfg.fvp_damping)
+            policy = AgentLinearisation(self.actor, obs, theta)
+            fvp = gauss_newton_fvp(policy.jvp, policy.vjp, head.fisher(old), cfg.fvp_damping)
         else:
-            fvp = fisher_vector_product(kl, parameters, cfg.fvp_damping)
+            leaf = theta.clone().requires_grad_()
+            policy = AgentLinearisation(self.actor, obs, leaf)
+            fvp = fisher_vector_product(head.kl(old, policy.params).mean(), [leaf], cfg.fvp_damping)
+        # g = J^T dL/dp, Eq. 21: the surrogate's gradient in the distribution parameters p,
+        # back through the network
+        new = policy.params.detach().requires_grad_()
+        surrogate, _ = surrogate_and_kl(new)
+        (surrogate_grad,) = torch.autograd.grad(surrogate, new)
+        with torch.no_grad():
+            gradient = policy.vjp(surrogate_grad)
         step = natural_step(gradient, fvp, cfg.max_kl, cfg.cg_iterations)
 
         @torch.no_grad()
-        def evaluate(flat: Tensor) -> tuple[Tensor, Tensor]:
-            return surrogate_and_kl(policy(flat))
+        def evaluate(candidate: Tensor) -> tuple[Tensor, Tensor]:
+            return surrogate_and_kl(AgentLinearisation(self.actor, obs, candidate).params)
 
         result = backtracking_line_search(
             evaluate,
-            flat_concat(parameters).detach(),
+            theta,
             step,
             gradient @ step,
             cfg.max_kl,

@@ -31,7 +31,7 @@ import torch
 from torch import Tensor
 
 from uavcb.algos.base import CheckpointMixin, EnvSpec, PolicyOutput, Rollout
-from uavcb.algos.common import clip_grad_norm_per_agent
+from uavcb.algos.common import NetworkConfig, clip_grad_norm_per_agent
 from uavcb.algos.replay import ReplayBuffer
 from uavcb.policies.stacked import StackedMLP, StackedModule
 from uavcb.validation import (
@@ -40,7 +40,6 @@ from uavcb.validation import (
     check_non_negative,
     check_positive,
     check_unit,
-    check_widths,
 )
 
 __all__ = ["CRITIC_INPUTS", "MADDPGConfig", "MADDPG", "td_target", "soft_update"]
@@ -51,14 +50,11 @@ agent's own global state."""
 
 
 @dataclass(frozen=True, kw_only=True)
-class MADDPGConfig:
+class MADDPGConfig(NetworkConfig):
     """MADDPG hyperparameters; sources in the comments (Lowe et al. 2017 = the MADDPG paper and
-    its code ``openai/maddpg``; DDPG = Lillicrap et al. 2016)."""
+    its code ``openai/maddpg``; DDPG = Lillicrap et al. 2016). The networks are
+    :class:`~uavcb.algos.common.NetworkConfig`'s fields."""
 
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    """Hidden widths of actors and critics (Lowe et al.: 2 x 64 ReLU; the paper's 2 x 64)."""
-    actor_output_gain: float = 0.01
-    """Orthogonal-init gain of the actor output layer: initial actions ~0.5 (as HATRPO)."""
     actor_lr: float = 1e-4
     """Adam learning rate of the actors (DDPG 1e-4; Lowe et al. 1e-2 on MPE, unstable here)."""
     critic_lr: float = 1e-3
@@ -87,8 +83,8 @@ class MADDPGConfig:
     """Critic input besides all actions: 'observations' (all o_j, Lowe et al.) or 'state' (s_i)."""
 
     def __post_init__(self) -> None:
-        check_widths(self, "hidden_sizes")
-        check_positive(self, "actor_output_gain", "actor_lr", "critic_lr", "reward_scale")
+        super().__post_init__()
+        check_positive(self, "actor_lr", "critic_lr", "reward_scale")
         check_non_negative(self, "exploration_std", "max_grad_norm")
         check_unit(self, "gamma", "tau")
         check_int(self, "buffer_capacity", "batch_size", "updates_per_epoch")
@@ -316,14 +312,16 @@ class MADDPG(CheckpointMixin):
         """One Adam step of every critic on ``(Q_i(x, a) - y_i)^2`` (Lowe et al. Eq. 6)."""
         cfg = self.config
         with torch.no_grad():
-            next_actions = self.policy(batch["next_obs"], self.target_actor)  # mu'(o'), [B, N, A]
-            next_input = self.critic_input(
-                batch["next_obs"], batch.get("next_state"), self._joint(next_actions)
-            )
-            next_q = self.target_critic(next_input).squeeze(-1)  # Q'_i(x', mu'(o')), [B, N]
-            target = td_target(
-                cfg.reward_scale * batch["reward"], batch["done"][:, None], next_q, cfg.gamma
-            )
+            reward = cfg.reward_scale * batch["reward"]
+            if bool(batch["done"].all()):  # one-slot episodes: y = c r, no bootstrap to compute
+                target = reward
+            else:
+                next_actions = self.policy(batch["next_obs"], self.target_actor)  # mu'(o')
+                next_input = self.critic_input(
+                    batch["next_obs"], batch.get("next_state"), self._joint(next_actions)
+                )
+                next_q = self.target_critic(next_input).squeeze(-1)  # Q'_i(x', mu'(o')), [B, N]
+                target = td_target(reward, batch["done"][:, None], next_q, cfg.gamma)
         q = self.critic(
             self.critic_input(batch["obs"], batch.get("state"), self._joint(batch["actions"]))
         ).squeeze(-1)  # Q_i(x, a), [B, N]

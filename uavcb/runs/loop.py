@@ -19,8 +19,7 @@ import torch
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
-from uavcb.algos.base import Learner
-from uavcb.algos.rollout import collect_rollout
+from uavcb.algos.base import Learner, collect_rollout
 from uavcb.env.core import Task, UVAAEnv
 from uavcb.runs.config import (
     ConfigError,
@@ -173,14 +172,14 @@ def train(
     try:
         for epoch in bar:
             tick = time.perf_counter()
-            rollout, result = collect_rollout(env, learner)
+            rollout, info = collect_rollout(env, learner)
             tock = time.perf_counter()
             losses = learner.update(rollout)
             done = time.perf_counter()
             if not rollout_bytes:  # the same every epoch: measured once
                 rollout_bytes = sum(t.numel() * t.element_size() for t in rollout)
 
-            row = outcome_metrics("train", result.reward, result.info)
+            row = outcome_metrics("train", rollout.reward, info)
             row.update({k if "/" in k else f"losses/{k}": v for k, v in losses.items()})
             row["timers/rollout_s"] = tock - tick
             row["timers/update_s"] = done - tock
