@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import time
 from abc import abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,7 +39,7 @@ __all__ = [
     "fit_critic",
 ]
 
-OPTIMIZERS: dict[str, type[torch.optim.Optimizer]] = {
+OPTIMIZERS: dict[str, Callable[..., torch.optim.Optimizer]] = {
     "adam": torch.optim.Adam,
     "sgd": torch.optim.SGD,
     "adagrad": torch.optim.Adagrad,
@@ -107,6 +108,10 @@ class ValueNormalizer(nn.Module):
         n_agents: number of independent statistics.
         epsilon: floor of the standard deviation.
     """
+
+    mean: Tensor
+    m2: Tensor
+    count: Tensor
 
     def __init__(self, n_agents: int, epsilon: float = 1e-5) -> None:
         super().__init__()
@@ -221,8 +226,8 @@ def clip_grad_norm_per_agent(module: StackedModule, max_norm: float) -> Tensor:
     grads = [p.grad for p in module.parameters() if p.grad is not None]
     if not grads:
         return torch.zeros(module.n_agents)
-    squared = sum(g.reshape(module.n_agents, -1).square().sum(dim=-1) for g in grads)
-    norms = squared.sqrt()
+    norms = torch.stack([g.reshape(module.n_agents, -1).square().sum(dim=-1) for g in grads])
+    norms = norms.sum(dim=0).sqrt()
     scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
     for g in grads:
         g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))

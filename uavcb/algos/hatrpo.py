@@ -94,6 +94,7 @@ class HATRPO(OnPolicyLearner):
         device, dtype: where and in which precision the networks live.
     """
 
+    config: HATRPOConfig
     checkpointed = ("actor", "critic", "critic_optimizer", "value_normalizer")
     """Attributes saved in checkpoints (with the sampling generator)."""
 

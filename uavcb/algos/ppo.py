@@ -115,6 +115,7 @@ class PPO(OnPolicyLearner):
         device, dtype: where and in which precision the networks live.
     """
 
+    config: PPOConfig
     checkpointed = ("actor", "critic", "actor_optimizer", "critic_optimizer", "value_normalizer")
     """Attributes saved in checkpoints (with the sampling generator)."""
 

@@ -158,7 +158,7 @@ def structured(config: Any) -> DictConfig:
     return node
 
 
-def to_dataclass(node: DictConfig) -> Any:
+def to_dataclass(node: Any) -> Any:
     """``OmegaConf.to_object`` with the tuple fields of every nested dataclass as tuples
     (OmegaConf 2.3 returns them as lists, 2.4 as tuples).
 

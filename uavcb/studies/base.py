@@ -115,4 +115,4 @@ def override(config: ConfigT, overrides: Sequence[str]) -> ConfigT:
         raise InputError(one_line(error)) from error
     except ValueError as error:  # the config's own validation
         raise InputError(str(error)) from error
-    return result  # type: ignore[return-value]
+    return result

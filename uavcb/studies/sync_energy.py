@@ -27,12 +27,14 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import torch
 
 from uavcb.env.missions import MISSIONS, PAPER_MISSION
 from uavcb.evaluate import MissionFormation, link_geometry, mission_formations
 from uavcb.physics.sync import (
+    Perturbation,
     closed_loop_energy,
     master_slave_energy,
     one_bit_feedback,
@@ -189,7 +191,12 @@ def sync_energy_study(
     levels = torch.tensor([0.05, 0.95], dtype=_DTYPE)
     for law in config.perturbations:
         trace = one_bit_feedback(
-            weights, initial, config.generations, config.step_rad, law, generator
+            weights,
+            initial,
+            config.generations,
+            config.step_rad,
+            cast(Perturbation, law),
+            generator,
         )
         normalised = trace.power / coherent  # [R, G + 1]
         mean = normalised.mean(dim=0)
