@@ -24,8 +24,9 @@ from typing import Any, Literal, NamedTuple, get_args
 import torch
 from torch import Tensor
 
-from uavcb.env import features
+from uavcb.env import features, safety
 from uavcb.env.features import GlobalStateKind, ObservationKind, RewardConfig
+from uavcb.env.safety import SafetyConfig
 from uavcb.physics.array import array_gain, direction_to, pairwise_distances
 from uavcb.physics.channel import elevation_angle_deg, transmission_rate
 from uavcb.physics.energy import flight_energy
@@ -58,6 +59,11 @@ class EnvConfig:
     (assumption)."""
     check_actions: bool = True
     """Raise ValueError on non-finite actions (one host sync per step; off for speed)."""
+    enforce_separation: bool = False
+    """Project the decided targets onto C5 before the flight (:mod:`uavcb.env.safety`); off =
+    the paper's d_min penalty only. Deployment results turn it on."""
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    """The projection's margin, iterations, tie-breaking and box clipping."""
 
     def __post_init__(self) -> None:
         # Plain ``str`` fields checked here, not ``Literal``: OmegaConf < 2.4 (hydra's pin)
@@ -320,8 +326,10 @@ class UVAAEnv:
             (linear), ``energy_j [B, N]``, ``total_energy_j [B]``, ``flight_time_s [B, N]``,
             ``bs_distance_m [B]``, ``elevation_deg [B]``, ``min_distance_m [B]``,
             ``violated_pairs [B]``, ``positions [B, N, 3]``, ``weights [B, N]``,
-            ``clipped_fraction [B]`` and each reward term before weighting under
-            ``reward/<term>`` (see :class:`~uavcb.env.features.RewardTerms`).
+            ``clipped_fraction [B]``, each reward term before weighting under
+            ``reward/<term>`` (see :class:`~uavcb.env.features.RewardTerms`) and the safety
+            layer's :data:`~uavcb.env.safety.SAFETY_INFO` (``positions`` are the flown targets:
+            the decided ones, projected onto C5 when ``config.enforce_separation``).
         """
         task = self.task
         if self._stepped:
@@ -334,7 +342,10 @@ class UVAAEnv:
             raise ValueError("actions contain NaN or infinite values")
         clipped = actions.clamp(0.0, 1.0)
         clipped_fraction = (clipped != actions).to(self.dtype).mean(dim=(-1, -2))
-        positions, weights = self.actions_to_targets(clipped)
+        decided, weights = self.actions_to_targets(clipped)
+        positions = decided
+        if self.config.enforce_separation:
+            positions = safety.separate(decided, self.scenario, self.config.safety)
 
         geo = features.geometry(positions, task.bs_position, self.scenario)
         bs_theta, bs_phi, bs_distance = direction_to(geo.origin, task.bs_position)
@@ -363,6 +374,19 @@ class UVAAEnv:
             gain, positions, flight.energy_j, geo, self.scenario, self.reference_energy_j
         )
         reward = features.total_reward(terms, self.config.reward)
+        violated_pairs = terms.violations.sum(dim=-1) / 2
+        separation = (
+            safety.separation_info(
+                task.start_positions,
+                decided,
+                positions,
+                flight.energy_j,
+                self.scenario.d_min_m,
+                **self._flight,
+            )
+            if self.config.enforce_separation
+            else safety.no_separation_info(violated_pairs)
+        )
 
         info = {
             "rate_bps": rate,
@@ -373,7 +397,8 @@ class UVAAEnv:
             "bs_distance_m": bs_distance,
             "elevation_deg": elevation,
             "min_distance_m": geo.to_others.amin(dim=(-1, -2)),
-            "violated_pairs": terms.violations.sum(dim=-1) / 2,
+            "violated_pairs": violated_pairs,
+            **separation,
             "positions": positions,
             "weights": weights,
             "clipped_fraction": clipped_fraction,

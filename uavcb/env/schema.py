@@ -22,6 +22,7 @@ from torch import Tensor
 
 from uavcb.env import features
 from uavcb.env.core import ACTION_DIM, EnvConfig, Task
+from uavcb.env.safety import SAFETY_INFO
 
 __all__ = [
     "START_SHAPES",
@@ -59,6 +60,7 @@ OUTCOME_SHAPES: dict[str, tuple[int, ...]] = {
     "reward/to_bs": (),
     "reward/cohesion": (),
     "reward/violations": (),
+    **{key: () for key in SAFETY_INFO},
 }
 """The slot's outcome (:meth:`~uavcb.env.core.UVAAEnv.step` ``info``, the swarm's values repeated
 per agent; ``position_m`` and ``weight`` are the core's ``positions`` and ``weights``)."""
