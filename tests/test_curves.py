@@ -34,7 +34,7 @@ from uavcb.studies.convergence import ENERGY_FIGURES
 from uavcb.studies.curves import LearningConfig, learning_study
 from uavcb.studies.stats import CurveFigure, load_metrics
 from uavcb.studies.sweep import Variant
-from uavcb.studies.table3 import PAPER_TABLE3
+from uavcb.studies.table3 import PAPER_TABLE3, SAFETY_QUANTITIES
 from uavcb.validation import InputError
 
 SEEDS = 2
@@ -43,9 +43,10 @@ TINY = LearningConfig(budget="tiny", seeds=SEEDS)
 
 EXPECTED: dict[str, dict[str, int]] = {
     # study -> {figure stem: methods drawn}
-    "convergence": {"fig5_convergence_eval_reward": 5, "fig5_convergence_train_reward": 5},
+    # + the stay baseline: a reference line in Fig. 5 (eval), a fixed method in Table III
+    "convergence": {"fig5_convergence_eval_reward": 6, "fig5_convergence_train_reward": 5},
     "energy": {"fig6_energy": 5},
-    "table3": {"table3_intervals": 7, "table3_flight_paths": 7},
+    "table3": {"table3_intervals": 8, "table3_flight_paths": 8},
     "ablation": {
         "fig7a_ablation_reward": 5,
         "fig7b_critic_loss_global_state": 3,
@@ -111,6 +112,14 @@ def test_study_writes_each_figure_as_png_and_csv(reproduced: Path, name: str) ->
     assert {row["outcome"] for row in sources} <= {"trained", "skipped"}
 
 
+def test_stay_is_a_reference_line_of_the_eval_reward(reproduced: Path) -> None:
+    rows = _rows(reproduced / "convergence" / "fig5_convergence_eval_reward.csv")
+    stay = [row for row in rows if row["method"] == "stay"]
+    assert {row["kind"] for row in stay} == {"reference"} and len(stay) == 2
+    assert len({row["mean"] for row in stay}) == 1  # horizontal
+    assert 0 < float(stay[0]["mean"]) < 200
+
+
 def test_curves_are_the_seed_mean_of_the_runs(reproduced: Path, tiny_context: StudyContext) -> None:
     (figure,) = ENERGY_FIGURES
     rows = [
@@ -128,17 +137,26 @@ def test_curves_are_the_seed_mean_of_the_runs(reproduced: Path, tiny_context: St
 def test_table3_lists_every_method_beside_the_paper(reproduced: Path) -> None:
     folder = reproduced / "table3"
     rows = _rows(folder / "table3.csv")
-    assert Counter(row["method"] for row in rows) == {method: 4 for method in PAPER_TABLE3}
+    # per BS: rate, energy and the safety layer's three quantities
+    per_method = 2 * (2 + len(SAFETY_QUANTITIES))
+    assert Counter(row["method"] for row in rows) == {
+        method: per_method for method in (*PAPER_TABLE3, "stay")
+    }
     by_key = {(r["method"], r["bs"], r["quantity"]): r for r in rows}
     ucb = by_key[("HATRPO-UCB", "2", "energy_j")]
     assert float(ucb["paper"]) == 10261.0 and int(ucb["n_seeds"]) == SEEDS
     laa = by_key[("LAA", "2", "energy_j")]
     assert float(laa["mean"]) == 0.0 and int(laa["n_seeds"]) == 1  # the formation stays
     markdown = (folder / "table3.md").read_text().splitlines()
-    assert len(markdown) == 2 + len(PAPER_TABLE3)
+    stay = by_key[("stay", "1", "energy_j")]
+    assert (
+        float(stay["mean"]) == 0.0 and float(by_key[("stay", "1", "violated_pairs")]["mean"]) == 0
+    )
+    assert all(float(by_key[(m, b, "violated_pairs")]["mean"]) == 0 for m, b, _ in by_key)
+    assert len(markdown) == 2 + len(PAPER_TABLE3) + 1
     assert markdown[-1].startswith("| HATRPO-UCB |") and "10261" in markdown[-1]
     paths = _rows(folder / "table3_flight_paths.csv")
-    assert len(paths) == len(PAPER_TABLE3) * 3 * 3  # methods x stages x UAVs
+    assert len(paths) == (len(PAPER_TABLE3) + 1) * 3 * 3  # methods (+ stay) x stages x UAVs
     assert {row["stage"] for row in paths} == {"start", "BS 1 formation", "BS 2 formation"}
 
 

@@ -33,7 +33,7 @@ WRAPPED = replace(  # a held-out sector across azimuth 0, training across +-pi
     train_azimuth_range_rad=(math.pi / 4, 7 * math.pi / 4),
     heldout_azimuth_range_rad=(-math.pi / 4, math.pi / 4),
 )
-METHODS = {"LAA", "RAA", "MAPPO", "HATRPO-UCB"}
+METHODS = {"LAA", "RAA", "stay", "MAPPO", "HATRPO-UCB"}
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 

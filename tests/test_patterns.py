@@ -147,7 +147,9 @@ def test_mission_formations_of_the_laa() -> None:
 
 
 def test_bad_source_and_axis() -> None:
-    with pytest.raises(InputError, match=r"must be one of \['laa', 'raa'\] or a run directory"):
+    with pytest.raises(
+        InputError, match=r"must be one of \['laa', 'raa', 'stay'\] or a run directory"
+    ):
         mission_formations("no/such/run")
     with pytest.raises(ValueError, match="axis"):
         pattern_cut(_line(2, 0.5), torch.ones(2, dtype=F64), 1.0, 0.0, LAMBDA, "psi")

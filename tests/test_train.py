@@ -373,13 +373,18 @@ def test_evaluate_run_reports_mission_task_set_and_latency(run_copy: Path) -> No
     assert [leg["leg"] for leg in report["legs"]] == [1, 2]
     for leg in report["legs"]:
         assert leg["rate_bps"] > 0 and leg["energy_j"] >= 0 and leg["gain"] > 0
-    # The task set is the run's own evaluation set: the final evaluation again.
+    # The task set is the run's own evaluation set: the final evaluation's decisions again,
+    # deployed through the safety layer (no violation left; unchanged where there was none).
     final = json.loads((run_copy / "summary.json").read_text())["final_eval"]
-    assert report["task_set"].keys() == final.keys()
-    for key, value in final.items():
-        assert report["task_set"][key] == pytest.approx(value, rel=1e-6, abs=1e-9)
+    task_set = report["task_set"]
+    assert set(final) < set(task_set) and task_set["eval/violations"] == 0
+    assert task_set["eval/violations_decided"] == pytest.approx(final["eval/violations"])
+    if final["eval/violations"] == 0:
+        for key, value in final.items():
+            assert task_set[key] == pytest.approx(value, rel=1e-6, abs=1e-9)
     assert report["latency_ms_single_task"] > 0 and report["latency_ms_per_task_batched"] > 0
-    assert len(report["reference_laa"]) == 2
+    assert set(report["references"]) == {"laa", "stay"}
+    assert all(len(legs) == 2 for legs in report["references"].values())
     assert json.loads((run_copy / "evaluation.json").read_text())["legs"] == report["legs"]
 
 

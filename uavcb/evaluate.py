@@ -4,6 +4,9 @@
   formation to serve BS 2 (:mod:`uavcb.env.missions`); per leg the rate [bit/s], the total
   flight energy [J], the array gain, d_min violations and flight time.
 * Task set: deterministic actions on the run's fixed seeded evaluation tasks (``eval/*``).
+* Deployment: every decision is flown through the C5 safety layer (:mod:`uavcb.env.safety`,
+  :meth:`~uavcb.runs.policy.DeterministicPolicy.make_env`); the reports give the violating pairs
+  of the decision before it and of the flown formation after it, and the energy it added.
 * Decision latency: wall time of one deterministic forward pass for one task and per task in a
   batch [ms].
 * Mission formations: the formation a policy flies on each leg (positions, weights, the BS),
@@ -11,7 +14,8 @@
 
 Every policy comes from :func:`uavcb.runs.policy.load_policy`; geometric baselines (LAA, RAA)
 fly to their formation, slots assigned by minimum energy, and keep it for later legs (the
-paper's "/").
+paper's "/"); stay keeps the start positions. The report of a policy's mission is printed beside
+LAA's and stay's (:data:`REFERENCES`).
 """
 
 from __future__ import annotations
@@ -29,15 +33,17 @@ from torch import Tensor
 
 from uavcb.env.core import Observation, UVAAEnv
 from uavcb.env.missions import MISSIONS, PAPER_MISSION, Mission, run_mission
+from uavcb.env.safety import SAFETY_INFO
 from uavcb.physics import direction_to, elevation_angle_deg
 from uavcb.registry import label_of
-from uavcb.runs.loop import evaluate_on_tasks
+from uavcb.runs.loop import outcome_metrics
 from uavcb.runs.policy import DeterministicPolicy, load_policy
 from uavcb.scenario import Scenario
 from uavcb.tables import Column, format_table
 from uavcb.validation import InputError
 
 __all__ = [
+    "REFERENCES",
     "LinkGeometry",
     "MissionFormation",
     "MissionTrace",
@@ -51,15 +57,21 @@ __all__ = [
     "mission_policy",
     "mission_trace",
     "mission_report",
+    "safety_metrics",
 ]
 
 _FORMATION_DTYPE = torch.float64
 
 Array = NDArray[np.float64]
 
+REFERENCES: tuple[str, ...] = ("laa", "stay")
+"""Fixed baselines whose mission :func:`evaluate_policy` reports beside the policy's."""
+
 
 def mission_report(infos: list[dict[str, Tensor]]) -> list[dict[str, float]]:
-    """Per-leg physical outcome of a mission (task 0 of the env's batch)."""
+    """Per-leg physical outcome of a mission (task 0 of the env's batch), with the safety
+    layer's :data:`~uavcb.env.safety.SAFETY_INFO` (``violated_pairs`` counts the flown
+    formation, ``violated_pairs_decided`` the decision)."""
     return [
         {
             "leg": leg + 1,
@@ -69,18 +81,28 @@ def mission_report(infos: list[dict[str, Tensor]]) -> list[dict[str, float]]:
             "violated_pairs": float(info["violated_pairs"][0]),
             "min_distance_m": float(info["min_distance_m"][0]),
             "flight_time_s": float(info["flight_time_s"][0].max()),
+            **{key: float(info[key][0]) for key in SAFETY_INFO},
         }
         for leg, info in enumerate(infos)
     ]
 
 
+def safety_metrics(prefix: str, info: dict[str, Tensor]) -> dict[str, float]:
+    """The safety layer over a batch of tasks under ``prefix/``: the mean violating pairs of the
+    decisions and energy added [J], the largest displacement of a UAV [m]."""
+    return {
+        f"{prefix}/violations_decided": float(info["violated_pairs_decided"].mean()),
+        f"{prefix}/safety_energy_j": float(info["safety_energy_j"].mean()),
+        f"{prefix}/safety_displacement_m": float(info["safety_displacement_m"].max()),
+    }
+
+
 def evaluate_formation(
     name: str, scenario: Scenario | None = None, mission: Mission = PAPER_MISSION
 ) -> list[dict[str, float]]:
-    """Mission report of a geometric baseline (``laa`` or ``raa``), in float64."""
+    """Mission report of a fixed baseline (``laa``, ``raa``, ``stay``), deployed, in float64."""
     policy = load_policy(name, scenario=scenario, dtype="float64")
-    env = UVAAEnv(policy.config.scenario, dtype=_FORMATION_DTYPE, config=policy.config.env)
-    return mission_report(run_mission(env, policy, mission))
+    return mission_report(run_mission(policy.make_env(1, seed=0), policy, mission))
 
 
 def decision_latency_ms(
@@ -106,25 +128,32 @@ def decision_latency_ms(
 def evaluate_policy(
     policy: DeterministicPolicy, mission: Mission = PAPER_MISSION
 ) -> dict[str, Any]:
-    """The whole protocol for a policy: mission legs, task set, latency, LAA's mission."""
+    """The whole protocol for a policy, deployed (C5 safety layer on): mission legs, task set
+    (``eval/*`` and :func:`safety_metrics`), latency, and the missions of :data:`REFERENCES`."""
     config = policy.config
     legs = mission_report(run_mission(policy.make_env(1, seed=config.eval_seed), policy, mission))
     task_env = policy.make_env(config.eval_tasks, seed=config.eval_seed)
-    task_set = evaluate_on_tasks(policy.learner, task_env, task_env.sample_tasks())
+    result = task_env.step(policy(task_env.reset(task=task_env.sample_tasks())))
+    task_set = {
+        **outcome_metrics("eval", result.reward, result.info),
+        **safety_metrics("eval", result.info),
+    }
     return {
         "algo": config.algo,
         "mission": mission.name,
         "legs": legs,
         "task_set": task_set,
         **decision_latency_ms(policy, task_env),
-        "reference_laa": evaluate_formation("laa", config.scenario, mission),
+        "references": {
+            name: evaluate_formation(name, config.scenario, mission) for name in REFERENCES
+        },
     }
 
 
 def evaluate_run(
     source: Path | str, mission_name: str = PAPER_MISSION.name, write: bool = True
 ) -> dict[str, Any]:
-    """Evaluate a run directory, or a fixed baseline by name (``laa``, ``raa``).
+    """Evaluate a run directory, or a fixed baseline by name (``laa``, ``raa``, ``stay``).
 
     A run directory gets ``evaluation.json`` unless ``write`` is False.
     """
@@ -143,21 +172,24 @@ _LEG_COLUMNS = (
     Column("rate (bit/s)", "rate_bps", 1.0, ".4e"),
     Column("energy (J)", "energy_j", 1.0, ".0f"),
     Column("gain", "gain", 1.0, ".3f"),
-    Column("violations", "violated_pairs", 1.0, ".0f"),
+    Column("violations decided", "violated_pairs_decided", 1.0, ".0f"),
+    Column("flown", "violated_pairs", 1.0, ".0f"),
+    Column("safety energy (J)", "safety_energy_j", 1.0, ".3g"),
 )
 
 
 def format_evaluation(report: dict[str, Any]) -> str:
-    """The report of :func:`evaluate_policy` as text: the mission legs beside LAA's, the task
-    set's means and the decision latency."""
+    """The report of :func:`evaluate_policy` as text: the mission legs beside the references',
+    the task set's means and the decision latency."""
     rows = [{"method": label_of(report["algo"]), **leg} for leg in report["legs"]]
-    rows += [{"method": label_of("laa"), **leg} for leg in report["reference_laa"]]
+    for name, legs in report["references"].items():
+        rows += [{"method": label_of(name), **leg} for leg in legs]
     task_set = ", ".join(
         f"{key.split('/')[-1]} {value:.4g}" for key, value in report["task_set"].items()
     )
     return "\n".join(
         (
-            f"Mission {report['mission']} (deterministic actions):",
+            f"Mission {report['mission']} (deterministic actions, C5 safety layer on):",
             format_table(rows, _LEG_COLUMNS),
             f"Task set: {task_set}",
             f"Decision latency: {report['latency_ms_single_task']:.3f} ms for one task, "
@@ -174,7 +206,7 @@ class MissionFormation:
     """The formation one method flies on one leg of a mission (float64, CPU)."""
 
     method: str
-    """``"LAA"``, ``"RAA"`` or the trained run's algorithm name."""
+    """``"LAA"``, ``"RAA"``, ``"stay"`` or the trained run's algorithm name."""
     leg: int
     """Mission leg, 1-based (leg k serves BS k)."""
     positions_m: Tensor
@@ -235,8 +267,8 @@ def mission_formations(
     """The formations ``source`` flies on every leg of ``mission``.
 
     Args:
-        source: ``"laa"`` or ``"raa"`` (a geometric baseline in ``scenario``, float64), or a run
-            directory (its trained policy with deterministic actions, in the run's scenario).
+        source: ``"laa"``, ``"raa"`` or ``"stay"`` (a fixed baseline in ``scenario``, float64),
+            or a run directory (its trained policy, deterministic actions, its own scenario).
         mission: the mission (default the paper's two-BS mission).
         scenario: the scenario of a geometric baseline (default the paper's); ignored for a run.
 
@@ -248,7 +280,7 @@ def mission_formations(
     """
     policy = mission_policy(source, scenario)
     trace = mission_trace(policy, mission)
-    method = policy.algo if Path(source).is_dir() else policy.name.upper()
+    method = policy.algo if Path(source).is_dir() else label_of(policy.name)
     # in the policy's dtype first, as the env saw them
     bs_positions = torch.tensor(mission.bs_positions_m, dtype=policy.config.torch_dtype)
     return [

@@ -1,10 +1,10 @@
 """The one registry of algorithms: name -> config factory, builder and preset overrides.
 
 An entry is data: which learner class, which config dataclass with which field values, and which
-run-level overrides (e.g. the env's global state) define the named algorithm. The geometric
-baselines (LAA, RAA) are entries too, not trainable, so that evaluation treats them like the
-learners. ``uavcb list`` prints the registry; ``uavcb train --algo NAME`` and
-``uavcb evaluate NAME`` look it up here.
+run-level overrides (e.g. the env's global state) define the named algorithm. The fixed
+baselines (the geometric LAA and RAA, and stay) are entries too, not trainable, so that
+evaluation treats them like the learners. ``uavcb list`` prints the registry;
+``uavcb train --algo NAME`` and ``uavcb evaluate NAME`` look it up here.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from uavcb.algos.base import EnvSpec, Learner
 from uavcb.algos.hatrpo import HATRPO, HATRPOConfig
 from uavcb.algos.maddpg import MADDPG, MADDPGConfig
 from uavcb.algos.ppo import PPO, PPOConfig
-from uavcb.baselines.formation import FormationConfig, FormationPolicy
+from uavcb.baselines.formation import FormationConfig, FormationPolicy, StayConfig, StayPolicy
 
 __all__ = ["AlgorithmSpec", "ALGORITHMS", "get_algorithm", "label_of"]
 
@@ -115,6 +115,16 @@ def _entries() -> dict[str, AlgorithmSpec]:
                 trainable=False,
             )
             for formation, shape in (("laa", "linear"), ("raa", "rectangular (most square grid)"))
+        ),
+        AlgorithmSpec(
+            name="stay",
+            label="stay",
+            description="stay baseline: every UAV keeps its start position, uniform excitation "
+            "(zero flight energy)",
+            learner=StayPolicy,
+            config_factory=StayConfig,
+            overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
+            trainable=False,
         ),
     ]
     return {spec.name: spec for spec in specs}

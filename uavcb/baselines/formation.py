@@ -1,8 +1,10 @@
-"""LAA and RAA as policies of the learners' interface (paper Sec. 5.1 baselines).
+"""The fixed baselines as policies of the learners' interface: LAA, RAA and stay.
 
-The swarm flies to a fixed geometric formation centred in the flight box, uniformly excited,
-each UAV taking the slot that minimises the total flight energy (Hungarian assignment). A swarm
-already in formation stays where it is (zero energy): the paper's "/" for the second BS.
+LAA and RAA (paper Sec. 5.1): the swarm flies to a fixed geometric formation centred in the
+flight box, uniformly excited, each UAV taking the slot that minimises the total flight energy
+(Hungarian assignment). A swarm already in formation stays where it is (zero energy): the
+paper's "/" for the second BS. Stay (beyond the paper): every UAV keeps its start position, all
+I = 1 -- the simplest decision a learned one has to beat (zero flight energy).
 
 The policy reads the UAVs' current positions from the global state, whose first 4N entries are
 every UAV's normalised (x, y, z, I) for the ``ep`` and ``agent_specific`` kinds.
@@ -11,7 +13,7 @@ every UAV's normalised (x, y, z, I) for the ``ep`` and ``agent_specific`` kinds.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import torch
 from torch import Tensor
@@ -21,7 +23,9 @@ from uavcb.baselines.geometric import FORMATIONS, assign_slots
 from uavcb.env.features import StateLayout
 from uavcb.scenario import Scenario
 
-__all__ = ["FormationConfig", "FormationPolicy"]
+__all__ = ["FormationConfig", "FormationPolicy", "StayConfig", "StayPolicy"]
+
+ConfigT = TypeVar("ConfigT")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -42,12 +46,25 @@ class FormationConfig:
             )
 
 
-class FormationPolicy:
-    """Fly to a geometric formation, slots assigned by minimum energy; nothing to learn.
+@dataclass(frozen=True, kw_only=True)
+class StayConfig:
+    """The stay baseline."""
+
+    weight: float = 1.0
+    """Excitation weight of every UAV, in [0, 1]."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.weight <= 1.0:
+            raise ValueError(f"weight must be in [0, 1], got {self.weight!r}")
+
+
+class _FixedPolicy(Generic[ConfigT]):
+    """What the fixed baselines share: the UAV positions read from the global state, actions
+    from target positions, nothing to learn.
 
     Args:
         spec: sizes of the game; ``spec.scenario`` must be set.
-        config: which formation.
+        config: the baseline's config.
         seed: unused (the policy is deterministic); kept for the common constructor.
         device, dtype: of the returned actions.
     """
@@ -55,28 +72,25 @@ class FormationPolicy:
     def __init__(
         self,
         spec: EnvSpec,
-        config: FormationConfig,
+        config: ConfigT,
         seed: int = 0,
         device: torch.device | str = "cpu",
         dtype: torch.dtype = torch.float32,
     ) -> None:
         if spec.scenario is None:
-            raise ValueError("a formation policy needs the scenario (EnvSpec.scenario)")
+            raise ValueError("a fixed policy needs the scenario (EnvSpec.scenario)")
         scenario: Scenario = spec.scenario
         self.config, self.scenario = config, scenario
         self.layout = StateLayout(spec.num_agents)
         expected = (self.layout.environment_size, self.layout.agent_specific_size)
         if spec.state_dim not in expected:
             raise ValueError(
-                "formation baselines read positions from the 'ep' or 'agent_specific' global "
+                "fixed baselines read positions from the 'ep' or 'agent_specific' global "
                 f"state (size {expected[0]} or {expected[1]}), got state size {spec.state_dim}"
             )
         self.device, self.dtype = torch.device(device), dtype
-        options = {"spacing_m": config.spacing_m, "altitude_m": config.altitude_m}
-        self.slots = FORMATIONS[config.formation](scenario, dtype=torch.float64, **options)
         self.low = torch.tensor(scenario.box_low, dtype=torch.float64)
         self.span = torch.tensor(scenario.box_high, dtype=torch.float64) - self.low
-        self.flight = scenario.uav.flight_kwargs()
 
     def positions(self, state: Tensor) -> Tensor:
         """``[B, N, 3]`` current UAV positions [m] decoded from global states ``[B, N, S]``."""
@@ -92,13 +106,12 @@ class FormationPolicy:
             dim=-1,
         )
 
-    @torch.no_grad()
-    def act(self, obs: Tensor, state: Tensor, deterministic: bool = True) -> PolicyOutput:
-        """Actions flying every task's swarm to its assigned slots with weight 1."""
-        starts = self.positions(state.cpu())
-        targets = torch.stack([assign_slots(start, self.slots, **self.flight) for start in starts])
+    def output(self, targets: Tensor, weight: float) -> PolicyOutput:
+        """Actions flying to ``targets [B, N, 3]`` [m] with every weight ``weight`` (log-probs
+        zero)."""
         scaled = (targets - self.low) / torch.where(self.span > 0, self.span, 1.0)
-        actions = torch.cat((scaled.clamp(0.0, 1.0), torch.ones_like(scaled[..., :1])), dim=-1)
+        weights = torch.full_like(scaled[..., :1], weight)
+        actions = torch.cat((scaled.clamp(0.0, 1.0), weights), dim=-1)
         actions = actions.to(device=self.device, dtype=self.dtype)
         return PolicyOutput(
             actions, torch.zeros(actions.shape[:-1], dtype=self.dtype, device=self.device)
@@ -114,3 +127,43 @@ class FormationPolicy:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """No state."""
+
+
+class FormationPolicy(_FixedPolicy[FormationConfig]):
+    """Fly to a geometric formation, slots assigned by minimum energy; nothing to learn.
+
+    Args:
+        spec: sizes of the game; ``spec.scenario`` must be set.
+        config: which formation.
+        seed, device, dtype: as :class:`_FixedPolicy`.
+    """
+
+    def __init__(
+        self,
+        spec: EnvSpec,
+        config: FormationConfig,
+        seed: int = 0,
+        device: torch.device | str = "cpu",
+        dtype: torch.dtype = torch.float32,
+    ) -> None:
+        super().__init__(spec, config, seed, device, dtype)
+        options = {"spacing_m": config.spacing_m, "altitude_m": config.altitude_m}
+        self.slots = FORMATIONS[config.formation](self.scenario, dtype=torch.float64, **options)
+        self.flight = self.scenario.uav.flight_kwargs()
+
+    @torch.no_grad()
+    def act(self, obs: Tensor, state: Tensor, deterministic: bool = True) -> PolicyOutput:
+        """Actions flying every task's swarm to its assigned slots with weight 1."""
+        starts = self.positions(state.cpu())
+        targets = torch.stack([assign_slots(start, self.slots, **self.flight) for start in starts])
+        return self.output(targets, 1.0)
+
+
+class StayPolicy(_FixedPolicy[StayConfig]):
+    """Every UAV keeps its current position, every weight ``config.weight``; nothing to learn
+    (constructor as :class:`_FixedPolicy`)."""
+
+    @torch.no_grad()
+    def act(self, obs: Tensor, state: Tensor, deterministic: bool = True) -> PolicyOutput:
+        """Actions keeping every task's swarm where it is."""
+        return self.output(self.positions(state.cpu()), self.config.weight)

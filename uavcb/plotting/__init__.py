@@ -144,8 +144,8 @@ PALETTE = (
 LINESTYLES = ("-", "--", "-.", ":")
 """Line styles, cycled once the palette's colours repeat."""
 
-FORMATION_GREYS: dict[str, str] = {"LAA": "0.25", "RAA": "0.55"}
-"""The fixed geometric baselines are drawn in these greys in every figure (by label)."""
+FORMATION_GREYS: dict[str, str] = {"LAA": "0.25", "RAA": "0.55", "stay": "0.75"}
+"""The fixed baselines are drawn in these greys in every figure (by label)."""
 
 
 def methods_of(rows: Rows, key: str = "method") -> list[str]:

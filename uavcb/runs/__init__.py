@@ -17,6 +17,7 @@ from uavcb.runs.policy import (
     FIXED_POLICIES,
     DeterministicPolicy,
     baseline_config,
+    baseline_like,
     load_learner,
     load_policy,
 )
@@ -29,6 +30,7 @@ __all__ = [
     "DeterministicPolicy",
     "TrainConfig",
     "baseline_config",
+    "baseline_like",
     "build_config",
     "build_learner",
     "config_to_yaml",

@@ -1,7 +1,8 @@
 """Deployed decisions: a fixed baseline or a trained run as one deterministic policy.
 
 Every study and ``uavcb evaluate`` gets its decision rule from :func:`load_policy`, so a
-formation and a learned policy are used the same way: ``policy(observation) -> actions``.
+formation and a learned policy are used the same way: ``policy(observation) -> actions``. A
+deployed policy acts in an env with the C5 safety layer on (:meth:`DeterministicPolicy.make_env`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ __all__ = [
     "FIXED_POLICIES",
     "DeterministicPolicy",
     "baseline_config",
+    "baseline_like",
     "load_learner",
     "load_policy",
 ]
@@ -31,7 +33,7 @@ __all__ = [
 FIXED_POLICIES: tuple[str, ...] = tuple(
     name for name, spec in ALGORITHMS.items() if not spec.trainable
 )
-"""Registry names of the fixed (non-trainable) policies: the geometric formations."""
+"""Registry names of the fixed (non-trainable) policies: the geometric formations and stay."""
 
 
 @dataclass(frozen=True)
@@ -55,9 +57,14 @@ class DeterministicPolicy:
         """Actions ``[B, N, 4]`` in [0, 1] for observations ``([B, N, O], [B, N, S])``."""
         return self.learner.act(observation.obs, observation.state, deterministic=True).actions
 
-    def make_env(self, num_envs: int, seed: int) -> UVAAEnv:
-        """An env of ``num_envs`` tasks in which this policy acts."""
-        return make_env(self.config, num_envs, seed)
+    def make_env(self, num_envs: int, seed: int, *, deployed: bool = True) -> UVAAEnv:
+        """An env of ``num_envs`` tasks in which this policy acts: ``deployed`` with the C5
+        safety layer on (:attr:`~uavcb.env.core.EnvConfig.enforce_separation`), else in its
+        config's env as trained (the training evaluation's ``eval/*``)."""
+        config = self.config
+        if deployed:
+            config = replace(config, env=replace(config.env, enforce_separation=True))
+        return make_env(config, num_envs, seed)
 
 
 def baseline_config(name: str, scenario: Scenario | None = None) -> TrainConfig:
@@ -66,6 +73,24 @@ def baseline_config(name: str, scenario: Scenario | None = None) -> TrainConfig:
         raise InputError(f"baseline must be one of {sorted(FIXED_POLICIES)}, got {name!r}")
     config = build_config(name, for_training=False)
     return config if scenario is None else replace(config, scenario=scenario)
+
+
+def baseline_like(name: str, reference: TrainConfig) -> DeterministicPolicy:
+    """The fixed policy ``name`` on ``reference``'s fixed evaluation task set: its scenario,
+    env (reward, initial weights; the global state stays the baseline's), dtype, device,
+    ``eval_tasks`` and ``eval_seed``, so that its outcome compares with the run's ``eval/*``.
+    """
+    base = baseline_config(name)
+    config = replace(
+        base,
+        scenario=reference.scenario,
+        env=replace(reference.env, global_state=base.env.global_state),
+        dtype=reference.dtype,
+        device=reference.device,
+        eval_tasks=reference.eval_tasks,
+        eval_seed=reference.eval_seed,
+    )
+    return DeterministicPolicy(name, config, build_learner(config, make_env(config, 1, 0)))
 
 
 def load_learner(run_dir: Path, checkpoint: str = CHECKPOINT) -> tuple[TrainConfig, Learner]:
@@ -101,7 +126,8 @@ def load_policy(
     """The deterministic policy of ``source``.
 
     Args:
-        source: a fixed policy's name (``"laa"``, ``"raa"``; any case) or a run directory.
+        source: a fixed policy's name (``"laa"``, ``"raa"``, ``"stay"``; any case) or a run
+            directory.
         scenario: the scenario of a fixed policy (default the paper's).
         env_config: the env config of a fixed policy (default its registry entry's).
         dtype: ``"float32"`` or ``"float64"`` for a fixed policy (default float32).

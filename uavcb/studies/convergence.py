@@ -7,7 +7,8 @@ enhanced observation, as the paper), every seed of the budget preset.
 * ``convergence`` (Fig. 5): the reward versus epoch — on the fixed evaluation task set with
   deterministic actions (``eval/reward``) and of the training batch (``train/reward``,
   smoothed); the paper reports HATRPO-UCB converging first (~750 epochs), HATRPO highest
-  (~85), MADDPG lowest (~80).
+  (~85), MADDPG lowest (~80). The stay baseline (nobody flies, all I = 1) on the same task
+  set is the dashed reference line.
 * ``energy`` (Fig. 6): flight energy per UAV on the evaluation tasks (``eval/energy_j`` / N);
   the paper reports HATRPO-UCB lowest, ~700 J per UAV after ~1000 epochs. The same runs as
   ``convergence``: a sweep of both trains them once.
@@ -37,6 +38,7 @@ CONVERGENCE_FIGURES: tuple[CurveFigure, ...] = (
         metric="eval/reward",
         ylabel="Reward per agent (evaluation tasks)",
         title="Convergence of different methods (paper Fig. 5), deterministic policy",
+        baselines=("stay",),
     ),
     CurveFigure(
         stem="fig5_convergence_train_reward",

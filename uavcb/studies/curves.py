@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Generic, TypeVar
 
@@ -24,6 +24,7 @@ from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from uavcb.plotting import (
     FIGSIZE_IN,
+    FORMATION_GREYS,
     Rows,
     band_line,
     colors_for,
@@ -36,7 +37,8 @@ from uavcb.plotting import (
     save_figure,
     save_table_csv,
 )
-from uavcb.runs import load_config
+from uavcb.registry import label_of
+from uavcb.runs import baseline_like, evaluate_on_tasks, load_config
 from uavcb.scenario import Scenario
 from uavcb.studies.base import Study, StudyContext
 from uavcb.studies.stats import CurveFigure, Row, curve_rows, final_rows
@@ -113,6 +115,9 @@ class LearningResult:
     """Figure stem -> final value per method (:func:`~uavcb.studies.stats.final_rows`)."""
     extra: Any = None
     """What the study's :class:`Outputs` computed (``None`` without)."""
+    references: dict[str, dict[str, float]] = field(default_factory=dict)
+    """Figure stem -> baseline label -> its value of the figure's metric
+    (:func:`reference_values`)."""
 
 
 def _cells(variants: Sequence[Variant], config: LearningConfig) -> dict[str, list[Cell]]:
@@ -178,6 +183,27 @@ def final_values_by_figure(
     }
 
 
+def reference_values(
+    figures: Sequence[CurveFigure], runs: Mapping[str, Sequence[Path]]
+) -> dict[str, dict[str, float]]:
+    """Figure stem -> baseline label -> the baseline's value of the figure's ``eval/`` metric on
+    the first run's fixed evaluation task set (every run shares it), in the env as trained (no
+    safety layer), like the runs' ``eval/*``; figures without baselines or runs left out."""
+    first = next((run for run_dirs in runs.values() for run in run_dirs), None)
+    if first is None:
+        return {}
+    reference = load_config(Path(first) / "config.yaml")
+    values: dict[str, dict[str, float]] = {}
+    for figure in figures:
+        for name in figure.baselines:
+            policy = baseline_like(name, reference)
+            env = policy.make_env(reference.eval_tasks, seed=reference.eval_seed, deployed=False)
+            value = evaluate_on_tasks(policy.learner, env, env.sample_tasks())[figure.metric]
+            scale = reference.scenario.num_uavs if figure.per_uav else 1
+            values.setdefault(figure.stem, {})[label_of(name)] = value / scale
+    return values
+
+
 def write_curves(
     variants: Sequence[Variant],
     figures: Sequence[CurveFigure],
@@ -218,6 +244,7 @@ def write_curves(
                 title=figure.title,
                 log_y=figure.log_y,
                 colors=colors,
+                references=result.references.get(figure.stem, {}),
             )
         )
         written.extend(
@@ -270,6 +297,7 @@ def learning_study(
             report,
             final_values_by_figure(variants, figures, runs),
             None if outputs is None else outputs.compute(variants, runs),
+            reference_values(figures, runs),
         )
 
     def write(result: LearningResult, out_dir: Path) -> list[Path]:
@@ -322,6 +350,7 @@ def plot_learning_curves(
     xlabel: str = "Epoch",
     log_y: bool = False,
     colors: Mapping[str, str] | None = None,
+    references: Mapping[str, float] | None = None,
 ) -> tuple[Path, Path]:
     """Learning curves of several methods on one axes: mean over seeds, shaded 95 % band.
 
@@ -335,6 +364,8 @@ def plot_learning_curves(
         log_y: logarithmic y axis (ignored when a value is not positive).
         colors: method -> colour (the same method, the same colour in every figure); others
             take :data:`PALETTE` in order.
+        references: label -> value of a fixed policy, drawn as a dashed horizontal line and
+            written to the CSV as rows of ``kind`` ``reference`` at the first and last epoch.
 
     Returns:
         ``(png_path, csv_path)``.
@@ -348,6 +379,14 @@ def plot_learning_curves(
         epochs = column(mine, "epoch")
         seeds = int(mine[0]["n_seeds"])
         band_line(axes, epochs, mine, palette[method], index, f"{method} (n = {seeds})", alpha=0.18)
+    span = (min(column(rows, "epoch")), max(column(rows, "epoch"))) if rows else (0, 0)
+    reference_rows: list[Row] = []
+    for label, value in (references or {}).items():
+        color = FORMATION_GREYS.get(label, "0.4")
+        axes.axhline(value, color=color, linestyle="--", linewidth=1.3, label=f"{label} (fixed)")
+        reference_rows += [
+            {"method": label, "kind": "reference", "epoch": epoch, "mean": value} for epoch in span
+        ]
     if log_y and positive and rows:
         axes.set_yscale("log")
         plain = FuncFormatter(lambda value, _: f"{value:g}")
@@ -372,4 +411,4 @@ def plot_learning_curves(
             title_fontsize=8,
             frameon=False,
         )
-    return save_figure(figure, rows, png_path)
+    return save_figure(figure, [*rows, *reference_rows], png_path)

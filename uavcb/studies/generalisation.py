@@ -344,7 +344,8 @@ def evaluation_tasks(config: GeneralisationConfig, scenario: Scenario) -> Evalua
 
 
 def _outcomes(policy: DeterministicPolicy, tasks: EvaluationTasks) -> dict[str, Array]:
-    """One deterministic slot of every task in ``policy``'s env: metric -> ``[G, D, K]``."""
+    """One deterministic slot of every task in ``policy``'s deployed env (C5 safety layer on):
+    metric -> ``[G, D, K]``; ``violated_pairs`` counts the decisions' pairs (before the layer)."""
     env = policy.make_env(tasks.size, seed=policy.config.eval_seed)
     result = env.step(policy(env.reset(task=tasks.task)))
     values = {
@@ -352,7 +353,7 @@ def _outcomes(policy: DeterministicPolicy, tasks: EvaluationTasks) -> dict[str, 
         "energy_j": result.info["total_energy_j"],
         "reward": result.reward.mean(dim=-1),
         "gain": result.info["gain"],
-        "violated_pairs": result.info["violated_pairs"],
+        "violated_pairs": result.info["violated_pairs_decided"],
     }
     return {name: v.double().cpu().numpy().reshape(tasks.shape) for name, v in values.items()}
 
@@ -360,7 +361,7 @@ def _outcomes(policy: DeterministicPolicy, tasks: EvaluationTasks) -> dict[str, 
 def evaluate_methods(
     config: GeneralisationConfig, runs: Mapping[str, Sequence[Path]], scenario: Scenario
 ) -> Outcomes:
-    """LAA, RAA and every finished run on the evaluation tasks.
+    """The fixed baselines (LAA, RAA, stay) and every finished run on the evaluation tasks.
 
     Args:
         runs: learner variant key -> finished run directories (one per seed; none = left out).
@@ -521,7 +522,7 @@ FIGURES: tuple[DistanceFigure, ...] = (
     DistanceFigure(
         stem="violations_vs_distance",
         metric="violated_pairs",
-        ylabel="UAV pairs closer than $d_{min}$",
+        ylabel="UAV pairs closer than $d_{min}$ (decided)",
     ),
 )
 """The figures of the study."""

@@ -7,11 +7,15 @@ fixed seeded set of evaluation tasks of the paper scenario (random starts, BS 1-
 method decides once per task:
 
 * the geometric baselines LAA and RAA, and every given trained run (deterministic actions);
-* the start formation ("stay": nobody flies, I = 1);
+* the registered stay baseline (the start formation: nobody flies, I = 1);
 * the per-task optimisers of :mod:`uavcb.baselines.search`, CMA-ES and differential evolution,
   maximising the same scalarised reward the learners see (mean over agents of the env's reward).
 
-All decisions are scored in one float64 environment. The reference of a task is the better of
+A policy's decisions are deployed through the C5 safety layer
+(:func:`uavcb.env.safety.separate_actions`, the policy's env config's
+:attr:`~uavcb.env.core.EnvConfig.safety`); ``violated_pairs_decided`` counts the pairs the
+decisions broke before it and ``safety_energy_j`` the flight energy it added. All decisions are
+scored in one float64 environment. The reference of a task is the better of
 CMA-ES and DE on it (feasible first, then reward). Per method and task the reward and the rate
 as a percentage of the reference's, the energy [J], its percentage of the reference's energy
 (undefined, and left out, for tasks where the reference spends less than ``energy_floor_j``), the
@@ -58,9 +62,9 @@ from uavcb.baselines.search import (
     cmaes_search,
     de_search,
     nsga2_front,
-    start_actions,
 )
 from uavcb.env.core import Task, UVAAEnv
+from uavcb.env.safety import separate_actions
 from uavcb.evaluate import decision_latency_ms
 from uavcb.plotting import (
     PALETTE,
@@ -99,7 +103,7 @@ logger = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 
 START = "stay"
-"""Label of the start formation (nobody flies, uniform excitation)."""
+"""Registry name of the start formation's baseline (nobody flies, uniform excitation)."""
 REFERENCE = "optimiser"
 """What the percentages are relative to: per task the better of CMA-ES and DE."""
 _OPTIMISERS = ("CMA-ES", "DE")
@@ -113,6 +117,8 @@ _QUANTITIES = (
     "reward_gap",
     "energy_excess_j",
     "violated_pairs",
+    "violated_pairs_decided",
+    "safety_energy_j",
 )
 _PANELS = (
     ("reward_pct", "reward (% of optimiser)"),
@@ -202,12 +208,15 @@ class MethodDecisions:
     kind: str
     """``start``, ``formation``, ``learned`` or ``optimiser``."""
     actions: Array
-    """``[T, N, 4]`` actions in [0, 1] (float64)."""
+    """``[T, N, 4]`` actions in [0, 1] (float64), after the C5 safety layer."""
     latency_ms_per_task: float
     """Decision time per task [ms]: a policy's batched forward pass over the T tasks divided by
-    T, an optimiser's wall time per task; NaN for the start formation."""
+    T, an optimiser's wall time per task."""
     latency_ms_single_task: float = math.nan
     """A policy's forward pass for one task alone [ms]; NaN for the others."""
+    decided: Array | None = None
+    """``[T, N, 4]`` a policy's actions before the safety layer; ``None`` = ``actions`` (the
+    optimisers' candidates are C5-feasible)."""
 
 
 def evaluation_tasks(config: OptimalityGapConfig) -> Task:
@@ -221,24 +230,29 @@ def evaluation_tasks(config: OptimalityGapConfig) -> Task:
 def _policy_decisions(
     label: str, kind: str, policy: DeterministicPolicy, tasks: Task, repeats: int
 ) -> MethodDecisions:
-    """Deterministic actions of ``policy`` on ``tasks`` in its own env (observations, dtype)."""
+    """Deterministic actions of ``policy`` on ``tasks`` in its own env (observations, dtype),
+    deployed through the C5 safety layer."""
     env = policy.make_env(tasks.start_positions.shape[0], seed=policy.config.eval_seed)
-    actions = policy(env.reset(task=tasks))
+    decided = policy(env.reset(task=tasks)).clamp(0.0, 1.0).double().cpu()
+    safe = separate_actions(decided, policy.config.scenario, policy.config.env.safety)
     latency = decision_latency_ms(policy, env, repeats)
     return MethodDecisions(
         method=label,
         kind=kind,
-        actions=actions.clamp(0.0, 1.0).double().cpu().numpy(),
+        actions=safe.numpy(),
+        decided=decided.numpy(),
         latency_ms_per_task=latency["latency_ms_per_task_batched"],
         latency_ms_single_task=latency["latency_ms_single_task"],
     )
 
 
 def _baseline_decisions(
-    name: str, scenario: Scenario, tasks: Task, repeats: int
+    name: str, kind: str, scenario: Scenario, tasks: Task, repeats: int
 ) -> MethodDecisions:
-    policy = load_policy(name, scenario=scenario)
-    return _policy_decisions(label_of(name), "formation", policy, tasks, repeats)
+    """A fixed baseline's decisions, in float64 as :func:`uavcb.evaluate.evaluate_formation`
+    (stay then spends exactly zero energy)."""
+    policy = load_policy(name, scenario=scenario, dtype="float64")
+    return _policy_decisions(label_of(name), kind, policy, tasks, repeats)
 
 
 def _run_decisions(
@@ -274,7 +288,8 @@ class OptimalityGapStudy:
     """Every method on every task, the statistics over tasks and the Pareto fronts."""
 
     tasks: list[Row]
-    """Per task and method: reward, rate_bps, total_energy_j, gain, violated_pairs and, against
+    """Per task and method: reward, rate_bps, total_energy_j, gain, violated_pairs (after the
+    safety layer), violated_pairs_decided (before it), safety_energy_j (added by it) and, against
     the task's reference, reward_pct, rate_pct, energy_pct (NaN where the reference spends less
     than ``energy_floor_j``), reward_gap (reference - method) and energy_excess_j (method -
     reference)."""
@@ -296,11 +311,12 @@ class OptimalityGapStudy:
 def _task_rows(
     decisions: list[MethodDecisions],
     evaluations: list[Evaluation],
+    decided: list[Evaluation],
     reference: Evaluation,
     energy_floor_j: float,
 ) -> list[Row]:
     rows: list[Row] = []
-    for decision, evaluation in zip(decisions, evaluations, strict=True):
+    for decision, evaluation, before in zip(decisions, evaluations, decided, strict=True):
         for task in range(evaluation.reward.size):
             energy, ref_energy = evaluation.total_energy_j[task], reference.total_energy_j[task]
             rows.append(
@@ -313,6 +329,8 @@ def _task_rows(
                     "total_energy_j": float(energy),
                     "gain": float(evaluation.gain[task]),
                     "violated_pairs": float(evaluation.violated_pairs[task]),
+                    "violated_pairs_decided": float(before.violated_pairs[task]),
+                    "safety_energy_j": float(energy - before.total_energy_j[task]),
                     "reward_pct": float(100.0 * evaluation.reward[task] / reference.reward[task]),
                     "rate_pct": float(100.0 * evaluation.rate_bps[task] / reference.rate_bps[task]),
                     "energy_pct": float(100.0 * energy / ref_energy)
@@ -440,13 +458,11 @@ def optimality_gap_study(config: OptimalityGapConfig, progress: bool = False) ->
     tasks = evaluation_tasks(config)
     repeats = config.latency_repeats
     decisions = [
-        MethodDecisions(
-            method=START,
-            kind="start",
-            actions=start_actions(tasks, scenario).numpy(),
-            latency_ms_per_task=math.nan,
+        _baseline_decisions(START, "start", scenario, tasks, repeats),
+        *(
+            _baseline_decisions(name, "formation", scenario, tasks, repeats)
+            for name in config.baselines
         ),
-        *(_baseline_decisions(name, scenario, tasks, repeats) for name in config.baselines),
         *(
             _run_decisions(label, Path(path), scenario, tasks, repeats)
             for label, path in runs.items()
@@ -463,9 +479,15 @@ def optimality_gap_study(config: OptimalityGapConfig, progress: bool = False) ->
     evaluations = [
         objective(decision.actions.reshape(config.tasks, -1), index) for decision in decisions
     ]
+    before_safety = [
+        evaluation
+        if decision.decided is None
+        else objective(decision.decided.reshape(config.tasks, -1), index)
+        for decision, evaluation in zip(decisions, evaluations, strict=True)
+    ]
     best = _reference(results)
     reference = objective(np.stack([result.actions.reshape(-1) for result in best]), index)
-    task_rows = _task_rows(decisions, evaluations, reference, config.energy_floor_j)
+    task_rows = _task_rows(decisions, evaluations, before_safety, reference, config.energy_floor_j)
     summary = _summary_rows(decisions, task_rows)
     fronts: list[ParetoFront] = []
     if config.pareto_tasks:
@@ -694,7 +716,9 @@ _SUMMARY_COLUMNS = (
     Column("energy (J)", "total_energy_j_mean", 1.0, ".0f"),
     Column("energy (% opt.)", "energy_pct_mean", 1.0, ".4g"),
     Column("reward", "reward_mean", 1.0, ".3f"),
-    Column("violations", "violated_pairs_mean", 1.0, ".2f"),
+    Column("violations decided", "violated_pairs_decided_mean", 1.0, ".2f"),
+    Column("flown", "violated_pairs_mean", 1.0, ".2f"),
+    Column("safety energy (J)", "safety_energy_j_mean", 1.0, ".3g"),
     Column("latency (ms/task)", "latency_ms_per_task", 1.0, ".3g"),
 )
 

@@ -50,7 +50,7 @@ import json
 import logging
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -81,7 +81,13 @@ from uavcb.plotting import (
 )
 from uavcb.policies.stacked import StackedLinear
 from uavcb.registry import label_of
-from uavcb.runs import DeterministicPolicy, TrainConfig, evaluate_on_tasks, load_policy
+from uavcb.runs import (
+    DeterministicPolicy,
+    TrainConfig,
+    baseline_like,
+    evaluate_on_tasks,
+    load_policy,
+)
 from uavcb.studies.base import Study, StudyContext
 from uavcb.studies.stats import CONFIDENCE, Row, interval_row, load_metrics
 from uavcb.studies.sweep import PRESETS, Cell, Sweep, SweepReport, Variant, grid_cells, run_sweep
@@ -318,18 +324,9 @@ def measure_formation(name: str, reference: TrainConfig, scaling: ScalingConfig)
     The baseline flies the same ``eval_tasks`` tasks (seed ``eval_seed``, scenario, dtype) as the
     learners' final evaluation, so the numbers are comparable.
     """
-    formation = load_policy(name, scenario=reference.scenario, dtype=reference.dtype)
-    policy = replace(
-        formation,
-        config=replace(
-            formation.config,
-            eval_tasks=reference.eval_tasks,
-            eval_seed=reference.eval_seed,
-            device=reference.device,
-        ),
-    )
+    policy = baseline_like(name, reference)
     config = policy.config
-    env = policy.make_env(config.eval_tasks, seed=config.eval_seed)
+    env = policy.make_env(config.eval_tasks, seed=config.eval_seed, deployed=False)
     outcome = evaluate_on_tasks(policy.learner, env, env.sample_tasks())
     n = config.scenario.num_uavs
     return {

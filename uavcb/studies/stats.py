@@ -84,8 +84,13 @@ class CurveFigure:
     """Logarithmic y axis (losses)."""
     final_fraction: float = 0.1
     """The final value of a run is its mean over this last fraction of the curve's points."""
+    baselines: tuple[str, ...] = ()
+    """Fixed policies (registry names, e.g. ``stay``) drawn as horizontal reference lines: their
+    value of ``metric`` (an ``eval/`` metric) on the runs' fixed evaluation task set."""
 
     def __post_init__(self) -> None:
+        if self.baselines and not self.metric.startswith("eval/"):
+            raise ValueError(f"baselines need an eval/ metric, got metric {self.metric!r}")
         if not 0.0 <= self.smooth < 1.0:
             raise ValueError(f"smooth must be in [0, 1), got {self.smooth!r}")
         if not 0.0 < self.final_fraction <= 1.0:

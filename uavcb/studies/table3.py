@@ -4,9 +4,11 @@ Per trained run, :func:`uavcb.evaluate.evaluate_run` flies the calibrated two-BS
 (:data:`uavcb.env.missions.PAPER_MISSION`): the swarm beamforms to the far BS 1 from a seeded
 start, then flies from that formation to serve the nearer BS 2. Per BS we report the rate
 [bit/s] and the flight energy of the swarm [J] — mean over seeds with a 95 % bootstrap interval
-(and the IQM in the CSV) — for the five learners, beside LAA and RAA
-(:func:`uavcb.evaluate.evaluate_formation`, deterministic: one value) and beside the paper's
-numbers (:data:`PAPER_TABLE3`). The flight paths of the mission (the paper's Appendix B) are
+(and the IQM in the CSV) — for the five learners, beside the fixed baselines LAA, RAA and stay
+(deterministic: one value) and beside the paper's numbers (:data:`PAPER_TABLE3`). Every
+decision is flown through the C5 safety layer (:mod:`uavcb.env.safety`); the CSV also gives per
+BS the violating pairs of the decision and of the flown formation and the energy the layer
+added (:data:`SAFETY_QUANTITIES`). The flight paths of the mission (the paper's Appendix B) are
 drawn in 3-D for each method (the first seed's run of each learner).
 
 Outputs: ``table3.csv`` (tidy: method, BS, quantity, statistics, paper value), ``table3.md``
@@ -81,6 +83,8 @@ VARIANTS: tuple[Variant, ...] = LEARNERS
 
 
 _QUANTITIES = (("rate_bps", "rate (bit/s)"), ("energy_j", "energy (J)"))
+SAFETY_QUANTITIES: tuple[str, ...] = ("violated_pairs_decided", "violated_pairs", "safety_energy_j")
+"""Mission-report entries of the safety layer in ``table3.csv`` (no paper value)."""
 
 Array = NDArray[np.float64]
 
@@ -115,6 +119,16 @@ def table_rows(
                         paper=paper[2 * leg + position] if leg < 2 else math.nan,
                     )
                 )
+            rows.extend(
+                interval_row(
+                    [report[leg][quantity] for report in reports],
+                    method=method,
+                    bs=leg + 1,
+                    quantity=quantity,
+                    paper=math.nan,
+                )
+                for quantity in SAFETY_QUANTITIES
+            )
     return rows
 
 
@@ -127,6 +141,11 @@ def _number(value: float, quantity: str) -> str:
     return f"{value / 10**exponent:.3f}e{exponent}"
 
 
+def _paper_rows(rows: Sequence[Row]) -> list[Row]:
+    """The rows of the paper's quantities (rate and energy)."""
+    return [row for row in rows if row["quantity"] in dict(_QUANTITIES)]
+
+
 def _markdown_rows(rows: Sequence[Row]) -> tuple[list[dict[str, str]], list[tuple[str, str]]]:
     legs = sorted({int(row["bs"]) for row in rows})
     columns = [("Method", "method")]
@@ -135,7 +154,7 @@ def _markdown_rows(rows: Sequence[Row]) -> tuple[list[dict[str, str]], list[tupl
             columns.append((f"BS {leg} {header}, ours", f"{leg}{quantity}"))
             columns.append(("paper", f"{leg}{quantity}paper"))
     table: dict[str, dict[str, str]] = {}
-    for row in rows:
+    for row in _paper_rows(rows):
         line = table.setdefault(str(row["method"]), {"method": str(row["method"])})
         quantity = str(row["quantity"])
         ours = _number(float(row["mean"]), quantity)
@@ -167,7 +186,8 @@ class Table3Result:
 def evaluate_missions(
     variants: Sequence[Variant], runs: Mapping[str, Sequence[Path]]
 ) -> Table3Result:
-    """Fly LAA, RAA and every run (each seed) on the paper's mission."""
+    """Fly the fixed baselines (LAA, RAA, stay) and every run (each seed) on the paper's
+    mission, deployed (C5 safety layer on)."""
     scenario = scenario_of(runs)
     mission = PAPER_MISSION
     traces = {
@@ -203,7 +223,7 @@ def write_table3(result: Table3Result, out_dir: Path) -> list[Path]:
             "n_seeds": row["n_seeds"],
             "reference": row["paper"],
         }
-        for row in rows
+        for row in _paper_rows(rows)
     ]
     written.extend(
         plot_interval_estimates(
@@ -248,8 +268,23 @@ def write_table3(result: Table3Result, out_dir: Path) -> list[Path]:
 
 def _table3_text(result: Table3Result) -> str:
     markdown, columns = _markdown_rows(result.rows)
-    return "Two-BS mission (paper Table III), mean over seeds [95 % CI]:\n" + format_table(
-        markdown, [Column(header, key) for header, key in columns]
+    safety = {
+        (str(row["method"]), int(row["bs"]), str(row["quantity"])): float(row["mean"])
+        for row in result.rows
+        if row["quantity"] in SAFETY_QUANTITIES
+    }
+    notes = [
+        f"{method} BS {bs}: {safety[method, bs, 'violated_pairs_decided']:.2g} -> "
+        f"{safety[method, bs, 'violated_pairs']:.2g} pairs, "
+        f"{safety[method, bs, 'safety_energy_j']:+.3g} J"
+        for method, bs, quantity in safety
+        if quantity == "violated_pairs_decided"
+    ]
+    return (
+        "Two-BS mission (paper Table III), mean over seeds [95 % CI]:\n"
+        + format_table(markdown, [Column(header, key) for header, key in columns])
+        + "\nC5 safety layer (violating pairs decided -> flown, energy added): "
+        + "; ".join(notes)
     )
 
 
