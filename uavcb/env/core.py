@@ -279,13 +279,17 @@ class UVAAEnv:
     ) -> Observation:
         """Observations and global states of formations toward their BS (tensors ``[B, ...]``)."""
         geo = features.geometry(positions, bs_position, self.scenario) if geo is None else geo
-        obs = features.observe(
-            self.config.observation, positions, weights, bs_position, self.scenario, geo
+        return Observation(
+            *features.observation_and_state(
+                self.config.observation,
+                self.config.global_state,
+                positions,
+                weights,
+                bs_position,
+                geo,
+                self.scenario,
+            )
         )
-        state = features.global_state(
-            self.config.global_state, obs, positions, weights, geo, self.scenario
-        )
-        return Observation(obs, state)
 
     def reset(self, seed: int | None = None, task: Task | None = None) -> Observation:
         """Start B new tasks: sampled (``task=None``) or given. ``seed`` reseeds the generator."""

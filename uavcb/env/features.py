@@ -15,6 +15,7 @@ bounded interval (the Gymnasium ``Box`` of the adapter):
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
@@ -40,6 +41,7 @@ __all__ = [
     "observation_bounds",
     "observe",
     "global_state",
+    "observation_and_state",
     "RewardTerms",
     "reward_terms",
     "total_reward",
@@ -125,14 +127,22 @@ def geometry(positions: Tensor, bs_position: Tensor, scenario: Scenario) -> Geom
         origin=origin,
         bs_theta=theta,
         bs_phi=phi,
-        to_reference=torch.linalg.vector_norm(positions - reference.unsqueeze(-2), dim=-1),
-        to_origin=torch.linalg.vector_norm(positions - origin.unsqueeze(-2), dim=-1),
+        to_reference=_distance(positions, reference),
+        to_origin=_distance(positions, origin),
         pairwise=pairwise,
         to_others=_others(pairwise),
         reference=reference,
     )
 
 
+def _distance(positions: Tensor, point: Tensor) -> Tensor:
+    """``[B, N]`` distances of ``positions [B, N, 3]`` to ``point [B, 3]`` [m]."""
+    # Contiguous coordinate planes: norms over a last axis of 3, or strided planes, are slow on CPU.
+    dx, dy, dz = torch.movedim(positions - point.unsqueeze(-2), -1, 0).contiguous()
+    return dx.square().addcmul_(dy, dy).addcmul_(dz, dz).sqrt_()
+
+
+@functools.lru_cache(maxsize=64)
 def _other_indices(n: int, device: torch.device) -> Tensor:
     """``[N, N-1]`` long: row i lists every j != i in index order."""
     columns = torch.arange(n - 1, device=device).unsqueeze(0).expand(n, -1)
@@ -142,22 +152,24 @@ def _other_indices(n: int, device: torch.device) -> Tensor:
 
 def _others(matrix: Tensor) -> Tensor:
     """``[B, N, N]`` -> ``[B, N, N-1]``: row i without its diagonal entry, j in index order."""
-    index = _other_indices(matrix.shape[-1], matrix.device)
-    return torch.gather(matrix, -1, index.expand(*matrix.shape[:-1], -1))
+    batch, n, _ = matrix.shape
+    flat = _other_indices(n, matrix.device) + n * torch.arange(n, device=matrix.device)[:, None]
+    return matrix.reshape(batch, n * n).index_select(1, flat.flatten()).view(batch, n, n - 1)
 
 
 def _normalised_box_coordinates(points: Tensor, scenario: Scenario) -> Tensor:
     """``[..., 3]`` box coordinates -> ``x/(L/2), y/(L/2), (z-H_min)/(H_max-H_min)``."""
     half = scenario.area_length_m / 2
     height = max(scenario.h_max_m - scenario.h_min_m, 1e-9)
+
+    def constant(*values: float) -> Tensor:
+        return torch.tensor(values, dtype=points.dtype, device=points.device)
+
     # float32 corners can round past the float64 scales: clamp to the documented bounds
-    return torch.stack(
-        (
-            (points[..., 0] / half).clamp(-1.0, 1.0),
-            (points[..., 1] / half).clamp(-1.0, 1.0),
-            ((points[..., 2] - scenario.h_min_m) / height).clamp(0.0, 1.0),
-        ),
-        dim=-1,
+    return torch.clamp(
+        (points - constant(0.0, 0.0, scenario.h_min_m)) / constant(half, half, height),
+        constant(-1.0, -1.0, 0.0),
+        constant(1.0, 1.0, 1.0),
     )
 
 
@@ -296,11 +308,73 @@ def _own_features(geo: Geometry, scenario: Scenario) -> Tensor:
     )
 
 
-def _others_weights(weights: Tensor) -> Tensor:
-    """``[B, N] -> [B, N, N-1]``: row i holds I_j for every j != i, in index order."""
-    batch, n = weights.shape
-    index = _other_indices(n, weights.device).expand(batch, n, n - 1)
-    return weights.unsqueeze(1).expand(batch, n, n).gather(-1, index)
+class _TaskRow(NamedTuple):
+    """Offsets of one task's feature row (``[B, F]``, F = 8 N + 3 + N^2), from which the
+    enhanced observations and agent-specific states of all its agents are gathered."""
+
+    uavs: int
+    """4 N: every UAV's normalised (x, y, z, I), in index order."""
+    reference: int
+    """3: the reference point, normalised box coordinates."""
+    own: int
+    """4 N: every UAV's (theta / pi, phi / pi, d_i / D_box, d_io / D_box)."""
+    pairs: int
+    """N^2: d_ji / D_box (clamped to 1), UAV i's row then column j."""
+
+    @classmethod
+    def of(cls, n: int) -> _TaskRow:
+        return cls(uavs=0, reference=4 * n, own=4 * n + 3, pairs=8 * n + 3)
+
+
+def _task_rows(positions: Tensor, weights: Tensor, geo: Geometry, scenario: Scenario) -> Tensor:
+    """``[B, F]`` the feature rows of :class:`_TaskRow`, one contiguous concatenation."""
+    distances = (geo.pairwise / scenario.box_diagonal_m).clamp_(max=1.0)
+    return torch.cat(
+        (
+            _per_uav(positions, weights, scenario).flatten(start_dim=-2),
+            _normalised_box_coordinates(geo.reference, scenario),
+            _own_features(geo, scenario).flatten(start_dim=-2),
+            distances.flatten(start_dim=-2),
+        ),
+        dim=-1,
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _gather_index(kind: str, n: int, device: torch.device) -> Tensor:
+    """``[N K]`` long: agent i's ``K`` entries of a ``kind`` layout as offsets into its task's
+    feature row (:class:`_TaskRow` for 'enhanced' and 'agent_specific'; for 'plain' the row
+    ``[normalised (x, y, z, I) of every UAV (4 N), BS / d_max (3)]``)."""
+    agent = torch.arange(n, device=device).unsqueeze(-1)  # [N, 1]
+    others = _other_indices(n, device)  # [N, N-1]
+    four = torch.arange(4, device=device)
+    three = torch.arange(3, device=device).expand(n, 3)
+    row = _TaskRow.of(n)
+    if kind == "plain":
+        parts = (4 * agent + four, (4 * others.unsqueeze(-1) + four).flatten(1), 4 * n + three)
+    elif kind == "enhanced":  # EnhancedLayout order: own, I_i, (d_ji, I_j) interleaved, x'y'z'
+        interleaved = torch.stack((row.pairs + n * agent + others, 4 * others + 3), dim=-1)
+        parts = (
+            row.own + 4 * agent + four,
+            4 * agent + 3,
+            interleaved.flatten(1),
+            row.reference + three,
+        )
+    else:  # StateLayout order: every UAV and the reference (EP), own, d_ji
+        environment = torch.arange(StateLayout(n).environment_size, device=device)
+        parts = (
+            environment.expand(n, -1),
+            row.own + 4 * agent + four,
+            row.pairs + n * agent + others,
+        )
+    return torch.cat(parts, dim=-1).flatten()
+
+
+def _gather(rows: Tensor, kind: str, n: int) -> Tensor:
+    """``[B, F]`` task rows -> ``[B, N, K]`` per-agent features of ``kind``: one index copy that
+    writes each output entry once (~2x faster on CPU than concatenating strided pieces)."""
+    index = _gather_index(kind, n, rows.device)
+    return rows.index_select(-1, index).view(rows.shape[0], n, -1)
 
 
 def observe(
@@ -320,34 +394,15 @@ def observe(
         bs_position: ``[B, 3]`` BS position [m].
         geo: precomputed :func:`geometry`, optional.
     """
-    batch, n = weights.shape
+    n = weights.shape[-1]
     if kind == "plain":
-        per_uav = _per_uav(positions, weights, scenario)  # [B, N, 4]
-        others = per_uav[:, _other_indices(n, positions.device), :]  # [B, N, N-1, 4]
-        bs = (bs_position / scenario.bs_distance_range_m[1]).unsqueeze(-2).expand(batch, n, 3)
-        return torch.cat((per_uav, others.flatten(start_dim=-2), bs), dim=-1)
+        bs = bs_position / scenario.bs_distance_range_m[1]
+        per_uav = _per_uav(positions, weights, scenario).flatten(start_dim=-2)
+        return _gather(torch.cat((per_uav, bs), dim=-1), kind, n)
     if kind != "enhanced":
         raise ValueError(f"observation must be 'enhanced' or 'plain', got {kind!r}")
     geo = geometry(positions, bs_position, scenario) if geo is None else geo
-    # Built from contiguous pieces in EnhancedLayout order (writes into strided slices of a
-    # preallocated output are ~10x slower on CPU).
-    # (d_ji, I_j) interleaved, [B, N, 2 (N-1)]: a complex tensor stores (real, imag) pairs, and
-    # building it is ~6x faster on CPU than stacking along a last axis of size 2.
-    others = torch.view_as_real(
-        torch.complex(
-            (geo.to_others / scenario.box_diagonal_m).clamp(max=1.0), _others_weights(weights)
-        )
-    ).flatten(start_dim=-2)
-    reference = _normalised_box_coordinates(geo.reference, scenario)
-    return torch.cat(
-        (
-            _own_features(geo, scenario),
-            weights.unsqueeze(-1),
-            others,
-            reference.unsqueeze(1).expand(batch, n, 3),
-        ),
-        dim=-1,
-    )
+    return _gather(_task_rows(positions, weights, geo, scenario), kind, n)
 
 
 def global_state(
@@ -372,23 +427,34 @@ def global_state(
     batch, n = weights.shape
     if kind == "fp":
         return observations.flatten(start_dim=-2).unsqueeze(-2).expand(batch, n, -1)
-    layout = StateLayout(n)
+    if kind == "agent_specific":
+        return _gather(_task_rows(positions, weights, geo, scenario), kind, n)
+    if kind != "ep":
+        raise ValueError(f"global_state must be 'agent_specific', 'ep' or 'fp', got {kind!r}")
     reference = _normalised_box_coordinates(geo.reference, scenario)
     environment = torch.cat(
         (_per_uav(positions, weights, scenario).flatten(start_dim=-2), reference), dim=-1
     )  # [B, 4N + 3]
-    if kind == "ep":
-        return environment.unsqueeze(-2).expand(batch, n, -1)
-    if kind != "agent_specific":
-        raise ValueError(f"global_state must be 'agent_specific', 'ep' or 'fp', got {kind!r}")
-    return torch.cat(
-        (
-            environment.unsqueeze(-2).expand(batch, n, layout.environment_size),
-            _own_features(geo, scenario),
-            (geo.to_others / scenario.box_diagonal_m).clamp(max=1.0),
-        ),
-        dim=-1,
-    )
+    return environment.unsqueeze(-2).expand(batch, n, -1)
+
+
+def observation_and_state(
+    observation: ObservationKind,
+    state: GlobalStateKind,
+    positions: Tensor,
+    weights: Tensor,
+    bs_position: Tensor,
+    geo: Geometry,
+    scenario: Scenario,
+) -> tuple[Tensor, Tensor]:
+    """:func:`observe` and :func:`global_state` together, ``([B, N, O], [B, N, S])``: the
+    enhanced observation and the agent-specific state gather from one set of task rows."""
+    n = weights.shape[-1]
+    if observation == "enhanced" and state == "agent_specific":
+        rows = _task_rows(positions, weights, geo, scenario)
+        return _gather(rows, observation, n), _gather(rows, state, n)
+    obs = observe(observation, positions, weights, bs_position, scenario, geo)
+    return obs, global_state(state, obs, positions, weights, geo, scenario)
 
 
 class RewardTerms(NamedTuple):
@@ -427,16 +493,18 @@ def reward_terms(
     """
     n = positions.shape[-2]
     diagonal = scenario.box_diagonal_m
-    too_close = (geo.pairwise < scenario.d_min_m - SEPARATION_TOLERANCE_M) & ~torch.eye(
-        n, dtype=torch.bool, device=positions.device
-    )
+    threshold = scenario.d_min_m - SEPARATION_TOLERANCE_M
+    # Compared straight into the float dtype (a bool tensor's sum converts it to int64 first,
+    # ~3x slower); the diagonal (d_ii = 0) counts whenever 0 < threshold: taken back out.
+    too_close = torch.lt(geo.pairwise, threshold, out=torch.empty_like(geo.pairwise))
+    violations = too_close.sum(dim=-1) - float(threshold > 0)
     return RewardTerms(
         transmission=gain / n,
         height=positions[..., 2] / scenario.h_max_m,
         energy=-energy_j / reference_energy_j,
         to_bs=-geo.to_reference / diagonal,
         cohesion=-(geo.pairwise.sum(dim=-1) + geo.to_origin) / (n * diagonal),
-        violations=too_close.sum(dim=-1).to(positions.dtype),
+        violations=violations,
     )
 
 

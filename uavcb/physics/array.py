@@ -21,6 +21,7 @@ accurate to 1e-3 over a 100 m array needs ~1e7 directions.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 import numpy as np
 import torch
@@ -39,11 +40,32 @@ __all__ = [
 ]
 
 
+_BLOCK_ELEMENTS = 1 << 16
+"""Elements of one ``[rows, N, N]`` block of pairwise work (256 KiB of float32): a block's
+temporaries stay in the L2 cache and come from the allocator's reused small blocks, where whole
+``[B, N, N]`` temporaries at B = 4096 would stream through memory and fault in fresh pages."""
+
+
+def _row_blocks(rows: int, row_elements: int) -> Iterator[slice]:
+    """Consecutive slices of ``rows`` rows, each of about ``_BLOCK_ELEMENTS`` elements."""
+    step = max(1, _BLOCK_ELEMENTS // max(row_elements, 1))
+    return (slice(start, start + step) for start in range(0, rows, step))
+
+
+def _squared_distances(positions: Tensor) -> Tensor:
+    """``[..., N, N]`` squared distances from coordinate differences, coordinate-major."""
+    x, y, z = (c.contiguous() for c in positions.unbind(dim=-1))  # each [..., N]
+    dx = x.unsqueeze(-1) - x.unsqueeze(-2)
+    dy = y.unsqueeze(-1) - y.unsqueeze(-2)
+    dz = z.unsqueeze(-1) - z.unsqueeze(-2)
+    return dx.square_().addcmul_(dy, dy).addcmul_(dz, dz)
+
+
 def pairwise_distances(positions: Tensor) -> Tensor:
     """Exact distances between every pair of points.
 
     Computed from coordinate differences (``torch.cdist``'s matrix-product shortcut loses ~1e-7
-    relative accuracy), coordinate-major for speed.
+    relative accuracy), coordinate-major, in cache-sized blocks of the batch.
 
     Args:
         positions: ``[..., N, 3]`` positions [m].
@@ -51,17 +73,18 @@ def pairwise_distances(positions: Tensor) -> Tensor:
     Returns:
         ``[..., N, N]`` distances [m], zero on the diagonal.
     """
-    x, y, z = (c.contiguous() for c in positions.unbind(dim=-1))  # each [..., N]
-    dx = x.unsqueeze(-1) - x.unsqueeze(-2)
-    dy = y.unsqueeze(-1) - y.unsqueeze(-2)
-    dz = z.unsqueeze(-1) - z.unsqueeze(-2)
-    squared = dx.square_().addcmul_(dy, dy).addcmul_(dz, dz)
-    if not (positions.requires_grad and torch.is_grad_enabled()):
-        return squared.sqrt_()
-    # Differentiable everywhere: sqrt'(0) is infinite, so coincident points (the diagonal) take
-    # a zero-gradient branch.
-    apart = squared > 0
-    return torch.where(apart, torch.where(apart, squared, 1.0).sqrt(), 0.0)
+    if positions.requires_grad and torch.is_grad_enabled():
+        # Differentiable everywhere: sqrt'(0) is infinite, so coincident points (the diagonal)
+        # take a zero-gradient branch.
+        squared = _squared_distances(positions)
+        apart = squared > 0
+        return torch.where(apart, torch.where(apart, squared, 1.0).sqrt(), 0.0)
+    n = positions.shape[-2]
+    flat = positions.reshape(-1, n, 3)
+    distances = flat.new_empty(flat.shape[0], n, n)
+    for rows in _row_blocks(flat.shape[0], n * n):
+        torch.sqrt(_squared_distances(flat[rows]), out=distances[rows])
+    return distances.reshape(*positions.shape[:-2], n, n)
 
 
 def unit_vector(theta: Tensor, phi: Tensor) -> Tensor:
@@ -92,12 +115,10 @@ def direction_to(source: Tensor, target: Tensor) -> tuple[Tensor, Tensor, Tensor
         azimuth ``atan2(dy, dx)`` [rad] in ``(-pi, pi]`` (the paper's arcsin form loses the
         quadrant), and distance [m].
     """
-    delta = target - source
-    distance = torch.linalg.vector_norm(delta, dim=-1)
-    horizontal = torch.linalg.vector_norm(delta[..., :2], dim=-1)
-    theta = torch.atan2(horizontal, delta[..., 2])
-    phi = torch.atan2(delta[..., 1], delta[..., 0])
-    return theta, phi, distance
+    # Contiguous coordinate planes: norms over a last axis of 3, or strided planes, are slow on CPU.
+    dx, dy, dz = torch.movedim(target - source, -1, 0).contiguous()
+    horizontal = torch.hypot(dx, dy)
+    return torch.atan2(horizontal, dz), torch.atan2(dy, dx), torch.hypot(horizontal, dz)
 
 
 def steering_phases(positions: Tensor, theta: Tensor, phi: Tensor, wavelength: float) -> Tensor:
@@ -187,11 +208,23 @@ def array_power_integral(
     k = 2.0 * math.pi / wavelength
     if separation is None:
         separation = pairwise_distances(positions)
+    n = weights.shape[-1]
     # cos(Psi_m - Psi_n) = cos Psi_m cos Psi_n + sin Psi_m sin Psi_n, so with
     # c = I cos Psi and s = I sin Psi:  I^T S I = c^T sinc(k d) c + s^T sinc(k d) s.
     in_phase = torch.stack((weights * torch.cos(phases), weights * torch.sin(phases)), dim=-1)
-    coupled = torch.matmul(_sinc(k * separation), in_phase)  # [..., N, 2]
-    return (coupled * in_phase).sum(dim=(-1, -2))
+    in_phase = in_phase.reshape(-1, n, 2)
+    separation = separation.reshape(-1, n, n)
+    blocks = [  # sinc(k d) one cache-sized block of rows at a time
+        (torch.matmul(_sinc(k * separation[rows]), in_phase[rows]) * in_phase[rows]).sum((-1, -2))
+        for rows in _row_blocks(in_phase.shape[0], n * n)
+    ]
+    return torch.cat(blocks).reshape(weights.shape[:-1])
+
+
+def _intensity_ratio(intensity: Tensor, average: Tensor) -> Tensor:
+    """``intensity / average``, 0 where nothing radiates (``average = 0``)."""
+    radiates = average > 0
+    return torch.where(radiates, intensity / torch.where(radiates, average, 1.0), 0.0)
 
 
 def directivity(
@@ -224,8 +257,7 @@ def directivity(
     ).squeeze(-1)
     intensity = peak.real.square() + peak.imag.square()
     average = array_power_integral(positions, weights, phases, wavelength, separation)
-    radiates = average > 0
-    return torch.where(radiates, intensity / torch.where(radiates, average, 1.0), 0.0)
+    return _intensity_ratio(intensity, average)
 
 
 def array_gain(
@@ -239,7 +271,8 @@ def array_gain(
 ) -> Tensor:
     """Array gain toward (theta, phi) with phases compensated toward it (paper Eq. 4 and 6).
 
-    ``G = eta (sum I)^2 / (I^T S I)``, ``S_mn = cos(Psi_m - Psi_n) sinc(k d_mn)``.
+    ``G = eta (sum I)^2 / (I^T S I)``, ``S_mn = cos(Psi_m - Psi_n) sinc(k d_mn)``: with the
+    phases compensated, ``|AF(u0)|^2 = (sum I)^2`` in closed form (no array factor is evaluated).
 
     Args:
         positions: ``[..., N, 3]`` element positions [m].
@@ -254,7 +287,8 @@ def array_gain(
         ``[...]`` linear gain; 0 where every weight is 0.
     """
     phases = steering_phases(positions, theta, phi, wavelength)
-    return efficiency * directivity(positions, weights, phases, theta, phi, wavelength, separation)
+    average = array_power_integral(positions, weights, phases, wavelength, separation)
+    return efficiency * _intensity_ratio(weights.sum(dim=-1).square(), average)
 
 
 def directivity_quadrature(

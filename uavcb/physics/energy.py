@@ -234,7 +234,7 @@ def flight_energy(
         tuple(sorted(rotor.items())),
     )
     delta = end - start
-    horizontal = torch.linalg.vector_norm(delta[..., :2], dim=-1)
+    horizontal = torch.hypot(delta[..., 0], delta[..., 1])  # a norm over a last axis is slow
     up = torch.clamp(delta[..., 2], min=0.0)
     down = torch.clamp(-delta[..., 2], min=0.0)
     energy = e_h * horizontal + e_c * up + e_d * down
