@@ -140,7 +140,9 @@ def steering_phases(positions: Tensor, theta: Tensor, phi: Tensor, wavelength: f
     k = 2.0 * math.pi / wavelength
     centred = positions - positions.mean(dim=-2, keepdim=True)
     u = unit_vector(theta, phi).unsqueeze(-2)
-    return -k * (centred * u).sum(dim=-1)
+    # u . (r_i - r_o) on contiguous coordinate planes: a sum over a last axis of 3 is slow on CPU
+    x, y, z = torch.movedim(centred * u, -1, 0).contiguous()
+    return (x + y + z).mul_(-k)
 
 
 def array_factor(
