@@ -281,11 +281,41 @@ def test_actor_gradient_of_agent_is_dq_da_through_own_slot_only() -> None:
         ("warmup_transitions", -1),
         ("exploration_std", -0.1),
         ("critic_input", "joint"),
+        ("critic_dtype", "float16"),
     ],
 )
 def test_config_validation_names_the_field(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
         MADDPGConfig(**{field: value})
+
+
+def test_float64_learner_keeps_float64_critics() -> None:
+    env, learner = _learner(critic_dtype="bfloat16")  # the helper builds a float64 learner
+    _, exact = _learner(critic_dtype="float32")
+    observation = env.reset()
+    joint = learner._joint(learner.act(observation.obs, observation.state, True).actions)
+    q = learner.q_values(learner.critic, observation.obs, observation.state, joint)
+    assert q.dtype == torch.float64
+    assert torch.equal(q, exact.q_values(exact.critic, observation.obs, observation.state, joint))
+
+
+def test_bfloat16_critic_values_track_float32_and_train() -> None:
+    """Same weights and inputs: bf16 Q values within bf16 rounding of the fp32 ones, in fp32;
+    an update runs and gives finite losses."""
+    env = UVAAEnv(Scenario(num_uavs=NUM_UAVS), num_envs=TASKS, seed=0)
+    spec = EnvSpec(env.num_agents, env.observation_dim, env.state_dim, ACTION_DIM)
+    options = {"batch_size": 32, "updates_per_epoch": 2, "warmup_transitions": 0}
+    fp32 = MADDPG(spec, MADDPGConfig(critic_dtype="float32", **options), seed=0)
+    bf16 = MADDPG(spec, MADDPGConfig(critic_dtype="bfloat16", **options), seed=0)
+    observation = env.reset()
+    actions = fp32.act(observation.obs, observation.state, deterministic=True).actions
+    joint = fp32._joint(actions)
+    exact = fp32.q_values(fp32.critic, observation.obs, observation.state, joint)
+    rounded = bf16.q_values(bf16.critic, observation.obs, observation.state, joint)
+    assert rounded.dtype == torch.float32
+    torch.testing.assert_close(rounded, exact, rtol=0.05, atol=0.02)
+    stats = bf16.update(_rollout(env, bf16))
+    assert math.isfinite(stats["critic_loss"]) and math.isfinite(stats["actor_loss"])
 
 
 class _Interrupted(Exception):

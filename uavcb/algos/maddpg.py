@@ -42,11 +42,14 @@ from uavcb.validation import (
     check_unit,
 )
 
-__all__ = ["CRITIC_INPUTS", "MADDPGConfig", "MADDPG", "td_target", "soft_update"]
+__all__ = ["CRITIC_INPUTS", "CRITIC_DTYPES", "MADDPGConfig", "MADDPG", "td_target", "soft_update"]
 
 CRITIC_INPUTS = ("observations", "state")
 """What the centralised critic sees besides all actions: every agent's observation, or the
 agent's own global state."""
+
+CRITIC_DTYPES = ("float32", "bfloat16")
+"""Precision of the critics' matmuls: the learner's dtype, or bfloat16 autocast."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -81,6 +84,11 @@ class MADDPGConfig(NetworkConfig):
     """Max norm of each agent's actor and critic gradient (openai/maddpg: 0.5)."""
     critic_input: str = "observations"
     """Critic input besides all actions: 'observations' (all o_j, Lowe et al.) or 'state' (s_i)."""
+    critic_dtype: str = "bfloat16"
+    """Critic inputs and matmuls (online, target, and the actor step through them): 'float32'
+    or 'bfloat16' (bf16 inputs and autocast products; fp32 weights, Adam and losses; AMX on
+    recent CPUs: ~0.65x the fp32 epoch time, final reward inside fp32's 3-seed range, see
+    docs/assumptions.md). A float64 learner (exactness checks) keeps float64 critics."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -90,6 +98,7 @@ class MADDPGConfig(NetworkConfig):
         check_int(self, "buffer_capacity", "batch_size", "updates_per_epoch")
         check_int(self, "warmup_transitions", minimum=0)
         check_choice(self, "critic_input", CRITIC_INPUTS)
+        check_choice(self, "critic_dtype", CRITIC_DTYPES)
 
 
 def td_target(reward: Tensor, done: Tensor, next_q: Tensor, gamma: float) -> Tensor:
@@ -212,6 +221,23 @@ class MADDPG(CheckpointMixin):
             x = state
         return torch.cat((x, joint_actions), dim=-1)
 
+    def q_values(
+        self, critic: StackedModule, obs: Tensor, state: Tensor | None, joint_actions: Tensor
+    ) -> Tensor:
+        """``[B, N]`` values ``Q_i(x_i, a_1, ..., a_N)`` of ``critic`` (arguments as in
+        :meth:`critic_input`), in the learner's dtype. With ``critic_dtype="bfloat16"`` the input
+        is built in bfloat16 (its concatenation and agent-major copies, most of a critic step's
+        time, move half the bytes) and the matmuls run under bfloat16 autocast (float32 learners
+        only)."""
+        if self.config.critic_dtype == "float32" or obs.dtype != torch.float32:
+            return critic(self.critic_input(obs, state, joint_actions)).squeeze(-1)
+        half = torch.bfloat16
+        x = self.critic_input(
+            obs.to(half), None if state is None else state.to(half), joint_actions.to(half)
+        )
+        with torch.autocast(self.device.type, dtype=half):
+            return critic(x).squeeze(-1).to(obs.dtype)
+
     def policy(self, obs: Tensor, actor: StackedModule | None = None) -> Tensor:
         """Deterministic actions ``mu_i(o_i) = sigmoid(MLP_i(o_i))``: ``[B, N, O] -> [B, N, A]``."""
         return torch.sigmoid((self.actor if actor is None else actor)(obs))
@@ -317,14 +343,16 @@ class MADDPG(CheckpointMixin):
                 target = reward
             else:
                 next_actions = self.policy(batch["next_obs"], self.target_actor)  # mu'(o')
-                next_input = self.critic_input(
-                    batch["next_obs"], batch.get("next_state"), self._joint(next_actions)
+                next_q = self.q_values(  # Q'_i(x', mu'(o')), [B, N]
+                    self.target_critic,
+                    batch["next_obs"],
+                    batch.get("next_state"),
+                    self._joint(next_actions),
                 )
-                next_q = self.target_critic(next_input).squeeze(-1)  # Q'_i(x', mu'(o')), [B, N]
                 target = td_target(reward, batch["done"][:, None], next_q, cfg.gamma)
-        q = self.critic(
-            self.critic_input(batch["obs"], batch.get("state"), self._joint(batch["actions"]))
-        ).squeeze(-1)  # Q_i(x, a), [B, N]
+        q = self.q_values(  # Q_i(x, a), [B, N]
+            self.critic, batch["obs"], batch.get("state"), self._joint(batch["actions"])
+        )
         per_agent = (q - target).square().mean(dim=0)  # [N]
         self.critic_optimizer.zero_grad(set_to_none=True)
         per_agent.sum().backward()  # agent i's loss reaches only critic i's rows
@@ -338,7 +366,7 @@ class MADDPG(CheckpointMixin):
         own = self.policy(obs)  # mu_i(o_i), [B, N, A]
         # Row i (critic i): the buffer's a_j for j != i, the current mu_i(o_i) in slot i.
         joint = torch.where(self._own_slot, own[:, None], actions[:, None])  # [B, N, N, A]
-        q = self.critic(self.critic_input(obs, batch.get("state"), joint.flatten(2))).squeeze(-1)
+        q = self.q_values(self.critic, obs, batch.get("state"), joint.flatten(2))
         per_agent = -q.mean(dim=0)  # [N]; d(-Q_i)/d theta_j = 0 for j != i
         self.actor_optimizer.zero_grad(set_to_none=True)
         per_agent.sum().backward(inputs=list(self.actor.parameters()))
