@@ -327,17 +327,16 @@ class _TaskRow(NamedTuple):
 
 
 def _task_rows(positions: Tensor, weights: Tensor, geo: Geometry, scenario: Scenario) -> Tensor:
-    """``[B, F]`` the feature rows of :class:`_TaskRow`, one contiguous concatenation."""
-    distances = (geo.pairwise / scenario.box_diagonal_m).clamp_(max=1.0)
-    return torch.cat(
-        (
-            _per_uav(positions, weights, scenario).flatten(start_dim=-2),
-            _normalised_box_coordinates(geo.reference, scenario),
-            _own_features(geo, scenario).flatten(start_dim=-2),
-            distances.flatten(start_dim=-2),
-        ),
-        dim=-1,
-    )
+    """``[B, F]`` the feature rows of :class:`_TaskRow`, each piece written in place."""
+    batch, n = weights.shape
+    row = _TaskRow.of(n)
+    rows = positions.new_empty(batch, row.pairs + n * n)
+    rows[:, row.uavs : row.reference] = _per_uav(positions, weights, scenario).flatten(-2)
+    rows[:, row.reference : row.own] = _normalised_box_coordinates(geo.reference, scenario)
+    rows[:, row.own : row.pairs] = _own_features(geo, scenario).flatten(-2)
+    pairs = rows[:, row.pairs :]
+    torch.div(geo.pairwise.flatten(-2), scenario.box_diagonal_m, out=pairs).clamp_(max=1.0)
+    return rows
 
 
 @functools.lru_cache(maxsize=64)
