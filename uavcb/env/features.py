@@ -323,6 +323,7 @@ class _TaskRow(NamedTuple):
 
     @classmethod
     def of(cls, n: int) -> _TaskRow:
+        """The offsets for N = ``n`` agents."""
         return cls(uavs=0, reference=4 * n, own=4 * n + 3, pairs=8 * n + 3)
 
 
@@ -341,7 +342,7 @@ def _task_rows(positions: Tensor, weights: Tensor, geo: Geometry, scenario: Scen
 
 @functools.lru_cache(maxsize=64)
 def _gather_index(kind: str, n: int, device: torch.device) -> Tensor:
-    """``[N K]`` long: agent i's ``K`` entries of a ``kind`` layout as offsets into its task's
+    """``[N * K]`` long: agent i's ``K`` entries of a ``kind`` layout as offsets into its task's
     feature row (:class:`_TaskRow` for 'enhanced' and 'agent_specific'; for 'plain' the row
     ``[normalised (x, y, z, I) of every UAV (4 N), BS / d_max (3)]``)."""
     agent = torch.arange(n, device=device).unsqueeze(-1)  # [N, 1]

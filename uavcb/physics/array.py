@@ -47,9 +47,10 @@ temporaries stay in the L2 cache and come from the allocator's reused small bloc
 
 
 def _row_blocks(rows: int, row_elements: int) -> Iterator[slice]:
-    """Consecutive slices of ``rows`` rows, each of about ``_BLOCK_ELEMENTS`` elements."""
+    """Consecutive slices of ``rows`` rows, each of about ``_BLOCK_ELEMENTS`` elements (one
+    empty slice when ``rows = 0``)."""
     step = max(1, _BLOCK_ELEMENTS // max(row_elements, 1))
-    return (slice(start, start + step) for start in range(0, rows, step))
+    return (slice(start, start + step) for start in range(0, max(rows, 1), step))
 
 
 def _squared_distances(positions: Tensor) -> Tensor:
@@ -214,13 +215,14 @@ def array_power_integral(
     # cos(Psi_m - Psi_n) = cos Psi_m cos Psi_n + sin Psi_m sin Psi_n, so with
     # c = I cos Psi and s = I sin Psi:  I^T S I = c^T sinc(k d) c + s^T sinc(k d) s.
     in_phase = torch.stack((weights * torch.cos(phases), weights * torch.sin(phases)), dim=-1)
-    in_phase = in_phase.reshape(-1, n, 2)
-    separation = separation.reshape(-1, n, n)
+    batch = torch.broadcast_shapes(in_phase.shape[:-2], separation.shape[:-2])
+    in_phase = in_phase.expand(*batch, n, 2).reshape(-1, n, 2)
+    separation = separation.expand(*batch, n, n).reshape(-1, n, n)
     blocks = [  # sinc(k d) one cache-sized block of rows at a time
         (torch.matmul(_sinc(k * separation[rows]), in_phase[rows]) * in_phase[rows]).sum((-1, -2))
         for rows in _row_blocks(in_phase.shape[0], n * n)
     ]
-    return torch.cat(blocks).reshape(weights.shape[:-1])
+    return torch.cat(blocks).reshape(batch)
 
 
 def _intensity_ratio(intensity: Tensor, average: Tensor) -> Tensor:
