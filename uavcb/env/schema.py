@@ -97,8 +97,8 @@ def state_box(config: EnvConfig, num_agents: int, kind: str | None = None) -> sp
     """
     kind = config.global_state if kind is None else kind
     if kind == "fp":
-        low, high = features.observation_bounds(config.observation, num_agents)
-        return _box(np.tile(low.numpy(), num_agents), np.tile(high.numpy(), num_agents))
+        obs_low, obs_high = features.observation_bounds(config.observation, num_agents)
+        return _box(np.tile(obs_low.numpy(), num_agents), np.tile(obs_high.numpy(), num_agents))
     layout = features.StateLayout(num_agents)
     size = layout.agent_specific_size if kind == "agent_specific" else layout.environment_size
     low, high = np.zeros(size), np.ones(size)

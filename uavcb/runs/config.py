@@ -129,8 +129,20 @@ RENAMED_KEYS: dict[str, str] = {
 """Config keys renamed since version 0.1.0: old dotted key -> new (read from older run dirs)."""
 
 
+OLD_DEFAULTS: dict[str, dict[str, Any]] = {
+    "maddpg": {"learner.critic_dtype": "float32"},
+}
+"""Keys added since version 0.1.0 whose default differs from what runs did before, per
+algorithm: a saved config without the key ran with this value (MADDPG's critics were float32
+before bf16 became the default in 0.2.0)."""
+
+
 def _migrated(raw: Any) -> Any:
-    """A saved config with the keys of :data:`RENAMED_KEYS` moved to their new names."""
+    """A saved config with the keys of :data:`RENAMED_KEYS` moved to their new names and the
+    keys of :data:`OLD_DEFAULTS` it lacks set to what the run used."""
+    for key, value in OLD_DEFAULTS.get(str(OmegaConf.select(raw, "algo")), {}).items():
+        if OmegaConf.select(raw, key, default=None) is None:
+            OmegaConf.update(raw, key, value, force_add=True)
     for old, new in RENAMED_KEYS.items():
         value = OmegaConf.select(raw, old, default=None)
         if value is None:
