@@ -45,6 +45,7 @@ bench: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check uavcb tests benchmarks
 	$(BIN)/ruff format --check uavcb tests benchmarks
+	$(BIN)/mypy
 
 clean:
 	rm -rf $(VENV)

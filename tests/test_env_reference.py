@@ -68,9 +68,13 @@ def outputs(
 def test_outputs_equal_the_reference(num_uavs, seed, observation, global_state):
     reference = torch.load(REFERENCE)[case_key(num_uavs, seed, observation, global_state)]
     now = outputs(num_uavs, seed, observation, global_state)
-    assert now.keys() == reference.keys()
+    # The safety layer's info keys came later: with it off they report no projection.
+    added = {"info/violated_pairs_decided", "info/safety_energy_j", "info/safety_displacement_m"}
+    assert now.keys() == reference.keys() | added
     for name, expected in reference.items():
         torch.testing.assert_close(now[name], expected, rtol=1e-10, atol=1e-10, msg=name)
+    torch.testing.assert_close(now["info/violated_pairs_decided"], now["info/violated_pairs"])
+    assert not now["info/safety_energy_j"].any() and not now["info/safety_displacement_m"].any()
 
 
 def test_reference_has_violations_and_clipping():

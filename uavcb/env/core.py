@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import partial
-from typing import Any, Literal, NamedTuple, get_args
+from typing import Any, Literal, NamedTuple, cast, get_args
 
 import torch
 from torch import Tensor
@@ -71,6 +71,16 @@ class EnvConfig:
         check_choice(self, "observation", get_args(ObservationKind))
         check_choice(self, "global_state", get_args(GlobalStateKind))
         check_choice(self, "initial_weights", get_args(InitialWeights))
+
+    @property
+    def observation_kind(self) -> ObservationKind:
+        """:attr:`observation`, validated, as its literal type."""
+        return cast(ObservationKind, self.observation)
+
+    @property
+    def global_state_kind(self) -> GlobalStateKind:
+        """:attr:`global_state`, validated, as its literal type."""
+        return cast(GlobalStateKind, self.global_state)
 
 
 class Task(NamedTuple):
@@ -177,9 +187,11 @@ class UVAAEnv:
             self.generator.seed()
         else:
             self.generator.manual_seed(seed)
-        self.observation_dim = features.observation_dim(self.config.observation, self.num_agents)
+        self.observation_dim = features.observation_dim(
+            self.config.observation_kind, self.num_agents
+        )
         self.state_dim = features.state_dim(
-            self.config.global_state, self.config.observation, self.num_agents
+            self.config.global_state_kind, self.config.observation_kind, self.num_agents
         )
         self._flight = self.scenario.uav.flight_kwargs()
         low = self._tensor(self.scenario.box_low)
@@ -289,8 +301,8 @@ class UVAAEnv:
         geo = features.geometry(positions, bs_position, self.scenario) if geo is None else geo
         return Observation(
             *features.observation_and_state(
-                self.config.observation,
-                self.config.global_state,
+                self.config.observation_kind,
+                self.config.global_state_kind,
                 positions,
                 weights,
                 bs_position,

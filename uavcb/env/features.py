@@ -350,6 +350,7 @@ def _gather_index(kind: str, n: int, device: torch.device) -> Tensor:
     four = torch.arange(4, device=device)
     three = torch.arange(3, device=device).expand(n, 3)
     row = _TaskRow.of(n)
+    parts: tuple[Tensor, ...]
     if kind == "plain":
         parts = (4 * agent + four, (4 * others.unsqueeze(-1) + four).flatten(1), 4 * n + three)
     elif kind == "enhanced":  # EnhancedLayout order: own, I_i, (d_ji, I_j) interleaved, x'y'z'

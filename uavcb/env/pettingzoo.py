@@ -65,7 +65,7 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         dtype: floating dtype of the core env (observations are returned as float32).
     """
 
-    metadata = {
+    metadata: dict[str, Any] = {
         "render_modes": ["human", "rgb_array"],
         "render_fps": 4,
         "name": "uavcb_uvaa_v0",
@@ -236,7 +236,7 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         bs = self.core.task.bs_position
         geo = features.geometry(positions, bs, self.scenario)
         obs = features.observe(
-            self.core.config.observation, positions, weights, bs, self.scenario, geo
+            self.core.config.observation_kind, positions, weights, bs, self.scenario, geo
         )
         ep = features.global_state("ep", obs, positions, weights, geo, self.scenario)
         return ep[0, 0].to(torch.float32).cpu().numpy().copy()

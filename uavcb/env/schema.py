@@ -84,7 +84,7 @@ def action_box() -> spaces.Box:
 
 def observation_box(config: EnvConfig, num_agents: int) -> spaces.Box:
     """One agent's observation ``Box(float32, [O])`` (:func:`features.observation_bounds`)."""
-    low, high = features.observation_bounds(config.observation, num_agents)
+    low, high = features.observation_bounds(config.observation_kind, num_agents)
     return _box(low.numpy(), high.numpy())
 
 
@@ -97,7 +97,7 @@ def state_box(config: EnvConfig, num_agents: int, kind: str | None = None) -> sp
     """
     kind = config.global_state if kind is None else kind
     if kind == "fp":
-        obs_low, obs_high = features.observation_bounds(config.observation, num_agents)
+        obs_low, obs_high = features.observation_bounds(config.observation_kind, num_agents)
         return _box(np.tile(obs_low.numpy(), num_agents), np.tile(obs_high.numpy(), num_agents))
     layout = features.StateLayout(num_agents)
     size = layout.agent_specific_size if kind == "agent_specific" else layout.environment_size
