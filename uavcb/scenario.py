@@ -17,7 +17,8 @@ from typing import Any, get_args
 
 from uavcb.physics.channel import wavelength
 from uavcb.physics.energy import RotorParams, VerticalModel, max_endurance_speed
-from uavcb.validation import check_choice, check_positive
+from uavcb.physics.position import SYNC_LOOPS
+from uavcb.validation import check_choice, check_non_negative, check_positive
 
 __all__ = ["UAVParams", "ChannelParams", "Scenario"]
 
@@ -158,6 +159,16 @@ class Scenario:
     """The UAV airframe and flight speeds."""
     channel: ChannelParams = field(default_factory=ChannelParams)
     """The radio link."""
+    position_error_std_m: float = 0.0
+    """Per-axis standard deviation of each UAV's Gaussian hover error at deployment [m]
+    (beyond the paper; 0 = the paper's exact positions; GNSS ~1-2 m, RTK ~2-5 cm). Deployment
+    scoring (:class:`~uavcb.baselines.search.BatchObjective`, the ``position-error`` study)
+    replaces the gain by its closed-form expectation (:mod:`uavcb.physics.position`); the
+    env's step samples no error, so training sees the nominal positions."""
+    position_sync: str = "open"
+    """Phase synchronisation under hover errors: 'open' (phases steered from the nominal
+    positions) or 'closed' (re-aligned at the BS from the true ones); see
+    :mod:`uavcb.physics.position`."""
 
     def __post_init__(self) -> None:
         _require(
@@ -180,6 +191,8 @@ class Scenario:
             f"small enough to fit num_uavs={self.num_uavs} UAVs in the flight box "
             f"(a {self.d_min_m} m lattice holds {capacity})",
         )
+        check_non_negative(self, "position_error_std_m")
+        check_choice(self, "position_sync", SYNC_LOOPS)
         low, high = self.bs_distance_range_m
         _require(
             0 < low <= high,

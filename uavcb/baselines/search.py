@@ -28,10 +28,11 @@ scored in float64 by :class:`BatchObjective`, one :class:`~uavcb.env.UVAAEnv` ba
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -51,7 +52,8 @@ from tqdm import tqdm
 from uavcb.baselines.geometric import FORMATIONS, assign_slots
 from uavcb.env.core import ACTION_DIM, EnvConfig, Task, UVAAEnv
 from uavcb.env.features import SEPARATION_TOLERANCE_M
-from uavcb.physics.array import pairwise_distances
+from uavcb.physics.array import array_gain, direction_to, pairwise_distances
+from uavcb.physics.position import expected_gain_position
 from uavcb.scenario import Scenario
 from uavcb.validation import check_choice, check_int, check_positive, check_unit
 
@@ -70,6 +72,12 @@ __all__ = [
     "cmaes_search",
     "de_search",
     "nsga2_front",
+    "CLUSTER_SHAPES",
+    "GlobalSearchConfig",
+    "GlobalSearchResult",
+    "cluster_actions",
+    "directivity_shape",
+    "global_search",
 ]
 
 logger = logging.getLogger(__name__)
@@ -296,18 +304,60 @@ class BatchObjective:
         np.add.at(self.evaluations, index, 1)
         info = result.info
         separations = pairwise_distances(info["positions"])[:, self._pairs[0], self._pairs[1]]
+        reward, rate, gain = result.reward.mean(dim=-1), info["rate_bps"], info["gain"]
+        if self.scenario.position_error_std_m > 0:
+            reward, rate, gain = self._under_position_error(
+                reward, rate, gain, info, self.tasks.bs_position[rows]
+            )
         return Evaluation(
             *(
                 tensor.cpu().numpy()
                 for tensor in (
-                    result.reward.mean(dim=-1),
-                    info["rate_bps"],
+                    reward,
+                    rate,
                     info["total_energy_j"],
-                    info["gain"],
+                    gain,
                     info["violated_pairs"],
                     separations,
                 )
             )
+        )
+
+    def _under_position_error(
+        self,
+        reward: torch.Tensor,
+        rate: torch.Tensor,
+        gain: torch.Tensor,
+        info: dict[str, torch.Tensor],
+        bs_position: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``[B]`` expected reward, rate and gain under the scenario's hover error.
+
+        The gain becomes its closed form :func:`~uavcb.physics.position.expected_gain_position`
+        ``G_e``; the reward is linear in the gain (``w_1 G / N``, paper Eq. 14), so it moves by
+        ``w_1 (G_e - G) / N``; the energy and distance terms stay at the nominal positions (the
+        error is zero-mean and the UAVs fly to the nominal ones). The rate is the rate at
+        ``G_e``: ``B log2(1 + snr G_e / G)`` with the nominal ``snr = 2^(R / B) - 1`` (an upper
+        bound of the expected rate, by Jensen)."""
+        scenario, positions = self.scenario, info["positions"]
+        theta, phi, _ = direction_to(positions.mean(dim=-2), bs_position)
+        expected = expected_gain_position(
+            positions,
+            info["weights"],
+            theta,
+            phi,
+            scenario.channel.wavelength,
+            scenario.position_error_std_m,
+            scenario.position_sync,  # type: ignore[arg-type]  # validated by the Scenario
+            scenario.channel.efficiency,
+        )
+        weight = self.env_config.reward.weights[0]
+        bandwidth = scenario.channel.bandwidth_hz
+        snr_per_gain = torch.expm1(rate / bandwidth * math.log(2.0)) / gain.clamp_min(1e-300)
+        return (
+            reward + weight * (expected - gain) / self.num_agents,
+            bandwidth * torch.log2(1.0 + snr_per_gain * expected),
+            expected,
         )
 
 
@@ -478,6 +528,42 @@ def _torch_eigh(matrix: Array) -> tuple[Array, Array]:
     return values.numpy(), vectors.numpy()
 
 
+def _cma_options(population: int, rng: np.random.Generator, **extra: Any) -> dict[str, Any]:
+    """cma options: ``population`` offspring, samples from ``rng`` (never numpy's global
+    state), eigen-decompositions by torch, silent."""
+    return {
+        "popsize": population,
+        "seed": math.nan,
+        "randn": lambda *shape: rng.standard_normal(shape),
+        "CMA_eigenmethod": _torch_eigh,
+        "verbose": -9,
+        "verb_log": 0,
+        **extra,
+    }
+
+
+def _cma_generation(
+    strategies: Sequence[cma.CMAEvolutionStrategy],
+    objective: BatchObjective,
+    population: int,
+    record: Callable[[Array, Index, Evaluation], None],
+) -> bool:
+    """One generation of every task's strategy that has not stopped (task t = strategy t),
+    the populations scored in one env batch and passed to ``record``; False if all stopped."""
+    active = [task for task, strategy in enumerate(strategies) if not strategy.stop()]
+    if not active:
+        return False
+    genotypes = np.stack([np.asarray(strategies[task].ask()) for task in active])
+    candidates = _mirror(genotypes).reshape(len(active) * population, -1)
+    index = np.repeat(np.asarray(active), population)
+    evaluation = objective(candidates, index)
+    record(candidates, index, evaluation)
+    losses = -evaluation.reward.reshape(len(active), population)
+    for row, task in enumerate(active):
+        strategies[task].tell(list(genotypes[row]), losses[row].tolist())
+    return True
+
+
 def cmaes_search(
     objective: BatchObjective, config: CMAESConfig | None = None, progress: bool = False
 ) -> list[SearchResult]:
@@ -499,30 +585,15 @@ def cmaes_search(
     seeds = _evaluate_seeds(objective, config, incumbent)
     population = config.lambda_for(objective.dimension)
     generations = _check_budget(config, population, separate_seeds=True)
-    strategies = []
-    for task in range(objective.num_tasks):
-        rng = _task_rng(config, task)
-        options = {
-            "popsize": population,
-            "seed": math.nan,  # sampling uses `randn` below, never numpy's global state
-            "randn": lambda *shape, rng=rng: rng.standard_normal(shape),
-            "CMA_eigenmethod": _torch_eigh,
-            "verbose": -9,
-            "verb_log": 0,
-        }
-        strategies.append(cma.CMAEvolutionStrategy(seeds[task, 0], config.sigma0, options))
+    strategies = [
+        cma.CMAEvolutionStrategy(
+            seeds[task, 0], config.sigma0, _cma_options(population, _task_rng(config, task))
+        )
+        for task in range(objective.num_tasks)
+    ]
     for _ in tqdm(range(generations), desc="CMA-ES", disable=not progress, dynamic_ncols=True):
-        active = [task for task, strategy in enumerate(strategies) if not strategy.stop()]
-        if not active:
+        if not _cma_generation(strategies, objective, population, incumbent.update):
             break
-        genotypes = np.stack([np.asarray(strategies[task].ask()) for task in active])
-        candidates = _mirror(genotypes).reshape(len(active) * population, -1)
-        index = np.repeat(np.asarray(active), population)
-        evaluation = objective(candidates, index)
-        incumbent.update(candidates, index, evaluation)
-        losses = -evaluation.reward.reshape(len(active), population)
-        for row, task in enumerate(active):
-            strategies[task].tell(list(genotypes[row]), losses[row].tolist())
     wall = np.full(objective.num_tasks, (time.perf_counter() - tic) / objective.num_tasks)
     return incumbent.results("CMA-ES", objective.evaluations - start_count, wall)
 
@@ -709,3 +780,431 @@ def nsga2_front(
         points = _front(candidates[mine], Evaluation(*(a[mine] for a in merged)))
         fronts.append(ParetoFront(**points, evaluations=int(evaluations[task]), wall_time_s=wall))
     return fronts
+
+
+# ----------------------------------------------------------------------------- global search
+CLUSTER_SHAPES = ("endfire", "broadside", "plane", "lattice", "directivity")
+"""Compact cluster shapes of the global search's starts, in the frame of the BS direction:
+``endfire`` (a line toward the BS), ``broadside`` (a horizontal line across it), ``plane``
+(the most square vertical grid facing the BS), ``lattice`` (the most cubic 3-D grid) and
+``directivity`` (the lattice moved by gradient ascent on the exact directivity toward the BS,
+:func:`directivity_shape`)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class GlobalSearchConfig(SearchConfig):
+    """Multi-start search: starts, restarting CMA-ES, wide DE, then a local polish.
+
+    The budget (evaluations per task) is split: the starts first, then ``cmaes_share`` for
+    CMA-ES restarted from the best ``restarts`` distinct starts with doubling populations (IPOP,
+    Auger & Hansen 2005), ``de_share`` for differential evolution from a wide spread, and the
+    rest for a small-step CMA-ES polish of the incumbent.
+    """
+
+    budget: int = 30_000
+    """Candidate evaluations per task, every stage included."""
+    seed_formations: tuple[str, ...] = ("laa", "raa")
+    """Geometric formations among the starts."""
+    cluster_shapes: tuple[str, ...] = CLUSTER_SHAPES
+    """Cluster shapes among the starts (:data:`CLUSTER_SHAPES`)."""
+    cluster_spacings_wavelengths: tuple[float, ...] = (4.0, 4.5, 5.0, 5.5)
+    """Element spacings of the clusters [wavelengths] (raised to d_min where below it)."""
+    centre_fractions: tuple[float, ...] = (0.0, 0.1, 0.2, 0.35, 0.5)
+    """Cluster centres: the start median moved this fraction of the way to the reference
+    point (0 = the median)."""
+    random_starts: int = 4
+    """Uniformly random action vectors among the starts (random restarts)."""
+    restarts: int = 4
+    """CMA-ES runs, from the best this many distinct starts in order."""
+    population: int = 16
+    """Offspring of the first CMA-ES run; each restart doubles it (IPOP)."""
+    step_m: float = 0.05
+    """Initial CMA-ES step of the coordinates [m] (per axis, in metres whatever the box)."""
+    weight_step: float = 0.05
+    """Initial CMA-ES step of the excitation weights."""
+    polish_step_m: float = 0.005
+    """Initial step of the final polish [m] (the weights get ``weight_step`` scaled alike)."""
+    cmaes_share: float = 0.6
+    """Budget fraction of the restarting CMA-ES."""
+    de_share: float = 0.15
+    """Budget fraction of differential evolution."""
+    de_population: int = 48
+    """DE population size."""
+    de_init_sigma: float = 0.3
+    """Largest spread of DE's initial population around the best start [action units]."""
+    gradient_steps: int = 300
+    """Adam steps of the directivity shapes."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        unknown = [shape for shape in self.cluster_shapes if shape not in CLUSTER_SHAPES]
+        if unknown:
+            raise ValueError(f"cluster_shapes must name shapes of {CLUSTER_SHAPES}, got {unknown}")
+        if not all(math.isfinite(s) and s > 0 for s in self.cluster_spacings_wavelengths):
+            raise ValueError(
+                f"cluster_spacings_wavelengths must be > 0, got {self.cluster_spacings_wavelengths}"
+            )
+        if not all(0 <= f <= 1 for f in self.centre_fractions) or not self.centre_fractions:
+            raise ValueError(f"centre_fractions must lie in [0, 1], got {self.centre_fractions}")
+        check_int(self, "random_starts", minimum=0)
+        check_int(self, "restarts", "gradient_steps")
+        check_int(self, "population", minimum=4)
+        check_int(self, "de_population", minimum=5)
+        check_positive(self, "step_m", "weight_step", "polish_step_m", "de_init_sigma")
+        check_unit(self, "cmaes_share", "de_share")
+        if self.cmaes_share + self.de_share >= 1:
+            raise ValueError(
+                f"cmaes_share + de_share must be < 1 (the rest polishes), got "
+                f"{self.cmaes_share + self.de_share}"
+            )
+
+    @property
+    def num_clusters(self) -> int:
+        """Cluster starts per task."""
+        return (
+            len(self.cluster_shapes)
+            * len(self.cluster_spacings_wavelengths)
+            * len(self.centre_fractions)
+        )
+
+
+def _shape_grid(num_uavs: int, dims: int) -> torch.Tensor:
+    """``[N, 3]`` the first N points of the most cubic (dims = 3) or square (dims = 2, in the
+    first two axes) integer grid, centred, unit pitch."""
+    side = math.ceil(num_uavs ** (1.0 / dims) - 1e-9)
+    axes = [torch.arange(side, dtype=_DTYPE)] * dims + [torch.zeros(1, dtype=_DTYPE)] * (3 - dims)
+    points = torch.cartesian_prod(*axes)[:num_uavs]
+    return points - points.mean(dim=0)
+
+
+def _canonical_shape(shape: str, num_uavs: int) -> torch.Tensor:
+    """``[N, 3]`` unit-pitch points in the BS frame (axis 0 toward the BS, 1 across, 2 up)."""
+    line = torch.arange(num_uavs, dtype=_DTYPE) - (num_uavs - 1) / 2
+    zero = torch.zeros_like(line)
+    if shape == "endfire":
+        return torch.stack((line, zero, zero), dim=-1)
+    if shape == "broadside":
+        return torch.stack((zero, line, zero), dim=-1)
+    if shape == "plane":
+        return _shape_grid(num_uavs, 2)[:, [2, 0, 1]]  # (across, up) grid facing the BS
+    return _shape_grid(num_uavs, 3)
+
+
+def directivity_shape(
+    slots: torch.Tensor,
+    theta: torch.Tensor,
+    phi: torch.Tensor,
+    scenario: Scenario,
+    steps: int,
+    learning_rate_m: float = 0.01,
+) -> torch.Tensor:
+    """Slots moved by gradient ascent on the exact gain toward (theta, phi), then scaled so that
+    every pair is at least d_min apart.
+
+    Adam on ``-log G(x) + 10 sum_pairs relu(d_min (1 + 1e-3) - d_ij)^2 / d_min^2`` over the
+    positions ``x`` (uniform weights; :func:`uavcb.physics.array_gain`): the negative
+    ``cos(dPsi) sinc(k d)`` cross terms of ``I^T S I`` at spacings of a few wavelengths raise
+    ``G / N`` above 1. The result is scaled about its centroid by
+    ``max(1, d_min (1 + 1e-6) / min_ij d_ij)`` (scaling keeps the shape and makes C5 exact).
+
+    Args:
+        slots: ``[T, N, 3]`` initial positions [m].
+        theta, phi: ``[T]`` BS direction [rad].
+        scenario: wavelength and d_min.
+        steps: Adam steps.
+        learning_rate_m: Adam's step size [m].
+
+    Returns:
+        ``[T, N, 3]`` positions [m], every pair >= d_min apart.
+    """
+    d_min = scenario.d_min_m
+    positions = slots.clone().requires_grad_(True)
+    weights = torch.ones(slots.shape[:-1], dtype=slots.dtype)
+    optimiser = torch.optim.Adam([positions], lr=learning_rate_m)
+    upper = torch.triu(torch.ones(slots.shape[-2], slots.shape[-2], dtype=torch.bool), 1)
+    for _ in range(steps):
+        optimiser.zero_grad()
+        gain = array_gain(positions, weights, theta, phi, scenario.channel.wavelength)
+        distance = pairwise_distances(positions)[:, upper]
+        crowding = torch.relu(d_min * (1 + 1e-3) - distance).square().sum(dim=-1) / d_min**2
+        (10.0 * crowding - gain.log()).sum().backward()
+        optimiser.step()
+    with torch.no_grad():
+        centre = positions.mean(dim=-2, keepdim=True)
+        closest = pairwise_distances(positions)[:, upper].amin(dim=-1)
+        scale = (d_min * (1 + 1e-6) / closest).clamp_min(1.0)[:, None, None]
+        return centre + scale * (positions - centre)
+
+
+def cluster_actions(
+    tasks: Task, scenario: Scenario, config: GlobalSearchConfig
+) -> tuple[torch.Tensor, list[str]]:
+    """``[T, C, N, 4]`` float64 actions of the compact clusters, and their C labels.
+
+    Each cluster is a shape of :data:`CLUSTER_SHAPES` at a spacing (``s lambda``, at least
+    d_min), turned to the BS azimuth seen from the start median, centred at the start median
+    (x, y, z) moved ``fraction`` of the way toward the reference point, clipped to the box,
+    uniformly excited, slots assigned by minimum flight energy (Hungarian, as LAA / RAA).
+    """
+    starts = torch.as_tensor(tasks.start_positions, dtype=_DTYPE)
+    bs = torch.as_tensor(tasks.bs_position, dtype=_DTYPE)
+    median = starts.median(dim=-2).values  # [T, 3]
+    low, high = (torch.tensor(b, dtype=_DTYPE) for b in (scenario.box_low, scenario.box_high))
+    reference = torch.minimum(torch.maximum(bs, low), high)
+    azimuth = torch.atan2(bs[:, 1] - median[:, 1], bs[:, 0] - median[:, 0])
+    cos, sin = torch.cos(azimuth), torch.sin(azimuth)
+    zero, one = torch.zeros_like(cos), torch.ones_like(cos)
+    rotation = torch.stack(  # [T, 3, 3]: BS frame -> world frame
+        (
+            torch.stack((cos, -sin, zero), -1),
+            torch.stack((sin, cos, zero), -1),
+            torch.stack((zero, zero, one), -1),
+        ),
+        dim=-2,
+    )
+    flight = scenario.uav.flight_kwargs()
+    wavelength = scenario.channel.wavelength
+    candidates, labels = [], []
+    for shape in config.cluster_shapes:
+        base = _canonical_shape("lattice" if shape == "directivity" else shape, scenario.num_uavs)
+        for spacing_wl in config.cluster_spacings_wavelengths:
+            spacing = max(spacing_wl * wavelength, scenario.d_min_m * (1 + 1e-6))
+            local = torch.einsum("tij,nj->tni", rotation, base * spacing)
+            if shape == "directivity":
+                theta, phi, _ = direction_to(median, bs)
+                local = directivity_shape(local, theta, phi, scenario, config.gradient_steps)
+            for fraction in config.centre_fractions:
+                centre = median + fraction * (reference - median)
+                slots = (centre[:, None] + local - local.mean(dim=-2, keepdim=True)).clamp(
+                    low, high
+                )
+                targets = torch.stack(
+                    [assign_slots(s, t, **flight) for s, t in zip(starts, slots, strict=True)]
+                )
+                candidates.append(_uniform_actions(targets, scenario))
+                labels.append(f"{shape} {spacing_wl:g} lambda, centre +{fraction:g}")
+    return torch.stack(candidates, dim=1), labels
+
+
+@dataclass(frozen=True)
+class GlobalSearchResult(SearchResult):
+    """:class:`SearchResult` of the global search, with where the winner came from."""
+
+    start: str
+    """Label of the start whose descendants won (``stay``, ``laa``, a cluster, ``random 2``,
+    or ``DE population`` when differential evolution found it)."""
+    stage: str
+    """The stage that found the winner: ``start``, ``CMA-ES run r``, ``DE`` or ``polish``."""
+
+
+class _Provenance:
+    """Per task the start and stage of the incumbent, updated with it."""
+
+    def __init__(self, incumbent: _Incumbent) -> None:
+        self.incumbent = incumbent
+        self.start = [""] * incumbent.reward.size
+        self.stage = [""] * incumbent.reward.size
+
+    def update(
+        self,
+        candidates: Array,
+        task_index: Index,
+        evaluation: Evaluation,
+        start: Sequence[str],
+        stage: str,
+    ) -> None:
+        """Update the incumbent; a task it improves takes ``start[t]`` and ``stage``."""
+        before = self.incumbent.actions.copy()
+        self.incumbent.update(candidates, task_index, evaluation)
+        for task in np.flatnonzero((self.incumbent.actions != before).any(axis=-1)).tolist():
+            self.start[task], self.stage[task] = start[task], stage
+
+
+def _coordinate_steps(objective: BatchObjective, step_m: float, weight_step: float) -> Array:
+    """``[4N]`` per-coordinate CMA-ES steps in action units: ``step_m`` over each axis' span."""
+    scenario = objective.scenario
+    span = np.asarray(scenario.box_high) - np.asarray(scenario.box_low)
+    per_agent = np.append(step_m / np.where(span > 0, span, 1.0), weight_step)
+    return np.tile(per_agent, objective.num_agents)
+
+
+def _cma_runs(
+    objective: BatchObjective,
+    provenance: _Provenance,
+    starts: Array,
+    labels: Sequence[Sequence[str]],
+    steps: Array,
+    population: int,
+    budget: int,
+    rngs: Sequence[np.random.Generator],
+    stage: str,
+) -> None:
+    """CMA-ES runs from ``starts [T, R, D]`` one after the other (IPOP: run r has population
+    ``population 2^r``), each with ``budget // R`` evaluations per task; the T tasks' runs go
+    in lockstep, their populations scored in one env batch per generation."""
+    num_tasks, runs = starts.shape[:2]
+    for run in range(runs):
+        size = population * 2**run
+        strategies = [
+            cma.CMAEvolutionStrategy(
+                starts[task, run], 1.0, _cma_options(size, rngs[task], CMA_stds=steps)
+            )
+            for task in range(num_tasks)
+        ]
+        name = f"{stage} {run}" if runs > 1 else stage
+        starts_of_run = [labels[t][run] for t in range(num_tasks)]
+
+        def record(candidates: Array, index: Index, evaluation: Evaluation) -> None:
+            provenance.update(candidates, index, evaluation, starts_of_run, name)  # noqa: B023
+
+        for _ in range(max((budget // runs) // size, 1)):
+            if not _cma_generation(strategies, objective, size, record):
+                break
+
+
+def global_search(
+    objective: BatchObjective,
+    config: GlobalSearchConfig | None = None,
+    progress: bool = False,
+    initial: Array | None = None,
+) -> list[GlobalSearchResult]:
+    """The global per-task reference: the best feasible candidate of a multi-start search.
+
+    1. Starts, scored in one batch: the start formation (stay), the geometric formations
+       (LAA, RAA), the compact clusters of :func:`cluster_actions` and ``random_starts``
+       uniformly random action vectors.
+    2. Restarting CMA-ES (:func:`_cma_runs`) from the ``restarts`` best distinct starts of
+       each task, steps ``step_m`` / ``weight_step``, doubling populations.
+    3. Differential evolution (scipy, as :func:`de_search`) whose initial population holds
+       the starts ranked best and the best start spread by up to ``de_init_sigma``.
+    4. A polish: one CMA-ES run from the incumbent with steps ``polish_step_m``.
+
+    Every candidate is checked for C5 (C1-C4 hold by construction); the incumbent is the best
+    feasible one. Per task the result records which start its lineage began at and which stage
+    found it.
+
+    Args:
+        objective: the T tasks.
+        config: starts, budget and settings.
+        progress: show a progress bar.
+        initial: ``[T, K, 4N]`` more starts per task in [0, 1] (labelled ``given k``), e.g. the
+            error-free reference when re-optimising under position errors.
+    """
+    config = config or GlobalSearchConfig()
+    tic = time.perf_counter()
+    start_count = objective.evaluations.copy()
+    num_tasks, dimension = objective.num_tasks, objective.dimension
+    incumbent = _Incumbent(num_tasks, dimension)
+    provenance = _Provenance(incumbent)
+    rngs = [_task_rng(config, task) for task in range(num_tasks)]
+    clusters, cluster_labels = cluster_actions(objective.tasks, objective.scenario, config)
+    random = np.stack([rng.random((config.random_starts, dimension)) for rng in rngs])
+    given = np.zeros((num_tasks, 0, dimension)) if initial is None else np.asarray(initial)
+    starts = np.concatenate(
+        (
+            _seed_candidates(objective, config),
+            clusters.flatten(start_dim=-2).numpy(),
+            random,
+            given,
+        ),
+        axis=1,
+    )
+    labels = [
+        "stay",
+        *config.seed_formations,
+        *cluster_labels,
+        *(f"random {i}" for i in range(config.random_starts)),
+        *(f"given {i}" for i in range(given.shape[1])),
+    ]
+    num_starts = starts.shape[1]
+    if config.budget < num_starts + config.population:
+        raise ValueError(
+            f"budget must cover the {num_starts} starts and one CMA-ES generation, "
+            f"got {config.budget}"
+        )
+    index = np.repeat(np.arange(num_tasks), num_starts)
+    evaluation = objective(starts.reshape(num_tasks * num_starts, -1), index)
+    for task in range(num_tasks):  # each start, to record its label
+        mine = np.flatnonzero(index == task)
+        for row in mine:
+            provenance.update(
+                starts.reshape(-1, dimension)[row : row + 1],
+                index[row : row + 1],
+                Evaluation(*(a[row : row + 1] for a in evaluation)),
+                [labels[row - mine[0]]] * num_tasks,
+                "start",
+            )
+    score = np.where(evaluation.violated_pairs == 0, evaluation.reward, -np.inf).reshape(
+        num_tasks, num_starts
+    )
+    ranked = np.argsort(-score, axis=-1, kind="stable")
+    remaining = config.budget - num_starts
+    steps = _coordinate_steps(objective, config.step_m, config.weight_step)
+    chosen = ranked[:, : config.restarts]
+    _cma_runs(
+        objective,
+        provenance,
+        np.take_along_axis(starts, chosen[..., None], axis=1),
+        [[labels[s] for s in row] for row in chosen],
+        steps,
+        config.population,
+        int(remaining * config.cmaes_share),
+        rngs,
+        "CMA-ES run",
+    )
+    de_generations = int(remaining * config.de_share) // config.de_population
+    for task in tqdm(range(num_tasks), desc="DE", disable=not progress or de_generations < 1):
+        if de_generations < 1:
+            break
+        best = np.take_along_axis(starts[task], ranked[task, :, None], axis=0)
+        init = _spread_population(
+            best[: config.de_population // 4],
+            config.de_population,
+            config.de_init_sigma,
+            rngs[task],
+        )
+
+        def loss(x: Array, task: int = task) -> Array:
+            candidates = np.clip(x.T, 0.0, 1.0)
+            index = np.full(candidates.shape[0], task)
+            evaluation = objective(candidates, index)
+            provenance.update(candidates, index, evaluation, ["DE population"] * num_tasks, "DE")
+            return -evaluation.reward
+
+        differential_evolution(
+            loss,
+            [(0.0, 1.0)] * dimension,
+            maxiter=de_generations - 1,
+            popsize=1,
+            init=init,
+            tol=0.0,
+            recombination=0.9,
+            seed=rngs[task],
+            polish=False,
+            updating="deferred",
+            vectorized=True,
+        )
+    polish_budget = int(config.budget - (objective.evaluations - start_count).max())
+    if polish_budget >= config.population:
+        _cma_runs(
+            objective,
+            provenance,
+            incumbent.actions[:, None].copy(),
+            [[start] for start in provenance.start],
+            steps * config.polish_step_m / config.step_m,
+            config.population,
+            polish_budget,
+            rngs,
+            "polish",
+        )
+    wall = np.full(num_tasks, (time.perf_counter() - tic) / num_tasks)
+    return [
+        GlobalSearchResult(
+            **{f.name: getattr(result, f.name) for f in dataclasses.fields(result)},
+            start=provenance.start[task],
+            stage=provenance.stage[task],
+        )
+        for task, result in enumerate(
+            incumbent.results("global", objective.evaluations - start_count, wall)
+        )
+    ]

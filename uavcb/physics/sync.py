@@ -30,11 +30,13 @@ from torch import Tensor
 from uavcb.physics.array import array_power_integral, pairwise_distances, steering_phases
 
 __all__ = [
+    "partially_coherent",
     "mean_resultant_length",
     "sample_von_mises",
     "expected_coherent_power",
     "expected_power_integral",
     "expected_gain",
+    "gain_of_powers",
     "Perturbation",
     "FeedbackTrace",
     "one_bit_feedback",
@@ -117,6 +119,19 @@ def sample_von_mises(
     return out.to(dtype)
 
 
+def partially_coherent(coherent: Tensor, incoherent: Tensor, factor: Tensor) -> Tensor:
+    """``incoherent + factor (coherent - incoherent)``: a double sum over element pairs whose
+    off-diagonal terms (``coherent - incoherent``) are each scaled by the same expected factor
+    (``rho^2`` for i.i.d. phase errors: ``E cos(a + eps_m - eps_n) = rho^2 cos a``).
+
+    Args:
+        coherent: ``[...]`` the error-free double sum (e.g. ``(sum I)^2`` or ``I^T S_0 I``).
+        incoherent: ``[...]`` its diagonal ``sum I^2``.
+        factor: ``[...]`` or scalar tensor, the expected factor of every off-diagonal term.
+    """
+    return incoherent + factor * (coherent - incoherent)
+
+
 def expected_coherent_power(weights: Tensor, concentration: Tensor | float) -> Tensor:
     """Closed-form ``E|sum_i I_i exp(j eps_i)|^2`` under i.i.d. von Mises phase errors.
 
@@ -128,9 +143,9 @@ def expected_coherent_power(weights: Tensor, concentration: Tensor | float) -> T
         ``[...]`` expected ``|AF|^2`` toward the BS.
     """
     rho = mean_resultant_length(concentration).to(weights.dtype)
-    incoherent = weights.square().sum(dim=-1)
-    coherent = weights.sum(dim=-1).square()
-    return incoherent + rho.square() * (coherent - incoherent)
+    return partially_coherent(
+        weights.sum(dim=-1).square(), weights.square().sum(dim=-1), rho.square()
+    )
 
 
 def expected_power_integral(
@@ -166,8 +181,7 @@ def expected_power_integral(
     rho = mean_resultant_length(concentration).to(weights.dtype)
     phases = steering_phases(positions, theta, phi, wavelength)
     nominal = array_power_integral(positions, weights, phases, wavelength)
-    incoherent = weights.square().sum(dim=-1)
-    return incoherent + rho.square() * (nominal - incoherent)
+    return partially_coherent(nominal, weights.square().sum(dim=-1), rho.square())
 
 
 def expected_gain(
@@ -201,6 +215,18 @@ def expected_gain(
     """
     peak = expected_coherent_power(weights, concentration)
     average = expected_power_integral(positions, weights, theta, phi, wavelength, concentration)
+    return gain_of_powers(peak, average, efficiency)
+
+
+def gain_of_powers(peak: Tensor, average: Tensor, efficiency: float = 1.0) -> Tensor:
+    """``eta peak / average``: the gain of an array radiating ``peak = |AF(u_0)|^2`` toward the
+    target with average intensity ``average = I^T S I``; 0 where nothing radiates.
+
+    Args:
+        peak: ``[...]`` (expected) power toward the target.
+        average: ``[...]`` (expected) average radiation intensity, same units.
+        efficiency: antenna array efficiency ``eta``.
+    """
     radiates = average > 0
     return efficiency * torch.where(radiates, peak / torch.where(radiates, average, 1.0), 0.0)
 

@@ -8,14 +8,23 @@ method decides once per task:
 
 * the geometric baselines LAA and RAA, and every given trained run (deterministic actions);
 * the start formation ("stay": nobody flies, I = 1);
-* the per-task optimisers of :mod:`uavcb.baselines.search`, CMA-ES and differential evolution,
-  maximising the same scalarised reward the learners see (mean over agents of the env's reward).
+* the per-task optimisers of :mod:`uavcb.baselines.search`, all maximising the same scalarised
+  reward the learners see (mean over agents of the env's reward): the *local* search, CMA-ES
+  (small steps) and differential evolution (narrow initial spread) started at stay / LAA, which
+  find the best decision near staying; and the *global* search
+  (:func:`uavcb.baselines.search.global_search`), a multi-start search from stay, LAA, RAA,
+  compact clusters of several shapes and spacings and random starts, with restarting CMA-ES, a
+  wide DE and a polish, which finds the compact clusters a few wavelengths apart whose negative
+  cross terms raise the gain above N.
 
-All decisions are scored in one float64 environment. The reference of a task is the better of
-CMA-ES and DE on it (feasible first, then reward). Per method and task the reward and the rate
-as a percentage of the reference's, the energy [J], its percentage of the reference's energy
-(undefined, and left out, for tasks where the reference spends less than ``energy_floor_j``), the
-reward gap and the excess energy; over tasks the mean with a 95 % percentile-bootstrap interval
+All decisions are scored in one float64 environment. Two references per task: the *global*
+reference (the global search's best feasible decision; per task it records the start its
+winner descends from and the stage that found it) and the *local* reference (the better of
+CMA-ES and DE, feasible first, then reward). Per method and task the reward as a percentage of
+both, the rate as a percentage of the global reference's, the energy [J], its percentage of
+the global reference's energy (undefined, and left out, for tasks where it spends less than
+``energy_floor_j``), the reward gap and the excess energy to the global reference; over tasks
+the mean with a 95 % percentile-bootstrap interval
 (:func:`uavcb.studies.stats.interval_row`, tasks resampled). Decision latency per task:
 a policy's deterministic forward pass (:func:`uavcb.evaluate.decision_latency_ms`, one task
 alone and per task in a batch of all tasks), an optimiser's wall time per task (CMA-ES runs all
@@ -29,7 +38,9 @@ the front is the best known one: a feasible decision lies on it or is dominated 
 
 Outputs (``OUT/``): ``optimality_gap.png/.csv`` (bars with intervals, tidy rows),
 ``optimality_gap_table.csv`` (one row per method), ``optimality_gap_tasks.csv`` (every method
-on every task), ``optimality_gap_pareto.png/.csv`` and ``optimality_gap_config.json``.
+on every task), ``optimality_gap_references.csv`` (per task the global and the local reference,
+the global winner's start and stage), ``optimality_gap_formations.png/.csv`` (the global
+reference's formations), ``optimality_gap_pareto.png/.csv`` and ``optimality_gap_config.json``.
 """
 
 from __future__ import annotations
@@ -51,12 +62,15 @@ from uavcb.baselines.search import (
     CMAESConfig,
     DEConfig,
     Evaluation,
+    GlobalSearchConfig,
+    GlobalSearchResult,
     NSGA2Config,
     ParetoFront,
     SearchResult,
     check_formations,
     cmaes_search,
     de_search,
+    global_search,
     nsga2_front,
     start_actions,
 )
@@ -100,11 +114,14 @@ Array = NDArray[np.float64]
 
 START = "stay"
 """Label of the start formation (nobody flies, uniform excitation)."""
-REFERENCE = "optimiser"
-"""What the percentages are relative to: per task the better of CMA-ES and DE."""
-_OPTIMISERS = ("CMA-ES", "DE")
+GLOBAL = "global search"
+"""Label of the global reference (:func:`uavcb.baselines.search.global_search`), what the
+percentages are relative to."""
+_LOCAL_OPTIMISERS = ("CMA-ES", "DE")
+"""The local search; per task the better of them is the local reference."""
 _QUANTITIES = (
     "reward_pct",
+    "reward_pct_local",
     "rate_pct",
     "energy_pct",
     "reward",
@@ -115,8 +132,8 @@ _QUANTITIES = (
     "violated_pairs",
 )
 _PANELS = (
-    ("reward_pct", "reward (% of optimiser)"),
-    ("rate_pct", "rate (% of optimiser)"),
+    ("reward_pct", "reward (% of global reference)"),
+    ("rate_pct", "rate (% of global reference)"),
     ("total_energy_j", "flight energy (J)"),
     ("latency_ms_per_task", "decision latency (ms per task, log)"),
 )
@@ -138,6 +155,8 @@ class OptimalityGapConfig:
     """CMA-ES budget and settings (per task)."""
     de: DEConfig = field(default_factory=lambda: DEConfig(budget=100_000))
     """Differential-evolution budget and settings (per task)."""
+    global_search: GlobalSearchConfig = field(default_factory=GlobalSearchConfig)
+    """The global reference's multi-start search (per task)."""
     nsga2: NSGA2Config = field(default_factory=lambda: NSGA2Config(budget=30_000))
     """NSGA-II budget and settings of the Pareto fronts (per task)."""
     pareto_tasks: int = 3
@@ -168,12 +187,25 @@ class OptimalityGapConfig:
         return Scenario(num_uavs=self.num_uavs)
 
 
+TINY_GLOBAL_SEARCH = GlobalSearchConfig(
+    budget=800,
+    cluster_spacings_wavelengths=(4.5,),
+    centre_fractions=(0.0,),
+    random_starts=1,
+    restarts=2,
+    population=8,
+    de_population=8,
+    gradient_steps=20,
+)
+"""The global search of the tiny presets (seconds, N = 3)."""
+
 OPTIMALITY_GAP_PRESETS: dict[str, OptimalityGapConfig] = {
     "tiny": OptimalityGapConfig(
         num_uavs=3,
         tasks=4,
         cmaes=CMAESConfig(budget=400, population=12),
         de=DEConfig(budget=400, population=20),
+        global_search=TINY_GLOBAL_SEARCH,
         nsga2=NSGA2Config(budget=400, population=20),
         pareto_tasks=2,
         latency_repeats=3,
@@ -183,6 +215,7 @@ OPTIMALITY_GAP_PRESETS: dict[str, OptimalityGapConfig] = {
         tasks=32,
         cmaes=CMAESConfig(budget=400_000, population=32),
         de=DEConfig(budget=400_000),
+        global_search=GlobalSearchConfig(budget=200_000, restarts=6),
         nsga2=NSGA2Config(budget=100_000, population=200),
         pareto_tasks=4,
         latency_repeats=50,
@@ -275,9 +308,9 @@ class OptimalityGapStudy:
 
     tasks: list[Row]
     """Per task and method: reward, rate_bps, total_energy_j, gain, violated_pairs and, against
-    the task's reference, reward_pct, rate_pct, energy_pct (NaN where the reference spends less
-    than ``energy_floor_j``), reward_gap (reference - method) and energy_excess_j (method -
-    reference)."""
+    the task's global reference, reward_pct, rate_pct, energy_pct (NaN where the reference
+    spends less than ``energy_floor_j``), reward_gap (reference - method) and energy_excess_j
+    (method - reference); against the local reference, reward_pct_local."""
     summary: list[Row]
     """Per method: ``<quantity>_mean``, ``_ci_low``, ``_ci_high`` (95 % bootstrap over tasks)
     and ``_n`` (tasks with a finite value) for every quantity of ``tasks``, plus the latencies."""
@@ -289,6 +322,13 @@ class OptimalityGapStudy:
     ``front_rate_bps`` (the best rate on the front at no more energy), ``front_energy_j`` (the
     least energy on the front for at least the same rate) and ``dominated`` (1 if a front point
     is at least as good in both objectives and better in one)."""
+    references: list[Row]
+    """Per task: the global and the local reference's reward, rate, energy and gain, the
+    global winner's ``start`` and ``stage`` (:class:`~uavcb.baselines.search.GlobalSearchResult`)
+    and its advantage over the local reference and over stay."""
+    formations: list[Row]
+    """The global reference's formation of every task: task, uav, x_m, y_m, z_m (relative to
+    the formation's centroid), weight, bs_azimuth_rad (seen from the centroid)."""
     config: OptimalityGapConfig
     """The study's configuration."""
 
@@ -297,6 +337,7 @@ def _task_rows(
     decisions: list[MethodDecisions],
     evaluations: list[Evaluation],
     reference: Evaluation,
+    local: Evaluation,
     energy_floor_j: float,
 ) -> list[Row]:
     rows: list[Row] = []
@@ -314,6 +355,7 @@ def _task_rows(
                     "gain": float(evaluation.gain[task]),
                     "violated_pairs": float(evaluation.violated_pairs[task]),
                     "reward_pct": float(100.0 * evaluation.reward[task] / reference.reward[task]),
+                    "reward_pct_local": float(100.0 * evaluation.reward[task] / local.reward[task]),
                     "rate_pct": float(100.0 * evaluation.rate_bps[task] / reference.rate_bps[task]),
                     "energy_pct": float(100.0 * energy / ref_energy)
                     if ref_energy >= energy_floor_j
@@ -416,12 +458,59 @@ def _pareto_rows(
     return rows
 
 
-def _reference(results: Mapping[str, list[SearchResult]]) -> list[SearchResult]:
-    """Per task the better optimiser result: feasible first, then the higher reward."""
+def _local_reference(results: Mapping[str, list[SearchResult]]) -> list[SearchResult]:
+    """Per task the better local optimiser result: feasible first, then the higher reward."""
     return [
         max(candidates, key=lambda result: (result.feasible, result.reward))
-        for candidates in zip(*(results[name] for name in _OPTIMISERS), strict=True)
+        for candidates in zip(*(results[name] for name in _LOCAL_OPTIMISERS), strict=True)
     ]
+
+
+def _reference_rows(
+    best: list[GlobalSearchResult], local: list[SearchResult], start: Evaluation
+) -> list[Row]:
+    return [
+        {
+            "task": task,
+            "global_reward": g.reward,
+            "local_reward": loc.reward,
+            "global_minus_local": g.reward - loc.reward,
+            "global_minus_stay": g.reward - float(start.reward[task]),
+            "global_pct_of_local": 100.0 * g.reward / loc.reward,
+            "global_gain": g.gain,
+            "local_gain": loc.gain,
+            "global_rate_bps": g.rate_bps,
+            "global_energy_j": g.total_energy_j,
+            "global_violated_pairs": g.violated_pairs,
+            "global_start": g.start,
+            "global_stage": g.stage,
+        }
+        for task, (g, loc) in enumerate(zip(best, local, strict=True))
+    ]
+
+
+def _formation_rows(best: list[GlobalSearchResult], tasks: Task, scenario: Scenario) -> list[Row]:
+    low = np.asarray(scenario.box_low)
+    span = np.asarray(scenario.box_high) - low
+    rows: list[Row] = []
+    for task, result in enumerate(best):
+        positions = low + result.actions[:, :3] * span
+        centred = positions - positions.mean(axis=0)
+        bs = tasks.bs_position[task].cpu().numpy() - positions.mean(axis=0)
+        azimuth = float(np.arctan2(bs[1], bs[0]))
+        rows.extend(
+            {
+                "task": task,
+                "uav": uav,
+                "x_m": float(x),
+                "y_m": float(y),
+                "z_m": float(z),
+                "weight": float(result.actions[uav, 3]),
+                "bs_azimuth_rad": azimuth,
+            }
+            for uav, (x, y, z) in enumerate(centred)
+        )
+    return rows
 
 
 def optimality_gap_study(config: OptimalityGapConfig, progress: bool = False) -> OptimalityGapStudy:
@@ -454,18 +543,21 @@ def optimality_gap_study(config: OptimalityGapConfig, progress: bool = False) ->
     ]
     objective = BatchObjective(tasks, scenario)
     logger.info("optimising %d tasks of N = %d UAVs", config.tasks, config.num_uavs)
-    results = {
+    results: dict[str, list[SearchResult]] = {
         "CMA-ES": cmaes_search(objective, config.cmaes, progress=progress),
         "DE": de_search(objective, config.de, progress=progress),
     }
-    decisions += [_optimiser_decisions(results[name]) for name in _OPTIMISERS]
+    best = global_search(objective, config.global_search, progress=progress)
+    results[GLOBAL] = list(best)
+    decisions += [_optimiser_decisions(results[name]) for name in (*_LOCAL_OPTIMISERS, GLOBAL)]
     index = np.arange(config.tasks)
     evaluations = [
         objective(decision.actions.reshape(config.tasks, -1), index) for decision in decisions
     ]
-    best = _reference(results)
-    reference = objective(np.stack([result.actions.reshape(-1) for result in best]), index)
-    task_rows = _task_rows(decisions, evaluations, reference, config.energy_floor_j)
+    local_best = _local_reference(results)
+    reference = evaluations[-1]
+    local = objective(np.stack([result.actions.reshape(-1) for result in local_best]), index)
+    task_rows = _task_rows(decisions, evaluations, reference, local, config.energy_floor_j)
     summary = _summary_rows(decisions, task_rows)
     fronts: list[ParetoFront] = []
     if config.pareto_tasks:
@@ -482,6 +574,8 @@ def optimality_gap_study(config: OptimalityGapConfig, progress: bool = False) ->
         summary=summary,
         figure=_figure_rows(summary),
         pareto=_pareto_rows(fronts, decisions, evaluations),
+        references=_reference_rows(best, local_best, evaluations[0]),
+        formations=_formation_rows(best, tasks, scenario),
         config=config,
     )
 
@@ -493,7 +587,7 @@ def write_outputs(study: OptimalityGapStudy, out_dir: Path) -> list[Path]:
     colors = palette_for([str(row["method"]) for row in study.summary])
     title = (
         f"Per-task optimality gap: N = {config.num_uavs} UAVs, {config.tasks} tasks; mean over "
-        "tasks with 95 % bootstrap CI; optimiser = best of CMA-ES / DE per task"
+        "tasks with 95 % bootstrap CI; global reference = best of a multi-start search per task"
     )
     paths = [
         *plot_bar_intervals(
@@ -506,6 +600,14 @@ def write_outputs(study: OptimalityGapStudy, out_dir: Path) -> list[Path]:
         ),
         save_table_csv(study.summary, out_dir / "optimality_gap_table.csv"),
         save_table_csv(study.tasks, out_dir / "optimality_gap_tasks.csv"),
+        save_table_csv(study.references, out_dir / "optimality_gap_references.csv"),
+        *plot_formations(
+            study.formations,
+            study.references,
+            out_dir / "optimality_gap_formations.png",
+            title=f"Global reference formations (N = {config.num_uavs}), centred on each "
+            "formation's centroid; arrow: toward the BS",
+        ),
     ]
     if study.pareto:
         paths += plot_pareto_fronts(
@@ -683,16 +785,88 @@ def plot_pareto_fronts(
     return finish_figure(figure, rows, png_path, entries, 4.2 * ncols, title, title_size=9.5)
 
 
+def plot_formations(
+    rows: Rows,
+    references: Rows,
+    png_path: str | Path,
+    *,
+    title: str | None = None,
+) -> tuple[Path, Path]:
+    """Top views of formations, one panel per task: every UAV's (x, y) relative to the centroid
+    [m], coloured by its height relative to the centroid, an arrow toward the BS.
+
+    Args:
+        rows: columns ``task``, ``uav``, ``x_m``, ``y_m``, ``z_m``, ``bs_azimuth_rad``.
+        references: per task ``global_start``, ``global_gain`` and ``global_minus_stay``
+            (the panel titles).
+        png_path: where to save the PNG; the CSV (``rows``) goes beside it.
+        title: figure title.
+
+    Returns:
+        ``(png_path, csv_path)``.
+    """
+    tasks = list(dict.fromkeys(int(row["task"]) for row in rows))
+    nrows, ncols = grid_shape(len(tasks), 4)
+    figure = new_figure(3.0 * ncols + 0.6, 3.1 * nrows + 0.8)
+    grid = figure.subplots(nrows, ncols, squeeze=False).ravel()
+    heights = column(rows, "z_m")
+    limit = max(max(abs(h) for h in heights), 1e-3)
+    scatter = None
+    for axes, task in zip(grid, tasks, strict=False):
+        mine = [row for row in rows if int(row["task"]) == task]
+        reference = next(row for row in references if int(row["task"]) == task)
+        x, y = column(mine, "x_m"), column(mine, "y_m")
+        scatter = axes.scatter(
+            x,
+            y,
+            c=column(mine, "z_m"),
+            cmap="coolwarm",
+            vmin=-limit,
+            vmax=limit,
+            s=22,
+            edgecolors="black",
+            linewidths=0.4,
+        )
+        reach = max(max(abs(v) for v in (*x, *y)), 0.5)
+        azimuth = float(mine[0]["bs_azimuth_rad"])
+        axes.annotate(
+            "BS",
+            xy=(0.9 * reach * math.cos(azimuth), 0.9 * reach * math.sin(azimuth)),
+            xytext=(0.0, 0.0),
+            arrowprops={"arrowstyle": "->", "color": "0.3"},
+            fontsize=7,
+            color="0.3",
+        )
+        axes.set_xlim(-1.15 * reach, 1.15 * reach)
+        axes.set_ylim(-1.15 * reach, 1.15 * reach)
+        axes.set_aspect("equal")
+        axes.tick_params(labelsize=7)
+        axes.set_title(
+            f"task {task}: G = {float(reference['global_gain']):.1f}, "
+            f"+{float(reference['global_minus_stay']):.1f} vs stay\n"
+            f"{reference['global_start']}",
+            fontsize=7,
+        )
+    for axes in grid[len(tasks) :]:
+        axes.set_visible(False)
+    if scatter is not None:
+        figure.colorbar(scatter, ax=list(grid), shrink=0.6, label="height - centroid (m)")
+    if title:
+        figure.suptitle(title, fontsize=9.5)
+    return save_figure(figure, rows, png_path)
+
+
 # ----------------------------------------------------------------------------- the study
 
 _SUMMARY_COLUMNS = (
     Column("method", "method"),
-    Column("reward (% opt.)", "reward_pct_mean", 1.0, ".2f"),
+    Column("reward (% global)", "reward_pct_mean", 1.0, ".2f"),
     Column("95 % CI", "reward_pct_ci_low", 1.0, ".2f"),
     Column("", "reward_pct_ci_high", 1.0, ".2f"),
-    Column("rate (% opt.)", "rate_pct_mean", 1.0, ".2f"),
+    Column("reward (% local)", "reward_pct_local_mean", 1.0, ".2f"),
+    Column("rate (% global)", "rate_pct_mean", 1.0, ".2f"),
     Column("energy (J)", "total_energy_j_mean", 1.0, ".0f"),
-    Column("energy (% opt.)", "energy_pct_mean", 1.0, ".4g"),
+    Column("energy (% global)", "energy_pct_mean", 1.0, ".4g"),
     Column("reward", "reward_mean", 1.0, ".3f"),
     Column("violations", "violated_pairs_mean", 1.0, ".2f"),
     Column("latency (ms/task)", "latency_ms_per_task", 1.0, ".3g"),
@@ -703,16 +877,19 @@ def _table(study: OptimalityGapStudy) -> str:
     config = study.config
     return (
         f"Optimality gap on {config.tasks} tasks (N = {config.num_uavs}): mean over tasks with "
-        "95 % bootstrap CI, relative to the best of CMA-ES / DE per task "
-        f"({config.cmaes.budget} / {config.de.budget} evaluations per task):\n"
-        + format_table(study.summary, _SUMMARY_COLUMNS)
+        "95 % bootstrap CI. Global reference: per task the best of a multi-start search (stay, "
+        "LAA, RAA, compact clusters, random starts; restarting CMA-ES, wide DE, polish; "
+        f"{config.global_search.budget} evaluations per task). Local reference: per task the "
+        "better of CMA-ES and DE started at stay / LAA with small steps "
+        f"({config.cmaes.budget} / {config.de.budget} evaluations), the best decision near "
+        "staying:\n" + format_table(study.summary, _SUMMARY_COLUMNS)
     )
 
 
 OPTIMALITY_GAP: Study[OptimalityGapConfig, OptimalityGapStudy] = Study(
     name="optimality-gap",
-    description="LAA/RAA and trained runs (runs.LABEL=RUN_DIR) against per-task optimisers "
-    "(CMA-ES, DE) with NSGA-II rate-energy Pareto fronts",
+    description="LAA/RAA and trained runs (runs.LABEL=RUN_DIR) against a global (multi-start) "
+    "and a local (CMA-ES, DE near stay) per-task reference, with NSGA-II rate-energy fronts",
     presets=OPTIMALITY_GAP_PRESETS,
     run=lambda config, context: optimality_gap_study(config, progress=context.progress),
     write=write_outputs,
