@@ -31,16 +31,18 @@ def test_cli_tiny_end_to_end(
     for stem in ("optimality_gap", "optimality_gap_pareto"):
         assert (tmp_path / f"{stem}.png").read_bytes()[:8] == PNG_MAGIC
         assert _read(tmp_path / f"{stem}.csv")
-    methods = {"stay", "LAA", "RAA", "policy", "CMA-ES", "DE"}
+    methods = {"stay", "LAA", "RAA", "policy", "CMA-ES", "DE", "global"}
     table = {row["method"]: row for row in _read(tmp_path / "optimality_gap_table.csv")}
     assert set(table) == methods
     tasks = _read(tmp_path / "optimality_gap_tasks.csv")
     assert len(tasks) == 4 * len(methods)
     for task in range(4):
         mine = {row["method"]: row for row in tasks if int(row["task"]) == task}
-        optimum = max(float(mine[name]["reward_pct"]) for name in ("CMA-ES", "DE"))
-        assert optimum == pytest.approx(100.0, abs=1e-9)  # the reference is the better one
-        assert float(mine["stay"]["reward_pct"]) <= 100.0 + 1e-9  # the optimisers' first seed
+        local = max(float(mine[name]["reward_pct_local"]) for name in ("CMA-ES", "DE"))
+        assert local == pytest.approx(100.0, abs=1e-9)  # the local reference: the better one
+        assert float(mine["global"]["reward_pct"]) == pytest.approx(100.0, abs=1e-9)
+        for row in mine.values():  # every decision is a start of the global search
+            assert float(row["reward_pct"]) <= 100.0 + 1e-9
         assert float(mine["stay"]["total_energy_j"]) <= 1e-9
         assert float(mine["CMA-ES"]["violated_pairs"]) == float(mine["DE"]["violated_pairs"]) == 0
     assert float(table["CMA-ES"]["latency_ms_per_task"]) > float(
@@ -54,7 +56,7 @@ def test_cli_tiny_end_to_end(
         if float(row["violated_pairs"]) == 0:
             assert float(row["front_rate_bps"]) >= float(row["rate_bps"]) * (1 - 1e-12)
     out = capsys.readouterr().out
-    assert "policy" in out and "CMA-ES" in out and "reward (% opt.)" in out
+    assert "policy" in out and "CMA-ES" in out and "reward (% global)" in out
 
 
 @pytest.mark.parametrize(

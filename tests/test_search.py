@@ -272,3 +272,52 @@ def test_budget_below_one_generation_and_bad_candidates_are_errors(
         objective(np.full((1, 12), 1.5), [0])
     with pytest.raises(ValueError, match="shape"):
         objective(np.zeros((2, 12)), [0])
+
+
+def test_global_search_beats_local_and_records_its_start(paper_tasks) -> None:
+    """The global reference is feasible, at least as good as the local CMA-ES and as every
+    start it tried, and names the start its winner descends from."""
+    from uavcb.baselines.search import GlobalSearchConfig, cluster_actions, global_search
+
+    scenario, tasks = paper_tasks
+    config = GlobalSearchConfig(
+        budget=800,
+        cluster_spacings_wavelengths=(4.5,),
+        centre_fractions=(0.0,),
+        random_starts=1,
+        restarts=2,
+        population=8,
+        de_population=8,
+        gradient_steps=20,
+    )
+    objective = BatchObjective(tasks, scenario)
+    best = global_search(objective, config)
+    local = cmaes_search(BatchObjective(tasks, scenario), SMALL_CMAES)
+    clusters, labels = cluster_actions(tasks, scenario, config)
+    assert len(labels) == clusters.shape[1] == config.num_clusters
+    scored = BatchObjective(tasks, scenario)(
+        clusters.flatten(start_dim=-2).reshape(-1, 12).numpy(),
+        np.repeat(np.arange(3), clusters.shape[1]),
+    )
+    feasible = np.where(scored.violated_pairs == 0, scored.reward, -np.inf).reshape(3, -1)
+    for task, (g, lo) in enumerate(zip(best, local, strict=True)):
+        assert g.feasible and g.violated_pairs == 0
+        assert g.reward >= lo.reward - 1e-9
+        assert g.reward >= feasible[task].max() - 1e-9
+        assert g.start and g.stage
+        assert objective.evaluations[task] <= config.budget
+
+
+def test_directivity_shape_keeps_d_min_and_raises_the_gain() -> None:
+    from uavcb.baselines.search import directivity_shape
+    from uavcb.physics import array_gain
+
+    scenario = Scenario(num_uavs=8)
+    lam = scenario.channel.wavelength
+    grid = torch.cartesian_prod(*(torch.arange(2, dtype=F64),) * 3) * 4.5 * lam
+    theta, phi = torch.tensor([1.6], dtype=F64), torch.tensor([0.3], dtype=F64)
+    moved = directivity_shape(grid[None], theta, phi, scenario, steps=200)
+    upper = torch.triu(torch.ones(8, 8, dtype=torch.bool), 1)
+    assert pairwise_distances(moved)[0][upper].min() >= scenario.d_min_m
+    ones = torch.ones(1, 8, dtype=F64)
+    assert array_gain(moved, ones, theta, phi, lam) > array_gain(grid[None], ones, theta, phi, lam)

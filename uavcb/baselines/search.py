@@ -32,7 +32,7 @@ import dataclasses
 import logging
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -1066,7 +1066,7 @@ def global_search(
     objective: BatchObjective,
     config: GlobalSearchConfig | None = None,
     progress: bool = False,
-    initial: Array | None = None,
+    initial: Mapping[str, Array] | None = None,
 ) -> list[GlobalSearchResult]:
     """The global per-task reference: the best feasible candidate of a multi-start search.
 
@@ -1087,8 +1087,9 @@ def global_search(
         objective: the T tasks.
         config: starts, budget and settings.
         progress: show a progress bar.
-        initial: ``[T, K, 4N]`` more starts per task in [0, 1] (labelled ``given k``), e.g. the
-            error-free reference when re-optimising under position errors.
+        initial: more starts, label -> ``[T, 4N]`` actions in [0, 1] (other methods' decisions,
+            so that the reference is at least as good as each; the error-free reference when
+            re-optimising under position errors).
     """
     config = config or GlobalSearchConfig()
     tic = time.perf_counter()
@@ -1099,7 +1100,10 @@ def global_search(
     rngs = [_task_rng(config, task) for task in range(num_tasks)]
     clusters, cluster_labels = cluster_actions(objective.tasks, objective.scenario, config)
     random = np.stack([rng.random((config.random_starts, dimension)) for rng in rngs])
-    given = np.zeros((num_tasks, 0, dimension)) if initial is None else np.asarray(initial)
+    initial = initial or {}
+    given = np.zeros((num_tasks, len(initial), dimension))
+    for column, actions in enumerate(initial.values()):
+        given[:, column] = actions
     starts = np.concatenate(
         (
             _seed_candidates(objective, config),
@@ -1114,7 +1118,7 @@ def global_search(
         *config.seed_formations,
         *cluster_labels,
         *(f"random {i}" for i in range(config.random_starts)),
-        *(f"given {i}" for i in range(given.shape[1])),
+        *initial,
     ]
     num_starts = starts.shape[1]
     if config.budget < num_starts + config.population:

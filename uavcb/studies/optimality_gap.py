@@ -114,7 +114,7 @@ Array = NDArray[np.float64]
 
 START = "stay"
 """Label of the start formation (nobody flies, uniform excitation)."""
-GLOBAL = "global search"
+GLOBAL = "global"
 """Label of the global reference (:func:`uavcb.baselines.search.global_search`), what the
 percentages are relative to."""
 _LOCAL_OPTIMISERS = ("CMA-ES", "DE")
@@ -547,7 +547,9 @@ def optimality_gap_study(config: OptimalityGapConfig, progress: bool = False) ->
         "CMA-ES": cmaes_search(objective, config.cmaes, progress=progress),
         "DE": de_search(objective, config.de, progress=progress),
     }
-    best = global_search(objective, config.global_search, progress=progress)
+    given = {d.method: d.actions.reshape(config.tasks, -1) for d in decisions}
+    given |= {name: np.stack([r.actions.reshape(-1) for r in results[name]]) for name in results}
+    best = global_search(objective, config.global_search, progress=progress, initial=given)
     results[GLOBAL] = list(best)
     decisions += [_optimiser_decisions(results[name]) for name in (*_LOCAL_OPTIMISERS, GLOBAL)]
     index = np.arange(config.tasks)

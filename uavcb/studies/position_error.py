@@ -198,7 +198,7 @@ def position_error_study(config: PositionErrorConfig, progress: bool = False) ->
             decided = dict(fixed)
             if sigma > 0:
                 robust = global_search(
-                    objective, config.robust_search, progress, initial=fixed[NOMINAL][:, None]
+                    objective, config.robust_search, progress, initial={NOMINAL: fixed[NOMINAL]}
                 )
                 decided[ROBUST] = np.stack([result.actions.reshape(-1) for result in robust])
             else:
