@@ -117,6 +117,13 @@ def test_invalid_constructor_arguments():
         EnvConfig(observation="polar")
 
 
+@pytest.mark.parametrize("name", ["energy_scale", "to_bs_scale", "cohesion_scale"])
+@pytest.mark.parametrize("value", [0.0, -1.0, math.inf, math.nan])
+def test_reward_scales_must_be_positive_and_finite(name, value):
+    with pytest.raises(ValueError, match=name):
+        RewardConfig(**{name: value})
+
+
 # ---------------------------------------------------------------------- determinism
 def test_same_seed_same_tasks_and_outcomes(device):
     runs = []
@@ -197,8 +204,9 @@ def independent_outcome(
         + per_metre_up * move[..., 2].clamp(min=0)
         + per_metre_h * (-move[..., 2]).clamp(min=0)
     )
-    e_ref = per_metre_h * math.sqrt(2) * scenario.area_length_m + per_metre_up * (
-        scenario.h_max_m - scenario.h_min_m
+    e_ref = reward.energy_scale * (
+        per_metre_h * math.sqrt(2) * scenario.area_length_m
+        + per_metre_up * (scenario.h_max_m - scenario.h_min_m)
     )
     diagonal = math.sqrt(2 * scenario.area_length_m**2 + (scenario.h_max_m - scenario.h_min_m) ** 2)
     reference = torch.maximum(torch.minimum(task.bs_position, high), low)
@@ -209,8 +217,9 @@ def independent_outcome(
         "transmission": gain / n,
         "height": positions[..., 2] / scenario.h_max_m,
         "energy": -energy / e_ref,
-        "to_bs": -(positions - reference.unsqueeze(1)).norm(dim=-1) / diagonal,
-        "cohesion": -(pair.sum(dim=-1) + to_origin) / (n * diagonal),
+        "to_bs": -(positions - reference.unsqueeze(1)).norm(dim=-1)
+        / (reward.to_bs_scale * diagonal),
+        "cohesion": -(pair.sum(dim=-1) + to_origin) / (reward.cohesion_scale * n * diagonal),
         "violations": violations,
     }
     w = reward.weights
@@ -237,7 +246,11 @@ def independent_outcome(
 
 @pytest.mark.parametrize(
     "reward",
-    [RewardConfig(), RewardConfig(weights=(1.0, 2.0, 3.0, 4.0, 5.0), violation_penalty=2.5)],
+    [
+        RewardConfig(),
+        RewardConfig(weights=(1.0, 2.0, 3.0, 4.0, 5.0), violation_penalty=2.5),
+        RewardConfig(energy_scale=4.0, to_bs_scale=0.25, cohesion_scale=2.0),
+    ],
 )
 def test_rewards_match_independent_physics(reward):
     env = make_env(6, 5, config=EnvConfig(reward=reward), seed=3)

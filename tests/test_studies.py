@@ -38,6 +38,7 @@ OVERRIDES: dict[str, tuple[str, str, Any]] = {
     "patterns": ("sources=[laa,raa]", "sources", ("laa", "raa")),
     "optimality-gap": ("runs.HATRPO-UCB=runs/x", "runs", {"HATRPO-UCB": "runs/x"}),
     "position-error": ("sigmas_m=[0.0,0.02]", "sigmas_m", (0.0, 0.02)),
+    "reward-scale": ("energy_scales=[0.5,2.0]", "energy_scales", (0.5, 2.0)),
     "scaling": ("num_uavs=[2,4,8]", "num_uavs", (2, 4, 8)),
     "generalisation": ("num_distances=6", "num_distances", 6),
 }

@@ -197,7 +197,9 @@ class UVAAEnv:
         low = self._tensor(self.scenario.box_low)
         high = self._tensor(self.scenario.box_high)
         self._box_low, self._box_span = low, high - low
-        self.reference_energy_j = float(flight_energy(low, high, **self._flight).energy_j)
+        self.reference_energy_j = self.config.reward.energy_scale * float(
+            flight_energy(low, high, **self._flight).energy_j
+        )
         self._task: Task | None = None
         self._stepped = True
 
@@ -387,7 +389,13 @@ class UVAAEnv:
         )
         flight = flight_energy(task.start_positions, positions, **self._flight)
         terms = features.reward_terms(
-            gain, positions, flight.energy_j, geo, self.scenario, self.reference_energy_j
+            gain,
+            positions,
+            flight.energy_j,
+            geo,
+            self.scenario,
+            self.reference_energy_j,
+            self.config.reward,
         )
         reward = features.total_reward(terms, self.config.reward)
         violated_pairs = terms.violations.sum(dim=-1) / 2

@@ -62,9 +62,11 @@ class RewardConfig:
     ``r_i = w1 r_TR + w2 r_H_i + w3 r_EC_i + w4 r_U2B_i + w5 r_U2U_i - p v_i`` with
     ``r_TR = G P_t / (N P_t) = G / N`` (shared), ``r_H_i = z_i / H_max``,
     ``r_EC_i = -E_i / E_ref``, ``r_U2B_i = -d_ir / D_box``,
-    ``r_U2U_i = -(sum_j d_ji + d_io) / (N D_box)`` (kappa = N D_box) and ``v_i`` the number of
-    UAVs closer than d_min to UAV i. ``E_ref`` is the energy of flying the box's horizontal
-    diagonal and climbing H_max - H_min.
+    ``r_U2U_i = -(sum_j d_ji + d_io) / kappa`` and ``v_i`` the number of UAVs closer than d_min
+    to UAV i. The scales (unstated by the paper) are the defaults below times their factors:
+    ``E_ref = energy_scale x`` the energy of flying the box's horizontal diagonal and climbing
+    H_max - H_min, ``D_U2B = to_bs_scale x D_box`` (the box's space diagonal) and
+    ``kappa = cohesion_scale x N D_box``; ``uavcb reproduce reward-scale`` studies them.
     """
 
     weights: tuple[float, float, float, float, float] = (100.0, 4.0, 30.0, 12.0, 5.0)
@@ -72,8 +74,18 @@ class RewardConfig:
     violation_penalty: float = 10.0
     """Penalty per UAV closer than d_min to this agent (the paper's 'negative reward', size
     unstated; 10 makes any violation cost more than the other terms can gain, so C5 holds)."""
+    energy_scale: float = 1.0
+    """Factor of the energy reference E_ref (1 = the box diagonal and climb) [-]."""
+    to_bs_scale: float = 1.0
+    """Factor of the U2B distance scale (1 = D_box) [-]."""
+    cohesion_scale: float = 1.0
+    """Factor of the U2U scale kappa (1 = N D_box) [-]."""
 
     def __post_init__(self) -> None:
+        for name in ("energy_scale", "to_bs_scale", "cohesion_scale"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
         if len(self.weights) != 5 or not all(math.isfinite(w) for w in self.weights):
             raise ValueError(f"reward weights must be 5 finite numbers, got {self.weights!r}")
         if not (math.isfinite(self.violation_penalty) and self.violation_penalty >= 0):
@@ -468,9 +480,9 @@ class RewardTerms(NamedTuple):
     energy: Tensor
     """``[B, N]`` r_EC_i = -E_i / E_ref."""
     to_bs: Tensor
-    """``[B, N]`` r_U2B_i = -d_ir / D_box."""
+    """``[B, N]`` r_U2B_i = -d_ir / D_U2B."""
     cohesion: Tensor
-    """``[B, N]`` r_U2U_i = -(sum_j d_ji + d_io) / (N D_box)."""
+    """``[B, N]`` r_U2U_i = -(sum_j d_ji + d_io) / kappa."""
     violations: Tensor
     """``[B, N]`` number of other UAVs closer than d_min to UAV i."""
 
@@ -482,6 +494,7 @@ def reward_terms(
     geo: Geometry,
     scenario: Scenario,
     reference_energy_j: float,
+    config: RewardConfig,
 ) -> RewardTerms:
     """Normalised reward terms of every agent.
 
@@ -490,7 +503,8 @@ def reward_terms(
         positions: ``[B, N, 3]`` positions flown to [m].
         energy_j: ``[B, N]`` flight energy of each UAV [J].
         geo: :func:`geometry` of the new formation.
-        reference_energy_j: ``E_ref`` [J].
+        reference_energy_j: ``E_ref`` [J] (``config.energy_scale`` already applied).
+        config: the distance scales' factors.
     """
     n = positions.shape[-2]
     diagonal = scenario.box_diagonal_m
@@ -503,8 +517,9 @@ def reward_terms(
         transmission=gain / n,
         height=positions[..., 2] / scenario.h_max_m,
         energy=-energy_j / reference_energy_j,
-        to_bs=-geo.to_reference / diagonal,
-        cohesion=-(geo.pairwise.sum(dim=-1) + geo.to_origin) / (n * diagonal),
+        to_bs=-geo.to_reference / (config.to_bs_scale * diagonal),
+        cohesion=-(geo.pairwise.sum(dim=-1) + geo.to_origin)
+        / (config.cohesion_scale * n * diagonal),
         violations=violations,
     )
 

@@ -23,6 +23,7 @@ from uavcb.studies.patterns import PATTERNS
 from uavcb.studies.phase_error import PHASE_ERROR
 from uavcb.studies.physics_figures import ENERGY_SPEED, RATE_DISTANCE
 from uavcb.studies.position_error import POSITION_ERROR
+from uavcb.studies.reward_scale import REWARD_SCALE
 from uavcb.studies.scaling import SCALING
 from uavcb.studies.sweep import Sweep, run_sweep
 from uavcb.studies.sync_energy import SYNC_ENERGY
@@ -59,6 +60,7 @@ STUDIES: dict[str, Study[Any, Any]] = {
         PATTERNS,  # beam patterns of the mission formations
         OPTIMALITY_GAP,  # beyond the paper: per-task optimisation
         POSITION_ERROR,  # beyond the paper: hover position errors
+        REWARD_SCALE,  # beyond the paper: the reward's unstated scales
         SCALING,  # beyond the paper: cost and outcome vs N
         GENERALISATION,  # beyond the paper: unseen BS distances and azimuths
     )
