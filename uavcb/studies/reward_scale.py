@@ -219,7 +219,7 @@ REWARD_SCALE_PRESETS: dict[str, RewardScaleConfig] = {
         budget="tiny",
         global_search=TINY_GLOBAL_SEARCH,
     ),
-    "quick": RewardScaleConfig(train_overrides=("epochs=100",)),
+    "quick": RewardScaleConfig(),
     "paper": RewardScaleConfig(
         tasks=32,
         budget="paper",
@@ -228,9 +228,9 @@ REWARD_SCALE_PRESETS: dict[str, RewardScaleConfig] = {
     ),
 }
 """Presets: ``tiny`` (tests, N = 3, 3 settings), ``quick`` (N = 16, 12 tasks, 9 settings, one
-seed trained for 100 epochs x 200 tasks: half the quick budget, to fit ~30 min on this
-machine; 3e3 search evaluations per task) and ``paper`` (32 tasks, the paper budget, 3
-seeds)."""
+seed per learner and setting at the full quick budget, 200 epochs x 200 tasks; 3e3 search
+evaluations per task; ~20 min on this machine) and ``paper`` (32 tasks, the paper budget,
+3 seeds)."""
 
 
 # ----------------------------------------------------------------------------- kinds
