@@ -219,7 +219,7 @@ REWARD_SCALE_PRESETS: dict[str, RewardScaleConfig] = {
         budget="tiny",
         global_search=TINY_GLOBAL_SEARCH,
     ),
-    "quick": RewardScaleConfig(),
+    "quick": RewardScaleConfig(seeds=3),
     "paper": RewardScaleConfig(
         tasks=32,
         budget="paper",
@@ -227,9 +227,9 @@ REWARD_SCALE_PRESETS: dict[str, RewardScaleConfig] = {
         global_search=GlobalSearchConfig(budget=30_000, restarts=4),
     ),
 }
-"""Presets: ``tiny`` (tests, N = 3, 3 settings), ``quick`` (N = 16, 12 tasks, 9 settings, one
-seed per learner and setting at the full quick budget, 200 epochs x 200 tasks; 3e3 search
-evaluations per task; ~20 min on this machine) and ``paper`` (32 tasks, the paper budget,
+"""Presets: ``tiny`` (tests, N = 3, 3 settings), ``quick`` (N = 16, 12 tasks, 9 settings, 3
+seeds per learner and setting at the full quick budget, 200 epochs x 200 tasks; 3e3 search
+evaluations per task; ~15 min on this machine) and ``paper`` (32 tasks, the paper budget,
 3 seeds)."""
 
 
@@ -287,7 +287,8 @@ class RewardScaleStudy:
 
     rows: list[Row]
     """Per setting and method: reward (mean, ci_low, ci_high over tasks), rate_bps, energy_j,
-    gain, violated_pairs, the kind measures' means, ``kind`` (modal) and ``<kind>_tasks``."""
+    gain, violated_pairs, the kind measures' means, ``kind`` (modal) and ``<kind>_tasks``
+    (tasks x seeds of that kind)."""
     tasks: list[Row]
     """Per setting, method, seed and task: reward, rate_bps, energy_j, gain, kind, measures."""
     settings: list[Row]
