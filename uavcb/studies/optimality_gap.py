@@ -107,8 +107,10 @@ __all__ = [
     "OPTIMALITY_GAP_PRESETS",
     "MethodDecisions",
     "OptimalityGapStudy",
+    "baseline_decisions",
     "evaluation_tasks",
     "optimality_gap_study",
+    "run_decisions",
     "write_outputs",
 ]
 
@@ -279,7 +281,7 @@ def _policy_decisions(
     )
 
 
-def _baseline_decisions(
+def baseline_decisions(
     name: str, kind: str, scenario: Scenario, tasks: Task, repeats: int
 ) -> MethodDecisions:
     """A fixed baseline's decisions, in float64 as :func:`uavcb.evaluate.evaluate_formation`
@@ -288,7 +290,7 @@ def _baseline_decisions(
     return _policy_decisions(label_of(name), kind, policy, tasks, repeats)
 
 
-def _run_decisions(
+def run_decisions(
     label: str, run_dir: Path, scenario: Scenario, tasks: Task, repeats: int
 ) -> MethodDecisions:
     policy = load_policy(run_dir)
@@ -547,13 +549,13 @@ def optimality_gap_study(config: OptimalityGapConfig, progress: bool = False) ->
     tasks = evaluation_tasks(config)
     repeats = config.latency_repeats
     decisions = [
-        _baseline_decisions(START, "start", scenario, tasks, repeats),
+        baseline_decisions(START, "start", scenario, tasks, repeats),
         *(
-            _baseline_decisions(name, "formation", scenario, tasks, repeats)
+            baseline_decisions(name, "formation", scenario, tasks, repeats)
             for name in config.baselines
         ),
         *(
-            _run_decisions(label, Path(path), scenario, tasks, repeats)
+            run_decisions(label, Path(path), scenario, tasks, repeats)
             for label, path in runs.items()
         ),
     ]

@@ -64,9 +64,9 @@ from uavcb.studies.base import Study, StudyContext
 from uavcb.studies.optimality_gap import (
     TINY_GLOBAL_SEARCH,
     OptimalityGapConfig,
-    _baseline_decisions,
-    _run_decisions,
+    baseline_decisions,
     evaluation_tasks,
+    run_decisions,
 )
 from uavcb.studies.stats import Row, interval_row
 from uavcb.studies.sweep import PRESETS, Cell, Sweep, SweepReport, Variant, grid_cells, run_sweep
@@ -412,7 +412,7 @@ def reward_scale_study(config: RewardScaleConfig, context: StudyContext) -> Rewa
     index = np.arange(config.tasks)
     fixed = {
         label_of(START): start_actions(tasks, scenario).numpy(),
-        label_of(LAA): _baseline_decisions(LAA, "formation", scenario, tasks, 1).actions,
+        label_of(LAA): baseline_decisions(LAA, "formation", scenario, tasks, 1).actions,
     }
     task_rows: list[Row] = []
     for setting in config.settings:
@@ -420,7 +420,7 @@ def reward_scale_study(config: RewardScaleConfig, context: StudyContext) -> Rewa
         decided = {(label, 0): actions for label, actions in fixed.items()}
         for algo in config.learners:
             for seed, run_dir in enumerate(finished[f"{setting.key}/{algo}"]):
-                decisions = _run_decisions(label_of(algo), run_dir, scenario, tasks, 1)
+                decisions = run_decisions(label_of(algo), run_dir, scenario, tasks, 1)
                 decided[label_of(algo), seed] = decisions.actions
         learned = {f"{m} s{s}": a.reshape(config.tasks, -1) for (m, s), a in decided.items()}
         best = global_search(objective, config.global_search, context.progress, initial=learned)
