@@ -277,19 +277,11 @@ def test_budget_below_one_generation_and_bad_candidates_are_errors(
 def test_global_search_beats_local_and_records_its_start(paper_tasks) -> None:
     """The global reference is feasible, at least as good as the local CMA-ES and as every
     start it tried, and names the start its winner descends from."""
-    from uavcb.baselines.search import GlobalSearchConfig, cluster_actions, global_search
+    from uavcb.baselines.search import cluster_actions, global_search
+    from uavcb.studies.optimality_gap import TINY_GLOBAL_SEARCH
 
     scenario, tasks = paper_tasks
-    config = GlobalSearchConfig(
-        budget=800,
-        cluster_spacings_wavelengths=(4.5,),
-        centre_fractions=(0.0,),
-        random_starts=1,
-        restarts=2,
-        population=8,
-        de_population=8,
-        gradient_steps=20,
-    )
+    config = TINY_GLOBAL_SEARCH
     objective = BatchObjective(tasks, scenario)
     best = global_search(objective, config)
     local = cmaes_search(BatchObjective(tasks, scenario), SMALL_CMAES)

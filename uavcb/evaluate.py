@@ -101,8 +101,7 @@ def evaluate_formation(
     name: str, scenario: Scenario | None = None, mission: Mission = PAPER_MISSION
 ) -> list[dict[str, float]]:
     """Mission report of a fixed baseline (``laa``, ``raa``, ``stay``), deployed, in float64."""
-    policy = load_policy(name, scenario=scenario, dtype="float64")
-    return mission_report(run_mission(policy.make_env(1, seed=0), policy, mission))
+    return mission_trace(mission_policy(name, scenario), mission).legs
 
 
 def decision_latency_ms(
@@ -131,7 +130,7 @@ def evaluate_policy(
     """The whole protocol for a policy, deployed (C5 safety layer on): mission legs, task set
     (``eval/*`` and :func:`safety_metrics`), latency, and the missions of :data:`REFERENCES`."""
     config = policy.config
-    legs = mission_report(run_mission(policy.make_env(1, seed=config.eval_seed), policy, mission))
+    legs = mission_trace(policy, mission).legs
     task_env = policy.make_env(config.eval_tasks, seed=config.eval_seed)
     result = task_env.step(policy(task_env.reset(task=task_env.sample_tasks())))
     task_set = {

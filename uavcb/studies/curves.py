@@ -205,23 +205,20 @@ def reference_values(
 
 
 def write_curves(
-    variants: Sequence[Variant],
-    figures: Sequence[CurveFigure],
-    result: LearningResult,
-    out_dir: Path,
+    figures: Sequence[CurveFigure], result: LearningResult, out_dir: Path
 ) -> list[Path]:
     """Write the learning-curve figures (and their final-value intervals) from finished runs.
 
     Args:
-        variants: the grid (legend labels and colours).
         figures: the figures.
-        result: the finished runs (a variant without runs is left out of every figure) and
-            the final values.
+        result: the grid (legend labels and colours), its finished runs (a variant without
+            runs is left out of every figure) and the final values.
         out_dir: the study's output folder.
 
     Returns:
         The files written.
     """
+    variants = result.variants
     labels = {variant.key: variant.label for variant in variants}
     colors = palette_for([variant.label for variant in variants])
     written: list[Path] = []
@@ -301,7 +298,7 @@ def learning_study(
         )
 
     def write(result: LearningResult, out_dir: Path) -> list[Path]:
-        written = write_curves(result.variants, figures, result, out_dir)
+        written = write_curves(figures, result, out_dir)
         if outputs is not None:
             written.extend(outputs.write(result.extra, out_dir))
         written.append(save_table_csv(result.sources, out_dir / "sources.csv"))
