@@ -12,6 +12,7 @@ from typing import Any, ClassVar, NamedTuple, Protocol
 import torch
 from torch import Tensor
 
+from uavcb.env.actions import ActionMap
 from uavcb.env.core import UVAAEnv
 from uavcb.scenario import Scenario
 
@@ -36,9 +37,12 @@ class EnvSpec:
     state_dim: int
     """S, length of one agent's global state."""
     action_dim: int
-    """A = 4: (x, y, z, I) in [0, 1]."""
+    """A = 4: (x, y, z, I) in [0, 1] (:mod:`uavcb.env.actions`)."""
     scenario: Scenario | None = None
     """The physical scenario (for policies that plan in physical units, e.g. formations)."""
+    action_map: ActionMap | None = None
+    """How the env turns actions into targets (policies that plan targets invert it); ``None``
+    = the paper's absolute map on ``scenario``."""
 
 
 class PolicyOutput(NamedTuple):

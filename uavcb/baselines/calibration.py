@@ -26,13 +26,10 @@ PAPER_LAA_RATES_BPS = (1.020e6, 1.793e7)
 def formation_rate(scenario: Scenario, formation: torch.Tensor, bs_position: torch.Tensor) -> float:
     """Rate [bit/s] of a uniformly excited ``formation [N, 3]`` toward ``bs_position [3]``."""
     env = UVAAEnv(scenario, dtype=torch.float64)
-    env.reset(task=Task(formation, torch.ones(scenario.num_uavs, dtype=torch.float64), bs_position))
-    low = torch.tensor(scenario.box_low, dtype=torch.float64)
-    span = torch.tensor(scenario.box_high, dtype=torch.float64) - low
-    actions = torch.cat(
-        ((formation - low) / span, torch.ones(scenario.num_uavs, 1, dtype=torch.float64)), dim=-1
-    )
-    return float(env.step(actions.unsqueeze(0)).info["rate_bps"][0])
+    weights = torch.ones(1, scenario.num_uavs, dtype=torch.float64)
+    env.reset(task=Task(formation, weights[0], bs_position))
+    actions = env.targets_to_actions(formation.unsqueeze(0), weights)
+    return float(env.step(actions).info["rate_bps"][0])
 
 
 def calibrate_mission(

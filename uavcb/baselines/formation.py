@@ -7,7 +7,9 @@ paper's "/" for the second BS. Stay (beyond the paper): every UAV keeps its star
 I = 1 -- the simplest decision a learned one has to beat (zero flight energy).
 
 The policy reads the UAVs' current positions from the global state, whose first 4N entries are
-every UAV's normalised (x, y, z, I) for the ``ep`` and ``agent_specific`` kinds.
+every UAV's normalised (x, y, z, I) for the ``ep`` and ``agent_specific`` kinds, and turns its
+targets into actions of the env's action mode (:class:`~uavcb.env.actions.ActionMap`; in the
+displacement mode a slot further than the range is approached as far as the range allows).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from torch import Tensor
 
 from uavcb.algos.base import EnvSpec, PolicyOutput, Rollout
 from uavcb.baselines.geometric import FORMATIONS, assign_slots
+from uavcb.env.actions import ActionMap
 from uavcb.env.features import StateLayout
 from uavcb.scenario import Scenario
 
@@ -89,8 +92,7 @@ class _FixedPolicy(Generic[ConfigT]):
                 f"state (size {expected[0]} or {expected[1]}), got state size {spec.state_dim}"
             )
         self.device, self.dtype = torch.device(device), dtype
-        self.low = torch.tensor(scenario.box_low, dtype=torch.float64)
-        self.span = torch.tensor(scenario.box_high, dtype=torch.float64) - self.low
+        self.action_map = ActionMap(scenario) if spec.action_map is None else spec.action_map
 
     def positions(self, state: Tensor) -> Tensor:
         """``[B, N, 3]`` current UAV positions [m] decoded from global states ``[B, N, S]``."""
@@ -106,12 +108,11 @@ class _FixedPolicy(Generic[ConfigT]):
             dim=-1,
         )
 
-    def output(self, targets: Tensor, weight: float) -> PolicyOutput:
-        """Actions flying to ``targets [B, N, 3]`` [m] with every weight ``weight`` (log-probs
-        zero)."""
-        scaled = (targets - self.low) / torch.where(self.span > 0, self.span, 1.0)
-        weights = torch.full_like(scaled[..., :1], weight)
-        actions = torch.cat((scaled.clamp(0.0, 1.0), weights), dim=-1)
+    def output(self, starts: Tensor, targets: Tensor, weight: float) -> PolicyOutput:
+        """Actions flying from ``starts`` to ``targets [B, N, 3]`` [m] with every weight
+        ``weight`` (log-probs zero)."""
+        weights = torch.full_like(targets[..., 0], weight)
+        actions = self.action_map.actions(targets, weights, starts)
         actions = actions.to(device=self.device, dtype=self.dtype)
         return PolicyOutput(
             actions, torch.zeros(actions.shape[:-1], dtype=self.dtype, device=self.device)
@@ -156,7 +157,7 @@ class FormationPolicy(_FixedPolicy[FormationConfig]):
         """Actions flying every task's swarm to its assigned slots with weight 1."""
         starts = self.positions(state.cpu())
         targets = torch.stack([assign_slots(start, self.slots, **self.flight) for start in starts])
-        return self.output(targets, 1.0)
+        return self.output(starts, targets, 1.0)
 
 
 class StayPolicy(_FixedPolicy[StayConfig]):
@@ -166,4 +167,5 @@ class StayPolicy(_FixedPolicy[StayConfig]):
     @torch.no_grad()
     def act(self, obs: Tensor, state: Tensor, deterministic: bool = True) -> PolicyOutput:
         """Actions keeping every task's swarm where it is."""
-        return self.output(self.positions(state.cpu()), self.config.weight)
+        starts = self.positions(state.cpu())
+        return self.output(starts, starts, self.config.weight)

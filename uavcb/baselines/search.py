@@ -50,6 +50,7 @@ from scipy.optimize import differential_evolution
 from tqdm import tqdm
 
 from uavcb.baselines.geometric import FORMATIONS, assign_slots
+from uavcb.env.actions import ActionMap
 from uavcb.env.core import ACTION_DIM, EnvConfig, Task, UVAAEnv
 from uavcb.env.features import SEPARATION_TOLERANCE_M
 from uavcb.physics.array import array_gain, direction_to, pairwise_distances
@@ -228,11 +229,13 @@ class BatchObjective:
     Args:
         tasks: T tasks, tensors ``[T, N, 3]``, ``[T, N]``, ``[T, 3]`` (metres).
         scenario: the physical scenario; ``None`` = the paper's.
-        env_config: reward and observation settings of the env; ``None`` = the default.
+        env_config: reward and observation settings of the env; ``None`` = the default. Its
+            action mode is replaced by ``absolute``: the decision variables are the formation.
         device: torch device of the env.
 
-    Candidates are flat action vectors ``[B, 4N]`` (agent-major: ``x_1, y_1, z_1, I_1, x_2,
-    ...``) in ``[0, 1]``, each with the index of its task.
+    Candidates are flat absolute action vectors ``[B, 4N]`` (agent-major: ``x_1, y_1, z_1,
+    I_1, x_2, ...``) in ``[0, 1]`` (the target formation mapped onto the flight box, paper
+    Eq. 11, whatever mode a learner acts in), each with the index of its task.
     """
 
     def __init__(
@@ -243,7 +246,8 @@ class BatchObjective:
         device: torch.device | str = "cpu",
     ) -> None:
         self.scenario = Scenario() if scenario is None else scenario
-        self.env_config = EnvConfig() if env_config is None else env_config
+        env_config = EnvConfig() if env_config is None else env_config
+        self.env_config = dataclasses.replace(env_config, action_mode="absolute")
         self.device = torch.device(device)
         self.tasks = Task(*(torch.as_tensor(t, dtype=_DTYPE, device=self.device) for t in tasks))
         if self.tasks.start_positions.ndim != 3:
@@ -364,10 +368,8 @@ class BatchObjective:
 # ----------------------------------------------------------------------------- seeds
 def _uniform_actions(positions: torch.Tensor, scenario: Scenario) -> torch.Tensor:
     """``[..., N, 4]`` actions flying to ``positions [..., N, 3]`` [m] with weight I = 1."""
-    low = torch.tensor(scenario.box_low, dtype=_DTYPE)
-    span = torch.tensor(scenario.box_high, dtype=_DTYPE) - low
-    scaled = ((positions.to(_DTYPE) - low) / torch.where(span > 0, span, 1.0)).clamp(0.0, 1.0)
-    return torch.cat((scaled, torch.ones_like(scaled[..., :1])), dim=-1)
+    positions = positions.to(_DTYPE)
+    return ActionMap(scenario).actions(positions, torch.ones_like(positions[..., 0]))
 
 
 def start_actions(tasks: Task, scenario: Scenario) -> torch.Tensor:

@@ -11,7 +11,9 @@ of the new formation toward the same BS (what the next leg of a mission starts f
 :meth:`UVAAEnv.next_leg`). Stepping twice without a reset is an error.
 
 Shapes: ``B = num_envs`` tasks, ``N = num_agents`` UAVs; actions ``[B, N, 4]`` in ``[0, 1]``,
-mapped affinely to ``(x, y, z, I)`` in ``[-L/2, L/2]^2 x [H_min, H_max] x [0, 1]``.
+mapped to ``(x, y, z, I)`` by :class:`~uavcb.env.actions.ActionMap`: affinely onto
+``[-L/2, L/2]^2 x [H_min, H_max] x [0, 1]`` (``absolute``, the paper's) or as a move of at most
+``displacement_range_m`` per axis from the start (``displacement``, 0.5 = stay).
 """
 
 from __future__ import annotations
@@ -25,13 +27,20 @@ import torch
 from torch import Tensor
 
 from uavcb.env import features, safety
-from uavcb.env.features import GlobalStateKind, ObservationKind, RewardConfig
+from uavcb.env.actions import ACTION_MODES, ActionMap, ActionMode
+from uavcb.env.features import (
+    OBSERVATION_FRAMES,
+    GlobalStateKind,
+    ObservationFrame,
+    ObservationKind,
+    RewardConfig,
+)
 from uavcb.env.safety import SafetyConfig
 from uavcb.physics.array import array_gain, direction_to, pairwise_distances
 from uavcb.physics.channel import elevation_angle_deg, transmission_rate
 from uavcb.physics.energy import flight_energy
 from uavcb.scenario import Scenario
-from uavcb.validation import check_choice
+from uavcb.validation import check_choice, check_positive
 
 __all__ = ["ACTION_DIM", "EnvConfig", "Task", "Observation", "StepResult", "UVAAEnv"]
 
@@ -50,6 +59,17 @@ class EnvConfig:
 
     observation: str = "enhanced"
     """Local observation: 'enhanced' (paper Eq. 10) or 'plain' (Cartesian, ablation)."""
+    observation_frame: str = "bs"
+    """Point the enhanced observation's angles (theta_i, phi_i) look at: 'bs' (the target BS,
+    paper Sec. 4.1's Eq. 10 with d_i replaced by the distance to the reference point) or
+    'reference' (the reference point replaces the BS in every feature, the
+    observation-enhancement paragraph of Sec. 4.2); d_i is measured to the reference point in
+    both (docs/assumptions.md)."""
+    action_mode: str = "absolute"
+    """'absolute' (paper Eq. 11: (x, y, z) mapped onto the flight box) or 'displacement' (a move
+    of at most ``displacement_range_m`` per axis, 0.5 = stay), :mod:`uavcb.env.actions`."""
+    displacement_range_m: float = 5.0
+    """Largest move per axis R [m] of the displacement mode (unused by 'absolute')."""
     global_state: str = "agent_specific"
     """Critic input: 'agent_specific' (HATRPO-UCB), 'ep' (environment-provided) or 'fp'."""
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -71,6 +91,14 @@ class EnvConfig:
         check_choice(self, "observation", get_args(ObservationKind))
         check_choice(self, "global_state", get_args(GlobalStateKind))
         check_choice(self, "initial_weights", get_args(InitialWeights))
+        check_choice(self, "observation_frame", OBSERVATION_FRAMES)
+        check_choice(self, "action_mode", ACTION_MODES)
+        check_positive(self, "displacement_range_m")
+        if self.observation == "plain" and self.observation_frame != "bs":
+            raise ValueError(
+                "observation_frame='reference' applies to the enhanced observation; the plain "
+                "one has no angles (use observation='enhanced')"
+            )
 
     @property
     def observation_kind(self) -> ObservationKind:
@@ -81,6 +109,15 @@ class EnvConfig:
     def global_state_kind(self) -> GlobalStateKind:
         """:attr:`global_state`, validated, as its literal type."""
         return cast(GlobalStateKind, self.global_state)
+
+    @property
+    def frame(self) -> ObservationFrame:
+        """:attr:`observation_frame`, validated, as its literal type."""
+        return cast(ObservationFrame, self.observation_frame)
+
+    def action_map(self, scenario: Scenario) -> ActionMap:
+        """The map from actions to targets of this config on ``scenario``."""
+        return ActionMap(scenario, cast(ActionMode, self.action_mode), self.displacement_range_m)
 
 
 class Task(NamedTuple):
@@ -197,6 +234,7 @@ class UVAAEnv:
         low = self._tensor(self.scenario.box_low)
         high = self._tensor(self.scenario.box_high)
         self._box_low, self._box_span = low, high - low
+        self.action_map = self.config.action_map(self.scenario)
         self.reference_energy_j = self.config.reward.energy_scale * float(
             flight_energy(low, high, **self._flight).energy_j
         )
@@ -300,7 +338,8 @@ class UVAAEnv:
         geo: features.Geometry | None = None,
     ) -> Observation:
         """Observations and global states of formations toward their BS (tensors ``[B, ...]``)."""
-        geo = features.geometry(positions, bs_position, self.scenario) if geo is None else geo
+        if geo is None:
+            geo = features.geometry(positions, bs_position, self.scenario, self.config.frame)
         return Observation(
             *features.observation_and_state(
                 self.config.observation_kind,
@@ -329,8 +368,14 @@ class UVAAEnv:
         return self._task
 
     def actions_to_targets(self, actions: Tensor) -> tuple[Tensor, Tensor]:
-        """Map ``[B, N, 4]`` actions in [0, 1] to positions ``[B, N, 3]`` [m] and weights."""
-        return self._box_low + self._box_span * actions[..., :3], actions[..., 3]
+        """Map ``[B, N, 4]`` actions in [0, 1] to target positions ``[B, N, 3]`` [m] and
+        weights ``[B, N]`` from the current tasks' start (:attr:`action_map`)."""
+        return self.action_map.targets(actions, self.task.start_positions)
+
+    def targets_to_actions(self, targets: Tensor, weights: Tensor) -> Tensor:
+        """``[B, N, 4]`` actions flying the current tasks' swarms to ``targets [B, N, 3]`` [m]
+        with ``weights [B, N]`` (the inverse of :meth:`actions_to_targets`, clipped to [0, 1])."""
+        return self.action_map.actions(targets, weights, self.task.start_positions)
 
     def step(self, actions: Tensor) -> StepResult:
         """Fly every swarm to its chosen formation and beamform to its BS.
@@ -365,7 +410,7 @@ class UVAAEnv:
         if self.config.enforce_separation:
             positions = safety.separate(decided, self.scenario, self.config.safety)
 
-        geo = features.geometry(positions, task.bs_position, self.scenario)
+        geo = features.geometry(positions, task.bs_position, self.scenario, self.config.frame)
         bs_theta, bs_phi, bs_distance = direction_to(geo.origin, task.bs_position)
         gain = array_gain(
             positions,

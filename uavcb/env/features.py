@@ -29,6 +29,8 @@ from uavcb.scenario import Scenario
 __all__ = [
     "SEPARATION_TOLERANCE_M",
     "ObservationKind",
+    "ObservationFrame",
+    "OBSERVATION_FRAMES",
     "GlobalStateKind",
     "RewardConfig",
     "Geometry",
@@ -53,6 +55,9 @@ SEPARATION_TOLERANCE_M = 1e-4
 
 ObservationKind = Literal["enhanced", "plain"]
 GlobalStateKind = Literal["agent_specific", "ep", "fp"]
+ObservationFrame = Literal["bs", "reference"]
+"""What the enhanced observation's angles look at: the BS or the reference point."""
+OBSERVATION_FRAMES: tuple[ObservationFrame, ...] = ("bs", "reference")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -99,10 +104,11 @@ class Geometry(NamedTuple):
 
     origin: Tensor
     """``[B, 3]`` UVAA origin (centroid) [m]."""
-    bs_theta: Tensor
-    """``[B, N]`` polar angle of the BS seen from each UAV [rad]."""
-    bs_phi: Tensor
-    """``[B, N]`` azimuth of the BS seen from each UAV [rad]."""
+    theta: Tensor
+    """``[B, N]`` polar angle of the observed point (the BS, or the reference point in the
+    ``reference`` frame) seen from each UAV [rad]."""
+    phi: Tensor
+    """``[B, N]`` azimuth of the observed point seen from each UAV [rad]."""
     to_reference: Tensor
     """``[B, N]`` distance from each UAV to the reference point d_i = d_ir [m]."""
     to_origin: Tensor
@@ -129,16 +135,20 @@ def reference_point(bs_position: Tensor, scenario: Scenario) -> Tensor:
     return torch.minimum(torch.maximum(bs_position, low), high)
 
 
-def geometry(positions: Tensor, bs_position: Tensor, scenario: Scenario) -> Geometry:
-    """Geometry of formations ``positions [B, N, 3]`` toward ``bs_position [B, 3]`` (metres)."""
+def geometry(
+    positions: Tensor, bs_position: Tensor, scenario: Scenario, frame: ObservationFrame = "bs"
+) -> Geometry:
+    """Geometry of formations ``positions [B, N, 3]`` toward ``bs_position [B, 3]`` (metres);
+    the angles look at the BS (``frame="bs"``) or at the reference point (``"reference"``)."""
     origin = positions.mean(dim=-2)
     reference = reference_point(bs_position, scenario)
-    theta, phi, _ = direction_to(positions, bs_position.unsqueeze(-2))
+    observed = bs_position if frame == "bs" else reference
+    theta, phi, _ = direction_to(positions, observed.unsqueeze(-2))
     pairwise = pairwise_distances(positions)
     return Geometry(
         origin=origin,
-        bs_theta=theta,
-        bs_phi=phi,
+        theta=theta,
+        phi=phi,
         to_reference=_distance(positions, reference),
         to_origin=_distance(positions, origin),
         pairwise=pairwise,
@@ -192,7 +202,7 @@ class EnhancedLayout:
     num_agents: int
 
     theta = 0
-    """theta_i / pi: polar angle of the BS seen from UAV i."""
+    """theta_i / pi: polar angle of the BS (or the reference point) seen from UAV i."""
     phi = 1
     """phi_i / pi: azimuth of the BS seen from UAV i."""
     to_reference = 2
@@ -311,8 +321,8 @@ def _own_features(geo: Geometry, scenario: Scenario) -> Tensor:
     diagonal = scenario.box_diagonal_m
     return torch.stack(
         (
-            geo.bs_theta / math.pi,
-            geo.bs_phi / math.pi,
+            geo.theta / math.pi,
+            geo.phi / math.pi,
             (geo.to_reference / diagonal).clamp(max=1.0),
             (geo.to_origin / diagonal).clamp(max=1.0),
         ),

@@ -234,7 +234,7 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         index order and the reference point (``float32 [4 N + 3]``, :class:`StateLayout`)."""
         positions, weights, _ = self._current_formation()
         bs = self.core.task.bs_position
-        geo = features.geometry(positions, bs, self.scenario)
+        geo = features.geometry(positions, bs, self.scenario, self.core.config.frame)
         obs = features.observe(
             self.core.config.observation_kind, positions, weights, bs, self.scenario, geo
         )

@@ -28,6 +28,7 @@ from typing import Any, Literal, get_args
 import torch
 from torch import Tensor
 
+from uavcb.env.actions import ActionMap
 from uavcb.env.features import SEPARATION_TOLERANCE_M
 from uavcb.physics.array import pairwise_distances
 from uavcb.physics.energy import flight_energy
@@ -153,13 +154,12 @@ def separate(positions: Tensor, scenario: Scenario, config: SafetyConfig | None 
 def separate_actions(
     actions: Tensor, scenario: Scenario, config: SafetyConfig | None = None
 ) -> Tensor:
-    """:func:`separate` on actions ``[B, N, 4]`` in [0, 1] (the env's affine map of x, y, z to
-    the flight box); the weights are kept. Returns ``[B, N, 4]`` actions."""
-    low = torch.as_tensor(scenario.box_low, dtype=actions.dtype, device=actions.device)
-    span = torch.as_tensor(scenario.box_high, dtype=actions.dtype, device=actions.device) - low
-    safe = separate(low + span * actions[..., :3], scenario, config)
-    scaled = (safe - low) / torch.where(span > 0, span, 1.0)
-    return torch.cat((scaled.clamp(0.0, 1.0), actions[..., 3:]), dim=-1)
+    """:func:`separate` on absolute actions ``[B, N, 4]`` in [0, 1] (the paper's map of x, y, z
+    onto the flight box, :class:`~uavcb.env.actions.ActionMap`); the weights are kept. Returns
+    ``[B, N, 4]`` absolute actions."""
+    absolute = ActionMap(scenario)
+    targets, weights = absolute.targets(actions)
+    return absolute.actions(separate(targets, scenario, config), weights)
 
 
 def separation_info(

@@ -77,8 +77,9 @@ def _box(low: np.ndarray, high: np.ndarray) -> spaces.Box:
 
 
 def action_box() -> spaces.Box:
-    """One agent's action ``Box(float32, [4], 0, 1)``: (x, y, z, I) mapped affinely to the
-    flight box and the excitation weight."""
+    """One agent's action ``Box(float32, [4], 0, 1)``: (x, y, z) a target in the flight box or a
+    move from the start (the env's ``action_mode``, :mod:`uavcb.env.actions`) and the
+    excitation weight."""
     return _box(np.zeros(ACTION_DIM), np.ones(ACTION_DIM))
 
 

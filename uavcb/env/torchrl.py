@@ -13,7 +13,8 @@ Gymnasium boxes):
   (``config.global_state``; agent-specific by default, what HATRPO-UCB's critic reads).
 * ``("uav", "info", key)`` ``[B, N, *shape]`` T: the fixed info schema of
   :mod:`uavcb.env.schema` (NaN outcomes at reset; the physical outcome after the step).
-* ``("uav", "action")`` ``[B, N, 4]`` T in [0, 1]: (x, y, z, I) mapped to the flight box.
+* ``("uav", "action")`` ``[B, N, 4]`` T in [0, 1]: (x, y, z, I), a target in the flight box or
+  a move from the start (``config.action_mode``, :mod:`uavcb.env.actions`).
 * ``("uav", "reward")`` ``[B, N, 1]`` T: paper Eq. 14 per agent.
 
 One episode is one slot, so every task terminates at every step (``truncated`` is always

@@ -341,6 +341,7 @@ def build_learner(config: TrainConfig, env: UVAAEnv) -> Learner:
         state_dim=env.state_dim,
         action_dim=ACTION_DIM,
         scenario=env.scenario,
+        action_map=env.action_map,
     )
     return get_algorithm(config.algo).build(
         spec, config.learner, seed=config.seed, device=env.device, dtype=env.dtype

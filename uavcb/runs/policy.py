@@ -14,7 +14,8 @@ import torch
 from torch import Tensor
 
 from uavcb.algos.base import Learner
-from uavcb.env.core import EnvConfig, Observation, UVAAEnv
+from uavcb.env.actions import ActionMap
+from uavcb.env.core import EnvConfig, Observation, Task, UVAAEnv
 from uavcb.registry import ALGORITHMS
 from uavcb.runs.config import TrainConfig, build_config, build_learner, load_config, make_env
 from uavcb.runs.store import CHECKPOINT, load_checkpoint
@@ -56,6 +57,17 @@ class DeterministicPolicy:
     def __call__(self, observation: Observation) -> Tensor:
         """Actions ``[B, N, 4]`` in [0, 1] for observations ``([B, N, O], [B, N, S])``."""
         return self.learner.act(observation.obs, observation.state, deterministic=True).actions
+
+    def absolute_actions(self, tasks: Task) -> Tensor:
+        """``[T, N, 4]`` float64 absolute actions (the decided targets mapped onto the flight
+        box, paper Eq. 11, and the weights) of this policy's deterministic decisions on the T
+        ``tasks``, taken in its own env (observation, action mode, dtype), before any safety
+        layer: the common decision variables of policies and optimisers
+        (:class:`~uavcb.baselines.search.BatchObjective`)."""
+        env = self.make_env(tasks.start_positions.shape[0], seed=self.config.eval_seed)
+        targets, weights = env.actions_to_targets(self(env.reset(task=tasks)).clamp(0.0, 1.0))
+        absolute = ActionMap(self.config.scenario)
+        return absolute.actions(targets.double().cpu(), weights.double().cpu())
 
     def make_env(self, num_envs: int, seed: int, *, deployed: bool = True) -> UVAAEnv:
         """An env of ``num_envs`` tasks in which this policy acts: ``deployed`` with the C5

@@ -265,11 +265,11 @@ def evaluation_tasks(config: OptimalityGapConfig) -> Task:
 def _policy_decisions(
     label: str, kind: str, policy: DeterministicPolicy, tasks: Task, repeats: int
 ) -> MethodDecisions:
-    """Deterministic actions of ``policy`` on ``tasks`` in its own env (observations, dtype),
-    deployed through the C5 safety layer."""
-    env = policy.make_env(tasks.start_positions.shape[0], seed=policy.config.eval_seed)
-    decided = policy(env.reset(task=tasks)).clamp(0.0, 1.0).double().cpu()
+    """Deterministic decisions of ``policy`` on ``tasks`` (absolute actions, the objective's
+    decision variables), deployed through the C5 safety layer."""
+    decided = policy.absolute_actions(tasks)
     safe = separate_actions(decided, policy.config.scenario, policy.config.env.safety)
+    env = policy.make_env(tasks.start_positions.shape[0], seed=policy.config.eval_seed)
     latency = decision_latency_ms(policy, env, repeats)
     return MethodDecisions(
         method=label,

@@ -43,6 +43,7 @@ from uavcb.baselines.search import (
     start_actions,
 )
 from uavcb.env.core import Task
+from uavcb.env.safety import separate_actions
 from uavcb.physics.position import SYNC_LOOPS
 from uavcb.plotting import (
     Rows,
@@ -164,16 +165,17 @@ class PositionErrorStudy:
 
 
 def _policy_actions(name: str, scenario: Scenario, tasks: Task) -> Array:
-    """``[T, 4N]`` deterministic actions of a baseline or run on ``tasks``."""
+    """``[T, 4N]`` deterministic absolute actions of a baseline or run on ``tasks``, deployed
+    through the C5 safety layer."""
     policy = load_policy(name, scenario=scenario) if name in ("laa", "raa") else load_policy(name)
     if policy.config.scenario.num_uavs != scenario.num_uavs:
         raise InputError(
             f"run {name} has num_uavs={policy.config.scenario.num_uavs}, the study "
             f"{scenario.num_uavs}; choose the matching --preset"
         )
-    env = policy.make_env(tasks.start_positions.shape[0], seed=policy.config.eval_seed)
-    actions = policy(env.reset(task=tasks)).clamp(0.0, 1.0).double().cpu().numpy()
-    return actions.reshape(actions.shape[0], -1)
+    decided = policy.absolute_actions(tasks)
+    actions = separate_actions(decided, policy.config.scenario, policy.config.env.safety)
+    return actions.flatten(start_dim=-2).numpy()
 
 
 def position_error_study(config: PositionErrorConfig, progress: bool = False) -> PositionErrorStudy:
