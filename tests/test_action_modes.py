@@ -10,7 +10,7 @@ import torch
 
 from uavcb.algos.base import collect_rollout
 from uavcb.env.actions import ActionMap
-from uavcb.env.core import EnvConfig, Task, UVAAEnv
+from uavcb.env.core import EnvConfig, UVAAEnv
 from uavcb.env.features import EnhancedLayout
 from uavcb.env.pettingzoo import parallel_env
 from uavcb.env.torchrl import make_torchrl_env

@@ -102,10 +102,15 @@ def test_flat_agent_params_write_one_agent_only() -> None:
         actor.set_flat_agent_params(0, new[:-1])
 
 
-@pytest.mark.parametrize("name", sorted(HEADS))
-def test_agent_linearisation_is_the_agents_policy_and_its_jacobian(name: str) -> None:
+HEAD_CASES = [(name, {}) for name in sorted(HEADS)] + [("beta", {"init_concentration": 40.0})]
+
+
+@pytest.mark.parametrize(("name", "options"), HEAD_CASES)
+def test_agent_linearisation_is_the_agents_policy_and_its_jacobian(name: str, options) -> None:
     torch.manual_seed(4)
-    actor = StackedActor(3, 5, 4, head=name, hidden_sizes=(6, 7), output_gain=1.0).to(DTYPE)
+    actor = StackedActor(
+        3, 5, 4, head=name, hidden_sizes=(6, 7), output_gain=1.0, head_options=options
+    ).to(DTYPE)
     obs = torch.randn(16, 3, 5, dtype=DTYPE)
     agent = 1
     theta = actor.flat_agent_params(agent)
@@ -233,6 +238,24 @@ def test_initial_policies_are_near_the_box_centre() -> None:
     gaussian = StackedActor(3, 5, 4, head="gaussian", head_options={"init_std": 0.3})(obs)
     torch.testing.assert_close(gaussian[..., 0], torch.full((64, 3, 4), 0.5), rtol=0, atol=0.1)
     torch.testing.assert_close(gaussian[..., 1], torch.full((64, 3, 4), 0.3), rtol=1e-6, atol=0)
+
+
+@pytest.mark.parametrize("concentration", [3.0, 40.0, 200.0])
+def test_beta_initial_concentration_sets_the_initial_spread_around_half(concentration) -> None:
+    torch.manual_seed(9)
+    params = StackedActor(3, 5, 4, head="beta", head_options={"init_concentration": concentration})(
+        torch.randn(64, 3, 5)
+    )
+    total = params.sum(dim=-1)
+    torch.testing.assert_close(total, torch.full_like(total, concentration), rtol=0.01, atol=0)
+    mean = params[..., 0] / total
+    torch.testing.assert_close(mean, torch.full_like(mean, 0.5), rtol=0, atol=0.01)
+
+
+@pytest.mark.parametrize("concentration", [2.0, 1.0, -5.0])
+def test_beta_initial_concentration_must_exceed_two(concentration) -> None:
+    with pytest.raises(ValueError, match="init_concentration"):
+        StackedActor(3, 5, 4, head="beta", head_options={"init_concentration": concentration})
 
 
 def test_unknown_head_is_an_error() -> None:

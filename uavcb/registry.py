@@ -69,6 +69,23 @@ def _entries() -> dict[str, AlgorithmSpec]:
             overrides={"env": {"observation": "enhanced", "global_state": "agent_specific"}},
         ),
         AlgorithmSpec(
+            name="hatrpo-ucb-d",
+            label="HATRPO-UCB-D",
+            description="ours: HATRPO-UCB with displacement actions (0.5 = stay, +-5 m), the C5 "
+            "safety layer in training and a warm start near stay (Beta concentration 40)",
+            learner=HATRPO,
+            config_factory=lambda: HATRPOConfig(policy="beta", beta_init_concentration=40.0),
+            overrides={
+                "env": {
+                    "observation": "enhanced",
+                    "global_state": "agent_specific",
+                    "action_mode": "displacement",
+                    "displacement_range_m": 5.0,
+                    "enforce_separation": True,
+                }
+            },
+        ),
+        AlgorithmSpec(
             name="hatrpo",
             label="HATRPO",
             description="conventional HATRPO: Gaussian policy, enhanced observation, EP state",

@@ -23,7 +23,13 @@ from uavcb.policies.actor import StackedActor
 from uavcb.policies.critic import StackedCritic
 from uavcb.policies.heads import HEADS
 from uavcb.policies.stacked import StackedModule
-from uavcb.validation import check_choice, check_non_negative, check_positive, check_widths
+from uavcb.validation import (
+    check_choice,
+    check_non_negative,
+    check_positive,
+    check_widths,
+    is_number,
+)
 
 __all__ = [
     "NetworkConfig",
@@ -72,6 +78,9 @@ class OnPolicyConfig(NetworkConfig):
     """Action distribution: 'beta' (HATRPO-UCB) or 'gaussian' (HATRPO, MAPPO, IPPO)."""
     gaussian_init_std: float = 0.25
     """Initial standard deviation of the Gaussian policy [action units]."""
+    beta_init_concentration: float | None = None
+    """Initial alpha + beta of the Beta policy (> 2; larger = less initial spread around 0.5);
+    None = the paper's head, 2 + 2 ln 2 (std 0.239)."""
     value_clip: float = 0.2
     """Clip parameter of the value loss (Table II; Yu et al.: 0.2)."""
     huber_delta: float = 10.0
@@ -87,6 +96,13 @@ class OnPolicyConfig(NetworkConfig):
         super().__post_init__()
         check_choice(self, "policy", HEADS)
         check_positive(self, "gaussian_init_std", "max_grad_norm")
+        if self.beta_init_concentration is not None and not (
+            is_number(self.beta_init_concentration) and self.beta_init_concentration > 2
+        ):
+            raise ValueError(
+                f"beta_init_concentration must be a finite number > 2 or None, got "
+                f"{self.beta_init_concentration!r}"
+            )
         check_non_negative(self, "value_clip", "huber_delta")
 
 
@@ -325,7 +341,11 @@ class OnPolicyLearner(CheckpointMixin):
         self.critic_epochs, self.critic_minibatches = critic_epochs, critic_minibatches
         self.device = torch.device(device)
         init = torch.Generator().manual_seed(seed)
-        head_options = {"init_std": cfg.gaussian_init_std} if cfg.policy == "gaussian" else {}
+        head_options = (
+            {"init_std": cfg.gaussian_init_std}
+            if cfg.policy == "gaussian"
+            else {"init_concentration": cfg.beta_init_concentration}
+        )
         self.actor = StackedActor(
             n_networks,
             actor_inputs,

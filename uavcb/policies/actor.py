@@ -43,7 +43,7 @@ class StackedActor(StackedModule):
         hidden_sizes: Sequence[int] = (64, 64),
         output_gain: float = 0.01,
         *,
-        head_options: Mapping[str, float] | None = None,
+        head_options: Mapping[str, float | None] | None = None,
         generator: torch.Generator | None = None,
     ) -> None:
         super().__init__(n_agents)

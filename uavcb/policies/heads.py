@@ -130,7 +130,7 @@ def _log_beta_function(alpha: Tensor, beta: Tensor) -> Tensor:
 
 
 class BetaHead(DistributionHead):
-    """Beta(alpha, beta) per action dimension, ``alpha, beta = softplus(raw) + 1 >= 1``.
+    """Beta(alpha, beta) per action dimension, ``alpha, beta = softplus(raw + c) + 1 >= 1``.
 
     Paper Eq. 23 (``eq:Beta_distribution``), after Chou et al. (2017): the support is exactly the
     action box, and ``alpha, beta >= 1`` keeps the density bounded (unimodal or uniform). The raw
@@ -140,17 +140,38 @@ class BetaHead(DistributionHead):
     Samples and evaluated actions are clamped to ``[eps, 1 - eps]``: a float sample can round to
     exactly 0 or 1, where ``log x`` or ``log(1 - x)`` is ``-inf`` for ``alpha`` or ``beta > 1``.
 
+    The constant ``c`` sets the concentration ``alpha + beta`` at a zero raw output (the start of
+    training, the output layer's gain being small): ``c = 0`` gives the paper's head,
+    ``Beta(1 + ln 2, 1 + ln 2)`` (std 0.239); a larger ``init_concentration`` starts with less
+    spread around the same mean 0.5 (e.g. 40: std 0.078), which in the displacement action mode
+    is a warm start near "stay".
+
     Args:
         n_agents: number of agents.
         act_dim: action dimensions per agent.
         eps: clamp margin of actions inside ``(0, 1)``.
+        init_concentration: ``alpha + beta`` at a zero raw output, > 2; ``None`` = the paper's
+            ``2 + 2 ln 2``.
     """
 
-    def __init__(self, n_agents: int, act_dim: int, *, eps: float = 1e-6) -> None:
+    def __init__(
+        self,
+        n_agents: int,
+        act_dim: int,
+        *,
+        eps: float = 1e-6,
+        init_concentration: float | None = None,
+    ) -> None:
         super().__init__(n_agents, act_dim)
         if not 0.0 < eps < 0.5:
             raise ValueError(f"eps={eps}: must lie in (0, 0.5)")
+        if init_concentration is not None and not init_concentration > 2.0:
+            raise ValueError(f"init_concentration={init_concentration}: must be > 2")
         self.eps = eps
+        self.offset = (
+            0.0 if init_concentration is None else math.log(math.expm1(init_concentration / 2 - 1))
+        )
+        """``c``: softplus(c) + 1 = init_concentration / 2."""
 
     @property
     def n_inputs(self) -> int:
@@ -158,8 +179,9 @@ class BetaHead(DistributionHead):
         return 2 * self.act_dim
 
     def forward(self, raw: Tensor) -> Tensor:
-        """``softplus(raw) + 1`` reshaped to ``[batch, n_agents, act_dim, 2]`` = (alpha, beta)."""
-        return F.softplus(raw.unflatten(-1, (self.act_dim, 2))) + 1.0
+        """``softplus(raw + c) + 1`` reshaped to ``[batch, n_agents, act_dim, 2]`` = (alpha,
+        beta)."""
+        return F.softplus(raw.unflatten(-1, (self.act_dim, 2)) + self.offset) + 1.0
 
     def agent_forward(self, raw: Tensor, own: Sequence[Tensor]) -> Tensor:
         """As :meth:`forward` (the Beta head has no parameters of its own)."""
@@ -168,14 +190,14 @@ class BetaHead(DistributionHead):
     def agent_jvp(
         self, raw: Tensor, params: Tensor, raw_tangent: Tensor, own_tangent: Sequence[Tensor]
     ) -> Tensor:
-        """``sigmoid(raw) * raw_tangent``: softplus' derivative, element by element."""
-        return (torch.sigmoid(raw) * raw_tangent).unflatten(-1, (self.act_dim, 2))
+        """``sigmoid(raw + c) * raw_tangent``: softplus' derivative, element by element."""
+        return (torch.sigmoid(raw + self.offset) * raw_tangent).unflatten(-1, (self.act_dim, 2))
 
     def agent_vjp(
         self, raw: Tensor, params: Tensor, cotangent: Tensor
     ) -> tuple[Tensor, list[Tensor]]:
-        """``sigmoid(raw) * cotangent`` and no head parameters."""
-        return torch.sigmoid(raw) * cotangent.flatten(-2), []
+        """``sigmoid(raw + c) * cotangent`` and no head parameters."""
+        return torch.sigmoid(raw + self.offset) * cotangent.flatten(-2), []
 
     def log_prob(self, params: Tensor, actions: Tensor) -> Tensor:
         """``sum_d (alpha-1) log x + (beta-1) log(1-x) - log B(alpha, beta)``, ``x`` clamped."""
@@ -338,7 +360,7 @@ HEADS: dict[str, type[DistributionHead]] = {"beta": BetaHead, "gaussian": Gaussi
 """Distribution heads by config name."""
 
 
-def make_head(name: str, n_agents: int, act_dim: int, **options: float) -> DistributionHead:
+def make_head(name: str, n_agents: int, act_dim: int, **options: float | None) -> DistributionHead:
     """The head registered as ``name``, built with its keyword ``options`` (e.g. ``init_std``).
 
     Raises:

@@ -28,6 +28,7 @@ from uavcb.studies.scaling import SCALING
 from uavcb.studies.sweep import Sweep, run_sweep
 from uavcb.studies.sync_energy import SYNC_ENERGY
 from uavcb.studies.table3 import TABLE3
+from uavcb.studies.versus_stay import VERSUS_STAY
 from uavcb.validation import InputError
 
 __all__ = [
@@ -63,6 +64,7 @@ STUDIES: dict[str, Study[Any, Any]] = {
         REWARD_SCALE,  # beyond the paper: the reward's unstated scales
         SCALING,  # beyond the paper: cost and outcome vs N
         GENERALISATION,  # beyond the paper: unseen BS distances and azimuths
+        VERSUS_STAY,  # beyond the paper: learners against doing nothing
     )
 }
 """Every registered study by name, in the paper's order."""

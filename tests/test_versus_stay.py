@@ -1,0 +1,107 @@
+"""The versus-stay study (learners against doing nothing) and the HATRPO-UCB-D entry."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from uavcb.registry import get_algorithm
+from uavcb.runs.config import build_config, build_learner, make_env
+from uavcb.studies import StudyContext
+from uavcb.studies.versus_stay import (
+    ROBUST,
+    TARGETS,
+    VERSUS_STAY_PRESETS,
+    VersusStayConfig,
+    versus_stay_study,
+)
+
+
+@pytest.fixture(scope="module")
+def study(tiny_context: StudyContext):
+    return versus_stay_study(VERSUS_STAY_PRESETS["tiny"], tiny_context)
+
+
+def test_every_chosen_variant_and_baseline_is_compared(study) -> None:
+    methods = [row["method"] for row in study.rows]
+    assert methods[:3] == ["stay", "LAA", "RAA"]
+    assert methods[-1] == ROBUST
+    assert len(methods) == 3 + len(study.config.variants) + 1
+
+
+def test_stay_is_the_zero_of_every_difference(study) -> None:
+    stay = study.rows[0]
+    assert stay["reward_vs_stay"] == stay["reward_vs_stay_ci_low"] == 0.0
+    assert stay["at_least_stay_pct"] == 100.0
+    assert stay["energy_kj"] < 1e-6  # float32 decoding of the start: micro-joules
+
+
+def test_every_deployed_decision_respects_c5(study) -> None:
+    for row in study.rows[:-1]:
+        assert row["violated_pairs"] == 0.0, row["method"]
+
+
+def test_the_robust_reference_dominates_every_method(study) -> None:
+    """It is started from every method's decision, so no method beats it."""
+    for row in study.rows[:-1]:
+        assert row["robust_pct"] <= 100.0 + 1e-9, row["method"]
+    by_task = {}
+    for row in study.tasks:
+        if row["task_set"] == "optimality-gap":
+            assert row["expected_reward"] <= row["robust_reward"] + 1e-9
+            by_task.setdefault(row["task"], set()).add(row["robust_reward"])
+    assert all(len(values) == 1 for values in by_task.values())
+
+
+def test_targets_are_reported_for_learned_methods(study) -> None:
+    ours = next(row for row in study.rows if row["method"] == "HATRPO-UCB-D (ours)")
+    for name in TARGETS:
+        assert isinstance(ours[f"target_{name}"], bool)
+    assert ours["target_violated_pairs"]
+    assert ours["latency_us_per_task"] > 0
+
+
+def test_task_rows_cover_every_seed_and_task(study) -> None:
+    config = study.config
+    evaluation = [row for row in study.tasks if row["task_set"] == "evaluation"]
+    gap = [row for row in study.tasks if row["task_set"] == "optimality-gap"]
+    learned = len(config.variants) * config.seeds
+    assert len(gap) == (3 + learned) * config.gap_tasks
+    assert len(evaluation) % (3 + learned) == 0
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"variants": ("absolute", "nope")}, "variants must be keys of"),
+        ({"variants": ()}, "variants must be keys of"),
+        ({"position_sync": "half"}, "position_sync must be one of"),
+        ({"position_error_std_m": -0.01}, "position_error_std_m must be a finite number >= 0"),
+        ({"budget": "huge"}, "budget must be one of"),
+    ],
+)
+def test_bad_config_names_the_field(changes, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        VersusStayConfig(**changes)
+
+
+def test_hatrpo_ucb_d_starts_at_stay() -> None:
+    """Displacement actions, the safety layer in training and a concentrated Beta: the initial
+    deterministic decision keeps every UAV within centimetres of its start, and the initial
+    exploration spread is a fraction of the paper head's."""
+    spec = get_algorithm("hatrpo-ucb-d")
+    assert spec.overrides["env"]["action_mode"] == "displacement"
+    config = build_config("hatrpo-ucb-d", overrides=["scenario.num_uavs=4"])
+    assert config.env.enforce_separation and config.env.action_mode == "displacement"
+    env = make_env(config, num_envs=32, seed=0)
+    learner = build_learner(config, env)
+    observation = env.reset()
+    actions = learner.act(observation.obs, observation.state, deterministic=True).actions
+    result = env.step(actions)
+    moves = torch.linalg.vector_norm(result.info["positions"] - env.task.start_positions, dim=-1)
+    assert float(moves.max()) < 0.2
+    concentration = config.learner.beta_init_concentration
+    std = math.sqrt(0.25 / (concentration + 1))
+    assert std < 0.5 * math.sqrt(0.25 / (2 + 2 * math.log(2) + 1))

@@ -1,0 +1,571 @@
+"""Learners against doing nothing (beyond the paper): action modes, observation frames and the
+method of our own, next to stay and the robust global reference.
+
+With the paper's reward every learner trained with the paper's absolute-target action (Eq. 11)
+ends below "stay" (every UAV keeps its start, I = 1), which spends no energy. This study trains
+a grid of variants over seeds and deploys each run (deterministic actions, the C5 safety layer
+on, :meth:`~uavcb.runs.DeterministicPolicy.make_env`) on two task sets:
+
+* the runs' fixed evaluation set (``eval_tasks`` from ``eval_seed``, the tasks of ``eval/*``),
+  against stay on the same tasks: reward per agent, its difference to stay's, the share of
+  tasks on which it reaches at least stay's reward (``tie_tolerance`` counts as reaching it),
+  violating pairs of the decision (before the safety layer) and of the flown formation (after),
+  flight energy per task and the decision latency per task;
+* the optimality-gap study's tasks (:func:`uavcb.studies.optimality_gap.evaluation_tasks`),
+  where the expected reward under a per-axis Gaussian hover error ``position_error_std_m``
+  (closed- or open-loop synchronisation, :mod:`uavcb.physics.position`) is compared with the
+  *robust global reference*: :func:`~uavcb.baselines.search.global_search` maximising that
+  expected reward, started also from every method's decision so that it is at least as good as
+  each.
+
+Intervals: over seeds and tasks together (the crossed two-way bootstrap
+:func:`~uavcb.studies.stats.seed_task_interval`); the share of tasks over seeds
+(:func:`~uavcb.studies.stats.interval_row`). Fixed baselines have one "seed". The method's
+targets (:data:`TARGETS`) are checked per method and reported.
+
+Outputs (``OUT/``): ``versus_stay.csv`` (one row per method), ``versus_stay_tasks.csv`` (every
+run on every task of both sets), ``versus_stay_intervals.png/.csv`` (intervals of the reward
+over stay and of the percentage of the robust reference), the learning curves with stay's
+level (``versus_stay_reward.png/.csv``, as the learning studies) and ``sources.csv``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uavcb.baselines.search import BatchObjective, GlobalSearchConfig, global_search
+from uavcb.env.core import Task
+from uavcb.env.safety import separate_actions
+from uavcb.evaluate import decision_latency_ms
+from uavcb.physics.position import SYNC_LOOPS
+from uavcb.plotting import palette_for, plot_interval_estimates, save_table_csv
+from uavcb.registry import label_of
+from uavcb.runs import DeterministicPolicy, baseline_like, load_config, load_policy
+from uavcb.runs.config import TrainConfig
+from uavcb.scenario import Scenario
+from uavcb.studies.base import Study, StudyContext
+from uavcb.studies.curves import (
+    LearningResult,
+    final_values_by_figure,
+    reference_values,
+    sweep_sources,
+    write_curves,
+)
+from uavcb.studies.optimality_gap import TINY_GLOBAL_SEARCH, OptimalityGapConfig, evaluation_tasks
+from uavcb.studies.stats import CurveFigure, Row, interval_row, seed_task_interval
+from uavcb.studies.sweep import PRESETS, Cell, Sweep, SweepReport, Variant, grid_cells, run_sweep
+from uavcb.tables import Column, format_table
+from uavcb.validation import check_choice, check_int, check_non_negative
+
+__all__ = [
+    "BASELINES",
+    "TARGETS",
+    "VARIANTS",
+    "VERSUS_STAY",
+    "VersusStayConfig",
+    "VersusStayStudy",
+    "versus_stay_study",
+]
+
+Array = NDArray[np.float64]
+
+DISPLACEMENT = "env.action_mode=displacement"
+
+VARIANTS: tuple[Variant, ...] = (
+    Variant(key="absolute", label="HATRPO-UCB (paper: absolute)", algo="hatrpo-ucb"),
+    Variant(
+        key="absolute-reference",
+        label="HATRPO-UCB absolute, reference frame",
+        algo="hatrpo-ucb",
+        overrides=("env.observation_frame=reference",),
+    ),
+    Variant(
+        key="absolute-plain",
+        label="HATRPO-UCB absolute, plain observation",
+        algo="hatrpo-ucb",
+        overrides=("env.observation=plain",),
+    ),
+    Variant(
+        key="displacement-half-box",
+        label="HATRPO-UCB displacement +-L/2",
+        algo="hatrpo-ucb",
+        overrides=(DISPLACEMENT, "env.displacement_range_m=50.0"),
+    ),
+    Variant(
+        key="displacement",
+        label="HATRPO-UCB displacement +-5 m",
+        algo="hatrpo-ucb",
+        overrides=(DISPLACEMENT,),
+    ),
+    Variant(
+        key="ours-no-safety",
+        label="HATRPO-UCB-D w/o safety layer in training",
+        algo="hatrpo-ucb-d",
+        overrides=("env.enforce_separation=false",),
+    ),
+    Variant(
+        key="ours-paper-init",
+        label="HATRPO-UCB-D w/o warm start",
+        algo="hatrpo-ucb-d",
+        overrides=("learner.beta_init_concentration=null",),
+    ),
+    Variant(key="ours", label="HATRPO-UCB-D (ours)", algo="hatrpo-ucb-d"),
+)
+"""The paper's method as published, the action mode and observation readings one at a time,
+and the method of our own with each of its parts removed (last: the full method)."""
+
+OURS = "ours"
+"""The key of the method of our own."""
+
+BASELINES: tuple[str, ...] = ("stay", "laa", "raa")
+"""Fixed references deployed on the same tasks (stay first: every difference is to it)."""
+
+ROBUST = "global (robust)"
+"""The robust global reference's label."""
+
+TARGETS: dict[str, str] = {
+    "reward_vs_stay": "mean reward over stay >= 0",
+    "at_least_stay_pct": ">= 50 % of tasks at least stay's reward",
+    "violated_pairs": "zero violating pairs after the safety layer",
+    "robust_pct": ">= 99 % of the robust global reference under position error",
+}
+"""The method's targets (issue: learners that beat doing nothing)."""
+
+CURVES = CurveFigure(
+    stem="versus_stay_reward",
+    metric="eval/reward",
+    ylabel="Reward per agent (evaluation tasks)",
+    title="Action modes, observation frames and HATRPO-UCB-D against stay",
+    baselines=("stay",),
+)
+"""Learning curves of every variant with stay's level on the same tasks."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class VersusStayConfig:
+    """Grid, budget, task sets and the position error of the comparison."""
+
+    budget: str = "quick"
+    """Training budget: a preset of :data:`uavcb.studies.sweep.PRESETS`."""
+    seeds: int = 3
+    """Seeds 0 .. seeds - 1 of every variant."""
+    variants: tuple[str, ...] = tuple(variant.key for variant in VARIANTS)
+    """Keys of :data:`VARIANTS` to train and compare."""
+    gap_tasks: int = 12
+    """Tasks of the optimality-gap set (the optimality-gap study's first ``gap_tasks``)."""
+    gap_task_seed: int = 31415
+    """Seed of the optimality-gap tasks (the optimality-gap study's)."""
+    position_error_std_m: float = 0.02
+    """Per-axis hover error sigma [m] of the robust comparison: RTK-class GNSS hovering
+    (~1-2 cm horizontally, 2-3 cm vertically; docs/assumptions.md)."""
+    position_sync: str = "closed"
+    """Synchronisation under position error: 'closed' (phases re-aligned on the BS, the
+    realistic case) or 'open'."""
+    robust_search: GlobalSearchConfig = field(
+        default_factory=lambda: GlobalSearchConfig(budget=8_000, restarts=2)
+    )
+    """The robust reference's search budget (per task)."""
+    tie_tolerance: float = 1e-3
+    """A reward within this of stay's counts as reaching it (reward per agent)."""
+    latency_repeats: int = 20
+    """Forward passes averaged per latency measurement."""
+
+    def __post_init__(self) -> None:
+        check_choice(self, "budget", PRESETS)
+        check_int(self, "seeds", "gap_tasks", "latency_repeats")
+        check_int(self, "gap_task_seed", minimum=0)
+        check_non_negative(self, "position_error_std_m", "tie_tolerance")
+        check_choice(self, "position_sync", SYNC_LOOPS)
+        known = {variant.key for variant in VARIANTS}
+        unknown = [key for key in self.variants if key not in known]
+        if unknown or not self.variants:
+            raise ValueError(f"variants must be keys of {sorted(known)}, got {self.variants}")
+
+    @property
+    def grid(self) -> tuple[Variant, ...]:
+        """The chosen variants, in :data:`VARIANTS` order."""
+        return tuple(variant for variant in VARIANTS if variant.key in self.variants)
+
+    @property
+    def sweep_name(self) -> str:
+        """The runs folder (shared with the learning studies of the same budget)."""
+        return f"reproduce-{self.budget}"
+
+
+VERSUS_STAY_PRESETS: dict[str, VersusStayConfig] = {
+    "tiny": VersusStayConfig(
+        budget="tiny",
+        seeds=2,
+        variants=("absolute", "displacement", "ours"),
+        gap_tasks=3,
+        robust_search=TINY_GLOBAL_SEARCH,
+        latency_repeats=2,
+    ),
+    "quick": VersusStayConfig(),
+    "paper": VersusStayConfig(
+        budget="paper", gap_tasks=32, robust_search=GlobalSearchConfig(budget=30_000)
+    ),
+}
+"""Presets: ``tiny`` (tests: N = 3, three variants), ``quick`` (N = 16, 200 epochs, 3 seeds, 12
+optimality-gap tasks) and ``paper`` (2000 epochs, 3 seeds, 32 tasks)."""
+
+
+@dataclass(frozen=True)
+class Deployed:
+    """One method's deployed outcome on a task set, one row per seed: ``[S, K]`` arrays."""
+
+    reward: Array
+    """Reward per agent (mean over agents, d_min penalty included)."""
+    violations_decided: Array
+    """Violating pairs of the decisions (before the safety layer)."""
+    violated_pairs: Array
+    """Violating pairs of the flown formations (after it)."""
+    energy_j: Array
+    """Flight energy of the swarm [J]."""
+    latency_us: float
+    """Deterministic decision time per task in a batch [us] (mean over seeds)."""
+
+
+def _stack(rows: Sequence[Mapping[str, Array]], key: str) -> Array:
+    return np.stack([row[key] for row in rows])
+
+
+def deploy(policies: Sequence[DeterministicPolicy], tasks: Task, repeats: int) -> Deployed:
+    """Every policy (one per seed) on ``tasks``, deterministic and through the safety layer."""
+    outcomes: list[dict[str, Array]] = []
+    latencies = []
+    for policy in policies:
+        env = policy.make_env(tasks.start_positions.shape[0], seed=policy.config.eval_seed)
+        result = env.step(policy(env.reset(task=tasks)))
+        info = {
+            "reward": result.reward.mean(dim=-1),
+            "violations_decided": result.info["violated_pairs_decided"],
+            "violated_pairs": result.info["violated_pairs"],
+            "energy_j": result.info["total_energy_j"],
+        }
+        outcomes.append({key: value.double().cpu().numpy() for key, value in info.items()})
+        latencies.append(decision_latency_ms(policy, env, repeats)["latency_ms_per_task_batched"])
+    return Deployed(
+        reward=_stack(outcomes, "reward"),
+        violations_decided=_stack(outcomes, "violations_decided"),
+        violated_pairs=_stack(outcomes, "violated_pairs"),
+        energy_j=_stack(outcomes, "energy_j"),
+        latency_us=1e3 * float(np.mean(latencies)),
+    )
+
+
+def deployed_actions(policy: DeterministicPolicy, tasks: Task) -> Array:
+    """``[T, 4N]`` the policy's absolute actions on ``tasks`` after the safety layer (the
+    decision variables of :class:`~uavcb.baselines.search.BatchObjective`)."""
+    safe = separate_actions(
+        policy.absolute_actions(tasks), policy.config.scenario, policy.config.env.safety
+    )
+    return safe.flatten(start_dim=-2).numpy()
+
+
+@dataclass(frozen=True)
+class VersusStayStudy:
+    """What the study measured."""
+
+    config: VersusStayConfig
+    """The study's config."""
+    rows: list[Row]
+    """One row per method (:func:`method_rows`)."""
+    tasks: list[Row]
+    """Every seed of every method on every task of both sets."""
+    learning: LearningResult
+    """The grid's runs, sources and learning curves."""
+
+    @property
+    def report(self) -> SweepReport:
+        """What became of every training run."""
+        return self.learning.report
+
+
+def _sweep(config: VersusStayConfig) -> tuple[dict[str, list[Cell]], Sweep]:
+    cells = grid_cells(config.grid, PRESETS[config.budget], config.seeds)
+    return cells, Sweep(config.sweep_name, tuple(c for group in cells.values() for c in group))
+
+
+def _interval(values: Array, name: str) -> Row:
+    mean, low, high = seed_task_interval(values)
+    return {name: mean, f"{name}_ci_low": low, f"{name}_ci_high": high}
+
+
+def _method_row(
+    label: str,
+    kind: str,
+    deployed: Deployed,
+    stay: Deployed,
+    expected: Array,
+    robust: Array,
+    tolerance: float,
+) -> Row:
+    over_stay = deployed.reward - stay.reward[0]
+    share = interval_row(100.0 * (over_stay >= -tolerance).mean(axis=1))
+    robust_pct = _interval(100.0 * expected / robust, "robust_pct")
+    met = {
+        "reward_vs_stay": float(over_stay.mean()) >= 0.0,
+        "at_least_stay_pct": float(share["mean"]) >= 50.0,
+        "violated_pairs": float(deployed.violated_pairs.max()) == 0.0,
+        "robust_pct": float(robust_pct["robust_pct"]) >= 99.0,
+    }
+    return {
+        "method": label,
+        "kind": kind,
+        "n_seeds": int(deployed.reward.shape[0]),
+        **_interval(deployed.reward, "reward"),
+        **_interval(over_stay, "reward_vs_stay"),
+        "at_least_stay_pct": share["mean"],
+        "at_least_stay_pct_ci_low": share["ci_low"],
+        "at_least_stay_pct_ci_high": share["ci_high"],
+        "violations_decided": float(deployed.violations_decided.mean()),
+        "violated_pairs": float(deployed.violated_pairs.mean()),
+        "energy_kj": float(deployed.energy_j.mean() / 1e3),
+        **_interval(expected, "expected_reward"),
+        **robust_pct,
+        "latency_us_per_task": deployed.latency_us,
+        **{f"target_{name}": value for name, value in met.items()},
+    }
+
+
+def _task_rows(label: str, task_set: str, values: Mapping[str, Array]) -> list[Row]:
+    seeds, tasks = next(iter(values.values())).shape
+    return [
+        {
+            "method": label,
+            "task_set": task_set,
+            "seed": seed,
+            "task": task,
+            **{name: float(array[seed, task]) for name, array in values.items()},
+        }
+        for seed in range(seeds)
+        for task in range(tasks)
+    ]
+
+
+def _reference(runs: Mapping[str, Sequence[Path]]) -> TrainConfig:
+    """The config of the first finished run (every run of the grid shares the evaluation set
+    and the scenario)."""
+    for run_dirs in runs.values():
+        for run_dir in run_dirs:
+            return load_config(Path(run_dir) / "config.yaml")
+    raise ValueError("no finished run to compare")
+
+
+def versus_stay_study(config: VersusStayConfig, context: StudyContext) -> VersusStayStudy:
+    """Train (or resume, or skip) the grid, then deploy every run and the fixed baselines on the
+    evaluation set and the optimality-gap tasks (module docstring)."""
+    cells, sweep = _sweep(config)
+    report = run_sweep(sweep, context.runs_dir, context.execution, progress=context.progress)
+    runs = report.finished_runs(cells)
+    learning = LearningResult(
+        config.grid,
+        runs,
+        sweep_sources(config.grid, cells, report),
+        report,
+        final_values_by_figure(config.grid, (CURVES,), runs),
+        references=reference_values((CURVES,), runs),
+    )
+    if not any(runs.values()):
+        return VersusStayStudy(config, [], [], learning)
+    reference = _reference(runs)
+    scenario: Scenario = reference.scenario
+    eval_tasks = reference_tasks(reference)
+    gap_tasks = evaluation_tasks(
+        OptimalityGapConfig(
+            num_uavs=scenario.num_uavs, tasks=config.gap_tasks, task_seed=config.gap_task_seed
+        )
+    )
+    erring = scenario.with_(
+        position_error_std_m=config.position_error_std_m, position_sync=config.position_sync
+    )
+    objective = BatchObjective(gap_tasks, erring, reference.env)
+
+    methods: dict[str, tuple[str, list[DeterministicPolicy]]] = {
+        label_of(name): ("baseline", [baseline_like(name, reference)]) for name in BASELINES
+    }
+    labels = {variant.key: variant.label for variant in config.grid}
+    for key, run_dirs in runs.items():
+        if run_dirs:
+            methods[labels[key]] = ("learned", [load_policy(run_dir) for run_dir in run_dirs])
+
+    deployed = {
+        label: deploy(policies, eval_tasks, config.latency_repeats)
+        for label, (_, policies) in methods.items()
+    }
+    decisions = {
+        label: [deployed_actions(policy, gap_tasks) for policy in policies]
+        for label, (_, policies) in methods.items()
+    }
+    index = np.arange(config.gap_tasks)
+    expected = {
+        label: np.stack([objective(actions, index).reward for actions in per_seed])
+        for label, per_seed in decisions.items()
+    }
+    initial = {
+        f"{label} s{seed}": actions
+        for label, per_seed in decisions.items()
+        for seed, actions in enumerate(per_seed)
+    }
+    robust_results = global_search(objective, config.robust_search, context.progress, initial)
+    robust_actions = np.stack([result.actions.reshape(-1) for result in robust_results])
+    robust = objective(robust_actions, index).reward[None, :]
+
+    stay = deployed[label_of("stay")]
+    rows = [
+        _method_row(
+            label, kind, deployed[label], stay, expected[label], robust, config.tie_tolerance
+        )
+        for label, (kind, _) in methods.items()
+    ]
+    deployed_only = {key: math.nan for key in rows[0] if key not in ("method", "kind")}
+    rows.append(
+        {
+            **deployed_only,
+            "method": ROBUST,
+            "kind": "optimiser",
+            "n_seeds": 1,
+            **_interval(robust, "expected_reward"),
+            **_interval(np.full_like(robust, 100.0), "robust_pct"),
+        }
+    )
+    task_rows: list[Row] = []
+    for label in methods:
+        outcome = deployed[label]
+        task_rows += _task_rows(
+            label,
+            "evaluation",
+            {
+                "reward": outcome.reward,
+                "reward_vs_stay": outcome.reward - stay.reward[0],
+                "violations_decided": outcome.violations_decided,
+                "violated_pairs": outcome.violated_pairs,
+                "energy_j": outcome.energy_j,
+            },
+        )
+        task_rows += _task_rows(
+            label,
+            "optimality-gap",
+            {
+                "expected_reward": expected[label],
+                "robust_reward": np.broadcast_to(robust, expected[label].shape),
+            },
+        )
+    return VersusStayStudy(config, rows, task_rows, learning)
+
+
+def reference_tasks(reference: TrainConfig) -> Task:
+    """The runs' fixed evaluation task set (``eval_tasks`` tasks from ``eval_seed``)."""
+    policy = baseline_like("stay", reference)
+    return policy.make_env(reference.eval_tasks, seed=reference.eval_seed).sample_tasks()
+
+
+# ----------------------------------------------------------------------------- outputs
+def _interval_rows(rows: Sequence[Row], config: VersusStayConfig) -> list[Row]:
+    sigma = f"{config.position_error_std_m * 100:g} cm"
+    panels = (
+        ("reward_vs_stay", "Reward per agent over stay (evaluation tasks)"),
+        (
+            "robust_pct",
+            f"% of the robust global reference (sigma = {sigma}, {config.position_sync})",
+        ),
+    )
+    return [
+        {
+            "panel": title,
+            "method": row["method"],
+            "estimate": row[name],
+            "ci_low": row[f"{name}_ci_low"],
+            "ci_high": row[f"{name}_ci_high"],
+        }
+        for name, title in panels
+        for row in rows
+        if name in row and row["method"] != ROBUST
+    ]
+
+
+def _write(study: VersusStayStudy, out_dir: Path) -> list[Path]:
+    written = write_curves((CURVES,), study.learning, out_dir)
+    written.append(save_table_csv(study.learning.sources, out_dir / "sources.csv"))
+    if not study.rows:
+        return written
+    written.append(save_table_csv(study.rows, out_dir / "versus_stay.csv"))
+    written.append(save_table_csv(study.tasks, out_dir / "versus_stay_tasks.csv"))
+    methods = [str(row["method"]) for row in study.rows]
+    written.extend(
+        plot_interval_estimates(
+            _interval_rows(study.rows, study.config),
+            out_dir / "versus_stay_intervals.png",
+            title="Deployed decisions (deterministic, C5 safety layer on): mean over seeds and "
+            "tasks, 95 % bootstrap CI",
+            colors=palette_for(methods),
+        )
+    )
+    return written
+
+
+_COLUMNS = (
+    Column("method", "method"),
+    Column("reward", "reward", 1.0, ".2f"),
+    Column("vs stay", "reward_vs_stay", 1.0, "+.3f"),
+    Column("95 % CI", "reward_vs_stay_ci_low", 1.0, "+.3f"),
+    Column("", "reward_vs_stay_ci_high", 1.0, "+.3f"),
+    Column(">= stay (%)", "at_least_stay_pct", 1.0, ".0f"),
+    Column("viol. decided", "violations_decided", 1.0, ".2f"),
+    Column("flown", "violated_pairs", 1.0, ".2f"),
+    Column("energy (kJ)", "energy_kj", 1.0, ".2f"),
+    Column("% robust", "robust_pct", 1.0, ".2f"),
+    Column("95 % CI", "robust_pct_ci_low", 1.0, ".2f"),
+    Column("", "robust_pct_ci_high", 1.0, ".2f"),
+    Column("us/task", "latency_us_per_task", 1.0, ".2f"),
+)
+
+
+def _table(study: VersusStayStudy) -> str:
+    if not study.rows:
+        return "no finished run"
+    config = study.config
+    lines = [
+        f"Deployed on the evaluation set (reward, vs stay, share of tasks, violations, energy) "
+        f"and on {config.gap_tasks} optimality-gap tasks under a {config.position_error_std_m:g} m "
+        f"hover error ({config.position_sync} loop: % of the robust global reference); mean "
+        "over seeds and tasks [95 % CI]:",
+        format_table(study.rows, _COLUMNS),
+    ]
+    ours = next((row for row in study.rows if row["method"] == label_of_variant(OURS)), None)
+    if ours is not None:
+        lines.append(
+            "HATRPO-UCB-D targets: "
+            + "; ".join(
+                f"{text}: {'met' if ours[f'target_{name}'] else 'not met'}"
+                for name, text in TARGETS.items()
+            )
+        )
+    return "\n".join(lines)
+
+
+def label_of_variant(key: str) -> str:
+    """The legend label of the variant ``key``."""
+    return next(variant.label for variant in VARIANTS if variant.key == key)
+
+
+VERSUS_STAY: Study[VersusStayConfig, VersusStayStudy] = Study(
+    name="versus-stay",
+    description="learners against doing nothing: absolute vs displacement actions, the two "
+    "observation frames and HATRPO-UCB-D, deployed beside stay, LAA, RAA and the robust "
+    "global reference under RTK-class position error",
+    presets=VERSUS_STAY_PRESETS,
+    run=versus_stay_study,
+    write=_write,
+    table=_table,
+    sweeps=lambda config, context: [_sweep(config)[1]],
+    failures=lambda study: study.report.failure_message,
+)
+"""The comparison with stay and the robust reference (the issue's table)."""
