@@ -25,7 +25,9 @@ $(STAMP): pyproject.toml constraints.txt
 # The main job: HATRPO-UCB on the quick preset (its own run directory, replaced on each call),
 # then its two-BS mission beside the LAA formation, the task set and the decision latency.
 run: $(STAMP)
-	$(BIN)/uavcb train --algo hatrpo-ucb --preset quick --force name=quick-hatrpo-ucb
+	$(BIN)/uavcb train --algo hatrpo-ucb-d --preset quick --force --no-evaluation name=quick-hatrpo-ucb-d
+	$(BIN)/uavcb train --algo hatrpo-ucb --preset quick --force --no-evaluation name=quick-hatrpo-ucb
+	$(BIN)/uavcb evaluate runs/quick-hatrpo-ucb-d runs/quick-hatrpo-ucb
 
 figures: $(STAMP)
 	$(BIN)/uavcb reproduce rate-distance

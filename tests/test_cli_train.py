@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import re
 import shutil
 import subprocess
 import sys
@@ -67,16 +68,22 @@ def _assert_one_error_line(outcome: Outcome, *named: str) -> None:
         assert text in lines[0], (text, lines[0])
 
 
-def _assert_mission_table(out: str) -> None:
+def _assert_mission_table(out: str, runs: int = 1) -> None:
+    """The mission table holds each run's two legs (labelled ``HATRPO-UCB [run name]``) and
+    LAA's; the task-set table a row per run and per reference, stay's difference zero."""
     assert "Mission paper-two-bs" in out
-    table = out.splitlines()
+    table = [re.sub(r" \[[^\]]*\]", "", line) for line in out.splitlines()]
     header = next(line for line in table if "rate (bit/s)" in line)
     assert "method" in header and "energy (J)" in header
     label = ALGORITHMS["hatrpo-ucb"].label  # "HATRPO-UCB"
-    assert sum(line.split()[:2] == [label, "1"] for line in table) == 1
-    assert sum(line.split()[:2] == [label, "2"] for line in table) == 1
-    assert sum(line.split()[:1] == ["LAA"] for line in table) == 2
-    assert "Task set:" in out and "Decision latency:" in out
+    assert sum(line.split()[:2] == [label, "1"] for line in table) == runs
+    assert sum(line.split()[:2] == [label, "2"] for line in table) == runs
+    assert sum(line.split()[:1] == ["LAA"] for line in table) == 3  # two legs, the task set
+    task_set = table[next(i for i, line in enumerate(table) if "Fixed task set" in line) :]
+    assert sum(line.split()[:1] == [label] for line in task_set) == runs
+    stay = next(line for line in task_set if line.split()[:1] == ["stay"])
+    assert stay.split()[2] == "+0.000"
+    assert "Decision latency for one task alone:" in out
 
 
 @pytest.fixture(scope="module")
@@ -134,6 +141,15 @@ def test_evaluate_a_run(trained: tuple[Path, Outcome]) -> None:
     outcome = _run(["evaluate", str(runs_dir / "x")])
     assert outcome.code == 0, outcome.err
     _assert_mission_table(outcome.out)
+
+
+def test_evaluate_several_sources_side_by_side(trained: tuple[Path, Outcome]) -> None:
+    runs_dir, _ = trained
+    outcome = _run(["evaluate", str(runs_dir / "x"), str(runs_dir / "x"), "raa"])
+    assert outcome.code == 0, outcome.err
+    _assert_mission_table(outcome.out, runs=2)
+    assert "[x]" in outcome.out
+    assert sum(line.split()[:2] == ["RAA", "1"] for line in outcome.out.splitlines()) == 1
 
 
 @pytest.mark.parametrize(

@@ -94,14 +94,15 @@ def _train(args: argparse.Namespace) -> None:
             raise UsageError(f"{config.run_dir} is a run of {config.algo}, not of {args.algo}")
     run_dir = train(config, resume=args.resume, force=args.force, progress=not args.no_progress)
     logger.info("run saved in %s", run_dir)
-    print(format_evaluation(evaluate_run(run_dir)))
+    if not args.no_evaluation:
+        print(format_evaluation(evaluate_run(run_dir)))
 
 
 def _evaluate(args: argparse.Namespace) -> None:
-    """``uavcb evaluate RUN_DIR``."""
+    """``uavcb evaluate SOURCE [SOURCE ...]``: side by side."""
     from uavcb.evaluate import evaluate_run, format_evaluation
 
-    print(format_evaluation(evaluate_run(args.run_dir, args.mission)))
+    print(format_evaluation(*(evaluate_run(source, args.mission) for source in args.sources)))
 
 
 def _list(args: argparse.Namespace) -> None:
@@ -268,13 +269,21 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--resume", action="store_true", help="continue an existing run")
     train.add_argument("--force", action="store_true", help="overwrite an existing run")
     train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    train.add_argument(
+        "--no-evaluation", action="store_true", help="do not print the evaluation at the end"
+    )
     train.add_argument("overrides", nargs="*", metavar="key=value")
     train.set_defaults(handler=_train)
 
     evaluate = commands.add_parser(
         "evaluate", help="evaluate a run or a fixed baseline (mission, task set, latency)"
     )
-    evaluate.add_argument("run_dir", metavar="RUN_DIR|laa|raa", help="a run or a fixed baseline")
+    evaluate.add_argument(
+        "sources",
+        nargs="+",
+        metavar="RUN_DIR|laa|raa|stay",
+        help="runs or fixed baselines, reported side by side",
+    )
     evaluate.add_argument("--mission", default="paper-two-bs", help="mission (uavcb list)")
     evaluate.set_defaults(handler=_evaluate)
 

@@ -14,8 +14,9 @@
 
 Every policy comes from :func:`uavcb.runs.policy.load_policy`; geometric baselines (LAA, RAA)
 fly to their formation, slots assigned by minimum energy, and keep it for later legs (the
-paper's "/"); stay keeps the start positions. The report of a policy's mission is printed beside
-LAA's and stay's (:data:`REFERENCES`).
+paper's "/"); stay keeps the start positions. The report of a policy's mission and task set is
+printed beside LAA's and stay's (:data:`REFERENCES`, on the same task set), and several
+policies' reports side by side (:func:`format_evaluation`).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from uavcb.env.safety import SAFETY_INFO
 from uavcb.physics import direction_to, elevation_angle_deg
 from uavcb.registry import label_of
 from uavcb.runs.loop import outcome_metrics
-from uavcb.runs.policy import DeterministicPolicy, load_policy
+from uavcb.runs.policy import DeterministicPolicy, baseline_like, load_policy
 from uavcb.scenario import Scenario
 from uavcb.tables import Column, format_table
 from uavcb.validation import InputError
@@ -53,6 +54,7 @@ __all__ = [
     "evaluate_run",
     "format_evaluation",
     "link_geometry",
+    "policy_label",
     "mission_formations",
     "mission_policy",
     "mission_trace",
@@ -124,27 +126,45 @@ def decision_latency_ms(
     }
 
 
+def _task_set(policy: DeterministicPolicy) -> tuple[dict[str, float], UVAAEnv]:
+    """The policy's deployed outcome on its config's fixed task set (``eval/*`` and
+    :func:`safety_metrics`), and the env it acted in."""
+    config = policy.config
+    env = policy.make_env(config.eval_tasks, seed=config.eval_seed)
+    result = env.step(policy(env.reset(task=env.sample_tasks())))
+    metrics = {
+        **outcome_metrics("eval", result.reward, result.info),
+        **safety_metrics("eval", result.info),
+    }
+    return metrics, env
+
+
+def policy_label(policy: DeterministicPolicy) -> str:
+    """The algorithm's display label, with the run directory's name for a trained run."""
+    label = label_of(policy.algo)
+    return label if policy.name == policy.algo else f"{label} [{Path(policy.name).name}]"
+
+
 def evaluate_policy(
     policy: DeterministicPolicy, mission: Mission = PAPER_MISSION
 ) -> dict[str, Any]:
     """The whole protocol for a policy, deployed (C5 safety layer on): mission legs, task set
-    (``eval/*`` and :func:`safety_metrics`), latency, and the missions of :data:`REFERENCES`."""
+    (``eval/*`` and :func:`safety_metrics`), latency, and the missions and task sets (the same
+    tasks, :func:`~uavcb.runs.baseline_like`) of :data:`REFERENCES`."""
     config = policy.config
-    legs = mission_trace(policy, mission).legs
-    task_env = policy.make_env(config.eval_tasks, seed=config.eval_seed)
-    result = task_env.step(policy(task_env.reset(task=task_env.sample_tasks())))
-    task_set = {
-        **outcome_metrics("eval", result.reward, result.info),
-        **safety_metrics("eval", result.info),
-    }
+    task_set, task_env = _task_set(policy)
     return {
         "algo": config.algo,
+        "label": policy_label(policy),
         "mission": mission.name,
-        "legs": legs,
+        "legs": mission_trace(policy, mission).legs,
         "task_set": task_set,
         **decision_latency_ms(policy, task_env),
         "references": {
             name: evaluate_formation(name, config.scenario, mission) for name in REFERENCES
+        },
+        "reference_task_sets": {
+            name: _task_set(baseline_like(name, config))[0] for name in REFERENCES
         },
     }
 
@@ -177,22 +197,52 @@ _LEG_COLUMNS = (
 )
 
 
-def format_evaluation(report: dict[str, Any]) -> str:
-    """The report of :func:`evaluate_policy` as text: the mission legs beside the references',
-    the task set's means and the decision latency."""
-    rows = [{"method": label_of(report["algo"]), **leg} for leg in report["legs"]]
-    for name, legs in report["references"].items():
-        rows += [{"method": label_of(name), **leg} for leg in legs]
-    task_set = ", ".join(
-        f"{key.split('/')[-1]} {value:.4g}" for key, value in report["task_set"].items()
-    )
+_TASK_SET_COLUMNS = (
+    Column("method", "method"),
+    Column("reward", "eval/reward", 1.0, ".3f"),
+    Column("vs stay", "vs_stay", 1.0, "+.3f"),
+    Column("rate (bit/s)", "eval/rate_bps", 1.0, ".4e"),
+    Column("energy (J)", "eval/energy_j", 1.0, ".0f"),
+    Column("gain", "eval/gain", 1.0, ".3f"),
+    Column("violations decided", "eval/violations_decided", 1.0, ".2f"),
+    Column("flown", "eval/violations", 1.0, ".2f"),
+    Column("latency (us/task)", "latency_us", 1.0, ".2f"),
+)
+
+
+def format_evaluation(*reports: dict[str, Any]) -> str:
+    """Reports of :func:`evaluate_policy` as text, side by side: every policy's mission legs,
+    then the first report's references'; the task set's means (reward per agent, its difference
+    to stay's on the same tasks, rate, energy per task, violations before and after the safety
+    layer, decision latency per task in a batch)."""
+    first = reports[0]
+    legs = [{"method": r["label"], **leg} for r in reports for leg in r["legs"]]
+    for name, reference_legs in first["references"].items():
+        legs += [{"method": label_of(name), **leg} for leg in reference_legs]
+    stay = first["reference_task_sets"]["stay"]["eval/reward"]
+    task_sets = [
+        {
+            "method": r["label"],
+            **r["task_set"],
+            "latency_us": r["latency_ms_per_task_batched"] * 1e3,
+        }
+        for r in reports
+    ]
+    task_sets += [
+        {"method": label_of(name), **values, "latency_us": float("nan")}
+        for name, values in first["reference_task_sets"].items()
+    ]
+    for row in task_sets:
+        row["vs_stay"] = row["eval/reward"] - stay
+    latency = ", ".join(f"{r['label']} {r['latency_ms_single_task']:.3f} ms" for r in reports)
     return "\n".join(
         (
-            f"Mission {report['mission']} (deterministic actions, C5 safety layer on):",
-            format_table(rows, _LEG_COLUMNS),
-            f"Task set: {task_set}",
-            f"Decision latency: {report['latency_ms_single_task']:.3f} ms for one task, "
-            f"{report['latency_ms_per_task_batched'] * 1e3:.2f} us per task in a batch",
+            f"Mission {first['mission']} (deterministic actions, C5 safety layer on):",
+            format_table(legs, _LEG_COLUMNS),
+            f"Fixed task set ({len(reports)} polic{'y' if len(reports) == 1 else 'ies'} and the "
+            "references on the same tasks, safety layer on; mean per task):",
+            format_table(task_sets, _TASK_SET_COLUMNS),
+            f"Decision latency for one task alone: {latency}",
         )
     )
 

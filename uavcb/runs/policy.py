@@ -89,14 +89,21 @@ def baseline_config(name: str, scenario: Scenario | None = None) -> TrainConfig:
 
 def baseline_like(name: str, reference: TrainConfig) -> DeterministicPolicy:
     """The fixed policy ``name`` on ``reference``'s fixed evaluation task set: its scenario,
-    env (reward, initial weights; the global state stays the baseline's), dtype, device,
+    env (reward, initial weights; the global state and the action mode stay the baseline's, so
+    that LAA and RAA reach their formation whatever mode the run acts in), dtype, device,
     ``eval_tasks`` and ``eval_seed``, so that its outcome compares with the run's ``eval/*``.
     """
     base = baseline_config(name)
+    env = replace(
+        reference.env,
+        global_state=base.env.global_state,
+        action_mode=base.env.action_mode,
+        displacement_range_m=base.env.displacement_range_m,
+    )
     config = replace(
         base,
         scenario=reference.scenario,
-        env=replace(reference.env, global_state=base.env.global_state),
+        env=env,
         dtype=reference.dtype,
         device=reference.device,
         eval_tasks=reference.eval_tasks,
