@@ -192,3 +192,19 @@ def test_torchrl_adapter_in_displacement_mode():
     tensordict.set(("uav", "action"), torch.full((2, 4, 4), 0.5))
     out = env.step(tensordict)
     assert float(out.get(("next", "uav", "info", "total_energy_j")).abs().max()) == 0.0
+
+
+def test_baselines_beside_a_displacement_run_keep_their_own_action_mode():
+    """LAA beside a run acting in +-5 m displacements still flies its whole formation."""
+    from uavcb.runs import baseline_like
+    from uavcb.runs.config import build_config
+
+    run = build_config("hatrpo-ucb-d", overrides=["scenario.num_uavs=4", "eval_tasks=6"])
+    laa = baseline_like("laa", run)
+    assert laa.config.env.action_mode == "absolute"
+    assert laa.config.env.reward == run.env.reward
+    env = laa.make_env(6, seed=run.eval_seed)
+    flown = env.step(laa(env.reset())).info["positions"]
+    free = load_policy("laa", scenario=run.scenario)
+    free_env = free.make_env(6, seed=run.eval_seed)
+    torch.testing.assert_close(flown, free_env.step(free(free_env.reset())).info["positions"])
