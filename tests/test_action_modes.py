@@ -30,10 +30,12 @@ def displacement_env(num_envs: int = 8, **changes) -> UVAAEnv:
     return UVAAEnv(small_scenario(), num_envs=num_envs, seed=3, dtype=torch.float64, config=config)
 
 
-@pytest.mark.parametrize("mode", ["absolute", "displacement"])
-def test_action_map_round_trip(mode):
+@pytest.mark.parametrize(
+    ("mode", "exponent"), [("absolute", 1.0), ("displacement", 1.0), ("displacement", 3.0)]
+)
+def test_action_map_round_trip(mode, exponent):
     scenario = small_scenario()
-    action_map = ActionMap(scenario, mode, displacement_range_m=7.5)
+    action_map = ActionMap(scenario, mode, displacement_range_m=7.5, displacement_exponent=exponent)
     env = UVAAEnv(scenario, num_envs=16, seed=0, dtype=torch.float64)
     start = env.sample_positions(16)
     actions = torch.rand(16, 4, 4, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
@@ -60,6 +62,20 @@ def test_displacement_moves_at_most_the_range_and_stays_in_the_box():
         torch.testing.assert_close(targets, expected)
 
 
+def test_displacement_exponent_is_fine_near_stay_and_reaches_the_range():
+    scenario = small_scenario()
+    cubic = ActionMap(scenario, "displacement", 50.0, 3.0)
+    start = torch.zeros(1, 4, 3, dtype=torch.float64) + torch.tensor([0.0, 0.0, 110.0]).double()
+    offsets = torch.tensor([0.5, 0.55, 0.8, 1.0], dtype=torch.float64)
+    actions = torch.stack(
+        (offsets, offsets.new_full((4,), 0.5), offsets.new_full((4,), 0.5), offsets.new_ones(4)),
+        dim=-1,
+    ).unsqueeze(0)
+    moves = cubic.targets(actions, start)[0][0, :, 0] - start[0, :, 0]
+    expected = torch.tensor([0.0, 50 * 0.1**3, 50 * 0.6**3, 50.0], dtype=torch.float64)
+    torch.testing.assert_close(moves, expected)
+
+
 def test_half_action_is_stay_and_costs_no_energy():
     env = displacement_env()
     env.reset()
@@ -84,6 +100,8 @@ def test_absolute_mode_is_unchanged_paper_map():
         ({"action_mode": "relative"}, "action_mode must be one of"),
         ({"displacement_range_m": 0.0}, "displacement_range_m must be a finite number > 0"),
         ({"displacement_range_m": math.inf}, "displacement_range_m must be a finite number > 0"),
+        ({"displacement_exponent": 0.5}, "displacement_exponent must be >= 1"),
+        ({"displacement_exponent": math.nan}, "displacement_exponent must be a finite number"),
         ({"observation_frame": "uav"}, "observation_frame must be one of"),
         ({"observation": "plain", "observation_frame": "reference"}, "enhanced observation"),
     ],

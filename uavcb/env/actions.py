@@ -6,7 +6,10 @@ Two modes (:attr:`uavcb.env.core.EnvConfig.action_mode`):
   ``[-L/2, L/2]^2 x [H_min, H_max]``; "stay where you are" is expressible only by recovering the
   own position from the observation.
 * ``displacement`` (beyond the paper): ``(x, y, z)`` is a move of at most ``R`` per axis,
-  ``target = clip(start + R (2 a - 1), box)``, so ``a = 0.5`` keeps the UAV where it is.
+  ``target = clip(start + R sign(u) |u|^p, box)`` with ``u = 2 a - 1``, so ``a = 0.5`` keeps the
+  UAV where it is. The exponent ``p >= 1`` (1 = linear) makes the map fine near stay and coarse
+  far from it: with ``R = 50 m`` and ``p = 3`` an action 0.05 from 0.5 moves 5 cm, 0.3 from it
+  moves 11 m, and the whole box stays reachable.
 
 The weight action ``I`` in [0, 1] is the excitation weight in both modes. Every component that
 turns targets into actions (the fixed baselines, the optimisers, the safety layer's action form)
@@ -39,17 +42,23 @@ class ActionMap:
         scenario: the flight box.
         mode: ``"absolute"`` or ``"displacement"``.
         displacement_range_m: the largest move per axis ``R`` [m] of the displacement mode.
+    displacement_exponent: the exponent ``p >= 1`` of the displacement mode's map.
     """
 
     scenario: Scenario
     mode: ActionMode = "absolute"
     displacement_range_m: float = 5.0
+    displacement_exponent: float = 1.0
 
     def __post_init__(self) -> None:
         if self.mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {list(ACTION_MODES)}, got {self.mode!r}")
         if not self.displacement_range_m > 0:
             raise ValueError(f"displacement_range_m must be > 0, got {self.displacement_range_m!r}")
+        if not self.displacement_exponent >= 1:
+            raise ValueError(
+                f"displacement_exponent must be >= 1, got {self.displacement_exponent!r}"
+            )
 
     def _box(self, like: Tensor) -> tuple[Tensor, Tensor]:
         """``([3], [3])`` lower corner and span of the box, dtype and device of ``like``."""
@@ -69,7 +78,8 @@ class ActionMap:
         if self.mode == "absolute":
             return low + span * actions[..., :3], actions[..., 3]
         start = self._start(start)
-        move = self.displacement_range_m * (2.0 * actions[..., :3] - 1.0)
+        u = 2.0 * actions[..., :3] - 1.0
+        move = self.displacement_range_m * u.sign() * u.abs().pow(self.displacement_exponent)
         positions = torch.minimum(torch.maximum(start + move, low), low + span)
         return positions, actions[..., 3]
 
@@ -82,5 +92,7 @@ class ActionMap:
         if self.mode == "absolute":
             scaled = (targets - low) / torch.where(span > 0, span, 1.0)
         else:
-            scaled = (targets - self._start(start)) / (2.0 * self.displacement_range_m) + 0.5
+            fraction = (targets - self._start(start)) / self.displacement_range_m
+            u = fraction.sign() * fraction.abs().clamp(max=1.0).pow(1 / self.displacement_exponent)
+            scaled = (u + 1.0) / 2.0
         return torch.cat((scaled.clamp(0.0, 1.0), weights.unsqueeze(-1).to(scaled)), dim=-1)

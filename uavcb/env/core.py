@@ -70,6 +70,9 @@ class EnvConfig:
     of at most ``displacement_range_m`` per axis, 0.5 = stay), :mod:`uavcb.env.actions`."""
     displacement_range_m: float = 5.0
     """Largest move per axis R [m] of the displacement mode (unused by 'absolute')."""
+    displacement_exponent: float = 1.0
+    """Exponent p >= 1 of the displacement map ``move = R sign(u) |u|^p``, ``u = 2 a - 1``
+    (1 = linear; larger = finer near stay, :mod:`uavcb.env.actions`)."""
     global_state: str = "agent_specific"
     """Critic input: 'agent_specific' (HATRPO-UCB), 'ep' (environment-provided) or 'fp'."""
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -93,7 +96,11 @@ class EnvConfig:
         check_choice(self, "initial_weights", get_args(InitialWeights))
         check_choice(self, "observation_frame", OBSERVATION_FRAMES)
         check_choice(self, "action_mode", ACTION_MODES)
-        check_positive(self, "displacement_range_m")
+        check_positive(self, "displacement_range_m", "displacement_exponent")
+        if self.displacement_exponent < 1:
+            raise ValueError(
+                f"displacement_exponent must be >= 1, got {self.displacement_exponent!r}"
+            )
         if self.observation == "plain" and self.observation_frame != "bs":
             raise ValueError(
                 "observation_frame='reference' applies to the enhanced observation; the plain "
@@ -117,7 +124,12 @@ class EnvConfig:
 
     def action_map(self, scenario: Scenario) -> ActionMap:
         """The map from actions to targets of this config on ``scenario``."""
-        return ActionMap(scenario, cast(ActionMode, self.action_mode), self.displacement_range_m)
+        return ActionMap(
+            scenario,
+            cast(ActionMode, self.action_mode),
+            self.displacement_range_m,
+            self.displacement_exponent,
+        )
 
 
 class Task(NamedTuple):

@@ -99,6 +99,7 @@ def baseline_like(name: str, reference: TrainConfig) -> DeterministicPolicy:
         global_state=base.env.global_state,
         action_mode=base.env.action_mode,
         displacement_range_m=base.env.displacement_range_m,
+        displacement_exponent=base.env.displacement_exponent,
     )
     config = replace(
         base,
