@@ -80,6 +80,7 @@ def test_task_rows_cover_every_seed_and_task(study) -> None:
         ({"position_sync": "half"}, "position_sync must be one of"),
         ({"position_error_std_m": -0.01}, "position_error_std_m must be a finite number >= 0"),
         ({"budget": "huge"}, "budget must be one of"),
+        ({"run_overrides": ("env.reward.energy_scale",)}, "run_overrides must look like"),
     ],
 )
 def test_bad_config_names_the_field(changes, message) -> None:
@@ -105,3 +106,12 @@ def test_hatrpo_ucb_d_starts_at_stay() -> None:
     concentration = config.learner.beta_init_concentration
     std = math.sqrt(0.25 / (concentration + 1))
     assert std < 0.5 * math.sqrt(0.25 / (2 + 2 * math.log(2) + 1))
+
+
+def test_run_overrides_reach_every_variant() -> None:
+    config = VersusStayConfig(
+        variants=("absolute", "ours"), run_overrides=("env.reward.energy_scale=4.0",)
+    )
+    assert [variant.key for variant in config.grid] == ["absolute", "ours"]
+    for variant in config.grid:
+        assert variant.overrides[-1] == "env.reward.energy_scale=4.0"

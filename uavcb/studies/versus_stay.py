@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -157,6 +157,10 @@ class VersusStayConfig:
     """Seeds 0 .. seeds - 1 of every variant."""
     variants: tuple[str, ...] = tuple(variant.key for variant in VARIANTS)
     """Keys of :data:`VARIANTS` to train and compare."""
+    run_overrides: tuple[str, ...] = ()
+    """``key=value`` run-config overrides of every variant, e.g.
+    ``[env.reward.energy_scale=4.0]`` (a reward where moving pays); the baselines are scored
+    with the runs' reward."""
     gap_tasks: int = 12
     """Tasks of the optimality-gap set (the optimality-gap study's first ``gap_tasks``)."""
     gap_task_seed: int = 31415
@@ -182,6 +186,9 @@ class VersusStayConfig:
         check_int(self, "gap_task_seed", minimum=0)
         check_non_negative(self, "position_error_std_m", "tie_tolerance")
         check_choice(self, "position_sync", SYNC_LOOPS)
+        for item in self.run_overrides:
+            if "=" not in item:
+                raise ValueError(f"run_overrides must look like key=value, got {item!r}")
         known = {variant.key for variant in VARIANTS}
         unknown = [key for key in self.variants if key not in known]
         if unknown or not self.variants:
@@ -189,8 +196,12 @@ class VersusStayConfig:
 
     @property
     def grid(self) -> tuple[Variant, ...]:
-        """The chosen variants, in :data:`VARIANTS` order."""
-        return tuple(variant for variant in VARIANTS if variant.key in self.variants)
+        """The chosen variants, in :data:`VARIANTS` order, with :attr:`run_overrides`."""
+        return tuple(
+            replace(variant, overrides=(*variant.overrides, *self.run_overrides))
+            for variant in VARIANTS
+            if variant.key in self.variants
+        )
 
     @property
     def sweep_name(self) -> str:
