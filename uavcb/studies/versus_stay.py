@@ -397,7 +397,8 @@ def versus_stay_study(config: VersusStayConfig, context: StudyContext) -> Versus
     erring = scenario.with_(
         position_error_std_m=config.position_error_std_m, position_sync=config.position_sync
     )
-    objective = BatchObjective(gap_tasks, erring, reference.env)
+    # the decisions are projected onto C5 already (deployed_actions): the objective flies them
+    objective = BatchObjective(gap_tasks, erring, replace(reference.env, enforce_separation=False))
 
     methods: dict[str, tuple[str, list[DeterministicPolicy]]] = {
         label_of(name): ("baseline", [baseline_like(name, reference)]) for name in BASELINES
