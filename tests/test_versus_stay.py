@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import pytest
 import torch
 
@@ -88,24 +86,26 @@ def test_bad_config_names_the_field(changes, message) -> None:
         VersusStayConfig(**changes)
 
 
-def test_hatrpo_ucb_d_starts_at_stay() -> None:
-    """Displacement actions, the safety layer in training and a concentrated Beta: the initial
-    deterministic decision keeps every UAV within centimetres of its start, and the initial
-    exploration spread is a fraction of the paper head's."""
+def test_hatrpo_ucb_d_starts_at_stay_and_explores_far() -> None:
+    """Cubic displacement actions over +-L/2 and the safety layer in training: the initial
+    deterministic decision keeps every UAV within millimetres of its start, while the sampled
+    exploration still reaches moves of metres to tens of metres."""
     spec = get_algorithm("hatrpo-ucb-d")
     assert spec.overrides["env"]["action_mode"] == "displacement"
     config = build_config("hatrpo-ucb-d", overrides=["scenario.num_uavs=4"])
-    assert config.env.enforce_separation and config.env.action_mode == "displacement"
-    env = make_env(config, num_envs=32, seed=0)
+    assert config.env.enforce_separation and config.env.displacement_exponent == 3.0
+    env = make_env(config, num_envs=256, seed=0)
     learner = build_learner(config, env)
     observation = env.reset()
-    actions = learner.act(observation.obs, observation.state, deterministic=True).actions
-    result = env.step(actions)
-    moves = torch.linalg.vector_norm(result.info["positions"] - env.task.start_positions, dim=-1)
-    assert float(moves.max()) < 0.2
-    concentration = config.learner.beta_init_concentration
-    std = math.sqrt(0.25 / (concentration + 1))
-    assert std < 0.5 * math.sqrt(0.25 / (2 + 2 * math.log(2) + 1))
+    start = env.task.start_positions
+    deterministic = learner.act(observation.obs, observation.state, deterministic=True)
+    moves = torch.linalg.vector_norm(
+        env.actions_to_targets(deterministic.actions)[0] - start, dim=-1
+    )
+    assert float(moves.max()) < 0.01
+    sampled = learner.act(observation.obs, observation.state).actions
+    moves = torch.linalg.vector_norm(env.actions_to_targets(sampled)[0] - start, dim=-1)
+    assert float(moves.median()) > 0.5 and float(moves.max()) > 10.0
 
 
 def test_run_overrides_reach_every_variant() -> None:

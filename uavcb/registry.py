@@ -71,16 +71,17 @@ def _entries() -> dict[str, AlgorithmSpec]:
         AlgorithmSpec(
             name="hatrpo-ucb-d",
             label="HATRPO-UCB-D",
-            description="ours: HATRPO-UCB with displacement actions (0.5 = stay, +-5 m), the C5 "
-            "safety layer in training and a warm start near stay (Beta concentration 40)",
+            description="ours: HATRPO-UCB with cubic displacement actions (0.5 = stay, fine near "
+            "it, up to +-L/2) and the C5 safety layer in training",
             learner=HATRPO,
-            config_factory=lambda: HATRPOConfig(policy="beta", beta_init_concentration=40.0),
+            config_factory=lambda: HATRPOConfig(policy="beta"),
             overrides={
                 "env": {
                     "observation": "enhanced",
                     "global_state": "agent_specific",
                     "action_mode": "displacement",
-                    "displacement_range_m": 5.0,
+                    "displacement_range_m": 50.0,
+                    "displacement_exponent": 3.0,
                     "enforce_separation": True,
                 }
             },

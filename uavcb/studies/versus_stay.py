@@ -104,16 +104,16 @@ VARIANTS: tuple[Variant, ...] = (
         overrides=(DISPLACEMENT,),
     ),
     Variant(
+        key="ours-linear",
+        label="HATRPO-UCB-D w/o cubic map (linear +-L/2)",
+        algo="hatrpo-ucb-d",
+        overrides=("env.displacement_exponent=1.0",),
+    ),
+    Variant(
         key="ours-no-safety",
         label="HATRPO-UCB-D w/o safety layer in training",
         algo="hatrpo-ucb-d",
         overrides=("env.enforce_separation=false",),
-    ),
-    Variant(
-        key="ours-paper-init",
-        label="HATRPO-UCB-D w/o warm start",
-        algo="hatrpo-ucb-d",
-        overrides=("learner.beta_init_concentration=null",),
     ),
     Variant(key="ours", label="HATRPO-UCB-D (ours)", algo="hatrpo-ucb-d"),
 )
