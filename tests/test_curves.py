@@ -44,9 +44,9 @@ TINY = LearningConfig(budget="tiny", seeds=SEEDS)
 EXPECTED: dict[str, dict[str, int]] = {
     # study -> {figure stem: methods drawn}
     # + the stay baseline: a reference line in Fig. 5 (eval), a fixed method in Table III
-    "convergence": {"fig5_convergence_eval_reward": 6, "fig5_convergence_train_reward": 5},
-    "energy": {"fig6_energy": 5},
-    "table3": {"table3_intervals": 8, "table3_flight_paths": 8},
+    "convergence": {"fig5_convergence_eval_reward": 7, "fig5_convergence_train_reward": 6},
+    "energy": {"fig6_energy": 6},
+    "table3": {"table3_intervals": 9, "table3_flight_paths": 9},
     "ablation": {
         "fig7a_ablation_reward": 5,
         "fig7b_critic_loss_global_state": 3,
@@ -140,7 +140,7 @@ def test_table3_lists_every_method_beside_the_paper(reproduced: Path) -> None:
     # per BS: rate, energy and the safety layer's three quantities
     per_method = 2 * (2 + len(SAFETY_QUANTITIES))
     assert Counter(row["method"] for row in rows) == {
-        method: per_method for method in (*PAPER_TABLE3, "stay")
+        method: per_method for method in (*PAPER_TABLE3, "stay", "HATRPO-UCB-D")
     }
     by_key = {(r["method"], r["bs"], r["quantity"]): r for r in rows}
     ucb = by_key[("HATRPO-UCB", "2", "energy_j")]
@@ -153,10 +153,12 @@ def test_table3_lists_every_method_beside_the_paper(reproduced: Path) -> None:
         float(stay["mean"]) == 0.0 and float(by_key[("stay", "1", "violated_pairs")]["mean"]) == 0
     )
     assert all(float(by_key[(m, b, "violated_pairs")]["mean"]) == 0 for m, b, _ in by_key)
-    assert len(markdown) == 2 + len(PAPER_TABLE3) + 1
-    assert markdown[-1].startswith("| HATRPO-UCB |") and "10261" in markdown[-1]
+    assert len(markdown) == 2 + len(PAPER_TABLE3) + 2
+    ucb_row = next(line for line in markdown if line.startswith("| HATRPO-UCB |"))
+    assert "10261" in ucb_row
+    assert any(line.startswith("| HATRPO-UCB-D |") for line in markdown)  # no paper value
     paths = _rows(folder / "table3_flight_paths.csv")
-    assert len(paths) == (len(PAPER_TABLE3) + 1) * 3 * 3  # methods (+ stay) x stages x UAVs
+    assert len(paths) == (len(PAPER_TABLE3) + 2) * 3 * 3  # methods (+ stay, ours) x stages x UAVs
     assert {row["stage"] for row in paths} == {"start", "BS 1 formation", "BS 2 formation"}
 
 

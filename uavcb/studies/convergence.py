@@ -1,8 +1,10 @@
 """Paper Fig. 5 (``fig:convergence_performance``) and Fig. 6
-(``fig:optimization_of_energy_consumption``): learning curves of the five learners.
+(``fig:optimization_of_energy_consumption``): learning curves of the five learners, and ours.
 
 Grid: MADDPG, IPPO, MAPPO, HATRPO and HATRPO-UCB with their registry presets (all with the
-enhanced observation, as the paper), every seed of the budget preset.
+enhanced observation and the paper's absolute actions, as the paper), and HATRPO-UCB-D (ours,
+beyond the paper: cubic displacement actions, the safety layer in training), every seed of
+the budget preset.
 
 * ``convergence`` (Fig. 5): the reward versus epoch — on the fixed evaluation task set with
   deterministic actions (``eval/reward``) and of the training batch (``train/reward``,
@@ -25,9 +27,9 @@ __all__ = ["CONVERGENCE", "CONVERGENCE_FIGURES", "ENERGY", "ENERGY_FIGURES", "LE
 
 LEARNERS: tuple[Variant, ...] = tuple(
     Variant(key=algo, label=label_of(algo), algo=algo)
-    for algo in ("maddpg", "ippo", "mappo", "hatrpo", "hatrpo-ucb")
+    for algo in ("maddpg", "ippo", "mappo", "hatrpo", "hatrpo-ucb", "hatrpo-ucb-d")
 )
-"""The five learners of the paper's comparison (the proposed method last, drawn on top)."""
+"""The five learners of the paper's comparison (its proposed method last of them) and ours."""
 
 VARIANTS = LEARNERS
 """The grid of both experiments."""
@@ -63,7 +65,7 @@ ENERGY_FIGURES: tuple[CurveFigure, ...] = (
 
 CONVERGENCE = learning_study(
     name="convergence",
-    description="paper Fig. 5: reward vs epoch of the five learners",
+    description="paper Fig. 5: reward vs epoch of the five learners and HATRPO-UCB-D",
     variants=VARIANTS,
     figures=CONVERGENCE_FIGURES,
 )

@@ -4,8 +4,8 @@ Per trained run, :func:`uavcb.evaluate.evaluate_run` flies the calibrated two-BS
 (:data:`uavcb.env.missions.PAPER_MISSION`): the swarm beamforms to the far BS 1 from a seeded
 start, then flies from that formation to serve the nearer BS 2. Per BS we report the rate
 [bit/s] and the flight energy of the swarm [J] — mean over seeds with a 95 % bootstrap interval
-(and the IQM in the CSV) — for the five learners, beside the fixed baselines LAA, RAA and stay
-(deterministic: one value) and beside the paper's numbers (:data:`PAPER_TABLE3`). Every
+(and the IQM in the CSV) — for the five learners and ours, beside the fixed baselines LAA, RAA
+and stay (deterministic: one value) and beside the paper's numbers (:data:`PAPER_TABLE3`). Every
 decision is flown through the C5 safety layer (:mod:`uavcb.env.safety`); the CSV also gives per
 BS the violating pairs of the decision and of the flown formation and the energy the layer
 added (:data:`SAFETY_QUANTITIES`). The flight paths of the mission (the paper's Appendix B) are
