@@ -16,6 +16,7 @@ from torch import Tensor
 from uavcb.algos.base import Learner
 from uavcb.env.actions import ActionMap
 from uavcb.env.core import EnvConfig, Observation, Task, UVAAEnv
+from uavcb.env.safety import separate_actions
 from uavcb.registry import ALGORITHMS
 from uavcb.runs.config import TrainConfig, build_config, build_learner, load_config, make_env
 from uavcb.runs.store import CHECKPOINT, load_checkpoint
@@ -58,16 +59,20 @@ class DeterministicPolicy:
         """Actions ``[B, N, 4]`` in [0, 1] for observations ``([B, N, O], [B, N, S])``."""
         return self.learner.act(observation.obs, observation.state, deterministic=True).actions
 
-    def absolute_actions(self, tasks: Task) -> Tensor:
+    def absolute_actions(self, tasks: Task, *, deployed: bool = False) -> Tensor:
         """``[T, N, 4]`` float64 absolute actions (the decided targets mapped onto the flight
         box, paper Eq. 11, and the weights) of this policy's deterministic decisions on the T
-        ``tasks``, taken in its own env (observation, action mode, dtype), before any safety
-        layer: the common decision variables of policies and optimisers
-        (:class:`~uavcb.baselines.search.BatchObjective`)."""
+        ``tasks``, taken in its own env (observation, action mode, dtype): the common decision
+        variables of policies and optimisers (:class:`~uavcb.baselines.search.BatchObjective`).
+        ``deployed`` projects them onto C5 (:func:`~uavcb.env.safety.separate_actions`, the
+        config's safety settings); else they are the decisions before any safety layer."""
         env = self.make_env(tasks.start_positions.shape[0], seed=self.config.eval_seed)
         targets, weights = env.actions_to_targets(self(env.reset(task=tasks)).clamp(0.0, 1.0))
         absolute = ActionMap(self.config.scenario)
-        return absolute.actions(targets.double().cpu(), weights.double().cpu())
+        actions = absolute.actions(targets.double().cpu(), weights.double().cpu())
+        if deployed:
+            return separate_actions(actions, self.config.scenario, self.config.env.safety)
+        return actions
 
     def make_env(self, num_envs: int, seed: int, *, deployed: bool = True) -> UVAAEnv:
         """An env of ``num_envs`` tasks in which this policy acts: ``deployed`` with the C5

@@ -43,7 +43,6 @@ from uavcb.baselines.search import (
     start_actions,
 )
 from uavcb.env.core import Task
-from uavcb.env.safety import separate_actions
 from uavcb.physics.position import SYNC_LOOPS
 from uavcb.plotting import (
     Rows,
@@ -173,9 +172,7 @@ def _policy_actions(name: str, scenario: Scenario, tasks: Task) -> Array:
             f"run {name} has num_uavs={policy.config.scenario.num_uavs}, the study "
             f"{scenario.num_uavs}; choose the matching --preset"
         )
-    decided = policy.absolute_actions(tasks)
-    actions = separate_actions(decided, policy.config.scenario, policy.config.env.safety)
-    return actions.flatten(start_dim=-2).numpy()
+    return policy.absolute_actions(tasks, deployed=True).flatten(start_dim=-2).numpy()
 
 
 def position_error_study(config: PositionErrorConfig, progress: bool = False) -> PositionErrorStudy:

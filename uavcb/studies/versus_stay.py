@@ -41,7 +41,6 @@ from numpy.typing import NDArray
 
 from uavcb.baselines.search import BatchObjective, GlobalSearchConfig, global_search
 from uavcb.env.core import Task
-from uavcb.env.safety import separate_actions
 from uavcb.evaluate import decision_latency_ms
 from uavcb.physics.position import SYNC_LOOPS
 from uavcb.plotting import palette_for, plot_interval_estimates, save_table_csv
@@ -243,10 +242,6 @@ class Deployed:
     """Deterministic decision time per task in a batch [us] (mean over seeds)."""
 
 
-def _stack(rows: Sequence[Mapping[str, Array]], key: str) -> Array:
-    return np.stack([row[key] for row in rows])
-
-
 def deploy(policies: Sequence[DeterministicPolicy], tasks: Task, repeats: int) -> Deployed:
     """Every policy (one per seed) on ``tasks``, deterministic and through the safety layer."""
     outcomes: list[dict[str, Array]] = []
@@ -262,22 +257,8 @@ def deploy(policies: Sequence[DeterministicPolicy], tasks: Task, repeats: int) -
         }
         outcomes.append({key: value.double().cpu().numpy() for key, value in info.items()})
         latencies.append(decision_latency_ms(policy, env, repeats)["latency_ms_per_task_batched"])
-    return Deployed(
-        reward=_stack(outcomes, "reward"),
-        violations_decided=_stack(outcomes, "violations_decided"),
-        violated_pairs=_stack(outcomes, "violated_pairs"),
-        energy_j=_stack(outcomes, "energy_j"),
-        latency_us=1e3 * float(np.mean(latencies)),
-    )
-
-
-def deployed_actions(policy: DeterministicPolicy, tasks: Task) -> Array:
-    """``[T, 4N]`` the policy's absolute actions on ``tasks`` after the safety layer (the
-    decision variables of :class:`~uavcb.baselines.search.BatchObjective`)."""
-    safe = separate_actions(
-        policy.absolute_actions(tasks), policy.config.scenario, policy.config.env.safety
-    )
-    return safe.flatten(start_dim=-2).numpy()
+    stacked = {key: np.stack([outcome[key] for outcome in outcomes]) for key in outcomes[0]}
+    return Deployed(**stacked, latency_us=1e3 * float(np.mean(latencies)))
 
 
 @dataclass(frozen=True)
@@ -287,7 +268,8 @@ class VersusStayStudy:
     config: VersusStayConfig
     """The study's config."""
     rows: list[Row]
-    """One row per method (:func:`method_rows`)."""
+    """One row per method (reward, its difference to stay's, share of tasks, violations,
+    energy, the percentage of the robust reference, latency, targets met)."""
     tasks: list[Row]
     """Every seed of every method on every task of both sets."""
     learning: LearningResult
@@ -413,7 +395,10 @@ def versus_stay_study(config: VersusStayConfig, context: StudyContext) -> Versus
         for label, (_, policies) in methods.items()
     }
     decisions = {
-        label: [deployed_actions(policy, gap_tasks) for policy in policies]
+        label: [
+            policy.absolute_actions(gap_tasks, deployed=True).flatten(start_dim=-2).numpy()
+            for policy in policies
+        ]
         for label, (_, policies) in methods.items()
     }
     index = np.arange(config.gap_tasks)
