@@ -43,7 +43,7 @@ from uavcb.baselines.search import BatchObjective, GlobalSearchConfig, global_se
 from uavcb.env.core import Task
 from uavcb.evaluate import decision_latency_ms
 from uavcb.physics.position import SYNC_LOOPS
-from uavcb.plotting import palette_for, plot_interval_estimates, save_table_csv
+from uavcb.plotting import FORMATION_GREYS, palette_for, plot_interval_estimates, save_table_csv
 from uavcb.registry import label_of
 from uavcb.runs import DeterministicPolicy, baseline_like, load_config, load_policy
 from uavcb.runs.config import TrainConfig
@@ -468,10 +468,10 @@ def reference_tasks(reference: TrainConfig) -> Task:
 def _interval_rows(rows: Sequence[Row], config: VersusStayConfig) -> list[Row]:
     sigma = f"{config.position_error_std_m * 100:g} cm"
     panels = (
-        ("reward_vs_stay", "Reward per agent over stay (evaluation tasks)"),
+        ("reward_vs_stay", "Reward per agent over stay\n(evaluation tasks)"),
         (
             "robust_pct",
-            f"% of the robust global reference (sigma = {sigma}, {config.position_sync})",
+            f"% of the robust global reference\n(sigma {sigma}, {config.position_sync} loop)",
         ),
     )
     return [
@@ -495,14 +495,13 @@ def _write(study: VersusStayStudy, out_dir: Path) -> list[Path]:
         return written
     written.append(save_table_csv(study.rows, out_dir / "versus_stay.csv"))
     written.append(save_table_csv(study.tasks, out_dir / "versus_stay_tasks.csv"))
-    methods = [str(row["method"]) for row in study.rows]
+    learned = [str(row["method"]) for row in study.rows if row["kind"] == "learned"]
     written.extend(
         plot_interval_estimates(
             _interval_rows(study.rows, study.config),
             out_dir / "versus_stay_intervals.png",
-            title="Deployed decisions (deterministic, C5 safety layer on): mean over seeds and "
-            "tasks, 95 % bootstrap CI",
-            colors=palette_for(methods),
+            title="Deployed decisions (C5 safety layer on)\nmean over seeds and tasks, 95 % CI",
+            colors={**palette_for(learned), **FORMATION_GREYS},
         )
     )
     return written
