@@ -115,3 +115,13 @@ def test_run_overrides_reach_every_variant() -> None:
     assert [variant.key for variant in config.grid] == ["absolute", "ours"]
     for variant in config.grid:
         assert variant.overrides[-1] == "env.reward.energy_scale=4.0"
+
+
+def test_reward_terms_add_up_to_the_difference_to_stay(study) -> None:
+    """With no violation flown, the weighted terms' differences sum to the reward's."""
+    from uavcb.studies.versus_stay import TERMS
+
+    for row in study.rows[:-1]:
+        total = sum(row[f"vs_stay_{name}"] for name in TERMS)
+        assert total == pytest.approx(row["reward_vs_stay"], abs=1e-4), row["method"]
+    assert all(study.rows[0][f"vs_stay_{name}"] == 0.0 for name in TERMS)

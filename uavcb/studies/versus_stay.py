@@ -37,6 +37,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+import torch
 from numpy.typing import NDArray
 
 from uavcb.baselines.search import BatchObjective, GlobalSearchConfig, global_search
@@ -118,6 +119,9 @@ VARIANTS: tuple[Variant, ...] = (
 )
 """The paper's method as published, the action mode and observation readings one at a time,
 and the method of our own with each of its parts removed (last: the full method)."""
+
+TERMS: tuple[str, ...] = ("transmission", "height", "energy", "to_bs", "cohesion")
+"""The weighted reward terms whose differences to stay's the rows give (``vs_stay_<term>``)."""
 
 OURS = "ours"
 """The key of the method of our own."""
@@ -238,6 +242,9 @@ class Deployed:
     """Violating pairs of the flown formations (after it)."""
     energy_j: Array
     """Flight energy of the swarm [J]."""
+    terms: Array
+    """``[S, K, 5]`` the weighted reward terms (transmission, height, energy, U2B, U2U; mean
+    over agents, paper Eq. 14)."""
     latency_us: float
     """Deterministic decision time per task in a batch [us] (mean over seeds)."""
 
@@ -249,11 +256,20 @@ def deploy(policies: Sequence[DeterministicPolicy], tasks: Task, repeats: int) -
     for policy in policies:
         env = policy.make_env(tasks.start_positions.shape[0], seed=policy.config.eval_seed)
         result = env.step(policy(env.reset(task=tasks)))
+        weights = torch.tensor(policy.config.env.reward.weights, dtype=torch.float64)
+        terms = torch.stack(
+            [
+                result.info[f"reward/{name}"].double().reshape(len(result.reward), -1).mean(-1)
+                for name in TERMS
+            ],
+            dim=-1,
+        )
         info = {
             "reward": result.reward.mean(dim=-1),
             "violations_decided": result.info["violated_pairs_decided"],
             "violated_pairs": result.info["violated_pairs"],
             "energy_j": result.info["total_energy_j"],
+            "terms": terms * weights,
         }
         outcomes.append({key: value.double().cpu().numpy() for key, value in info.items()})
         latencies.append(decision_latency_ms(policy, env, repeats)["latency_ms_per_task_batched"])
@@ -321,6 +337,10 @@ def _method_row(
         "violations_decided": float(deployed.violations_decided.mean()),
         "violated_pairs": float(deployed.violated_pairs.mean()),
         "energy_kj": float(deployed.energy_j.mean() / 1e3),
+        **{
+            f"vs_stay_{name}": float((deployed.terms[..., k] - stay.terms[0, :, k]).mean())
+            for k, name in enumerate(TERMS)
+        },
         **_interval(expected, "expected_reward"),
         **robust_pct,
         "latency_us_per_task": deployed.latency_us,
