@@ -1,4 +1,5 @@
-"""Environment throughput: task-steps per second of reset + step, one CPU thread by default.
+"""Environment throughput: task-steps per second of reset + step, one CPU thread by default
+(per CPU-second of the thread on CPU with one thread, so a busy machine does not lower it).
 
 Prints the headline (B = 4096, N = 16, float32), B and N scaling rows, then, in the same run,
 the ways in from other libraries beside the core env: the native TorchRL env (B = 4096; the
@@ -34,17 +35,21 @@ def _actions(num_envs: int, num_uavs: int, device: str, dtype: torch.dtype) -> t
 
 
 def _timed(play: Callable[[], object], device: str, repeats: int) -> float:
-    """Seconds of ``repeats`` calls of ``play`` after two warm-up calls."""
+    """Seconds of ``repeats`` calls of ``play`` after two warm-up calls: wall time on CUDA,
+    this thread's CPU time on CPU (one torch thread: CPU-seconds, which other processes on
+    the machine do not inflate)."""
     for _ in range(2):
         play()
-    if device.startswith("cuda"):
+    cuda = device.startswith("cuda")
+    clock = time.perf_counter if cuda or torch.get_num_threads() > 1 else time.thread_time
+    if cuda:
         torch.cuda.synchronize()
-    start = time.perf_counter()
+    start = clock()
     for _ in range(repeats):
         play()
-    if device.startswith("cuda"):
+    if cuda:
         torch.cuda.synchronize()
-    return time.perf_counter() - start
+    return clock() - start
 
 
 def batched_throughput(
