@@ -1,4 +1,5 @@
-"""Training throughput: wall time per epoch split into rollout / actor update / critic update,
+"""Training throughput: time per epoch split into rollout / actor update / critic update (CPU
+time of the thread on CPU with one thread, :func:`roofline.clock`; wall time otherwise),
 the projected time of the paper-scale run (2000 epochs x 200 episodes, N = 16), and the update's
 matmul FLOPs against a batched matmul's FLOP rate measured in the same run (the roofline ratio:
 measured time / time at that rate; 1 = arithmetic-bound).
@@ -11,10 +12,9 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 
 import torch
-from roofline import count_flops, matmul_flops_per_s
+from roofline import clock, count_flops, matmul_flops_per_s
 
 from uavcb.algos.base import Rollout, collect_rollout
 from uavcb.runs import build_config, build_learner, make_env
@@ -35,19 +35,27 @@ class Timed:
         return collect_rollout(self.env, self.learner)[0]
 
     def epoch(self, record: bool) -> None:
-        tick = time.perf_counter()
+        now = clock(self.config.device)
+        tick = now()
         rollout = self.collect()
-        rollout_s = time.perf_counter() - tick
+        rollout_s = now() - tick
         stats = self.learner.update(rollout)
         if self.config.device.startswith("cuda"):
             torch.cuda.synchronize()
+        total = now() - tick
         if record:
+            # the learner times its actor and critic parts by the wall clock: their shares of
+            # the update apportion the update's time of this benchmark's clock
+            actor = stats.get("timers/actor_update_s", 0.0)
+            critic = stats.get("timers/critic_update_s", 0.0)
+            update = total - rollout_s
+            share = actor / (actor + critic) if actor + critic > 0 else 0.0
             self.rows.append(
                 {
                     "rollout": rollout_s,
-                    "actor": stats.get("timers/actor_update_s", 0.0),
-                    "critic": stats.get("timers/critic_update_s", 0.0),
-                    "total": time.perf_counter() - tick,
+                    "actor": share * update,
+                    "critic": (1.0 - share) * update,
+                    "total": total,
                 }
             )
 

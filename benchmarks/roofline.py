@@ -13,7 +13,16 @@ from collections.abc import Callable
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-__all__ = ["median_seconds", "matmul_flops_per_s", "copy_bytes_per_s", "count_flops"]
+__all__ = ["clock", "median_seconds", "matmul_flops_per_s", "copy_bytes_per_s", "count_flops"]
+
+
+def clock(device: torch.device | str = "cpu") -> Callable[[], float]:
+    """The timer of a benchmark on ``device``: this thread's CPU time on CPU with one torch
+    thread (CPU-seconds, which other processes on a busy machine do not inflate), wall time
+    otherwise."""
+    if torch.device(device).type == "cpu" and torch.get_num_threads() == 1:
+        return time.thread_time
+    return time.perf_counter
 
 
 def _synchronize(device: torch.device) -> None:
@@ -22,16 +31,18 @@ def _synchronize(device: torch.device) -> None:
 
 
 def median_seconds(work: Callable[[], object], device: torch.device, repeats: int = 20) -> float:
-    """Median wall time of ``work()`` over ``repeats`` calls after two warm-up calls [s]."""
+    """Median time (:func:`clock`) of ``work()`` over ``repeats`` calls after two warm-up
+    calls [s]."""
+    now = clock(device)
     for _ in range(2):
         work()
     times = []
     for _ in range(repeats):
         _synchronize(device)
-        start = time.perf_counter()
+        start = now()
         work()
         _synchronize(device)
-        times.append(time.perf_counter() - start)
+        times.append(now() - start)
     return sorted(times)[len(times) // 2]
 
 
