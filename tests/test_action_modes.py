@@ -226,3 +226,16 @@ def test_baselines_beside_a_displacement_run_keep_their_own_action_mode():
     free = load_policy("laa", scenario=run.scenario)
     free_env = free.make_env(6, seed=run.eval_seed)
     torch.testing.assert_close(flown, free_env.step(free(free_env.reset())).info["positions"])
+
+
+def test_weight_exponent_maps_the_weight_action_and_back():
+    scenario = small_scenario()
+    cubic = ActionMap(scenario, weight_exponent=3.0)
+    actions = torch.full((1, 4, 4), 0.5, dtype=torch.float64)
+    actions[..., 3] = torch.tensor([0.0, 0.5, 0.9, 1.0], dtype=torch.float64)
+    _, weights = cubic.targets(actions)
+    expected = 1.0 - (1.0 - actions[..., 3]) ** 3
+    torch.testing.assert_close(weights, expected)
+    torch.testing.assert_close(cubic.actions(cubic.targets(actions)[0], weights), actions)
+    with pytest.raises(ValueError, match="weight_exponent must be >= 1"):
+        EnvConfig(weight_exponent=0.9)

@@ -70,6 +70,9 @@ class EnvConfig:
     of at most ``displacement_range_m`` per axis, 0.5 = stay), :mod:`uavcb.env.actions`."""
     displacement_range_m: float = 5.0
     """Largest move per axis R [m] of the displacement mode (unused by 'absolute')."""
+    weight_exponent: float = 1.0
+    """Exponent q >= 1 of the weight map ``I = 1 - (1 - w)^q`` (1 = the paper's I = w; larger =
+    full excitation the broad top of the map, :mod:`uavcb.env.actions`)."""
     displacement_exponent: float = 1.0
     """Exponent p >= 1 of the displacement map ``move = R sign(u) |u|^p``, ``u = 2 a - 1``
     (1 = linear; larger = finer near stay, :mod:`uavcb.env.actions`)."""
@@ -96,11 +99,10 @@ class EnvConfig:
         check_choice(self, "initial_weights", get_args(InitialWeights))
         check_choice(self, "observation_frame", OBSERVATION_FRAMES)
         check_choice(self, "action_mode", ACTION_MODES)
-        check_positive(self, "displacement_range_m", "displacement_exponent")
-        if self.displacement_exponent < 1:
-            raise ValueError(
-                f"displacement_exponent must be >= 1, got {self.displacement_exponent!r}"
-            )
+        check_positive(self, "displacement_range_m", "displacement_exponent", "weight_exponent")
+        for name in ("displacement_exponent", "weight_exponent"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
         if self.observation == "plain" and self.observation_frame != "bs":
             raise ValueError(
                 "observation_frame='reference' applies to the enhanced observation; the plain "
@@ -129,6 +131,7 @@ class EnvConfig:
             cast(ActionMode, self.action_mode),
             self.displacement_range_m,
             self.displacement_exponent,
+            self.weight_exponent,
         )
 
 

@@ -105,6 +105,7 @@ def baseline_like(name: str, reference: TrainConfig) -> DeterministicPolicy:
         action_mode=base.env.action_mode,
         displacement_range_m=base.env.displacement_range_m,
         displacement_exponent=base.env.displacement_exponent,
+        weight_exponent=base.env.weight_exponent,
     )
     config = replace(
         base,
