@@ -72,7 +72,8 @@ def _entries() -> dict[str, AlgorithmSpec]:
             name="hatrpo-ucb-d",
             label="HATRPO-UCB-D",
             description="ours: HATRPO-UCB with cubic displacement actions (0.5 = stay, fine near "
-            "it, up to +-L/2) and the C5 safety layer in training",
+            "it, up to +-L/2), cubic weights (full excitation the broad top) and the C5 safety "
+            "layer in training",
             learner=HATRPO,
             config_factory=lambda: HATRPOConfig(policy="beta"),
             overrides={
@@ -82,6 +83,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
                     "action_mode": "displacement",
                     "displacement_range_m": 50.0,
                     "displacement_exponent": 3.0,
+                    "weight_exponent": 3.0,
                     "enforce_separation": True,
                 }
             },

@@ -110,6 +110,12 @@ VARIANTS: tuple[Variant, ...] = (
         overrides=("env.displacement_exponent=1.0",),
     ),
     Variant(
+        key="ours-paper-weights",
+        label="HATRPO-UCB-D w/o weight map (I = w)",
+        algo="hatrpo-ucb-d",
+        overrides=("env.weight_exponent=1.0",),
+    ),
+    Variant(
         key="ours-no-safety",
         label="HATRPO-UCB-D w/o safety layer in training",
         algo="hatrpo-ucb-d",
