@@ -295,6 +295,25 @@ def test_config_of_an_older_version_loads_with_renamed_keys(
     assert load_learner(run_copy)[0] == config
 
 
+def test_a_config_saved_before_a_key_existed_loads_with_the_behaviour_it_ran_with(
+    tmp_path: Path,
+) -> None:
+    """HATRPO-UCB-D's registry sets ``env.weight_exponent = 3``; a run saved before the key
+    existed ran with I = w, so it loads with 1 (not the registry's 3), and a sweep would not
+    mistake it for a run of today's entry. A run that saved the key keeps it."""
+    config = build_config("hatrpo-ucb-d", None, ["scenario.num_uavs=3", f"runs_dir={tmp_path}"])
+    assert config.env.weight_exponent == 3.0
+    path = tmp_path / "config.yaml"
+    path.write_text(config_to_yaml(config))
+    assert load_config(path) == config
+    text = path.read_text()
+    assert text.count("weight_exponent: 3.0") == 1
+    path.write_text(text.replace("  weight_exponent: 3.0\n", ""))
+    older = load_config(path)
+    assert older.env.weight_exponent == 1.0
+    assert older == replace(config, env=replace(config.env, weight_exponent=1.0))
+
+
 def test_load_learner_restores_the_trained_policy(finished_run: Path) -> None:
     config, learner = load_learner(finished_run)
     checkpoint = torch.load(finished_run / "checkpoints" / "latest.pt", weights_only=False)

@@ -137,11 +137,31 @@ algorithm: a saved config without the key ran with this value (MADDPG's critics 
 before bf16 became the default in 0.2.0)."""
 
 
-def _migrated(raw: Any) -> Any:
-    """A saved config with the keys of :data:`RENAMED_KEYS` moved to their new names and the
-    keys of :data:`OLD_DEFAULTS` it lacks set to what the run used."""
-    for key, value in OLD_DEFAULTS.get(str(OmegaConf.select(raw, "algo")), {}).items():
-        if OmegaConf.select(raw, key, default=None) is None:
+ADDED_KEYS: dict[str, Any] = {
+    "env.observation_frame": "bs",
+    "env.action_mode": "absolute",
+    "env.displacement_range_m": 5.0,
+    "env.displacement_exponent": 1.0,
+    "env.weight_exponent": 1.0,
+    "learner.beta_init_concentration": None,
+}
+"""Keys added in 0.2.0 after run dirs had been written, with the value that reproduces what a
+run saved without them did (for every algorithm that has the key: a registry entry's own
+value, e.g. HATRPO-UCB-D's ``env.weight_exponent = 3``, applies to runs that saved it only)."""
+
+
+def _migrated(raw: Any, schema: Any) -> Any:
+    """A saved config with the keys of :data:`RENAMED_KEYS` moved to their new names, and the
+    keys of :data:`OLD_DEFAULTS` and :data:`ADDED_KEYS` it lacks (and ``schema`` has) set to
+    what the run used."""
+    missing = object()
+    added = {
+        key: value
+        for key, value in ADDED_KEYS.items()
+        if OmegaConf.select(schema, key, default=missing) is not missing
+    }
+    for key, value in {**added, **OLD_DEFAULTS.get(str(OmegaConf.select(raw, "algo")), {})}.items():
+        if OmegaConf.select(raw, key, default=missing) is missing:
             OmegaConf.update(raw, key, value, force_add=True)
     for old, new in RENAMED_KEYS.items():
         value = OmegaConf.select(raw, old, default=None)
@@ -309,7 +329,8 @@ def load_config(path: Path) -> TrainConfig:
     except KeyError as error:
         raise ConfigError(where + str(error.args[0])) from error
     try:
-        node = OmegaConf.merge(_schema(spec), _migrated(raw))
+        schema = _schema(spec)
+        node = OmegaConf.merge(schema, _migrated(raw, schema))
     except OmegaConfBaseException as error:
         raise ConfigError(where + one_line(error)) from error
     return _to_config(node, where)
