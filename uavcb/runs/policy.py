@@ -94,18 +94,18 @@ def baseline_config(name: str, scenario: Scenario | None = None) -> TrainConfig:
 
 def baseline_like(name: str, reference: TrainConfig) -> DeterministicPolicy:
     """The fixed policy ``name`` on ``reference``'s fixed evaluation task set: its scenario,
-    env (reward, initial weights; the global state and the action mode stay the baseline's, so
-    that LAA and RAA reach their formation whatever mode the run acts in), dtype, device,
-    ``eval_tasks`` and ``eval_seed``, so that its outcome compares with the run's ``eval/*``.
+    the env settings that score and draw the tasks (reward, initial weights, safety layer),
+    dtype, device, ``eval_tasks`` and ``eval_seed``, so that its outcome compares with the run's
+    ``eval/*``. Everything about how it acts (global state, action mode and maps) stays the
+    baseline's, so that LAA and RAA reach their formation whatever mode the run acts in.
     """
     base = baseline_config(name)
     env = replace(
-        reference.env,
-        global_state=base.env.global_state,
-        action_mode=base.env.action_mode,
-        displacement_range_m=base.env.displacement_range_m,
-        displacement_exponent=base.env.displacement_exponent,
-        weight_exponent=base.env.weight_exponent,
+        base.env,
+        reward=reference.env.reward,
+        initial_weights=reference.env.initial_weights,
+        enforce_separation=reference.env.enforce_separation,
+        safety=reference.env.safety,
     )
     config = replace(
         base,

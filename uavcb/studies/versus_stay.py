@@ -47,7 +47,7 @@ from uavcb.physics.position import SYNC_LOOPS
 from uavcb.plotting import FORMATION_GREYS, palette_for, plot_interval_estimates, save_table_csv
 from uavcb.registry import label_of
 from uavcb.runs import DeterministicPolicy, baseline_like, load_config, load_policy
-from uavcb.runs.config import TrainConfig
+from uavcb.runs.config import TrainConfig, make_env
 from uavcb.scenario import Scenario
 from uavcb.studies.base import Study, StudyContext
 from uavcb.studies.curves import (
@@ -485,9 +485,9 @@ def versus_stay_study(config: VersusStayConfig, context: StudyContext) -> Versus
 
 
 def reference_tasks(reference: TrainConfig) -> Task:
-    """The runs' fixed evaluation task set (``eval_tasks`` tasks from ``eval_seed``)."""
-    policy = baseline_like("stay", reference)
-    return policy.make_env(reference.eval_tasks, seed=reference.eval_seed).sample_tasks()
+    """The runs' fixed evaluation task set (``eval_tasks`` tasks from ``eval_seed``, as the
+    training loop draws it)."""
+    return make_env(reference, reference.eval_tasks, seed=reference.eval_seed).sample_tasks()
 
 
 # ----------------------------------------------------------------------------- outputs
