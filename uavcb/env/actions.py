@@ -38,14 +38,14 @@ ACTION_MODES: tuple[ActionMode, ...] = ("absolute", "displacement")
 
 @dataclass(frozen=True)
 class ActionMap:
-    """The affine map between actions in [0, 1] and targets in the flight box.
+    """The map between actions in [0, 1] and targets in the flight box (module docstring).
 
     Args:
         scenario: the flight box.
         mode: ``"absolute"`` or ``"displacement"``.
         displacement_range_m: the largest move per axis ``R`` [m] of the displacement mode.
-    displacement_exponent: the exponent ``p >= 1`` of the displacement mode's map.
-    weight_exponent: the exponent ``q >= 1`` of the weight map.
+        displacement_exponent: the exponent ``p >= 1`` of the displacement mode's map.
+        weight_exponent: the exponent ``q >= 1`` of the weight map.
     """
 
     scenario: Scenario

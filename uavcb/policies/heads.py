@@ -178,10 +178,15 @@ class BetaHead(DistributionHead):
         """Two raw outputs (alpha, beta) per action dimension."""
         return 2 * self.act_dim
 
+    def _shifted(self, raw: Tensor) -> Tensor:
+        """``raw + c``; the paper's head (c = 0) skips the add, which would run on every
+        Fisher-vector product of the trust-region step."""
+        return raw if self.offset == 0.0 else raw + self.offset
+
     def forward(self, raw: Tensor) -> Tensor:
         """``softplus(raw + c) + 1`` reshaped to ``[batch, n_agents, act_dim, 2]`` = (alpha,
         beta)."""
-        return F.softplus(raw.unflatten(-1, (self.act_dim, 2)) + self.offset) + 1.0
+        return F.softplus(self._shifted(raw.unflatten(-1, (self.act_dim, 2)))) + 1.0
 
     def agent_forward(self, raw: Tensor, own: Sequence[Tensor]) -> Tensor:
         """As :meth:`forward` (the Beta head has no parameters of its own)."""
@@ -191,13 +196,13 @@ class BetaHead(DistributionHead):
         self, raw: Tensor, params: Tensor, raw_tangent: Tensor, own_tangent: Sequence[Tensor]
     ) -> Tensor:
         """``sigmoid(raw + c) * raw_tangent``: softplus' derivative, element by element."""
-        return (torch.sigmoid(raw + self.offset) * raw_tangent).unflatten(-1, (self.act_dim, 2))
+        return (torch.sigmoid(self._shifted(raw)) * raw_tangent).unflatten(-1, (self.act_dim, 2))
 
     def agent_vjp(
         self, raw: Tensor, params: Tensor, cotangent: Tensor
     ) -> tuple[Tensor, list[Tensor]]:
         """``sigmoid(raw + c) * cotangent`` and no head parameters."""
-        return torch.sigmoid(raw + self.offset) * cotangent.flatten(-2), []
+        return torch.sigmoid(self._shifted(raw)) * cotangent.flatten(-2), []
 
     def log_prob(self, params: Tensor, actions: Tensor) -> Tensor:
         """``sum_d (alpha-1) log x + (beta-1) log(1-x) - log B(alpha, beta)``, ``x`` clamped."""
