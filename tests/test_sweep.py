@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import os
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -135,6 +137,33 @@ def test_a_cell_locked_by_another_sweep_is_not_trained_twice(tmp_path: Path) -> 
     )
     assert not (tmp_path / "s" / cell.name).exists()
     assert run_cell(cell, str(tmp_path / "s")).outcome == "trained"  # the lock is released
+
+
+def test_a_sweep_waits_for_a_busy_cell_after_its_other_cells(tmp_path: Path) -> None:
+    """A cell another sweep holds is left for last and waited for, not reported failed."""
+    busy_cell, free_cell = _cells(("ippo", 0), ("ippo", 1))
+    locked = threading.Event()
+    released_at: list[float] = []
+
+    def other_sweep() -> None:  # holds the busy cell until this sweep has trained the free one
+        with cell_lock(tmp_path / "s", busy_cell.name):
+            locked.set()
+            free_summary = tmp_path / "s" / free_cell.name / "summary.json"
+            deadline = time.time() + 120
+            while not _finished(free_summary.parent) and time.time() < deadline:
+                time.sleep(0.05)
+            released_at.append(time.time())
+
+    holder = threading.Thread(target=other_sweep)
+    holder.start()
+    assert locked.wait(timeout=10)
+    sweep = Sweep("s", (busy_cell, free_cell))
+    report = run_sweep(sweep, tmp_path, Execution(backend="serial"), progress=False)
+    holder.join()
+    assert [result.outcome for result in report.results] == ["trained", "trained"]
+    assert _finished(tmp_path / "s" / busy_cell.name)
+    summary = tmp_path / "s" / busy_cell.name / "summary.json"
+    assert summary.stat().st_mtime >= released_at[0]  # trained only once the lock was free
 
 
 def test_local_backend_runs_cells_in_worker_processes(tmp_path: Path) -> None:

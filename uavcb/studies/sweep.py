@@ -13,7 +13,9 @@ is an ordinary training run (:func:`uavcb.runs.build_config` + :func:`uavcb.runs
 So an interrupted sweep resumes where it stopped. A failing cell (bad override, a crash in the
 run) is reported as ``<cell name>: <one-line error>`` and does not stop the other cells. A cell
 runs under an exclusive lock (:func:`cell_lock`), so two sweeps sharing a runs folder never
-train the same run at once (the second reports the cell busy).
+train the same run at once: a sweep that finds a cell busy goes on with its other cells and
+waits for the busy ones at the end (then skips them, finished, or trains them if the other
+process died), so its outputs never lack a cell another sweep was still training.
 
 Backends (:data:`BACKENDS`):
 
@@ -362,15 +364,16 @@ class CellBusy(RuntimeError):
 
 
 @contextmanager
-def cell_lock(sweep_dir: Path, name: str) -> Iterator[None]:
+def cell_lock(sweep_dir: Path, name: str, wait: bool = False) -> Iterator[None]:
     """An exclusive lock on ``<sweep_dir>/.locks/<name>`` while a cell runs (two sweeps sharing
     a runs folder never train one run at once; POSIX ``flock``, released if the process dies).
+    :class:`CellBusy` if another process holds it, or, with ``wait``, block until it is free.
     """
     folder = sweep_dir / ".locks"
     folder.mkdir(parents=True, exist_ok=True)
     with (folder / name).open("w") as handle:
         try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
         except BlockingIOError as error:
             raise CellBusy("another process is running this cell") from error
         try:
@@ -380,19 +383,24 @@ def cell_lock(sweep_dir: Path, name: str) -> Iterator[None]:
 
 
 def run_cell(
-    cell: Cell, sweep_dir: str, force: bool = False, config: TrainConfig | None = None
+    cell: Cell,
+    sweep_dir: str,
+    force: bool = False,
+    config: TrainConfig | None = None,
+    wait: bool = False,
 ) -> CellResult:
     """Bring one cell to finished (train, resume or skip); never raises for a failed run.
 
     Runs on whatever process the backend chose, with one torch thread. ``config`` is the
-    cell's config when the caller has resolved it already (``cell.config(sweep_dir)``).
+    cell's config when the caller has resolved it already (``cell.config(sweep_dir)``). A cell
+    another process is running fails as :class:`CellBusy`, or, with ``wait``, is waited for.
     """
     torch.set_num_threads(1)
     start = time.perf_counter()
     run_dir = str(Path(sweep_dir) / cell.name)
     try:
         config = config or cell.config(Path(sweep_dir))
-        with cell_lock(Path(sweep_dir), cell.name):
+        with cell_lock(Path(sweep_dir), cell.name, wait):
             status = "restart" if force else cell_status(config)
             if status == "finished":
                 return CellResult(cell.name, "skipped", run_dir)
@@ -431,6 +439,9 @@ class Execution:
     """How often the Slurm backend polls its jobs [s]."""
     force: bool = False
     """Train every cell again from scratch, finished or not."""
+    wait_for_busy: bool = False
+    """Wait for a cell another process is running instead of failing it as busy
+    (:func:`run_sweep` sets it for its second pass over the cells it found busy)."""
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -467,7 +478,7 @@ def _run_serial(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, repo
     threads = torch.get_num_threads()
     try:
         for cell, config in jobs:
-            report(run_cell(cell, str(sweep_dir), execution.force, config))
+            report(run_cell(cell, str(sweep_dir), execution.force, config, execution.wait_for_busy))
     finally:
         torch.set_num_threads(threads)
 
@@ -487,7 +498,9 @@ def _run_local(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, repor
     )
     try:
         futures = {
-            pool.submit(run_cell, cell, str(sweep_dir), execution.force, config): cell
+            pool.submit(
+                run_cell, cell, str(sweep_dir), execution.force, config, execution.wait_for_busy
+            ): cell
             for cell, config in jobs
         }
         for future in concurrent.futures.as_completed(futures):
@@ -514,7 +527,9 @@ def _run_ray(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report:
     try:
         remote: Any = ray.remote(num_cpus=1, max_retries=0, max_calls=1)(run_cell)
         pending = {
-            remote.remote(cell, str(sweep_dir), execution.force, config): cell
+            remote.remote(
+                cell, str(sweep_dir), execution.force, config, execution.wait_for_busy
+            ): cell
             for cell, config in jobs
         }
         while pending:
@@ -545,7 +560,9 @@ def _run_slurm(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, repor
     )
     with executor.batch():
         submitted = [
-            executor.submit(run_cell, cell, str(sweep_dir), execution.force, config)
+            executor.submit(
+                run_cell, cell, str(sweep_dir), execution.force, config, execution.wait_for_busy
+            )
             for cell, config in jobs
         ]
     by_job = {id(job): cell for job, (cell, _) in zip(submitted, jobs, strict=True)}
@@ -646,7 +663,13 @@ def run_sweep(
         dynamic_ncols=True,
     )
 
+    busy: set[str] = set()
+    second_pass = False
+
     def report(result: CellResult) -> None:
+        if result.error.startswith(CellBusy.__name__) and not second_pass:
+            busy.add(result.name)  # run by another process: waited for in the second pass
+            return
         results[result.name] = result
         if not result.ok:
             logger.error("%s: %s", result.name, result.error)
@@ -660,6 +683,13 @@ def run_sweep(
         if todo:
             sweep_dir.mkdir(parents=True, exist_ok=True)
             BACKENDS[execution.backend](todo, sweep_dir, execution, report)
+        if busy:
+            logger.info("%d cells run by another process; waiting for them", len(busy))
+            second_pass = True
+            waited = [job for job in todo if job[0].name in busy]
+            BACKENDS[execution.backend](
+                waited, sweep_dir, replace(execution, wait_for_busy=True), report
+            )
     finally:
         bar.close()
     return SweepReport(sweep_dir, tuple(results[cell.name] for cell in sweep.cells))
