@@ -135,6 +135,7 @@ def test_a_cell_locked_by_another_sweep_is_not_trained_twice(tmp_path: Path) -> 
         "failed",
         "CellBusy: another process is running this cell",
     )
+    assert busy.busy  # the sweep waits for such a cell instead of failing it
     assert not (tmp_path / "s" / cell.name).exists()
     assert run_cell(cell, str(tmp_path / "s")).outcome == "trained"  # the lock is released
 

@@ -307,6 +307,8 @@ class CellResult:
     """Wall time of this attempt [s]."""
     pid: int = 0
     """Process id that ran the cell (0 when skipped)."""
+    busy: bool = False
+    """It failed because another process was running it (:class:`CellBusy`)."""
 
     @property
     def ok(self) -> bool:
@@ -409,7 +411,13 @@ def run_cell(
             train(config, resume=status == "resume", force=status == "restart", progress=False)
     except Exception as error:  # noqa: BLE001 - any failure of a cell is reported, not raised
         return CellResult(
-            cell.name, "failed", run_dir, _one_line(error), time.perf_counter() - start, os.getpid()
+            cell.name,
+            "failed",
+            run_dir,
+            _one_line(error),
+            time.perf_counter() - start,
+            os.getpid(),
+            busy=isinstance(error, CellBusy),
         )
     outcome: Outcome = "resumed" if status == "resume" else "trained"
     return CellResult(cell.name, outcome, run_dir, "", time.perf_counter() - start, os.getpid())
@@ -474,11 +482,18 @@ def _failed(cell: Cell, sweep_dir: Path, error: BaseException) -> CellResult:
     return CellResult(cell.name, "failed", str(sweep_dir / cell.name), _one_line(error))
 
 
+def _cell_args(
+    cell: Cell, config: TrainConfig, sweep_dir: Path, execution: Execution
+) -> tuple[Cell, str, bool, TrainConfig, bool]:
+    """:func:`run_cell`'s arguments for one job (plain values: they travel to other processes)."""
+    return cell, str(sweep_dir), execution.force, config, execution.wait_for_busy
+
+
 def _run_serial(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report: Report):
     threads = torch.get_num_threads()
     try:
         for cell, config in jobs:
-            report(run_cell(cell, str(sweep_dir), execution.force, config, execution.wait_for_busy))
+            report(run_cell(*_cell_args(cell, config, sweep_dir, execution)))
     finally:
         torch.set_num_threads(threads)
 
@@ -498,9 +513,7 @@ def _run_local(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, repor
     )
     try:
         futures = {
-            pool.submit(
-                run_cell, cell, str(sweep_dir), execution.force, config, execution.wait_for_busy
-            ): cell
+            pool.submit(run_cell, *_cell_args(cell, config, sweep_dir, execution)): cell
             for cell, config in jobs
         }
         for future in concurrent.futures.as_completed(futures):
@@ -527,9 +540,7 @@ def _run_ray(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report:
     try:
         remote: Any = ray.remote(num_cpus=1, max_retries=0, max_calls=1)(run_cell)
         pending = {
-            remote.remote(
-                cell, str(sweep_dir), execution.force, config, execution.wait_for_busy
-            ): cell
+            remote.remote(*_cell_args(cell, config, sweep_dir, execution)): cell
             for cell, config in jobs
         }
         while pending:
@@ -560,9 +571,7 @@ def _run_slurm(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, repor
     )
     with executor.batch():
         submitted = [
-            executor.submit(
-                run_cell, cell, str(sweep_dir), execution.force, config, execution.wait_for_busy
-            )
+            executor.submit(run_cell, *_cell_args(cell, config, sweep_dir, execution))
             for cell, config in jobs
         ]
     by_job = {id(job): cell for job, (cell, _) in zip(submitted, jobs, strict=True)}
@@ -664,11 +673,10 @@ def run_sweep(
     )
 
     busy: set[str] = set()
-    second_pass = False
 
     def report(result: CellResult) -> None:
-        if result.error.startswith(CellBusy.__name__) and not second_pass:
-            busy.add(result.name)  # run by another process: waited for in the second pass
+        if result.busy:  # run by another process: waited for in a second pass
+            busy.add(result.name)
             return
         results[result.name] = result
         if not result.ok:
@@ -685,7 +693,6 @@ def run_sweep(
             BACKENDS[execution.backend](todo, sweep_dir, execution, report)
         if busy:
             logger.info("%d cells run by another process; waiting for them", len(busy))
-            second_pass = True
             waited = [job for job in todo if job[0].name in busy]
             BACKENDS[execution.backend](
                 waited, sweep_dir, replace(execution, wait_for_busy=True), report
