@@ -48,8 +48,8 @@ def tiny_context(tmp_path_factory: pytest.TempPathFactory) -> StudyContext:
     """The context of the tiny studies of the whole session: serial sweeps into one runs root,
     so a tiny training run that several studies share (the learning studies') is trained once
     and skipped by every later sweep."""
+    from uavcb.experiments.sweep import Execution
     from uavcb.studies import StudyContext
-    from uavcb.studies.sweep import Execution
 
     return StudyContext(
         preset="tiny",

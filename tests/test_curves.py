@@ -1,4 +1,4 @@
-"""Learning studies (``uavcb.studies.curves``) end to end on the tiny preset.
+"""Learning studies (``uavcb.experiments.learning``) end to end on the tiny preset.
 
 One module-wide reproduction of every learning study (:func:`uavcb.studies.reproduce_all`: 44
 tiny runs, each trained once and shared by the studies that need it, in the session's runs root
@@ -19,6 +19,9 @@ import numpy as np
 import pytest
 
 from uavcb.cli import main
+from uavcb.experiments.learning import LearningConfig, learning_study
+from uavcb.experiments.stats import CurveFigure, load_metrics
+from uavcb.experiments.sweep import Variant
 from uavcb.studies import (
     STUDIES,
     StudyContext,
@@ -31,9 +34,6 @@ from uavcb.studies import (
     table3,
 )
 from uavcb.studies.convergence import ENERGY_FIGURES
-from uavcb.studies.curves import LearningConfig, learning_study
-from uavcb.studies.stats import CurveFigure, load_metrics
-from uavcb.studies.sweep import Variant
 from uavcb.studies.table3 import PAPER_TABLE3, SAFETY_QUANTITIES
 from uavcb.validation import InputError
 

@@ -16,6 +16,7 @@ import torch
 from uavcb.cli import main
 from uavcb.env.core import EnvConfig, UVAAEnv
 from uavcb.env.features import EnhancedLayout, observation_bounds
+from uavcb.experiments.stats import seed_task_interval
 from uavcb.runs import make_env
 from uavcb.scenario import Scenario
 from uavcb.studies.generalisation import (
@@ -25,7 +26,6 @@ from uavcb.studies.generalisation import (
     evaluation_tasks,
     training_cells,
 )
-from uavcb.studies.stats import seed_task_interval
 
 TINY = GENERALISATION_PRESETS["tiny"]
 WRAPPED = replace(  # a held-out sector across azimuth 0, training across +-pi

@@ -19,11 +19,11 @@ import torch
 
 from uavcb.cli import main
 from uavcb.env.core import UVAAEnv
+from uavcb.experiments.sweep import PRESETS, Cell, Execution, Sweep, run_sweep
 from uavcb.physics.array import pairwise_distances
 from uavcb.runs import build_config, train
 from uavcb.scenario import Scenario
 from uavcb.studies.scaling import SCALING_PRESETS, ScalingConfig, fit_power_law
-from uavcb.studies.sweep import PRESETS, Cell, Execution, Sweep, run_sweep
 
 TINY = SCALING_PRESETS["tiny"]
 TINY_BUDGET = PRESETS[TINY.budget].overrides

@@ -1,4 +1,4 @@
-"""Multi-seed statistics (``uavcb.studies.stats``) on synthetic data with known answers."""
+"""Multi-seed statistics (``uavcb.experiments.stats``) on synthetic data with known answers."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uavcb.studies.stats import (
+from uavcb.experiments.stats import (
     BOOTSTRAP_RESAMPLES,
     BOOTSTRAP_SEED,
     aligned_curves,

@@ -18,8 +18,8 @@ from typing import Any
 import pytest
 
 from uavcb.cli import main
+from uavcb.experiments.study import Study, override
 from uavcb.studies import PRESET_NAMES, STUDIES, StudyContext, reproduce
-from uavcb.studies.base import Study, override
 from uavcb.validation import InputError
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

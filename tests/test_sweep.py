@@ -1,4 +1,4 @@
-"""Sweeps (``uavcb.studies.sweep``): skip finished cells, resume interrupted ones, report
+"""Sweeps (``uavcb.experiments.sweep``): skip finished cells, resume interrupted ones, report
 failures, and run cells on worker processes, Ray and submitit.
 
 Cells are tiny runs (N = 3, 3-4 epochs of 16 tasks, 8-unit networks): a fraction of a second
@@ -16,8 +16,7 @@ from pathlib import Path
 import pytest
 
 from uavcb.algos.hatrpo import HATRPO
-from uavcb.studies.hyperparameters import VARIANTS as HYPERPARAMETER_VARIANTS
-from uavcb.studies.sweep import (
+from uavcb.experiments.sweep import (
     PRESETS,
     Cell,
     Execution,
@@ -30,6 +29,7 @@ from uavcb.studies.sweep import (
     run_cell,
     run_sweep,
 )
+from uavcb.studies.hyperparameters import VARIANTS as HYPERPARAMETER_VARIANTS
 
 TINY = PRESETS["tiny"].overrides
 

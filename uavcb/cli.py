@@ -150,8 +150,8 @@ def _reproduce(args: argparse.Namespace) -> None:
         return
     if args.study is None:
         raise UsageError("name a study (uavcb reproduce --list shows them) or all")
+    from uavcb.experiments.sweep import Execution, SweepFailed
     from uavcb.studies import ALL, StudyContext, reproduce, reproduce_all, select
-    from uavcb.studies.sweep import Execution, SweepFailed
 
     execution = Execution(
         backend=args.backend,
@@ -340,7 +340,7 @@ def _exit_status(error: Exception) -> int | None:
     """The exit status of an error the user can act on; ``None`` for an internal error."""
     if isinstance(error, UsageError | InputError | FileExistsError | FileNotFoundError):
         return EXIT_USAGE
-    sweep = sys.modules.get("uavcb.studies.sweep")  # loaded wherever runs can fail
+    sweep = sys.modules.get("uavcb.experiments.sweep")  # loaded wherever runs can fail
     if sweep is not None and isinstance(error, sweep.SweepFailed):
         return EXIT_FAILED
     if isinstance(error, OSError):  # an unwritable output

@@ -1,7 +1,7 @@
 """The registry of studies: every figure and table of the paper, and the studies beyond it.
 
 ``uavcb reproduce <study>|all`` and ``uavcb reproduce --list`` are generated from
-:data:`STUDIES`; a new study is one module exporting a :class:`~uavcb.studies.base.Study` plus
+:data:`STUDIES`; a new study is one module exporting a :class:`~uavcb.experiments.study.Study` plus
 one line below. :func:`reproduce` runs one study into its folder.
 """
 
@@ -13,8 +13,9 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
+from uavcb.experiments.study import PRESET_NAMES, Study, StudyContext
+from uavcb.experiments.sweep import Sweep, run_sweep
 from uavcb.studies.ablation import ABLATION
-from uavcb.studies.base import PRESET_NAMES, Study, StudyContext
 from uavcb.studies.convergence import CONVERGENCE, ENERGY
 from uavcb.studies.generalisation import GENERALISATION
 from uavcb.studies.hyperparameters import HYPERPARAMETERS
@@ -25,7 +26,6 @@ from uavcb.studies.physics_figures import ENERGY_SPEED, RATE_DISTANCE
 from uavcb.studies.position_error import POSITION_ERROR
 from uavcb.studies.reward_scale import REWARD_SCALE
 from uavcb.studies.scaling import SCALING
-from uavcb.studies.sweep import Sweep, run_sweep
 from uavcb.studies.sync_energy import SYNC_ENERGY
 from uavcb.studies.table3 import TABLE3
 from uavcb.studies.versus_stay import VERSUS_STAY

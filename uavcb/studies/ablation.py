@@ -28,6 +28,9 @@ from matplotlib.figure import Figure
 
 from uavcb.env.missions import PAPER_MISSION
 from uavcb.evaluate import mission_trace
+from uavcb.experiments.learning import Outputs, learning_study, scenario_of
+from uavcb.experiments.stats import CurveFigure, Row
+from uavcb.experiments.sweep import Variant
 from uavcb.plotting import (
     PALETTE,
     Rows,
@@ -36,9 +39,6 @@ from uavcb.plotting import (
     save_figure,
 )
 from uavcb.runs import load_policy
-from uavcb.studies.curves import Outputs, learning_study, scenario_of
-from uavcb.studies.stats import CurveFigure, Row
-from uavcb.studies.sweep import Variant
 
 __all__ = [
     "ABLATION",

@@ -18,10 +18,10 @@ the budget preset.
 
 from __future__ import annotations
 
+from uavcb.experiments.learning import learning_study
+from uavcb.experiments.stats import CurveFigure
+from uavcb.experiments.sweep import Variant
 from uavcb.registry import label_of
-from uavcb.studies.curves import learning_study
-from uavcb.studies.stats import CurveFigure
-from uavcb.studies.sweep import Variant
 
 __all__ = ["CONVERGENCE", "CONVERGENCE_FIGURES", "ENERGY", "ENERGY_FIGURES", "LEARNERS", "VARIANTS"]
 

@@ -4,7 +4,7 @@ The paper trains and evaluates on BSs 1-10 km from the area centre, in every dir
 (Sec. 5.1). This study asks what a trained policy does for a BS outside that range, and in a
 direction it never saw:
 
-* Training: HATRPO-UCB and MAPPO through the sweep (:mod:`uavcb.studies.sweep`, budget
+* Training: HATRPO-UCB and MAPPO through the sweep (:mod:`uavcb.experiments.sweep`, budget
   of a sweep preset) on BS distances U[1, 10] km (the paper's) with the BS azimuth uniform in
   the training range only (default [-pi, pi/2]); the sector (pi/2, pi) is held out. The runs
   live in ``<runs_dir>/generalisation-<budget>/``: resumable, on any sweep backend.
@@ -18,7 +18,7 @@ direction it never saw:
 * Statistics: per method, group and distance the mean over seeds and tasks of the rate
   [bit/s], the swarm's flight energy [J], the reward per agent, the gain and the d_min
   violations (UAV pairs), with a 95 % percentile-bootstrap interval resampling seeds and tasks
-  (:func:`uavcb.studies.stats.seed_task_interval`); and ``rate_vs_laa``, the rate over
+  (:func:`uavcb.experiments.stats.seed_task_interval`); and ``rate_vs_laa``, the rate over
   LAA's rate on the same task: the rate falls with distance (paper Eq. 2-3), the ratio does
   not, so it is the comparable quantity across distances; ``energy_vs_laa`` likewise pairs
   each task's energy with LAA's from the same start (the start formation dominates the spread
@@ -71,6 +71,19 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from uavcb.env.core import Task, UVAAEnv
+from uavcb.experiments.learning import sweep_sources
+from uavcb.experiments.stats import Row, seed_task_interval
+from uavcb.experiments.study import Study, StudyContext
+from uavcb.experiments.sweep import (
+    PRESETS,
+    Cell,
+    Preset,
+    Sweep,
+    SweepReport,
+    Variant,
+    grid_cells,
+    run_sweep,
+)
 from uavcb.plotting import (
     FORMATION_GREYS,
     ROUND_TICKS,
@@ -88,20 +101,7 @@ from uavcb.plotting import (
 from uavcb.registry import label_of
 from uavcb.runs import FIXED_POLICIES, DeterministicPolicy, load_policy
 from uavcb.scenario import Scenario
-from uavcb.studies.base import Study, StudyContext
 from uavcb.studies.convergence import LEARNERS
-from uavcb.studies.curves import sweep_sources
-from uavcb.studies.stats import Row, seed_task_interval
-from uavcb.studies.sweep import (
-    PRESETS,
-    Cell,
-    Preset,
-    Sweep,
-    SweepReport,
-    Variant,
-    grid_cells,
-    run_sweep,
-)
 from uavcb.tables import Column, format_table
 from uavcb.validation import check_choice, check_int, is_number
 
@@ -168,7 +168,7 @@ class GeneralisationConfig:
     """Training split, training budget and evaluation grid of the generalisation study."""
 
     budget: str = "quick"
-    """Training budget and swarm size: a preset of :data:`uavcb.studies.sweep.PRESETS`."""
+    """Training budget and swarm size: a preset of :data:`uavcb.experiments.sweep.PRESETS`."""
     seeds: int = 2
     """Training seeds 0 .. seeds - 1 of each learner."""
     train_distance_range_m: Interval = (1000.0, 10000.0)

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from uavcb.studies.curves import learning_study
-from uavcb.studies.stats import CurveFigure
-from uavcb.studies.sweep import Variant
+from uavcb.experiments.learning import learning_study
+from uavcb.experiments.stats import CurveFigure
+from uavcb.experiments.sweep import Variant
 
 __all__ = ["AXES", "FIGURES", "HYPERPARAMETERS", "VARIANTS", "Axis"]
 

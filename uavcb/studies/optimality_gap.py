@@ -29,7 +29,7 @@ of the global reference's, the energy [J], its percentage of the global referenc
 (undefined, and left out, for tasks where it spends less than ``energy_floor_j``), the reward
 gap and the excess energy to the global reference; over tasks the mean with a 95 %
 percentile-bootstrap interval
-(:func:`uavcb.studies.stats.interval_row`, tasks resampled). Decision latency per task:
+(:func:`uavcb.experiments.stats.interval_row`, tasks resampled). Decision latency per task:
 a policy's deterministic forward pass (:func:`uavcb.evaluate.decision_latency_ms`, one task
 alone and per task in a batch of all tasks), an optimiser's wall time per task (CMA-ES runs all
 tasks in one batch, so its time is shared; DE runs them one by one).
@@ -80,6 +80,8 @@ from uavcb.baselines.search import (
 from uavcb.env.core import Task, UVAAEnv
 from uavcb.env.safety import separate_actions
 from uavcb.evaluate import decision_latency_ms
+from uavcb.experiments.stats import Row, interval_row
+from uavcb.experiments.study import Study
 from uavcb.plotting import (
     PALETTE,
     Rows,
@@ -97,8 +99,6 @@ from uavcb.plotting import (
 from uavcb.registry import label_of
 from uavcb.runs import DeterministicPolicy, load_policy
 from uavcb.scenario import Scenario
-from uavcb.studies.base import Study
-from uavcb.studies.stats import Row, interval_row
 from uavcb.tables import Column, format_table
 from uavcb.validation import InputError, check_int, check_positive
 

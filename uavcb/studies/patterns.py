@@ -39,6 +39,7 @@ from torch import Tensor
 
 from uavcb.env.missions import MISSIONS, PAPER_MISSION
 from uavcb.evaluate import MissionFormation, link_geometry, mission_formations
+from uavcb.experiments.study import Study, StudyContext
 from uavcb.physics import (
     array_factor,
     array_gain,
@@ -53,7 +54,6 @@ from uavcb.plotting import (
     new_figure,
     save_figure,
 )
-from uavcb.studies.base import Study, StudyContext
 from uavcb.tables import Column, format_table
 from uavcb.validation import InputError, check_choice, check_int
 

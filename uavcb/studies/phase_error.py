@@ -32,6 +32,7 @@ from scipy.optimize import brentq
 
 from uavcb.env.missions import MISSIONS, PAPER_MISSION
 from uavcb.evaluate import MissionFormation, link_geometry, mission_formations
+from uavcb.experiments.study import Study, StudyContext
 from uavcb.physics import array_gain, directivity, steering_phases, transmission_rate
 from uavcb.physics.sync import expected_gain, mean_resultant_length, sample_von_mises
 from uavcb.plotting import (
@@ -45,7 +46,6 @@ from uavcb.plotting import (
     save_figure,
     save_table_csv,
 )
-from uavcb.studies.base import Study, StudyContext
 from uavcb.tables import Column, format_table
 from uavcb.validation import check_choice
 

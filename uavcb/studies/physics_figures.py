@@ -30,6 +30,7 @@ from torch import Tensor
 
 from uavcb.baselines.calibration import PAPER_LAA_RATES_BPS
 from uavcb.baselines.geometric import linear_formation
+from uavcb.experiments.study import Study, StudyContext
 from uavcb.physics import (
     array_gain,
     climb_power,
@@ -50,7 +51,6 @@ from uavcb.plotting import (
     save_figure,
 )
 from uavcb.scenario import ChannelParams, Scenario
-from uavcb.studies.base import Study, StudyContext
 from uavcb.tables import Column, format_table
 from uavcb.validation import check_positive
 

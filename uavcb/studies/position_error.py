@@ -43,6 +43,8 @@ from uavcb.baselines.search import (
     start_actions,
 )
 from uavcb.env.core import Task
+from uavcb.experiments.stats import Row, interval_row
+from uavcb.experiments.study import Study, StudyContext
 from uavcb.physics.position import SYNC_LOOPS
 from uavcb.plotting import (
     Rows,
@@ -57,13 +59,11 @@ from uavcb.plotting import (
 from uavcb.registry import label_of
 from uavcb.runs import load_policy
 from uavcb.scenario import Scenario
-from uavcb.studies.base import Study, StudyContext
 from uavcb.studies.optimality_gap import (
     TINY_GLOBAL_SEARCH,
     OptimalityGapConfig,
     evaluation_tasks,
 )
-from uavcb.studies.stats import Row, interval_row
 from uavcb.tables import Column, format_table
 from uavcb.validation import InputError, check_int, check_positive
 

@@ -49,6 +49,17 @@ from uavcb.baselines.search import (
 )
 from uavcb.env.core import EnvConfig, Task
 from uavcb.env.features import RewardConfig
+from uavcb.experiments.stats import Row, interval_row
+from uavcb.experiments.study import Study, StudyContext
+from uavcb.experiments.sweep import (
+    PRESETS,
+    Cell,
+    Sweep,
+    SweepReport,
+    Variant,
+    grid_cells,
+    run_sweep,
+)
 from uavcb.plotting import (
     Rows,
     colors_for,
@@ -60,7 +71,6 @@ from uavcb.plotting import (
 )
 from uavcb.registry import label_of
 from uavcb.scenario import Scenario
-from uavcb.studies.base import Study, StudyContext
 from uavcb.studies.optimality_gap import (
     TINY_GLOBAL_SEARCH,
     OptimalityGapConfig,
@@ -68,8 +78,6 @@ from uavcb.studies.optimality_gap import (
     evaluation_tasks,
     run_decisions,
 )
-from uavcb.studies.stats import Row, interval_row
-from uavcb.studies.sweep import PRESETS, Cell, Sweep, SweepReport, Variant, grid_cells, run_sweep
 from uavcb.tables import Column, format_table
 from uavcb.validation import check_choice, check_int, check_positive
 
@@ -135,7 +143,7 @@ class RewardScaleConfig:
     learners: tuple[str, ...] = ("hatrpo-ucb", "mappo")
     """Registered algorithms trained with every setting's reward."""
     budget: str = "quick"
-    """Training budget: a preset of :data:`uavcb.studies.sweep.PRESETS`."""
+    """Training budget: a preset of :data:`uavcb.experiments.sweep.PRESETS`."""
     train_overrides: tuple[str, ...] = ()
     """Extra run-config overrides of every training run (e.g. ``epochs=100``, a reduced
     budget; named in the table)."""

@@ -67,6 +67,17 @@ from torch import nn
 from uavcb.algos.base import Learner
 from uavcb.env.core import UVAAEnv
 from uavcb.evaluate import decision_latency_ms
+from uavcb.experiments.stats import CONFIDENCE, Row, interval_row, load_metrics
+from uavcb.experiments.study import Study, StudyContext
+from uavcb.experiments.sweep import (
+    PRESETS,
+    Cell,
+    Sweep,
+    SweepReport,
+    Variant,
+    grid_cells,
+    run_sweep,
+)
 from uavcb.plotting import (
     Rows,
     colors_for,
@@ -88,9 +99,6 @@ from uavcb.runs import (
     evaluate_on_tasks,
     load_policy,
 )
-from uavcb.studies.base import Study, StudyContext
-from uavcb.studies.stats import CONFIDENCE, Row, interval_row, load_metrics
-from uavcb.studies.sweep import PRESETS, Cell, Sweep, SweepReport, Variant, grid_cells, run_sweep
 from uavcb.tables import Column, format_table
 from uavcb.validation import check_choice, check_int, is_number
 
@@ -128,7 +136,7 @@ class ScalingConfig:
     num_uavs: tuple[int, ...] = (4, 8, 16, 32, 64)
     """Swarm sizes N, increasing, each >= 2."""
     budget: str = "quick"
-    """Training budget of every run: a preset of :data:`uavcb.studies.sweep.PRESETS`
+    """Training budget of every run: a preset of :data:`uavcb.experiments.sweep.PRESETS`
     (``scenario.num_uavs`` is set after its overrides)."""
     seeds: int = 2
     """Seeds 0 .. seeds - 1 of every learner and N."""

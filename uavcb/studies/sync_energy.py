@@ -33,6 +33,7 @@ import torch
 
 from uavcb.env.missions import MISSIONS, PAPER_MISSION
 from uavcb.evaluate import MissionFormation, link_geometry, mission_formations
+from uavcb.experiments.study import Study, StudyContext
 from uavcb.physics.sync import (
     Perturbation,
     closed_loop_energy,
@@ -49,7 +50,6 @@ from uavcb.plotting import (
     save_figure,
     save_table_csv,
 )
-from uavcb.studies.base import Study, StudyContext
 from uavcb.tables import Column, format_table
 from uavcb.validation import check_choice
 

@@ -33,6 +33,9 @@ from numpy.typing import NDArray
 
 from uavcb.env.missions import PAPER_MISSION, Mission
 from uavcb.evaluate import MissionTrace, mission_policy, mission_trace
+from uavcb.experiments.learning import Outputs, learning_study, scenario_of
+from uavcb.experiments.stats import Row, interval_row
+from uavcb.experiments.sweep import Variant
 from uavcb.plotting import (
     FORMATION_GREYS,
     PALETTE,
@@ -49,9 +52,6 @@ from uavcb.registry import label_of
 from uavcb.runs import FIXED_POLICIES, load_policy
 from uavcb.scenario import Scenario
 from uavcb.studies.convergence import LEARNERS
-from uavcb.studies.curves import Outputs, learning_study, scenario_of
-from uavcb.studies.stats import Row, interval_row
-from uavcb.studies.sweep import Variant
 from uavcb.tables import Column, format_table
 
 __all__ = [
@@ -99,7 +99,7 @@ def table_rows(
         legs_by_method: method label -> one mission report (list of legs) per seed.
 
     Returns:
-        Rows ``method, bs, quantity`` + :func:`~uavcb.studies.stats.interval_row`
+        Rows ``method, bs, quantity`` + :func:`~uavcb.experiments.stats.interval_row`
         columns + ``paper`` (NaN where the paper gives none).
     """
     rows: list[Row] = []

@@ -19,8 +19,8 @@ on, :meth:`~uavcb.runs.DeterministicPolicy.make_env`) on two task sets:
   each.
 
 Intervals: over seeds and tasks together (the crossed two-way bootstrap
-:func:`~uavcb.studies.stats.seed_task_interval`); the share of tasks over seeds
-(:func:`~uavcb.studies.stats.interval_row`). Fixed baselines have one "seed". The method's
+:func:`~uavcb.experiments.stats.seed_task_interval`); the share of tasks over seeds
+(:func:`~uavcb.experiments.stats.interval_row`). Fixed baselines have one "seed". The method's
 targets (:data:`TARGETS`) are checked per method and reported.
 
 Outputs (``OUT/``): ``versus_stay.csv`` (one row per method), ``versus_stay_tasks.csv`` (every
@@ -43,23 +43,31 @@ from numpy.typing import NDArray
 from uavcb.baselines.search import BatchObjective, GlobalSearchConfig, global_search
 from uavcb.env.core import Task
 from uavcb.evaluate import decision_latency_ms
-from uavcb.physics.position import SYNC_LOOPS
-from uavcb.plotting import FORMATION_GREYS, palette_for, plot_interval_estimates, save_table_csv
-from uavcb.registry import label_of
-from uavcb.runs import DeterministicPolicy, baseline_like, load_config, load_policy
-from uavcb.runs.config import TrainConfig, make_env
-from uavcb.scenario import Scenario
-from uavcb.studies.base import Study, StudyContext
-from uavcb.studies.curves import (
+from uavcb.experiments.learning import (
     LearningResult,
     final_values_by_figure,
     reference_values,
     sweep_sources,
     write_curves,
 )
+from uavcb.experiments.stats import CurveFigure, Row, interval_row, seed_task_interval
+from uavcb.experiments.study import Study, StudyContext
+from uavcb.experiments.sweep import (
+    PRESETS,
+    Cell,
+    Sweep,
+    SweepReport,
+    Variant,
+    grid_cells,
+    run_sweep,
+)
+from uavcb.physics.position import SYNC_LOOPS
+from uavcb.plotting import FORMATION_GREYS, palette_for, plot_interval_estimates, save_table_csv
+from uavcb.registry import label_of
+from uavcb.runs import DeterministicPolicy, baseline_like, load_config, load_policy
+from uavcb.runs.config import TrainConfig, make_env
+from uavcb.scenario import Scenario
 from uavcb.studies.optimality_gap import TINY_GLOBAL_SEARCH, OptimalityGapConfig, evaluation_tasks
-from uavcb.studies.stats import CurveFigure, Row, interval_row, seed_task_interval
-from uavcb.studies.sweep import PRESETS, Cell, Sweep, SweepReport, Variant, grid_cells, run_sweep
 from uavcb.tables import Column, format_table
 from uavcb.validation import check_choice, check_int, check_non_negative
 
@@ -161,7 +169,7 @@ class VersusStayConfig:
     """Grid, budget, task sets and the position error of the comparison."""
 
     budget: str = "quick"
-    """Training budget: a preset of :data:`uavcb.studies.sweep.PRESETS`."""
+    """Training budget: a preset of :data:`uavcb.experiments.sweep.PRESETS`."""
     seeds: int = 3
     """Seeds 0 .. seeds - 1 of every variant."""
     variants: tuple[str, ...] = tuple(variant.key for variant in VARIANTS)

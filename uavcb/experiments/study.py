@@ -9,7 +9,7 @@ line in the registry.
   ``paper`` (the paper's budget): instances of the study's own frozen config dataclass;
   ``key=value`` overrides change any field of the chosen preset (:func:`override`).
 * ``run(config, context) -> result`` — the computation (training sweeps go through
-  :func:`uavcb.studies.sweep.run_sweep` with the context's execution).
+  :func:`uavcb.experiments.sweep.run_sweep` with the context's execution).
 * ``write(result, out_dir) -> paths`` — its figures (PNG) with their data (CSV) and tables.
 * ``table(result) -> str`` — the short summary printed on stdout.
 * ``sweeps(config, context)`` — the training runs it needs, declared ahead so that
@@ -26,9 +26,9 @@ from typing import Generic, TypeVar
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from uavcb.experiments.sweep import Execution, Sweep
 from uavcb.presets import STUDY_PRESETS
 from uavcb.runs.config import one_line, structured, to_dataclass
-from uavcb.studies.sweep import Execution, Sweep
 from uavcb.validation import InputError
 
 __all__ = ["PRESET_NAMES", "Study", "StudyContext", "override"]

@@ -1,10 +1,10 @@
 """Learning studies: a grid of training runs over seeds, their learning-curve figures and the
 outputs a figure or table needs beyond curves.
 
-:func:`learning_study` makes a :class:`~uavcb.studies.base.Study` from data: the grid of
+:func:`learning_study` makes a :class:`~uavcb.experiments.study.Study` from data: the grid of
 variants (from the study's module), its learning-curve figures and, where needed, a function
 writing further outputs (mission tables, formations). Its config is a :class:`LearningConfig`:
-a budget preset of :data:`uavcb.studies.sweep.PRESETS` (``tiny``, ``quick``, ``paper``) and
+a budget preset of :data:`uavcb.experiments.sweep.PRESETS` (``tiny``, ``quick``, ``paper``) and
 the number of seeds. The cells go into one sweep ``<runs_dir>/reproduce-<budget>/`` shared by
 every learning study, so a run needed twice is trained once and an interrupted reproduction
 resumes. Figures are ``<out>/<stem>.png`` with ``<stem>.csv`` beside it, plus ``sources.csv``
@@ -20,29 +20,26 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Generic, TypeVar
 
-from matplotlib.ticker import FuncFormatter, MaxNLocator
-
+from uavcb.experiments.stats import CurveFigure, Row, curve_rows, final_rows
+from uavcb.experiments.study import Study, StudyContext
+from uavcb.experiments.sweep import (
+    PRESETS,
+    Cell,
+    Sweep,
+    SweepReport,
+    Variant,
+    grid_cells,
+    run_sweep,
+)
 from uavcb.plotting import (
-    FIGSIZE_IN,
-    FORMATION_GREYS,
-    Rows,
-    band_line,
-    colors_for,
-    column,
-    legend_columns,
-    methods_of,
-    new_axes,
     palette_for,
     plot_interval_estimates,
-    save_figure,
     save_table_csv,
 )
+from uavcb.plotting.curves import plot_learning_curves
 from uavcb.registry import label_of
 from uavcb.runs import baseline_like, evaluate_on_tasks, load_config
 from uavcb.scenario import Scenario
-from uavcb.studies.base import Study, StudyContext
-from uavcb.studies.stats import CurveFigure, Row, curve_rows, final_rows
-from uavcb.studies.sweep import PRESETS, Cell, Sweep, SweepReport, Variant, grid_cells, run_sweep
 from uavcb.tables import Column, format_table
 from uavcb.validation import check_choice, check_int
 
@@ -51,7 +48,6 @@ __all__ = [
     "LearningResult",
     "Outputs",
     "learning_study",
-    "plot_learning_curves",
     "scenario_of",
     "sweep_sources",
 ]
@@ -78,7 +74,7 @@ class LearningConfig:
     """The budget of a learning study."""
 
     budget: str = "quick"
-    """Training budget: a preset of :data:`uavcb.studies.sweep.PRESETS`."""
+    """Training budget: a preset of :data:`uavcb.experiments.sweep.PRESETS`."""
     seeds: int = 3
     """Seeds 0 .. seeds - 1 of every variant."""
 
@@ -112,7 +108,7 @@ class LearningResult:
     report: SweepReport
     """What became of every cell."""
     finals: dict[str, list[Row]]
-    """Figure stem -> final value per method (:func:`~uavcb.studies.stats.final_rows`)."""
+    """Figure stem -> final value per method (:func:`~uavcb.experiments.stats.final_rows`)."""
     extra: Any = None
     """What the study's :class:`Outputs` computed (``None`` without)."""
     references: dict[str, dict[str, float]] = field(default_factory=dict)
@@ -333,79 +329,3 @@ def scenario_of(runs: Mapping[str, Sequence[Path]]) -> Scenario:
         for run_dir in run_dirs:
             return load_config(Path(run_dir) / "config.yaml").scenario
     return Scenario()
-
-
-# ----------------------------------------------------------------------------- figures
-
-
-def plot_learning_curves(
-    rows: Rows,
-    png_path: str | Path,
-    *,
-    ylabel: str,
-    title: str | None = None,
-    xlabel: str = "Epoch",
-    log_y: bool = False,
-    colors: Mapping[str, str] | None = None,
-    references: Mapping[str, float] | None = None,
-) -> tuple[Path, Path]:
-    """Learning curves of several methods on one axes: mean over seeds, shaded 95 % band.
-
-    Args:
-        rows: columns ``method``, ``epoch``, ``mean``, ``ci_low``, ``ci_high``, ``n_seeds``
-            (one row per method and epoch, as :func:`uavcb.studies.stats.curve_rows`).
-        png_path: where to save the PNG; the CSV goes beside it.
-        ylabel: y-axis label with its unit.
-        title: axes title.
-        xlabel: x-axis label.
-        log_y: logarithmic y axis (ignored when a value is not positive).
-        colors: method -> colour (the same method, the same colour in every figure); others
-            take :data:`PALETTE` in order.
-        references: label -> value of a fixed policy, drawn as a dashed horizontal line and
-            written to the CSV as rows of ``kind`` ``reference`` at the first and last epoch.
-
-    Returns:
-        ``(png_path, csv_path)``.
-    """
-    figure, axes = new_axes()
-    methods = methods_of(rows)
-    palette = colors_for(methods, colors)
-    positive = all(float(row["ci_low"]) > 0 for row in rows)
-    for index, method in enumerate(methods):
-        mine = [row for row in rows if row["method"] == method]
-        epochs = column(mine, "epoch")
-        seeds = int(mine[0]["n_seeds"])
-        band_line(axes, epochs, mine, palette[method], index, f"{method} (n = {seeds})", alpha=0.18)
-    span = (min(column(rows, "epoch")), max(column(rows, "epoch"))) if rows else (0, 0)
-    reference_rows: list[Row] = []
-    for label, value in (references or {}).items():
-        color = FORMATION_GREYS.get(label, "0.4")
-        axes.axhline(value, color=color, linestyle="--", linewidth=1.3, label=f"{label} (fixed)")
-        reference_rows += [
-            {"method": label, "kind": "reference", "epoch": epoch, "mean": value} for epoch in span
-        ]
-    if log_y and positive and rows:
-        axes.set_yscale("log")
-        plain = FuncFormatter(lambda value, _: f"{value:g}")
-        axes.yaxis.set_major_formatter(plain)
-        axes.yaxis.set_minor_formatter(plain)
-        axes.tick_params(axis="y", which="minor", labelsize=7.5)
-    if rows:
-        epochs = column(rows, "epoch")
-        axes.set_xlim(min(epochs), max(epochs))
-        axes.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 2.5, 5, 10]))
-    axes.set_xlabel(xlabel)
-    axes.set_ylabel(ylabel)
-    if title:
-        axes.set_title(title, fontsize=10)
-    if methods:
-        labels = [f"{method} (n = 0)" for method in methods]
-        figure.legend(
-            loc="outside lower center",
-            ncols=legend_columns(labels, FIGSIZE_IN[0]),
-            fontsize=8.5,
-            title="mean over seeds, shaded: 95 % bootstrap CI",
-            title_fontsize=8,
-            frameon=False,
-        )
-    return save_figure(figure, [*rows, *reference_rows], png_path)
