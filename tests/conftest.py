@@ -9,7 +9,7 @@ import pytest
 import torch
 
 if TYPE_CHECKING:
-    from uavcb.studies import StudyContext
+    from uavcb.experiments.study import StudyContext
 
 DEVICES = ["cpu", *(["cuda"] if torch.cuda.is_available() else [])]
 
@@ -48,11 +48,10 @@ def tiny_context(tmp_path_factory: pytest.TempPathFactory) -> StudyContext:
     """The context of the tiny studies of the whole session: serial sweeps into one runs root,
     so a tiny training run that several studies share (the learning studies') is trained once
     and skipped by every later sweep."""
+    from uavcb.experiments.study import StudyContext
     from uavcb.experiments.sweep import Execution
-    from uavcb.studies import StudyContext
 
     return StudyContext(
-        preset="tiny",
         runs_dir=tmp_path_factory.mktemp("study_runs"),
         execution=Execution(backend="serial"),
         progress=False,

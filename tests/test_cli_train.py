@@ -20,7 +20,7 @@ import uavcb
 from uavcb.cli import main
 from uavcb.env.missions import MISSIONS
 from uavcb.registry import ALGORITHMS
-from uavcb.runs import RUN_PRESETS
+from uavcb.runs import RUN_BUDGETS
 
 TINY = [
     "epochs=3",
@@ -100,7 +100,7 @@ def test_list_prints_algorithms_presets_and_missions() -> None:
         assert section in outcome.out
     names = {line.split()[0] for line in outcome.out.splitlines() if line.startswith("  ")}
     assert {"hatrpo-ucb", "hatrpo"} <= names
-    assert set(ALGORITHMS) | set(RUN_PRESETS) | set(MISSIONS) <= names
+    assert set(ALGORITHMS) | set(RUN_BUDGETS) | set(MISSIONS) <= names
     assert "epochs=200" in outcome.out and "epochs=2000" in outcome.out
 
 

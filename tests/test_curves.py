@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 
 from uavcb.cli import main
+from uavcb.experiments.grid import Variant
 from uavcb.experiments.learning import LearningConfig, learning_study
 from uavcb.experiments.stats import CurveFigure, load_metrics
-from uavcb.experiments.sweep import Variant
 from uavcb.studies import (
     STUDIES,
     StudyContext,

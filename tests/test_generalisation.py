@@ -16,15 +16,14 @@ import torch
 from uavcb.cli import main
 from uavcb.env.core import EnvConfig, UVAAEnv
 from uavcb.env.features import EnhancedLayout, observation_bounds
-from uavcb.experiments.stats import seed_task_interval
 from uavcb.runs import make_env
 from uavcb.scenario import Scenario
 from uavcb.studies.generalisation import (
     FIGURES,
+    GENERALISATION,
     GENERALISATION_PRESETS,
     GeneralisationConfig,
     evaluation_tasks,
-    training_cells,
 )
 
 TINY = GENERALISATION_PRESETS["tiny"]
@@ -135,7 +134,7 @@ def test_evaluation_tasks_lie_at_the_requested_distances_and_azimuths(
 def test_heldout_azimuths_are_never_sampled_in_training(
     config: GeneralisationConfig, tmp_path: Path
 ) -> None:
-    cells = [cell for group in training_cells(config).values() for cell in group]
+    cells = GENERALISATION.grid(config).all_cells
     assert {cell.algo for cell in cells} == {"mappo", "hatrpo-ucb"}
     for cell in cells:
         run = cell.config(tmp_path)
@@ -177,23 +176,6 @@ def test_out_of_range_bs_gives_finite_unclipped_observations() -> None:
     )
     bs_coordinates = plain.reset(task=tasks.task).obs[:, 0, -3:]
     torch.testing.assert_close(bs_coordinates, tasks.task.bs_position / 10000.0)  # 2.0 at 20 km
-
-
-def test_seed_task_interval_resamples_seeds_and_tasks() -> None:
-    """Additive seed and task effects: the bootstrap variance of the mean is
-    var(seed) / S + var(task) / K; resampling one factor only would miss the other."""
-    rng = np.random.default_rng(3)
-    seed_effect, task_effect = rng.normal(0.0, 1.0, 40), rng.normal(0.0, 2.0, 60)
-    values = seed_effect[:, None] + task_effect[None, :]
-    mean, low, high = seed_task_interval(values)
-    assert mean == pytest.approx(values.mean())
-    sd = math.sqrt(seed_effect.var() / 40 + task_effect.var() / 60)
-    assert (high - low) / (2 * 1.959964 * sd) == pytest.approx(1.0, abs=0.1)
-    _, task_low, task_high = seed_task_interval(values[:1])  # one seed: tasks only
-    assert (task_high - task_low) / (2 * 1.959964 * task_effect.std() / math.sqrt(60)) == (
-        pytest.approx(1.0, abs=0.1)
-    )
-    assert seed_task_interval(np.full((1, 5), 2.5)) == (2.5, 2.5, 2.5)
 
 
 @pytest.mark.parametrize(

@@ -19,14 +19,16 @@ import torch
 
 from uavcb.cli import main
 from uavcb.env.core import UVAAEnv
-from uavcb.experiments.sweep import PRESETS, Cell, Execution, Sweep, run_sweep
+from uavcb.experiments.grid import BUDGETS, Cell
+from uavcb.experiments.stats import fit_power_law
+from uavcb.experiments.sweep import Execution, Sweep, run_sweep
 from uavcb.physics.array import pairwise_distances
 from uavcb.runs import build_config, train
 from uavcb.scenario import Scenario
-from uavcb.studies.scaling import SCALING_PRESETS, ScalingConfig, fit_power_law
+from uavcb.studies.scaling import SCALING_PRESETS, ScalingConfig
 
 TINY = SCALING_PRESETS["tiny"]
-TINY_BUDGET = PRESETS[TINY.budget].overrides
+TINY_BUDGET = BUDGETS[TINY.budget].overrides
 
 
 def _read(path: Path) -> list[dict[str, str]]:
@@ -91,12 +93,12 @@ def test_power_law_fit_recovers_a_known_exponent_with_calibrated_intervals() -> 
     fits = [
         fit_power_law(n, 0.02 * n**1.7 * np.exp(rng.normal(0.0, 0.05, n.size))) for _ in range(1000)
     ]
-    assert np.mean([fit.slope for fit in fits]) == pytest.approx(1.7, abs=0.003)
+    assert np.mean([fit.slope.estimate for fit in fits]) == pytest.approx(1.7, abs=0.003)
     assert np.mean([fit.intercept for fit in fits]) == pytest.approx(math.log(0.02), abs=0.01)
-    coverage = np.mean([fit.ci_low < 1.7 < fit.ci_high for fit in fits])
+    coverage = np.mean([fit.slope.low < 1.7 < fit.slope.high for fit in fits])
     assert 0.93 <= coverage <= 0.97
     exact = fit_power_law([2, 3], [5 * 2**2.5, 5 * 3**2.5])
-    assert exact.slope == pytest.approx(2.5) and math.isnan(exact.ci_low)
+    assert exact.slope.estimate == pytest.approx(2.5) and math.isnan(exact.slope.low)
     with pytest.raises(ValueError, match="two distinct N"):
         fit_power_law([4, 8], [1.0, -1.0])
 

@@ -17,8 +17,9 @@ from uavcb.experiments.stats import (
     curve_rows,
     final_rows,
     final_values,
-    interval_row,
+    interval_estimate,
     iqm,
+    summary_row,
     smooth,
 )
 
@@ -55,7 +56,7 @@ def test_bootstrap_interval_covers_an_exact_mean_and_shrinks_with_more_seeds() -
     widths = []
     for count in (4, 16, 64):
         values = seeds(count)
-        assert interval_row(values)["mean"] == pytest.approx(true_mean, abs=1e-12)
+        assert summary_row(values)["mean"] == pytest.approx(true_mean, abs=1e-12)
         low, high = bootstrap_interval(values)
         assert low < true_mean < high
         widths.append(float(high - low))
@@ -92,7 +93,7 @@ def test_single_seed_interval_is_the_value() -> None:
     low, high = bootstrap_interval(np.array([[1.0, 2.0]]))
     np.testing.assert_array_equal(low, [1.0, 2.0])
     np.testing.assert_array_equal(high, [1.0, 2.0])
-    row = interval_row([3.0], method="LAA")
+    row = summary_row([3.0], method="LAA")
     assert (row["mean"], row["ci_low"], row["ci_high"], row["std"], row["n_seeds"]) == (
         3.0,
         3.0,
@@ -164,3 +165,41 @@ def test_final_values_average_the_last_fraction(tmp_path: Path) -> None:
     assert row["iqm"] == pytest.approx(10.0)  # the middle two of 8.5 ... 11.5
     assert float(row["iqm_ci_low"]) <= float(row["iqm"]) <= float(row["iqm_ci_high"])
     assert row["std"] == pytest.approx(np.std([8.5, 9.5, 10.5, 11.5], ddof=1))
+
+
+def test_interval_of_runs_by_tasks_resamples_both() -> None:
+    """Additive seed and task effects: the bootstrap variance of the mean is
+    var(seed) / S + var(task) / K; resampling one factor only would miss the other."""
+    rng = np.random.default_rng(3)
+    seed_effect, task_effect = rng.normal(0.0, 1.0, 40), rng.normal(0.0, 2.0, 60)
+    values = seed_effect[:, None] + task_effect[None, :]
+    interval = interval_estimate(values)
+    mean, low, high = interval.estimate, interval.low, interval.high
+    assert mean == pytest.approx(values.mean())
+    assert (interval.n_runs, interval.n_tasks) == (40, 60)
+    sd = math.sqrt(seed_effect.var() / 40 + task_effect.var() / 60)
+    assert (high - low) / (2 * 1.959964 * sd) == pytest.approx(1.0, abs=0.1)
+    one_seed = interval_estimate(values[:1])  # one seed: tasks only
+    task_low, task_high = one_seed.low, one_seed.high
+    assert (task_high - task_low) / (2 * 1.959964 * task_effect.std() / math.sqrt(60)) == (
+        pytest.approx(1.0, abs=0.1)
+    )
+    constant = interval_estimate(np.full((1, 5), 2.5))
+    assert (constant.estimate, constant.low, constant.high) == (2.5, 2.5, 2.5)
+
+
+def test_interval_of_one_score_per_run_is_the_seed_bootstrap() -> None:
+    values = np.random.default_rng(5).normal(size=7)
+    interval = interval_estimate(values)
+    low, high = bootstrap_interval(values)
+    assert (interval.estimate, interval.low, interval.high) == (values.mean(), low, high)
+    assert (interval.n_runs, interval.n_tasks) == (7, 1)
+    assert interval.columns("reward") == {
+        "reward": interval.estimate,
+        "reward_ci_low": interval.low,
+        "reward_ci_high": interval.high,
+    }
+    with pytest.raises(ValueError, match="mean interval only"):
+        interval_estimate(np.ones((2, 3)), "iqm")
+    with pytest.raises(ValueError, match=r"\[R\] or \[R, K\]"):
+        interval_estimate(np.ones((2, 3, 4)))

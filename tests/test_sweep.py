@@ -16,22 +16,19 @@ from pathlib import Path
 import pytest
 
 from uavcb.algos.hatrpo import HATRPO
+from uavcb.experiments.grid import BUDGETS, Cell, Variant, grid_cells
 from uavcb.experiments.sweep import (
-    PRESETS,
-    Cell,
     Execution,
     Sweep,
     SweepFailed,
-    Variant,
     cell_lock,
     cell_status,
-    grid_cells,
     run_cell,
     run_sweep,
 )
 from uavcb.studies.hyperparameters import VARIANTS as HYPERPARAMETER_VARIANTS
 
-TINY = PRESETS["tiny"].overrides
+TINY = BUDGETS["tiny"].overrides
 
 
 class _Interrupted(Exception):
@@ -201,14 +198,14 @@ def test_grid_shares_runs_whose_overrides_change_nothing() -> None:
     adam = next(v for v in HYPERPARAMETER_VARIANTS if v.key == "critic_optimizer=adam")
     sgd = next(v for v in HYPERPARAMETER_VARIANTS if v.key == "critic_optimizer=sgd")
     wide = next(v for v in HYPERPARAMETER_VARIANTS if v.key == "hidden_sizes=[64,64]")
-    quick = grid_cells((base, adam, sgd, wide), PRESETS["quick"], seeds=2)
+    quick = grid_cells((base, adam, sgd, wide), BUDGETS["quick"], seeds=2)
     assert quick[adam.key] == quick["base"]  # Adam is the default: the same cells
     assert quick[wide.key] == quick["base"]  # so is 2 x 64 at the quick preset
     assert [c.name for c in quick[sgd.key]] == [
         "hatrpo-ucb+learner.critic_optimizer=sgd-s0",
         "hatrpo-ucb+learner.critic_optimizer=sgd-s1",
     ]
-    tiny = grid_cells((base, wide), PRESETS["tiny"], seeds=1)
+    tiny = grid_cells((base, wide), BUDGETS["tiny"], seeds=1)
     assert tiny[wide.key][0].name == "hatrpo-ucb+learner.hidden_sizes=64-64-s0"  # tiny is 2 x 8
 
 

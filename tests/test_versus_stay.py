@@ -5,21 +5,22 @@ from __future__ import annotations
 import pytest
 import torch
 
+from uavcb.experiments.runner import compute_study
+from uavcb.experiments.study import StudyContext
 from uavcb.registry import get_algorithm
 from uavcb.runs.config import build_config, build_learner, make_env
-from uavcb.studies import StudyContext
 from uavcb.studies.versus_stay import (
     ROBUST,
     TARGETS,
+    VERSUS_STAY,
     VERSUS_STAY_PRESETS,
     VersusStayConfig,
-    versus_stay_study,
 )
 
 
 @pytest.fixture(scope="module")
 def study(tiny_context: StudyContext):
-    return versus_stay_study(VERSUS_STAY_PRESETS["tiny"], tiny_context)
+    return compute_study(VERSUS_STAY, VERSUS_STAY_PRESETS["tiny"], tiny_context)
 
 
 def test_every_chosen_variant_and_baseline_is_compared(study) -> None:
@@ -112,8 +113,8 @@ def test_run_overrides_reach_every_variant() -> None:
     config = VersusStayConfig(
         variants=("absolute", "ours"), run_overrides=("env.reward.energy_scale=4.0",)
     )
-    assert [variant.key for variant in config.grid] == ["absolute", "ours"]
-    for variant in config.grid:
+    assert [variant.key for variant in config.chosen_variants] == ["absolute", "ours"]
+    for variant in config.chosen_variants:
         assert variant.overrides[-1] == "env.reward.energy_scale=4.0"
 
 

@@ -8,15 +8,16 @@ Commands::
     uavcb reproduce --list                                   # the studies and their presets
     uavcb reproduce STUDY|all [--preset tiny|quick|paper] [--out results] [key=value ...]
 
-``reproduce`` is generated from the study registry (:data:`uavcb.studies.STUDIES`): a study
-writes its figures (PNG with their data as CSV) and tables into ``<out>/<preset>/<study>/`` and
-prints its summary table on stdout; ``key=value`` overrides change any field of the study's
-config (e.g. ``uavcb reproduce phase-error run=runs/quick-hatrpo-ucb``). Messages go to stderr
+``reproduce`` is generated from the study registry (:data:`uavcb.studies.STUDIES`) and run by
+:mod:`uavcb.experiments.runner`: a study writes its figures (PNG with their data as CSV) and
+tables into ``<out>/<preset>/<study>/`` and prints its summary table on stdout; ``key=value``
+overrides change any field of the study's config (e.g. ``uavcb reproduce phase-error
+run=runs/quick-hatrpo-ucb``). Messages go to stderr
 through ``logging``. Bad input exits with status 2 and one line ``uavcb: error: <message>``;
 failed training runs or unwritable outputs exit with status 1.
 
 Each process runs torch on one intra-op thread unless ``UAVCB_NUM_THREADS`` says otherwise
-(DESIGN.md: small networks gain nothing from a second thread and lose much under contention).
+(docs/design.md: small networks gain nothing from a second thread and lose much under contention).
 ``uavcb --help`` and ``--version`` import neither torch nor matplotlib.
 """
 
@@ -32,7 +33,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from uavcb import __version__
-from uavcb.presets import RUN_PRESETS, STUDY_PRESETS
+from uavcb.presets import RUN_BUDGETS, STUDY_PRESETS
 from uavcb.validation import InputError
 
 __all__ = ["NUM_THREADS_ENV", "build_parser", "main", "parse_args"]
@@ -114,7 +115,7 @@ def _list(args: argparse.Namespace) -> None:
     for name, spec in ALGORITHMS.items():
         print(f"  {name:12s} {spec.description}")
     print("presets:")
-    for name, values in RUN_PRESETS.items():
+    for name, values in RUN_BUDGETS.items():
         print(f"  {name:12s} " + ", ".join(f"{key}={value}" for key, value in values.items()))
     print("missions:")
     for name, mission in MISSIONS.items():
@@ -150,8 +151,10 @@ def _reproduce(args: argparse.Namespace) -> None:
         return
     if args.study is None:
         raise UsageError("name a study (uavcb reproduce --list shows them) or all")
+    from uavcb.experiments.runner import reproduce, select
+    from uavcb.experiments.study import StudyContext
     from uavcb.experiments.sweep import Execution, SweepFailed
-    from uavcb.studies import ALL, StudyContext, reproduce, reproduce_all, select
+    from uavcb.studies import STUDIES
 
     execution = Execution(
         backend=args.backend,
@@ -163,18 +166,12 @@ def _reproduce(args: argparse.Namespace) -> None:
         force=args.force,
     )
     context = StudyContext(
-        preset=args.preset,
         runs_dir=args.runs_dir,
         execution=execution,
         progress=not args.no_progress,
     )
-    configs = select(args.study, args.preset, args.overrides, args.seeds)
-    root = args.out / args.preset
-    outputs = (
-        reproduce_all(configs, context, root)
-        if args.study == ALL
-        else [reproduce(*configs[0], context, root / configs[0][0].name)]
-    )
+    chosen = select(STUDIES, args.study, args.preset, args.overrides, args.seeds)
+    outputs = reproduce(chosen, context, args.out / args.preset)
     for output in outputs:
         print(output.table)
         print(f"results in {output.out_dir}")
@@ -264,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--algo", required=True, metavar="ALGO", help="registered algorithm")
     train.add_argument(
-        "--preset", choices=tuple(RUN_PRESETS), default=None, help="budget (default: the paper's)"
+        "--preset", choices=tuple(RUN_BUDGETS), default=None, help="budget (default: the paper's)"
     )
     train.add_argument("--resume", action="store_true", help="continue an existing run")
     train.add_argument("--force", action="store_true", help="overwrite an existing run")

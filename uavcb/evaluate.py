@@ -15,13 +15,24 @@
 Every policy comes from :func:`uavcb.runs.policy.load_policy`; geometric baselines (LAA, RAA)
 fly to their formation, slots assigned by minimum energy, and keep it for later legs (the
 paper's "/"); stay keeps the start positions. The report of a policy's mission and task set is
-printed beside LAA's and stay's (:data:`REFERENCES`, on the same task set), and several
+printed beside LAA's and stay's (:data:`COMPARED_BASELINES`, on the same task set), and several
 policies' reports side by side (:func:`format_evaluation`).
+
+Scoring on explicit tasks, the one way every study scores a policy:
+
+* :func:`deploy` flies one deterministic slot of every task in the policy's deployed env (the
+  C5 safety layer on) and returns the env's step (reward, ``info`` metrics);
+* :func:`policy_decisions` (and :func:`baseline_decisions`, :func:`run_decisions`) gives a
+  policy's absolute actions on the tasks before and after the safety layer
+  (:meth:`~uavcb.runs.policy.DeterministicPolicy.deployed_actions`) with its latency: the
+  decision variables an optimiser's objective scores (:mod:`uavcb.optimise`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,7 +43,7 @@ import torch
 from numpy.typing import NDArray
 from torch import Tensor
 
-from uavcb.env.core import Observation, UVAAEnv
+from uavcb.env.core import Observation, StepResult, Task, UVAAEnv
 from uavcb.env.missions import MISSIONS, PAPER_MISSION, Mission, run_mission
 from uavcb.env.safety import SAFETY_INFO
 from uavcb.physics import direction_to, elevation_angle_deg
@@ -44,7 +55,13 @@ from uavcb.tables import Column, format_table
 from uavcb.validation import InputError
 
 __all__ = [
-    "REFERENCES",
+    "COMPARED_BASELINES",
+    "Deployment",
+    "MethodDecisions",
+    "baseline_decisions",
+    "deploy",
+    "policy_decisions",
+    "run_decisions",
     "LinkGeometry",
     "MissionFormation",
     "MissionTrace",
@@ -66,7 +83,7 @@ _FORMATION_DTYPE = torch.float64
 
 Array = NDArray[np.float64]
 
-REFERENCES: tuple[str, ...] = ("laa", "stay")
+COMPARED_BASELINES: tuple[str, ...] = ("laa", "stay")
 """Fixed baselines whose mission :func:`evaluate_policy` reports beside the policy's."""
 
 
@@ -150,7 +167,7 @@ def evaluate_policy(
 ) -> dict[str, Any]:
     """The whole protocol for a policy, deployed (C5 safety layer on): mission legs, task set
     (``eval/*`` and :func:`safety_metrics`), latency, and the missions and task sets (the same
-    tasks, :func:`~uavcb.runs.baseline_like`) of :data:`REFERENCES`."""
+    tasks, :func:`~uavcb.runs.baseline_like`) of `COMPARED_BASELINES`."""
     config = policy.config
     task_set, task_env = _task_set(policy)
     return {
@@ -161,10 +178,10 @@ def evaluate_policy(
         "task_set": task_set,
         **decision_latency_ms(policy, task_env),
         "references": {
-            name: evaluate_formation(name, config.scenario, mission) for name in REFERENCES
+            name: evaluate_formation(name, config.scenario, mission) for name in COMPARED_BASELINES
         },
         "reference_task_sets": {
-            name: _task_set(baseline_like(name, config))[0] for name in REFERENCES
+            name: _task_set(baseline_like(name, config))[0] for name in COMPARED_BASELINES
         },
     }
 
@@ -378,3 +395,93 @@ def link_geometry(positions_m: Tensor, bs_position_m: Tensor) -> LinkGeometry:
         distance_m=distance,
         elevation_deg=elevation_angle_deg(height, horizontal),
     )
+
+
+# ----------------------------------------------------------------------------- explicit tasks
+@dataclass(frozen=True)
+class Deployment:
+    """One deterministic slot of every task, flown in a policy's deployed env."""
+
+    env: UVAAEnv
+    """The env it was flown in (C5 safety layer on), one task per batch entry."""
+    step: StepResult
+    """Its step: per-agent reward ``[T, N]`` and the ``info`` metrics ``[T]``."""
+
+
+def deploy(policy: DeterministicPolicy, tasks: Task) -> Deployment:
+    """``policy``'s deterministic decisions on the T ``tasks``, flown through the C5 safety
+    layer in its own env (observation, action mode, dtype; seeded by its ``eval_seed``)."""
+    env = policy.make_env(tasks.start_positions.shape[0], seed=policy.config.eval_seed)
+    return Deployment(env, env.step(policy(env.reset(task=tasks))))
+
+
+@dataclass(frozen=True)
+class MethodDecisions:
+    """What one method decided on every task, and how long it took."""
+
+    method: str
+    """Label (``LAA``, a run's label, ``CMA-ES``, ...)."""
+    kind: str
+    """``start``, ``formation``, ``learned`` or ``optimiser``."""
+    actions: Array
+    """``[T, N, 4]`` actions in [0, 1] (float64), after the C5 safety layer."""
+    latency_ms_per_task: float
+    """Decision time per task [ms]: a policy's batched forward pass over the T tasks divided by
+    T, an optimiser's wall time per task."""
+    latency_ms_single_task: float = math.nan
+    """A policy's forward pass for one task alone [ms]; NaN for the others."""
+    decided: Array | None = None
+    """``[T, N, 4]`` a policy's actions before the safety layer; ``None`` = ``actions`` (the
+    optimisers' candidates are C5-feasible)."""
+
+
+def policy_decisions(
+    label: str, kind: str, policy: DeterministicPolicy, tasks: Task, repeats: int
+) -> MethodDecisions:
+    """Deterministic decisions of ``policy`` on ``tasks`` (absolute actions, the objective's
+    decision variables) before and after the C5 safety layer, with their latency (mean of
+    ``repeats`` forward passes)."""
+    decided = policy.absolute_actions(tasks)
+    safe = policy.deployed_actions(decided)
+    env = policy.make_env(tasks.start_positions.shape[0], seed=policy.config.eval_seed)
+    latency = decision_latency_ms(policy, env, repeats)
+    return MethodDecisions(
+        method=label,
+        kind=kind,
+        actions=safe.numpy(),
+        decided=decided.numpy(),
+        latency_ms_per_task=latency["latency_ms_per_task_batched"],
+        latency_ms_single_task=latency["latency_ms_single_task"],
+    )
+
+
+def baseline_decisions(
+    name: str, kind: str, scenario: Scenario, tasks: Task, repeats: int
+) -> MethodDecisions:
+    """A fixed baseline's decisions, in float64 as :func:`evaluate_formation` (stay then spends
+    exactly zero energy)."""
+    policy = load_policy(name, scenario=scenario, dtype="float64")
+    return policy_decisions(label_of(name), kind, policy, tasks, repeats)
+
+
+def run_decisions(
+    label: str, run_dir: Path, scenario: Scenario, tasks: Task, repeats: int
+) -> MethodDecisions:
+    """A trained run's decisions on ``tasks`` of ``scenario``.
+
+    Raises:
+        InputError: the run was trained on another scenario (one line naming the fields).
+    """
+    policy = load_policy(run_dir)
+    config = policy.config
+    differences = [
+        f"{name}={getattr(config.scenario, name)!r} (study: {getattr(scenario, name)!r})"
+        for name in (f.name for f in dataclasses.fields(Scenario))
+        if getattr(config.scenario, name) != getattr(scenario, name)
+    ]
+    if differences:
+        raise InputError(
+            f"run {label} ({run_dir}) was trained on another scenario than the study's: "
+            f"{', '.join(differences)}; choose the matching --preset"
+        )
+    return policy_decisions(label, "learned", policy, tasks, repeats)

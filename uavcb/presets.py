@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["RUN_PRESETS", "STUDY_PRESETS"]
+__all__ = ["RUN_BUDGETS", "STUDY_PRESETS"]
 
-RUN_PRESETS: dict[str, dict[str, Any]] = {
+RUN_BUDGETS: dict[str, dict[str, Any]] = {
     "quick": {"epochs": 200, "tasks_per_epoch": 200, "eval_every": 10, "checkpoint_every": 50},
     "paper": {"epochs": 2000, "tasks_per_epoch": 200, "eval_every": 20, "checkpoint_every": 100},
 }

@@ -22,7 +22,14 @@ from uavcb.algos.maddpg import MADDPG, MADDPGConfig
 from uavcb.algos.ppo import PPO, PPOConfig
 from uavcb.baselines.formation import FormationConfig, FormationPolicy, StayConfig, StayPolicy
 
-__all__ = ["AlgorithmSpec", "ALGORITHMS", "get_algorithm", "label_of"]
+__all__ = [
+    "ALGORITHMS",
+    "COMPARED_LEARNERS",
+    "PAPER_LEARNERS",
+    "AlgorithmSpec",
+    "get_algorithm",
+    "label_of",
+]
 
 
 @dataclass(frozen=True)
@@ -152,6 +159,12 @@ def _entries() -> dict[str, AlgorithmSpec]:
 
 ALGORITHMS: dict[str, AlgorithmSpec] = _entries()
 """Every registered algorithm by name."""
+
+PAPER_LEARNERS: tuple[str, ...] = ("maddpg", "ippo", "mappo", "hatrpo", "hatrpo-ucb")
+"""The five learners of the paper's comparison (Sec. 5), its proposed method last."""
+
+COMPARED_LEARNERS: tuple[str, ...] = (*PAPER_LEARNERS, "hatrpo-ucb-d")
+"""The paper's five learners and ours (HATRPO-UCB-D), as the studies compare them."""
 
 
 def label_of(name: str) -> str:

@@ -5,7 +5,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-__all__ = ["Column", "format_table"]
+__all__ = ["Column", "Row", "format_table"]
+
+Row = dict[str, float | int | str]
+"""One tidy row of a table, a figure's data or a CSV: column -> value."""
 
 
 @dataclass(frozen=True)

@@ -1,143 +1,116 @@
-"""Learning studies: a grid of training runs over seeds, their learning-curve figures and the
-outputs a figure or table needs beyond curves.
+"""Learning studies: a grid of training runs over seeds and their learning-curve figures.
 
-:func:`learning_study` makes a :class:`~uavcb.experiments.study.Study` from data: the grid of
-variants (from the study's module), its learning-curve figures and, where needed, a function
-writing further outputs (mission tables, formations). Its config is a :class:`LearningConfig`:
-a budget preset of :data:`uavcb.experiments.sweep.PRESETS` (``tiny``, ``quick``, ``paper``) and
-the number of seeds. The cells go into one sweep ``<runs_dir>/reproduce-<budget>/`` shared by
-every learning study, so a run needed twice is trained once and an interrupted reproduction
-resumes. Figures are ``<out>/<stem>.png`` with ``<stem>.csv`` beside it, plus ``sources.csv``
-(which run fed which variant). Curves are the mean over seeds with a 95 % percentile-bootstrap
-band; ``<stem>_final.*`` gives the final value's mean and IQM with their intervals.
+:class:`LearningStudy` is a :class:`~uavcb.experiments.study.Study` declared from data: the
+variants (from the study's module) and its learning-curve figures (:class:`CurveFigure`). Its
+config is a :class:`~uavcb.experiments.grid.GridConfig` (a budget of
+:data:`~uavcb.experiments.grid.BUDGETS` and the number of seeds); the cells go into the sweep
+``<runs_dir>/reproduce-<budget>/`` shared by every learning study, so a run needed twice is
+trained once and an interrupted reproduction resumes. A study that needs more than curves
+(a mission table, formations) subclasses it and extends :meth:`LearningStudy.compute`,
+:meth:`~LearningStudy.write` and :meth:`~LearningStudy.table`; any other study draws curves of
+its own grid with :func:`learning_result` and :func:`write_curves`.
+
+Figures are ``<out>/<stem>.png`` with ``<stem>.csv`` beside it. Curves are the mean over seeds
+with a 95 % percentile-bootstrap band; ``<stem>_final.*`` gives the final value's mean and IQM
+with their intervals.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Generic, TypeVar
 
-from uavcb.experiments.stats import CurveFigure, Row, curve_rows, final_rows
-from uavcb.experiments.study import Study, StudyContext
-from uavcb.experiments.sweep import (
-    PRESETS,
-    Cell,
-    Sweep,
-    SweepReport,
-    Variant,
-    grid_cells,
-    run_sweep,
-)
-from uavcb.plotting import (
-    palette_for,
-    plot_interval_estimates,
-    save_table_csv,
-)
+from uavcb.experiments.grid import BUDGETS, Grid, GridConfig, Variant
+from uavcb.experiments.stats import curve_rows, final_rows
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
+from uavcb.plotting import palette_for, plot_interval_estimates
 from uavcb.plotting.curves import plot_learning_curves
 from uavcb.registry import label_of
 from uavcb.runs import baseline_like, evaluate_on_tasks, load_config
-from uavcb.scenario import Scenario
-from uavcb.tables import Column, format_table
-from uavcb.validation import check_choice, check_int
+from uavcb.tables import Column, Row, format_table
 
 __all__ = [
-    "LearningConfig",
+    "LEARNING_PRESETS",
+    "CurveFigure",
     "LearningResult",
-    "Outputs",
-    "learning_study",
-    "scenario_of",
-    "sweep_sources",
+    "LearningStudy",
+    "baseline_levels",
+    "learning_result",
+    "learning_table",
+    "write_curves",
 ]
 
 logger = logging.getLogger(__name__)
 
-ExtraT = TypeVar("ExtraT")
-
 
 @dataclass(frozen=True, kw_only=True)
-class Outputs(Generic[ExtraT]):
-    """What a learning study computes from its finished runs beyond learning curves."""
+class CurveFigure:
+    """A learning-curve figure: one metric of ``metrics.csv`` versus epoch, one curve per
+    variant, mean over seeds with a 95 % bootstrap band; plus the final value per variant."""
 
-    compute: Callable[[Sequence[Variant], Mapping[str, Sequence[Path]]], ExtraT]
-    """``compute(variants, runs by variant key)`` (e.g. every run flown on the mission)."""
-    write: Callable[[ExtraT, Path], list[Path]]
-    """Writes its files into the study's folder; returns them."""
-    table: Callable[[ExtraT], str] = lambda extra: ""
-    """Its printed summary."""
-
-
-@dataclass(frozen=True, kw_only=True)
-class LearningConfig:
-    """The budget of a learning study."""
-
-    budget: str = "quick"
-    """Training budget: a preset of :data:`uavcb.experiments.sweep.PRESETS`."""
-    seeds: int = 3
-    """Seeds 0 .. seeds - 1 of every variant."""
+    stem: str
+    """File stem of the PNG and CSVs (``<stem>.png``, ``<stem>.csv``, ``<stem>_final.*``)."""
+    metric: str
+    """Column of ``metrics.csv`` (``eval/reward``, ``losses/value_loss``, ...)."""
+    ylabel: str
+    """y-axis label with its unit."""
+    title: str
+    """Axes title (names the paper's figure)."""
+    variants: tuple[str, ...] = ()
+    """Variant keys drawn, in order; empty = every variant of the experiment."""
+    smooth: float = 0.0
+    """Trailing moving-average window as a fraction of the points of a curve (0 = none)."""
+    per_uav: bool = False
+    """Divide by the number of UAVs N of each run (energy per UAV, as the paper's Fig. 6)."""
+    log_y: bool = False
+    """Logarithmic y axis (losses)."""
+    final_fraction: float = 0.1
+    """The final value of a run is its mean over this last fraction of the curve's points."""
+    baselines: tuple[str, ...] = ()
+    """Fixed policies (registry names, e.g. ``stay``) drawn as horizontal lines: their value of
+    ``metric`` (an ``eval/`` metric) on the runs' fixed evaluation task set."""
 
     def __post_init__(self) -> None:
-        check_choice(self, "budget", PRESETS)
-        check_int(self, "seeds")
+        if self.baselines and not self.metric.startswith("eval/"):
+            raise ValueError(f"baselines need an eval/ metric, got metric {self.metric!r}")
+        if not 0.0 <= self.smooth < 1.0:
+            raise ValueError(f"smooth must be in [0, 1), got {self.smooth!r}")
+        if not 0.0 < self.final_fraction <= 1.0:
+            raise ValueError(f"final_fraction must be in (0, 1], got {self.final_fraction!r}")
 
-    @property
-    def sweep_name(self) -> str:
-        """The runs folder shared by every learning study of this budget."""
-        return f"reproduce-{self.budget}"
 
-
-LEARNING_PRESETS: dict[str, LearningConfig] = {
-    name: LearningConfig(budget=name, seeds=PRESETS[name].seeds)
-    for name in ("tiny", "quick", "paper")
+LEARNING_PRESETS: dict[str, GridConfig] = {
+    name: GridConfig(budget=name, seeds=BUDGETS[name].seeds) for name in ("tiny", "quick", "paper")
 }
 """The presets of every learning study: each budget with its default number of seeds."""
 
 
 @dataclass(frozen=True)
 class LearningResult:
-    """The finished runs of a learning study's grid."""
+    """The finished runs of a grid, with the final values and baseline levels of its figures."""
 
     variants: tuple[Variant, ...]
-    """The grid."""
+    """The grid's variants (legend order and colours)."""
     runs: dict[str, list[Path]]
     """Variant key -> finished run directories (seed order)."""
-    sources: list[Row]
-    """Which run fed which variant (``sources.csv``)."""
-    report: SweepReport
-    """What became of every cell."""
     finals: dict[str, list[Row]]
     """Figure stem -> final value per method (:func:`~uavcb.experiments.stats.final_rows`)."""
-    extra: Any = None
-    """What the study's :class:`Outputs` computed (``None`` without)."""
-    references: dict[str, dict[str, float]] = field(default_factory=dict)
+    levels: dict[str, dict[str, float]]
     """Figure stem -> baseline label -> its value of the figure's metric
-    (:func:`reference_values`)."""
+    (:func:`baseline_levels`)."""
 
 
-def _cells(variants: Sequence[Variant], config: LearningConfig) -> dict[str, list[Cell]]:
-    return grid_cells(variants, PRESETS[config.budget], config.seeds)
-
-
-def sweep_sources(
-    variants: Sequence[Variant], cells: Mapping[str, list[Cell]], report: SweepReport
-) -> list[Row]:
-    """Which run fed which variant, and what became of it (``sources.csv``)."""
-    results = report.by_name()
-    return [
-        {
-            "key": variant.key,
-            "method": variant.label,
-            "seed": cell.seed,
-            "cell": cell.name,
-            "run_dir": results[cell.name].run_dir,
-            "outcome": results[cell.name].outcome,
-            "error": results[cell.name].error,
-        }
-        for variant in variants
-        for cell in cells[variant.key]
-    ]
+def learning_result(figures: Sequence[CurveFigure], runs: TrainedRuns) -> LearningResult:
+    """The final values and baseline levels of ``figures`` over the finished runs."""
+    variants, finished = runs.grid.variants, runs.finished
+    return LearningResult(
+        variants,
+        finished,
+        final_values_by_figure(variants, figures, finished),
+        baseline_levels(figures, finished),
+    )
 
 
 def _final_plot_rows(rows: Sequence[Row]) -> list[Row]:
@@ -179,7 +152,7 @@ def final_values_by_figure(
     }
 
 
-def reference_values(
+def baseline_levels(
     figures: Sequence[CurveFigure], runs: Mapping[str, Sequence[Path]]
 ) -> dict[str, dict[str, float]]:
     """Figure stem -> baseline label -> the baseline's value of the figure's ``eval/`` metric on
@@ -188,14 +161,14 @@ def reference_values(
     first = next((run for run_dirs in runs.values() for run in run_dirs), None)
     if first is None:
         return {}
-    reference = load_config(Path(first) / "config.yaml")
+    config = load_config(Path(first) / "config.yaml")
     values: dict[str, dict[str, float]] = {}
     for figure in figures:
         for name in figure.baselines:
-            policy = baseline_like(name, reference)
-            env = policy.make_env(reference.eval_tasks, seed=reference.eval_seed, deployed=False)
+            policy = baseline_like(name, config)
+            env = policy.make_env(config.eval_tasks, seed=config.eval_seed, deployed=False)
             value = evaluate_on_tasks(policy.learner, env, env.sample_tasks())[figure.metric]
-            scale = reference.scenario.num_uavs if figure.per_uav else 1
+            scale = config.scenario.num_uavs if figure.per_uav else 1
             values.setdefault(figure.stem, {})[label_of(name)] = value / scale
     return values
 
@@ -237,7 +210,7 @@ def write_curves(
                 title=figure.title,
                 log_y=figure.log_y,
                 colors=colors,
-                references=result.references.get(figure.stem, {}),
+                references=result.levels.get(figure.stem, {}),
             )
         )
         written.extend(
@@ -263,69 +236,44 @@ _FINAL_COLUMNS = (
 )
 
 
-def learning_study(
-    *,
-    name: str,
-    description: str,
-    variants: tuple[Variant, ...],
-    figures: tuple[CurveFigure, ...] = (),
-    outputs: Outputs[Any] | None = None,
-) -> Study[LearningConfig, LearningResult]:
-    """A registered study of ``variants`` trained over seeds, drawn as ``figures`` (plus
-    ``outputs``); its table is the final value of each figure's metric per method."""
-
-    def sweeps(config: LearningConfig, context: StudyContext) -> list[Sweep]:
-        cells = _cells(variants, config)
-        return [Sweep(config.sweep_name, tuple(c for group in cells.values() for c in group))]
-
-    def run(config: LearningConfig, context: StudyContext) -> LearningResult:
-        cells = _cells(variants, config)
-        (sweep,) = sweeps(config, context)
-        report = run_sweep(sweep, context.runs_dir, context.execution, progress=context.progress)
-        runs = report.finished_runs(cells)
-        return LearningResult(
-            variants,
-            runs,
-            sweep_sources(variants, cells, report),
-            report,
-            final_values_by_figure(variants, figures, runs),
-            None if outputs is None else outputs.compute(variants, runs),
-            reference_values(figures, runs),
-        )
-
-    def write(result: LearningResult, out_dir: Path) -> list[Path]:
-        written = write_curves(figures, result, out_dir)
-        if outputs is not None:
-            written.extend(outputs.write(result.extra, out_dir))
-        written.append(save_table_csv(result.sources, out_dir / "sources.csv"))
-        return written
-
-    def table(result: LearningResult) -> str:
-        parts = [
-            f"{figure.ylabel}, final {figure.final_fraction:.0%} of each run ({figure.metric}):\n"
-            + format_table(result.finals[figure.stem], _FINAL_COLUMNS)
-            for figure in figures
-            if figure.stem in result.finals
-        ]
-        if outputs is not None:
-            parts.append(outputs.table(result.extra))
-        return "\n".join(part for part in parts if part)
-
-    return Study(
-        name=name,
-        description=description,
-        presets=LEARNING_PRESETS,
-        run=run,
-        write=write,
-        table=table,
-        sweeps=sweeps,
-        failures=lambda result: result.report.failure_message,
+def learning_table(figures: Sequence[CurveFigure], result: LearningResult) -> str:
+    """The final value of each figure's metric per method (printed summary)."""
+    return "\n".join(
+        f"{figure.ylabel}, final {figure.final_fraction:.0%} of each run ({figure.metric}):\n"
+        + format_table(result.finals[figure.stem], _FINAL_COLUMNS)
+        for figure in figures
+        if figure.stem in result.finals
     )
 
 
-def scenario_of(runs: Mapping[str, Sequence[Path]]) -> Scenario:
-    """The scenario of the first run (all runs of a reproduction share it); the default else."""
-    for run_dirs in runs.values():
-        for run_dir in run_dirs:
-            return load_config(Path(run_dir) / "config.yaml").scenario
-    return Scenario()
+class LearningStudy(Study[GridConfig, LearningResult]):
+    """A study of ``variants`` trained over seeds and drawn as ``figures``; its table is the
+    final value of each figure's metric per method."""
+
+    def __init__(
+        self,
+        *,
+        name: str,
+        description: str,
+        variants: tuple[Variant, ...],
+        figures: tuple[CurveFigure, ...] = (),
+    ) -> None:
+        super().__init__(name=name, description=description, presets=LEARNING_PRESETS)
+        self.variants = variants
+        """The grid's variants."""
+        self.figures = figures
+        """The learning-curve figures."""
+
+    def grid(self, config: GridConfig) -> Grid:
+        return Grid.of(self.variants, config)
+
+    def compute(
+        self, config: GridConfig, runs: TrainedRuns, context: StudyContext
+    ) -> LearningResult:
+        return learning_result(self.figures, runs)
+
+    def write(self, result: LearningResult, out_dir: Path) -> list[Path]:
+        return write_curves(self.figures, result, out_dir)
+
+    def table(self, result: LearningResult) -> str:
+        return learning_table(self.figures, result)

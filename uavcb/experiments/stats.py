@@ -6,10 +6,13 @@ middle 50 % of the seeds) with a 95 % percentile-bootstrap confidence interval o
 resampling the seeds with replacement (a numpy Generator with a fixed seed, 2000 resamples), so
 that the same runs always give the same bands.
 
-Every function returns tidy rows (``dict`` of column -> value) that go unchanged into a plot and
-into the CSV beside it. The declarative figure spec :class:`CurveFigure` (metric, variants,
-smoothing, axis labels) lives here so that the experiment modules can declare their figures as
-data.
+One interval contract serves every table and figure: :func:`interval_estimate` takes scores
+``[runs]`` or ``[runs, tasks]`` and returns an :class:`Interval` (estimate, low, high, runs,
+tasks, method), which a table takes as three columns (:meth:`Interval.columns`) and an interval
+figure as one row (:meth:`Interval.figure_row`). Curves and per-seed summaries are tidy rows
+(``dict`` of column -> value) that go unchanged into a plot and into the CSV beside it. A
+power-law fit's exponent (:func:`fit_power_law`) is the one interval that is not a bootstrap: a
+regression slope with its Student-t interval.
 """
 
 from __future__ import annotations
@@ -24,30 +27,32 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 from omegaconf import OmegaConf
+from scipy import stats
 from scipy.stats import trim_mean
+
+from uavcb.tables import Row
 
 __all__ = [
     "BOOTSTRAP_RESAMPLES",
     "BOOTSTRAP_SEED",
     "CONFIDENCE",
-    "CurveFigure",
-    "Row",
+    "Interval",
+    "PowerLawFit",
     "Statistic",
     "aligned_curves",
     "bootstrap_interval",
     "curve_rows",
     "final_rows",
     "final_values",
-    "interval_row",
+    "fit_power_law",
+    "interval_estimate",
     "iqm",
     "load_metrics",
     "num_uavs",
-    "seed_task_interval",
+    "summary_row",
     "smooth",
 ]
 
-Row = dict[str, float | int | str]
-"""One tidy row: column -> value."""
 Statistic = Literal["mean", "iqm"]
 """Point estimate over seeds."""
 
@@ -59,42 +64,6 @@ CONFIDENCE = 0.95
 """Coverage of the confidence intervals."""
 
 Array = NDArray[np.float64]
-
-
-@dataclass(frozen=True, kw_only=True)
-class CurveFigure:
-    """A learning-curve figure: one metric of ``metrics.csv`` versus epoch, one curve per
-    variant, mean over seeds with a 95 % bootstrap band; plus the final value per variant."""
-
-    stem: str
-    """File stem of the PNG and CSVs (``<stem>.png``, ``<stem>.csv``, ``<stem>_final.*``)."""
-    metric: str
-    """Column of ``metrics.csv`` (``eval/reward``, ``losses/value_loss``, ...)."""
-    ylabel: str
-    """y-axis label with its unit."""
-    title: str
-    """Axes title (names the paper's figure)."""
-    variants: tuple[str, ...] = ()
-    """Variant keys drawn, in order; empty = every variant of the experiment."""
-    smooth: float = 0.0
-    """Trailing moving-average window as a fraction of the points of a curve (0 = none)."""
-    per_uav: bool = False
-    """Divide by the number of UAVs N of each run (energy per UAV, as the paper's Fig. 6)."""
-    log_y: bool = False
-    """Logarithmic y axis (losses)."""
-    final_fraction: float = 0.1
-    """The final value of a run is its mean over this last fraction of the curve's points."""
-    baselines: tuple[str, ...] = ()
-    """Fixed policies (registry names, e.g. ``stay``) drawn as horizontal reference lines: their
-    value of ``metric`` (an ``eval/`` metric) on the runs' fixed evaluation task set."""
-
-    def __post_init__(self) -> None:
-        if self.baselines and not self.metric.startswith("eval/"):
-            raise ValueError(f"baselines need an eval/ metric, got metric {self.metric!r}")
-        if not 0.0 <= self.smooth < 1.0:
-            raise ValueError(f"smooth must be in [0, 1), got {self.smooth!r}")
-        if not 0.0 < self.final_fraction <= 1.0:
-            raise ValueError(f"final_fraction must be in (0, 1], got {self.final_fraction!r}")
 
 
 # ----------------------------------------------------------------------------- statistics
@@ -158,59 +127,102 @@ def bootstrap_interval(
     return np.asarray(low), np.asarray(high)
 
 
-def interval_row(values: Sequence[float] | Array, **columns: float | int | str) -> Row:
-    """``columns`` plus the mean, IQM and their 95 % bootstrap intervals of per-seed ``values``.
+@dataclass(frozen=True)
+class Interval:
+    """The one interval contract of every table and figure: a point estimate over runs (and
+    tasks) with its 95 % confidence interval (:func:`interval_estimate`)."""
+
+    estimate: float
+    """The point estimate (the statistic of the scores)."""
+    low: float
+    """Lower end of the interval."""
+    high: float
+    """Upper end of the interval."""
+    n_runs: int
+    """Runs (seeds) the estimate is over."""
+    n_tasks: int
+    """Tasks per run (1 for one score per run)."""
+    method: str
+    """How the interval was obtained (e.g. ``mean, bootstrap over runs x tasks``)."""
+
+    def columns(self, name: str) -> Row:
+        """``{name, name_ci_low, name_ci_high}``: the interval as three table columns."""
+        return {name: self.estimate, f"{name}_ci_low": self.low, f"{name}_ci_high": self.high}
+
+    def figure_row(self, **labels: float | int | str) -> Row:
+        """``labels`` + ``estimate, ci_low, ci_high``: one row of an interval figure
+        (:func:`uavcb.plotting.plot_interval_estimates`)."""
+        return {**labels, "estimate": self.estimate, "ci_low": self.low, "ci_high": self.high}
+
+
+def interval_estimate(
+    scores: Sequence[float] | Array,
+    statistic: Statistic = "mean",
+    *,
+    confidence: float = CONFIDENCE,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> Interval:
+    """The statistic of ``scores`` with its percentile-bootstrap interval (rliable's
+    ``get_interval_estimates`` for one method).
+
+    Args:
+        scores: ``[R]`` one score per run (seed), or ``[R, K]`` one per run and task. ``[R]``:
+            the runs are resampled with replacement (:func:`bootstrap_interval`). ``[R, K]``: every
+            run is scored on the same K tasks, so runs and tasks are crossed factors and each
+            resample draws R runs and K tasks with replacement, independently (the two-way
+            bootstrap; with R = 1, as for a fixed formation, the bootstrap over tasks); resample
+            counts are multinomial, so the resampled means are ``c_R^T V c_K / (R K)`` without
+            copies. Only the mean is defined for ``[R, K]``.
+        statistic: ``"mean"`` or ``"iqm"`` (the interquartile mean, ``[R]`` only).
+        confidence: coverage in (0, 1).
+        resamples: bootstrap resamples.
+        seed: seed of the numpy Generator (fixed: the same scores give the same interval).
+
+    Raises:
+        ValueError: scores of another shape, an empty axis, or the IQM of ``[R, K]`` scores.
+    """
+    values = np.asarray(scores, dtype=np.float64)
+    if values.ndim == 1 and values.size >= 1:
+        low, high = bootstrap_interval(
+            values, statistic, confidence=confidence, resamples=resamples, seed=seed
+        )
+        point = float(_STATISTICS[statistic](values, 0))
+        method = f"{statistic}, bootstrap over runs"
+        return Interval(point, float(low), float(high), values.size, 1, method)
+    if values.ndim != 2 or 0 in values.shape:
+        raise ValueError(f"scores must be shaped [R] or [R, K], R, K >= 1, got {values.shape}")
+    if statistic != "mean":
+        raise ValueError(f"[R, K] scores have a mean interval only, got statistic {statistic!r}")
+    runs, tasks = values.shape
+    rng = np.random.default_rng(seed)
+    run_counts = rng.multinomial(runs, np.full(runs, 1 / runs), size=resamples)  # [B, R]
+    task_counts = rng.multinomial(tasks, np.full(tasks, 1 / tasks), size=resamples)  # [B, K]
+    estimates = ((run_counts @ values) * task_counts).sum(axis=1) / (runs * tasks)
+    alpha = 100.0 * (1.0 - confidence) / 2.0
+    low, high = np.percentile(estimates, [alpha, 100.0 - alpha])
+    method = "mean, bootstrap over runs x tasks"
+    return Interval(float(values.mean()), float(low), float(high), runs, tasks, method)
+
+
+def summary_row(values: Sequence[float] | Array, **columns: float | int | str) -> Row:
+    """``columns`` plus the mean and the IQM of independent ``values`` (one per seed, or per task
+    of one method) with their intervals (:func:`interval_estimate` of each).
 
     Columns added: ``mean``, ``ci_low``, ``ci_high`` (of the mean), ``iqm``, ``iqm_ci_low``,
     ``iqm_ci_high``, ``std`` (sample, 0 for one seed) and ``n_seeds``.
     """
     data = np.asarray(values, dtype=np.float64)
-    low, high = bootstrap_interval(data, "mean")
-    iqm_low, iqm_high = bootstrap_interval(data, "iqm")
+    mean, middle = interval_estimate(data, "mean"), interval_estimate(data, "iqm")
     return {
         **columns,
-        "mean": float(np.mean(data)),
-        "ci_low": float(low),
-        "ci_high": float(high),
-        "iqm": float(iqm(data)),
-        "iqm_ci_low": float(iqm_low),
-        "iqm_ci_high": float(iqm_high),
+        "mean": mean.estimate,
+        "ci_low": mean.low,
+        "ci_high": mean.high,
+        **middle.columns("iqm"),
         "std": float(np.std(data, ddof=1)) if data.size > 1 else 0.0,
         "n_seeds": int(data.size),
     }
-
-
-def seed_task_interval(
-    values: Array,
-    *,
-    confidence: float = CONFIDENCE,
-    resamples: int = BOOTSTRAP_RESAMPLES,
-    seed: int = BOOTSTRAP_SEED,
-) -> tuple[float, float, float]:
-    """Mean over seeds and tasks and its percentile-bootstrap interval (crossed design).
-
-    Every seed is evaluated on the same tasks, so seeds and tasks are crossed factors: each
-    resample draws S seeds and K tasks with replacement, independently (the two-way bootstrap;
-    with S = 1, as for a fixed formation, it is the bootstrap over tasks). Resample counts are
-    multinomial, so the resampled means are ``c_S^T V c_K / (S K)`` without copies.
-
-    Args:
-        values: ``[S, K]`` one value per seed and task.
-
-    Returns:
-        ``(mean, ci_low, ci_high)``.
-    """
-    values = np.asarray(values, dtype=np.float64)
-    if values.ndim != 2 or 0 in values.shape:
-        raise ValueError(f"values must be shaped [S, K] with S, K >= 1, got {values.shape}")
-    seeds, tasks = values.shape
-    rng = np.random.default_rng(seed)
-    seed_counts = rng.multinomial(seeds, np.full(seeds, 1 / seeds), size=resamples)  # [R, S]
-    task_counts = rng.multinomial(tasks, np.full(tasks, 1 / tasks), size=resamples)  # [R, K]
-    estimates = ((seed_counts @ values) * task_counts).sum(axis=1) / (seeds * tasks)
-    alpha = 100.0 * (1.0 - confidence) / 2.0
-    low, high = np.percentile(estimates, [alpha, 100.0 - alpha])
-    return float(values.mean()), float(low), float(high)
 
 
 def smooth(values: Array, window: int) -> Array:
@@ -347,10 +359,10 @@ def final_rows(
     """Final value per variant: mean and IQM over seeds with 95 % bootstrap intervals.
 
     Returns:
-        Rows ``key, method, metric`` + the columns of :func:`interval_row`.
+        Rows ``key, method, metric`` + the columns of :func:`summary_row`.
     """
     return [
-        interval_row(
+        summary_row(
             final_values(run_dirs, metric, fraction=fraction, per_uav=per_uav),
             key=key,
             method=labels[key],
@@ -359,3 +371,51 @@ def final_rows(
         for key, run_dirs in groups.items()
         if run_dirs
     ]
+
+
+# ----------------------------------------------------------------------------- power laws
+@dataclass(frozen=True)
+class PowerLawFit:
+    """Least-squares fit of ``log y = log a + k log N``."""
+
+    slope: Interval
+    """Exponent k with its Student-t interval (NaN ends with fewer than 3 points)."""
+    intercept: float
+    """``log a`` (natural log)."""
+    r2: float
+    """Coefficient of determination in log-log space."""
+
+    @property
+    def points(self) -> int:
+        """Points fitted."""
+        return self.slope.n_runs
+
+
+def fit_power_law(
+    num_uavs: Sequence[float], values: Sequence[float], confidence: float = CONFIDENCE
+) -> PowerLawFit:
+    """Fit ``y ~ a N^k`` by least squares on ``log y`` vs ``log N``.
+
+    Args:
+        num_uavs: ``[P]`` swarm sizes (repeated for several seeds).
+        values: ``[P]`` measured values; non-finite or non-positive ones are dropped.
+        confidence: coverage of the Student-t interval of k.
+
+    Raises:
+        ValueError: fewer than two distinct N with a usable value.
+    """
+    x, y = np.asarray(num_uavs, dtype=np.float64), np.asarray(values, dtype=np.float64)
+    keep = np.isfinite(y) & (y > 0)
+    x, y = np.log(x[keep]), np.log(y[keep])
+    if np.unique(x).size < 2:
+        raise ValueError(f"a power-law fit needs two distinct N, got {np.exp(np.unique(x))}")
+    fit = stats.linregress(x, y)
+    if x.size > 2:
+        half = stats.t.ppf(0.5 + confidence / 2, x.size - 2) * fit.stderr
+        low, high = fit.slope - half, fit.slope + half
+    else:
+        low = high = math.nan
+    slope = Interval(
+        float(fit.slope), float(low), float(high), x.size, 1, "least-squares slope, t interval"
+    )
+    return PowerLawFit(slope, float(fit.intercept), float(fit.rvalue**2))

@@ -1,24 +1,31 @@
-"""What a study is: a typed config with presets as data, a computation, its files and its table.
+"""What a study is: a typed config with presets as data, the training runs it needs, what it
+computes from their results, its files and its summary.
 
-A :class:`Study` is one figure or table of the paper, or one study beyond it. The registry
-:data:`uavcb.studies.STUDIES` lists them; ``uavcb reproduce <study>`` and ``uavcb reproduce
---list`` are generated from it, so a new study is one module exporting a ``STUDY`` plus one
-line in the registry.
+A :class:`Study` is one figure or table of the paper, or one study beyond it; the registry
+:data:`uavcb.studies.STUDIES` lists them, and ``uavcb reproduce <study>`` and ``uavcb reproduce
+--list`` are generated from it. A study is a subclass with four methods, called in this order by
+the runner (:mod:`uavcb.experiments.runner`):
 
-* ``presets`` — ``tiny`` (the test suite), ``quick`` (this machine, minutes to an hour),
-  ``paper`` (the paper's budget): instances of the study's own frozen config dataclass;
-  ``key=value`` overrides change any field of the chosen preset (:func:`override`).
-* ``run(config, context) -> result`` — the computation (training sweeps go through
-  :func:`uavcb.experiments.sweep.run_sweep` with the context's execution).
-* ``write(result, out_dir) -> paths`` — its figures (PNG) with their data (CSV) and tables.
-* ``table(result) -> str`` — the short summary printed on stdout.
-* ``sweeps(config, context)`` — the training runs it needs, declared ahead so that
-  ``reproduce all`` trains the runs of every study in one sweep (each run once).
+* :meth:`Study.grid` ``(config) -> Grid`` — the training runs it needs (none by default);
+* :meth:`Study.compute` ``(config, runs, context) -> result`` — everything it measures, from
+  the finished runs the runner hands it (:class:`TrainedRuns`; it never trains);
+* :meth:`Study.write` ``(result, out_dir) -> paths`` — its figures (PNG) with their data (CSV)
+  and tables;
+* :meth:`Study.table` ``(result) -> str`` — the short summary printed on stdout.
+
+The runner trains every grid once (all studies of one command together), writes
+``sources.csv`` (which run fed which variant) and ``<study>_config.json`` (the resolved config)
+beside the study's files, and raises the one line naming the runs that failed after the files
+are written.
+
+``presets`` are ``tiny`` (the test suite), ``quick`` (this machine, minutes to an hour) and
+``paper`` (the paper's budget): instances of the study's own frozen config dataclass;
+``key=value`` overrides change any field of the chosen preset (:func:`override`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, is_dataclass
 from pathlib import Path
 from typing import Generic, TypeVar
@@ -26,12 +33,16 @@ from typing import Generic, TypeVar
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from uavcb.experiments.sweep import Execution, Sweep
+from uavcb.experiments.grid import Grid
+from uavcb.experiments.sweep import Execution, SweepReport
 from uavcb.presets import STUDY_PRESETS
+from uavcb.runs import TrainConfig, load_config
 from uavcb.runs.config import one_line, structured, to_dataclass
+from uavcb.scenario import Scenario
+from uavcb.tables import Row
 from uavcb.validation import InputError
 
-__all__ = ["PRESET_NAMES", "Study", "StudyContext", "override"]
+__all__ = ["PRESET_NAMES", "Study", "StudyContext", "TrainedRuns", "override"]
 
 PRESET_NAMES = STUDY_PRESETS
 """The presets every study has, smallest first."""
@@ -42,45 +53,90 @@ ResultT = TypeVar("ResultT")
 
 @dataclass(frozen=True, kw_only=True)
 class StudyContext:
-    """Where and how a study runs: the same for every study of one command."""
+    """Where and how the studies of one command run."""
 
-    preset: str = "quick"
-    """Name of the chosen preset (sweeps name their run folders after it)."""
     runs_dir: Path = Path("runs")
-    """Root of the training runs of sweeps."""
+    """Root of the training runs of the grids."""
     execution: Execution = field(default_factory=Execution)
     """Sweep backend, workers, retraining."""
     progress: bool = True
     """Show progress bars."""
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(frozen=True)
+class TrainedRuns:
+    """A study's grid after the runner trained it: what the study reads."""
+
+    grid: Grid
+    """The grid the study declared."""
+    report: SweepReport
+    """What became of every cell of the grid."""
+
+    @property
+    def finished(self) -> dict[str, list[Path]]:
+        """Variant key -> run directories of its finished cells (seed order)."""
+        return self.report.finished_runs(self.grid.cells)
+
+    @property
+    def sweep_dir(self) -> Path:
+        """The grid's sweep folder."""
+        return self.report.sweep_dir
+
+    def cell_config(self, key: str, seed_index: int = 0) -> TrainConfig:
+        """The resolved config of a cell of variant ``key`` (finished or not)."""
+        return self.grid.cells[key][seed_index].config(self.sweep_dir)
+
+    def first_config(self) -> TrainConfig | None:
+        """The saved config of the first finished run (``None`` when none finished)."""
+        for run_dirs in self.finished.values():
+            for run_dir in run_dirs:
+                return load_config(Path(run_dir) / "config.yaml")
+        return None
+
+    @property
+    def scenario(self) -> Scenario:
+        """The scenario of the first finished run (the runs of a grid share it); the paper's
+        default when none finished."""
+        config = self.first_config()
+        return Scenario() if config is None else config.scenario
+
+    @property
+    def sources(self) -> list[Row]:
+        """Which run fed which variant, and what became of it (``sources.csv``)."""
+        results = self.report.by_name()
+        return [
+            {
+                "key": variant.key,
+                "method": variant.label,
+                "seed": cell.seed,
+                "cell": cell.name,
+                "run_dir": results[cell.name].run_dir,
+                "outcome": results[cell.name].outcome,
+                "error": results[cell.name].error,
+            }
+            for variant in self.grid.variants
+            for cell in self.grid.cells[variant.key]
+        ]
+
+    @property
+    def failure_message(self) -> str:
+        """One line naming each failed cell of the grid; empty when none failed."""
+        return self.report.failure_message
+
+
 class Study(Generic[ConfigT, ResultT]):
-    """One registered study (see the module docstring)."""
+    """One registered study (see the module docstring); subclasses define :meth:`compute`,
+    :meth:`write` and :meth:`table`, and :meth:`grid` when they train runs."""
 
-    name: str
-    """``uavcb reproduce <name>`` and the output folder ``<out>/<preset>/<name>``."""
-    description: str
-    """One line for ``uavcb reproduce --list``."""
-    presets: Mapping[str, ConfigT]
-    """``tiny``, ``quick`` and ``paper`` configs."""
-    run: Callable[[ConfigT, StudyContext], ResultT]
-    """The computation."""
-    write: Callable[[ResultT, Path], list[Path]]
-    """Writes the figures and tables into a folder; returns the files."""
-    table: Callable[[ResultT], str]
-    """The printed summary."""
-    sweeps: Callable[[ConfigT, StudyContext], Sequence[Sweep]] = lambda config, context: ()
-    """The training sweeps ``run`` needs (none for studies that train nothing)."""
-    failures: Callable[[ResultT], str] = lambda result: ""
-    """One line naming what failed in ``result`` (runs of a sweep); empty when nothing did.
-    The study's outputs are written from what succeeded, then the failure is raised."""
-
-    def __post_init__(self) -> None:
-        if tuple(self.presets) != PRESET_NAMES:
-            raise ValueError(
-                f"{self.name}: presets must be {PRESET_NAMES}, got {tuple(self.presets)}"
-            )
+    def __init__(self, *, name: str, description: str, presets: Mapping[str, ConfigT]) -> None:
+        if tuple(presets) != PRESET_NAMES:
+            raise ValueError(f"{name}: presets must be {PRESET_NAMES}, got {tuple(presets)}")
+        self.name = name
+        """``uavcb reproduce <name>`` and the output folder ``<out>/<preset>/<name>``."""
+        self.description = description
+        """One line for ``uavcb reproduce --list``."""
+        self.presets = dict(presets)
+        """``tiny``, ``quick`` and ``paper`` configs."""
 
     def config(self, preset: str, overrides: Sequence[str] = ()) -> ConfigT:
         """The preset's config with ``key=value`` overrides applied.
@@ -91,6 +147,22 @@ class Study(Generic[ConfigT, ResultT]):
         if preset not in self.presets:
             raise InputError(f"preset must be one of {', '.join(self.presets)}, got {preset!r}")
         return override(self.presets[preset], overrides)
+
+    def grid(self, config: ConfigT) -> Grid:
+        """The training runs :meth:`compute` reads (none: a study that trains nothing)."""
+        return Grid.empty()
+
+    def compute(self, config: ConfigT, runs: TrainedRuns, context: StudyContext) -> ResultT:
+        """Everything the study measures, from the finished runs of its grid."""
+        raise NotImplementedError
+
+    def write(self, result: ResultT, out_dir: Path) -> list[Path]:
+        """Write the figures and tables into ``out_dir``; return the files."""
+        raise NotImplementedError
+
+    def table(self, result: ResultT) -> str:
+        """The printed summary."""
+        raise NotImplementedError
 
 
 def override(config: ConfigT, overrides: Sequence[str]) -> ConfigT:

@@ -30,15 +30,11 @@ Backends (:data:`BACKENDS`):
 
 The ``local`` backend spawns its workers: a script that calls :func:`run_sweep` needs the usual
 ``if __name__ == "__main__":`` guard (the ``uavcb`` command has it). Every worker runs torch on
-one intra-op thread (DESIGN.md: small networks lose much under contention with more), so the
+one intra-op thread (docs/design.md: small networks lose much under contention with more), so the
 sweep parallelises across processes. A fresh process per cell makes the peak memory a run
 records (``summary.json``, :func:`uavcb.runs.memory_usage`) its own.
 
-The grid side of an experiment is declared here too: a :class:`Variant` (algorithm + overrides,
-with a legend label), a budget :class:`Preset` (``tiny`` / ``quick`` / ``paper``) and
-:func:`grid_cells`, which crosses variants, seeds and a preset into cells. Overrides that do not
-change the resolved config are dropped from a cell's identity, so the same run is shared by every
-experiment that needs it (the default HATRPO-UCB run serves Fig. 5, 7 and 9).
+The cells come from a study's grid (:mod:`uavcb.experiments.grid`).
 """
 
 from __future__ import annotations
@@ -49,13 +45,11 @@ import json
 import logging
 import multiprocessing
 import os
-import re
 import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
 from pathlib import Path
 from typing import Any, Literal
 
@@ -64,11 +58,10 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 from tqdm import tqdm
 
+from uavcb.experiments.grid import Cell
 from uavcb.runs import (
-    RUN_PRESETS,
     ConfigError,
     TrainConfig,
-    build_config,
     config_to_yaml,
     load_config,
     train,
@@ -77,21 +70,14 @@ from uavcb.validation import InputError
 
 __all__ = [
     "BACKENDS",
-    "PRESETS",
-    "Cell",
     "CellBusy",
     "CellResult",
     "Execution",
-    "Preset",
     "Sweep",
     "SweepFailed",
     "SweepReport",
-    "Variant",
-    "canonical_overrides",
-    "cell_name",
     "cell_lock",
     "cell_status",
-    "grid_cells",
     "run_cell",
     "run_sweep",
 ]
@@ -105,117 +91,7 @@ Status = Literal["finished", "resume", "fresh", "restart"]
 a stale directory."""
 
 
-# ----------------------------------------------------------------------------- the grid
-@dataclass(frozen=True, kw_only=True)
-class Variant:
-    """One configuration of an experiment's grid (run for every seed)."""
-
-    key: str
-    """Identifier within the experiment (rows, CSV ``key`` column)."""
-    label: str
-    """Legend label."""
-    algo: str
-    """Registered algorithm name."""
-    overrides: tuple[str, ...] = ()
-    """Dotted ``key=value`` overrides of the run config (after the preset's)."""
-
-    def __post_init__(self) -> None:
-        if not self.key:
-            raise ValueError("key must be a non-empty string")
-        for item in self.overrides:
-            if "=" not in item:
-                raise ValueError(f"overrides must look like key=value, got {item!r}")
-
-
-@dataclass(frozen=True, kw_only=True)
-class Preset:
-    """A training budget shared by every cell of a reproduction."""
-
-    name: str
-    """Preset name (also names the sweep: ``reproduce-<name>``)."""
-    overrides: tuple[str, ...]
-    """Run-config overrides of every cell (budget, swarm size, network width)."""
-    algo_overrides: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
-    """Extra overrides per algorithm (e.g. MADDPG's replay warm-up at a tiny budget)."""
-    seeds: int = 3
-    """Default number of seeds (0, 1, ..., seeds - 1)."""
-    description: str = ""
-    """One line for the CLI help."""
-
-
-def _budget(name: str, **changes: Any) -> tuple[str, ...]:
-    values = {**RUN_PRESETS[name], **changes}
-    return tuple(f"{key}={value}" for key, value in values.items())
-
-
-PRESETS: dict[str, Preset] = {
-    preset.name: preset
-    for preset in (
-        Preset(
-            name="tiny",
-            overrides=(
-                "scenario.num_uavs=3",
-                "epochs=3",
-                "tasks_per_epoch=16",
-                "eval_tasks=16",
-                "eval_every=1",
-                "checkpoint_every=3",
-                "learner.hidden_sizes=[8,8]",
-            ),
-            algo_overrides={
-                "maddpg": (
-                    "learner.batch_size=16",
-                    "learner.warmup_transitions=16",
-                    "learner.updates_per_epoch=2",
-                )
-            },
-            seeds=2,
-            description="smoke test: N = 3, 3 epochs x 16 tasks, 2 x 8 networks, 2 seeds",
-        ),
-        Preset(
-            name="quick",
-            overrides=_budget("quick", epochs=200, eval_every=10),
-            seeds=3,
-            description="this machine: N = 16, 200 epochs x 200 tasks, 3 seeds",
-        ),
-        Preset(
-            name="paper",
-            overrides=_budget("paper"),
-            seeds=5,
-            description="the paper's budget: N = 16, 2000 epochs x 200 tasks (4e5 episodes), "
-            "5 seeds",
-        ),
-    )
-}
-"""Budget presets of the reproduction experiments."""
-
-
-@dataclass(frozen=True, kw_only=True)
-class Cell:
-    """One training run of a sweep."""
-
-    name: str
-    """Run directory name inside the sweep directory."""
-    algo: str
-    """Registered algorithm name."""
-    overrides: tuple[str, ...] = ()
-    """Dotted ``key=value`` overrides (preset and variant)."""
-    seed: int = 0
-    """Run seed."""
-
-    def config(self, sweep_dir: Path) -> TrainConfig:
-        """The cell's resolved config, its run directory ``sweep_dir / name``.
-
-        Raises:
-            ConfigError: a bad algorithm, key or value (one line).
-        """
-        return build_config(
-            self.algo,
-            None,
-            [*self.overrides, f"seed={self.seed}", f"name={self.name}", f"runs_dir={sweep_dir}"],
-        )
-
-
+# ----------------------------------------------------------------------------- the sweep
 @dataclass(frozen=True)
 class Sweep:
     """A named list of cells; names are unique."""
@@ -230,64 +106,6 @@ class Sweep:
         for cell in self.cells:
             if seen.setdefault(cell.name, cell) != cell:
                 raise ValueError(f"cells: two different cells are named {cell.name!r}")
-
-
-@lru_cache(maxsize=4096)
-def _resolved(algo: str, overrides: tuple[str, ...]) -> str:
-    return config_to_yaml(build_config(algo, None, list(overrides)))
-
-
-def canonical_overrides(
-    algo: str, base: Sequence[str], overrides: Sequence[str]
-) -> tuple[str, ...]:
-    """``overrides`` less those that leave the config resolved from ``base`` unchanged.
-
-    Raises:
-        ConfigError: a bad key or value in ``base`` or ``overrides``.
-    """
-    reference = _resolved(algo, tuple(base))
-    return tuple(item for item in overrides if _resolved(algo, (*base, item)) != reference)
-
-
-_UNSAFE = re.compile(r"[^A-Za-z0-9._=+-]")
-
-
-def _slug(override: str) -> str:
-    key, value = override.split("=", 1)
-    value = value.replace(",", "-").replace(" ", "")
-    return _UNSAFE.sub("", f"{key.strip()}={value}")
-
-
-def cell_name(algo: str, overrides: Sequence[str], seed: int) -> str:
-    """``<algo>[+<key>=<value>...]-s<seed>``, safe as a folder name."""
-    return algo + "".join(f"+{_slug(item)}" for item in overrides) + f"-s{seed}"
-
-
-def grid_cells(variants: Sequence[Variant], preset: Preset, seeds: int) -> dict[str, list[Cell]]:
-    """Cells of every variant for seeds ``0 .. seeds - 1``: ``{variant key: [cell per seed]}``.
-
-    A variant whose overrides cannot be resolved still gets its cells (named from its raw
-    overrides) so that the sweep reports the error per cell.
-    """
-    if seeds < 1:
-        raise ValueError(f"seeds must be >= 1, got {seeds!r}")
-    cells: dict[str, list[Cell]] = {}
-    for variant in variants:
-        base = (*preset.overrides, *preset.algo_overrides.get(variant.algo, ()))
-        try:
-            own = canonical_overrides(variant.algo, base, variant.overrides)
-        except ConfigError:
-            own = variant.overrides
-        cells[variant.key] = [
-            Cell(
-                name=cell_name(variant.algo, own, seed),
-                algo=variant.algo,
-                overrides=(*base, *own),
-                seed=seed,
-            )
-            for seed in range(seeds)
-        ]
-    return cells
 
 
 # ----------------------------------------------------------------------------- one cell

@@ -2,7 +2,7 @@
 (:mod:`.loop`) and the deployed policy of a run or a fixed baseline (:mod:`.policy`)."""
 
 from uavcb.runs.config import (
-    RUN_PRESETS,
+    RUN_BUDGETS,
     ConfigError,
     TrainConfig,
     build_config,
@@ -25,7 +25,7 @@ from uavcb.runs.store import memory_usage, peak_rss_mib
 
 __all__ = [
     "FIXED_POLICIES",
-    "RUN_PRESETS",
+    "RUN_BUDGETS",
     "ConfigError",
     "DeterministicPolicy",
     "TrainConfig",

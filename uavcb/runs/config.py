@@ -3,7 +3,7 @@ learner a config builds.
 
 A :class:`TrainConfig` is the whole experiment of one run (algorithm, scenario, env, learner
 hyperparameters, budget); :func:`build_config` resolves it from the algorithm registry, a budget
-preset of :data:`RUN_PRESETS` and dotted overrides (OmegaConf), and :func:`load_config` reads the
+preset of :data:`RUN_BUDGETS` and dotted overrides (OmegaConf), and :func:`load_config` reads the
 ``config.yaml`` a run saved. Every error is one :class:`ConfigError` line naming the key or file.
 """
 
@@ -23,13 +23,13 @@ from omegaconf.errors import OmegaConfBaseException
 
 from uavcb.algos.base import EnvSpec, Learner
 from uavcb.env.core import ACTION_DIM, EnvConfig, UVAAEnv
-from uavcb.presets import RUN_PRESETS
+from uavcb.presets import RUN_BUDGETS
 from uavcb.registry import ALGORITHMS, AlgorithmSpec, get_algorithm
 from uavcb.scenario import Scenario
 from uavcb.validation import InputError, check_choice, check_int
 
 __all__ = [
-    "RUN_PRESETS",
+    "RUN_BUDGETS",
     "ConfigError",
     "TrainConfig",
     "build_config",
@@ -78,7 +78,7 @@ class TrainConfig:
     dtype: str = "float32"
     """Floating dtype: float32 or float64."""
     num_threads: int = 1
-    """Torch intra-op threads (1 is fastest for 64-unit networks; see DESIGN.md)."""
+    """Torch intra-op threads (1 is fastest for 64-unit networks; see docs/design.md)."""
     name: str = ""
     """Run name; empty = '<algo>-s<seed>'."""
     runs_dir: str = "runs"
@@ -267,13 +267,13 @@ def build_config(
         raise ConfigError(
             f"{algo} is a fixed policy with nothing to train; use `uavcb evaluate {algo}`"
         )
-    if preset is not None and preset not in RUN_PRESETS:
-        raise ConfigError(f"preset must be one of {sorted(RUN_PRESETS)}, got {preset!r}")
+    if preset is not None and preset not in RUN_BUDGETS:
+        raise ConfigError(f"preset must be one of {sorted(RUN_BUDGETS)}, got {preset!r}")
     check_overrides(overrides)
     try:
         node = _schema(spec)
         if preset is not None:
-            node = OmegaConf.merge(node, OmegaConf.create(RUN_PRESETS[preset]))
+            node = OmegaConf.merge(node, OmegaConf.create(RUN_BUDGETS[preset]))
         node = OmegaConf.merge(node, OmegaConf.from_dotlist(list(overrides)))
     except OmegaConfBaseException as error:
         raise ConfigError(one_line(error)) from error
@@ -290,13 +290,13 @@ def resume_config(
         ConfigError: no or a corrupt ``config.yaml``, an unknown preset or key, a bad value.
     """
     saved = load_config(Path(run_dir) / "config.yaml")
-    if preset is not None and preset not in RUN_PRESETS:
-        raise ConfigError(f"preset must be one of {sorted(RUN_PRESETS)}, got {preset!r}")
+    if preset is not None and preset not in RUN_BUDGETS:
+        raise ConfigError(f"preset must be one of {sorted(RUN_BUDGETS)}, got {preset!r}")
     check_overrides(overrides)
     try:
         node = OmegaConf.merge(_schema(get_algorithm(saved.algo)), structured(saved))
         if preset is not None:
-            node = OmegaConf.merge(node, OmegaConf.create(RUN_PRESETS[preset]))
+            node = OmegaConf.merge(node, OmegaConf.create(RUN_BUDGETS[preset]))
         node = OmegaConf.merge(node, OmegaConf.from_dotlist(list(overrides)))
     except OmegaConfBaseException as error:
         raise ConfigError(one_line(error)) from error

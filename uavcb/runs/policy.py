@@ -70,9 +70,12 @@ class DeterministicPolicy:
         targets, weights = env.actions_to_targets(self(env.reset(task=tasks)).clamp(0.0, 1.0))
         absolute = ActionMap(self.config.scenario)
         actions = absolute.actions(targets.double().cpu(), weights.double().cpu())
-        if deployed:
-            return separate_actions(actions, self.config.scenario, self.config.env.safety)
-        return actions
+        return self.deployed_actions(actions) if deployed else actions
+
+    def deployed_actions(self, actions: Tensor) -> Tensor:
+        """``[T, N, 4]`` absolute ``actions`` projected onto C5 as this policy is deployed
+        (:func:`~uavcb.env.safety.separate_actions` with the config's safety settings)."""
+        return separate_actions(actions, self.config.scenario, self.config.env.safety)
 
     def make_env(self, num_envs: int, seed: int, *, deployed: bool = True) -> UVAAEnv:
         """An env of ``num_envs`` tasks in which this policy acts: ``deployed`` with the C5

@@ -19,7 +19,7 @@ agent-specific one; a Gaussian instead of a Beta policy (``learner.policy=gaussi
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,9 +28,16 @@ from matplotlib.figure import Figure
 
 from uavcb.env.missions import PAPER_MISSION
 from uavcb.evaluate import mission_trace
-from uavcb.experiments.learning import Outputs, learning_study, scenario_of
-from uavcb.experiments.stats import CurveFigure, Row
-from uavcb.experiments.sweep import Variant
+from uavcb.experiments.grid import Grid, GridConfig, Variant
+from uavcb.experiments.learning import (
+    LEARNING_PRESETS,
+    CurveFigure,
+    LearningResult,
+    learning_result,
+    learning_table,
+    write_curves,
+)
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.plotting import (
     PALETTE,
     Rows,
@@ -39,6 +46,7 @@ from uavcb.plotting import (
     save_figure,
 )
 from uavcb.runs import load_policy
+from uavcb.tables import Row
 
 __all__ = [
     "ABLATION",
@@ -122,17 +130,15 @@ class FormationViews:
     """Half the side of the flight area [m]."""
 
 
-def formation_views(
-    variants: Sequence[Variant], runs: Mapping[str, Sequence[Path]]
-) -> FormationViews:
+def formation_views(runs: TrainedRuns) -> FormationViews:
     """Fig. 8: fly the mission with the first run of each of :data:`FORMATION_VARIANTS`."""
-    labels = {variant.key: variant.label for variant in variants}
+    labels, finished = runs.grid.labels, runs.finished
     rows: list[Row] = []
     titles: dict[str, str] = {}
     for key in FORMATION_VARIANTS:
-        if not runs.get(key):
+        if not finished.get(key):
             continue
-        trace = mission_trace(load_policy(runs[key][0]), PAPER_MISSION)
+        trace = mission_trace(load_policy(finished[key][0]), PAPER_MISSION)
         leg = trace.legs[0]
         label = labels[key]
         titles[label] = (
@@ -151,7 +157,7 @@ def formation_views(
                 }
                 for uav in range(trace.positions_m.shape[1])
             )
-    return FormationViews(rows, titles, scenario_of(runs).area_length_m / 2)
+    return FormationViews(rows, titles, runs.scenario.area_length_m / 2)
 
 
 def write_formation_views(views: FormationViews, out_dir: Path) -> list[Path]:
@@ -171,12 +177,41 @@ def write_formation_views(views: FormationViews, out_dir: Path) -> list[Path]:
     )
 
 
-ABLATION = learning_study(
+@dataclass(frozen=True)
+class AblationResult:
+    """Fig. 7's learning curves and Fig. 8's formations."""
+
+    learning: LearningResult
+    """The grid's runs, final values and baseline levels."""
+    views: FormationViews
+    """Fig. 8."""
+
+
+class Ablation(Study[GridConfig, AblationResult]):
+    """Paper Fig. 7-8 (module docstring)."""
+
+    def grid(self, config: GridConfig) -> Grid:
+        return Grid.of(VARIANTS, config)
+
+    def compute(
+        self, config: GridConfig, runs: TrainedRuns, context: StudyContext
+    ) -> AblationResult:
+        return AblationResult(learning_result(FIGURES, runs), formation_views(runs))
+
+    def write(self, result: AblationResult, out_dir: Path) -> list[Path]:
+        return [
+            *write_curves(FIGURES, result.learning, out_dir),
+            *write_formation_views(result.views, out_dir),
+        ]
+
+    def table(self, result: AblationResult) -> str:
+        return learning_table(FIGURES, result.learning)
+
+
+ABLATION = Ablation(
     name="ablation",
     description="paper Fig. 7-8: HATRPO-UCB without each technique",
-    variants=VARIANTS,
-    figures=FIGURES,
-    outputs=Outputs(compute=formation_views, write=write_formation_views),
+    presets=LEARNING_PRESETS,
 )
 """Paper Fig. 7 and 8."""
 

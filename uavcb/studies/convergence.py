@@ -4,13 +4,13 @@
 Grid: MADDPG, IPPO, MAPPO, HATRPO and HATRPO-UCB with their registry presets (all with the
 enhanced observation and the paper's absolute actions, as the paper), and HATRPO-UCB-D (ours,
 beyond the paper: cubic displacement actions, the safety layer in training), every seed of
-the budget preset.
+the budget.
 
 * ``convergence`` (Fig. 5): the reward versus epoch — on the fixed evaluation task set with
   deterministic actions (``eval/reward``) and of the training batch (``train/reward``,
   smoothed); the paper reports HATRPO-UCB converging first (~750 epochs), HATRPO highest
   (~85), MADDPG lowest (~80). The stay baseline (nobody flies, all I = 1) on the same task
-  set is the dashed reference line.
+  set is the dashed line.
 * ``energy`` (Fig. 6): flight energy per UAV on the evaluation tasks (``eval/energy_j`` / N);
   the paper reports HATRPO-UCB lowest, ~700 J per UAV after ~1000 epochs. The same runs as
   ``convergence``: a sweep of both trains them once.
@@ -18,21 +18,14 @@ the budget preset.
 
 from __future__ import annotations
 
-from uavcb.experiments.learning import learning_study
-from uavcb.experiments.stats import CurveFigure
-from uavcb.experiments.sweep import Variant
-from uavcb.registry import label_of
+from uavcb.experiments.grid import Variant, algorithm_variants
+from uavcb.experiments.learning import CurveFigure, LearningStudy
+from uavcb.registry import COMPARED_LEARNERS
 
-__all__ = ["CONVERGENCE", "CONVERGENCE_FIGURES", "ENERGY", "ENERGY_FIGURES", "LEARNERS", "VARIANTS"]
+__all__ = ["CONVERGENCE", "CONVERGENCE_FIGURES", "ENERGY", "ENERGY_FIGURES", "VARIANTS"]
 
-LEARNERS: tuple[Variant, ...] = tuple(
-    Variant(key=algo, label=label_of(algo), algo=algo)
-    for algo in ("maddpg", "ippo", "mappo", "hatrpo", "hatrpo-ucb", "hatrpo-ucb-d")
-)
-"""The five learners of the paper's comparison (its proposed method last of them) and ours."""
-
-VARIANTS = LEARNERS
-"""The grid of both experiments."""
+VARIANTS: tuple[Variant, ...] = algorithm_variants(COMPARED_LEARNERS)
+"""The grid of both figures: the five learners of the paper's comparison and ours."""
 
 CONVERGENCE_FIGURES: tuple[CurveFigure, ...] = (
     CurveFigure(
@@ -63,7 +56,7 @@ ENERGY_FIGURES: tuple[CurveFigure, ...] = (
 )
 """Fig. 6: flight energy per UAV versus epoch."""
 
-CONVERGENCE = learning_study(
+CONVERGENCE = LearningStudy(
     name="convergence",
     description="paper Fig. 5: reward vs epoch of the five learners and HATRPO-UCB-D",
     variants=VARIANTS,
@@ -71,7 +64,7 @@ CONVERGENCE = learning_study(
 )
 """Paper Fig. 5."""
 
-ENERGY = learning_study(
+ENERGY = LearningStudy(
     name="energy",
     description="paper Fig. 6: flight energy per UAV vs epoch (the Fig. 5 runs)",
     variants=VARIANTS,

@@ -71,19 +71,10 @@ from numpy.typing import NDArray
 from torch import Tensor
 
 from uavcb.env.core import Task, UVAAEnv
-from uavcb.experiments.learning import sweep_sources
-from uavcb.experiments.stats import Row, seed_task_interval
-from uavcb.experiments.study import Study, StudyContext
-from uavcb.experiments.sweep import (
-    PRESETS,
-    Cell,
-    Preset,
-    Sweep,
-    SweepReport,
-    Variant,
-    grid_cells,
-    run_sweep,
-)
+from uavcb.evaluate import deploy
+from uavcb.experiments.grid import Grid, GridConfig, Variant, algorithm_variants
+from uavcb.experiments.stats import interval_estimate
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.plotting import (
     FORMATION_GREYS,
     ROUND_TICKS,
@@ -98,12 +89,11 @@ from uavcb.plotting import (
     palette_for,
     save_table_csv,
 )
-from uavcb.registry import label_of
+from uavcb.registry import COMPARED_LEARNERS, label_of
 from uavcb.runs import FIXED_POLICIES, DeterministicPolicy, load_policy
 from uavcb.scenario import Scenario
-from uavcb.studies.convergence import LEARNERS
-from uavcb.tables import Column, format_table
-from uavcb.validation import check_choice, check_int, is_number
+from uavcb.tables import Column, Row, format_table
+from uavcb.validation import check_int, is_number
 
 __all__ = [
     "FIGURES",
@@ -112,15 +102,14 @@ __all__ = [
     "DistanceFigure",
     "EvaluationTasks",
     "GeneralisationConfig",
-    "GeneralisationStudy",
+    "Generalisation",
+    "GeneralisationResult",
     "distance_rows",
     "evaluate_methods",
     "evaluation_tasks",
-    "generalisation_study",
     "headline_rows",
     "learner_variants",
     "summary_rows",
-    "training_cells",
 ]
 
 logger = logging.getLogger(__name__)
@@ -133,7 +122,7 @@ Outcomes = dict[str, dict[str, Array]]
 LEARNER_KEYS: tuple[str, ...] = ("mappo", "hatrpo-ucb")
 """The trained methods (keys of :data:`uavcb.studies.convergence.LEARNERS`)."""
 
-REFERENCE = "LAA"
+RATIO_BASELINE = "LAA"
 """The method whose rate on the same task normalises ``rate_vs_laa``."""
 
 _F64 = torch.float64
@@ -164,11 +153,9 @@ def _arc_overlap_rad(a: Interval, b: Interval) -> float:
 
 
 @dataclass(frozen=True, kw_only=True)
-class GeneralisationConfig:
+class GeneralisationConfig(GridConfig):
     """Training split, training budget and evaluation grid of the generalisation study."""
 
-    budget: str = "quick"
-    """Training budget and swarm size: a preset of :data:`uavcb.experiments.sweep.PRESETS`."""
     seeds: int = 2
     """Training seeds 0 .. seeds - 1 of each learner."""
     train_distance_range_m: Interval = (1000.0, 10000.0)
@@ -187,8 +174,8 @@ class GeneralisationConfig:
     """Seed of the evaluation tasks' start formations and start weights."""
 
     def __post_init__(self) -> None:
-        check_choice(self, "budget", PRESETS)
-        check_int(self, "seeds", "tasks_per_distance")
+        super().__post_init__()
+        check_int(self, "tasks_per_distance")
         check_int(self, "num_distances", minimum=2)
         check_int(self, "eval_seed", minimum=0)
         for name in ("train_distance_range_m", "eval_distance_range_m"):
@@ -207,11 +194,6 @@ class GeneralisationConfig:
                 f"{self.train_azimuth_range_rad!r} modulo 2 pi, got "
                 f"{self.heldout_azimuth_range_rad!r} (overlap {overlap:.3g} rad)"
             )
-
-    @property
-    def preset(self) -> Preset:
-        """The sweep preset of the training budget."""
-        return PRESETS[self.budget]
 
     @property
     def sweep_name(self) -> str:
@@ -273,14 +255,8 @@ def learner_variants(config: GeneralisationConfig) -> tuple[Variant, ...]:
     )
     return tuple(
         replace(variant, overrides=(*variant.overrides, *overrides))
-        for variant in LEARNERS
-        if variant.key in LEARNER_KEYS
+        for variant in algorithm_variants(LEARNER_KEYS)
     )
-
-
-def training_cells(config: GeneralisationConfig) -> dict[str, list[Cell]]:
-    """The training runs: variant key -> one cell per seed."""
-    return grid_cells(learner_variants(config), config.preset, config.seeds)
 
 
 # ----------------------------------------------------------------------------- evaluation
@@ -346,8 +322,7 @@ def evaluation_tasks(config: GeneralisationConfig, scenario: Scenario) -> Evalua
 def _outcomes(policy: DeterministicPolicy, tasks: EvaluationTasks) -> dict[str, Array]:
     """One deterministic slot of every task in ``policy``'s deployed env (C5 safety layer on):
     metric -> ``[G, D, K]``; ``violated_pairs`` counts the decisions' pairs (before the layer)."""
-    env = policy.make_env(tasks.size, seed=policy.config.eval_seed)
-    result = env.step(policy(env.reset(task=tasks.task)))
+    result = deploy(policy, tasks.task).step
     values = {
         "rate_bps": result.info["rate_bps"],
         "energy_j": result.info["total_energy_j"],
@@ -380,7 +355,7 @@ def evaluate_methods(
     for variant in learner_variants(config):
         if runs.get(variant.key):
             per_seed[variant.label] = [_outcomes(load_policy(r), tasks) for r in runs[variant.key]]
-    reference = per_seed[REFERENCE][0]
+    reference = per_seed[RATIO_BASELINE][0]
     outcomes: Outcomes = {}
     for label, seeds in per_seed.items():
         stacked = {metric: np.stack([seed[metric] for seed in seeds]) for metric in seeds[0]}
@@ -414,9 +389,14 @@ def _series(config: GeneralisationConfig, outcomes: Outcomes) -> Iterator[tuple[
 
 
 def _statistics(values: Array) -> Row:
-    mean, low, high = seed_task_interval(values)
-    seeds, tasks = values.shape
-    return {"mean": mean, "ci_low": low, "ci_high": high, "n_seeds": seeds, "n_tasks": tasks}
+    interval = interval_estimate(values)
+    return {
+        "mean": interval.estimate,
+        "ci_low": interval.low,
+        "ci_high": interval.high,
+        "n_seeds": interval.n_runs,
+        "n_tasks": interval.n_tasks,
+    }
 
 
 def distance_rows(config: GeneralisationConfig, outcomes: Outcomes) -> list[Row]:
@@ -531,7 +511,7 @@ FIGURES: tuple[DistanceFigure, ...] = (
 def _write(
     config: GeneralisationConfig, scenario: Scenario, rows: list[Row], summary: list[Row], out: Path
 ) -> list[Path]:
-    colors = {**palette_for([variant.label for variant in LEARNERS]), **FORMATION_GREYS}
+    colors = {**palette_for([label_of(algo) for algo in COMPARED_LEARNERS]), **FORMATION_GREYS}
     low, high = (d / 1e3 for d in config.train_distance_range_m)
     seeds = max(
         (int(row["n_seeds"]) for row in rows if row["method"] not in FORMATION_GREYS), default=0
@@ -561,7 +541,7 @@ def _write(
 
 
 @dataclass(frozen=True)
-class GeneralisationStudy:
+class GeneralisationResult:
     """What the study measured."""
 
     config: GeneralisationConfig
@@ -572,40 +552,6 @@ class GeneralisationStudy:
     """:func:`distance_rows`."""
     summary: list[Row]
     """:func:`summary_rows`."""
-    sources: list[Row]
-    """Which run fed which learner (``sources.csv``)."""
-    report: SweepReport
-    """What became of every training run."""
-
-
-def _sweep(config: GeneralisationConfig) -> tuple[dict[str, list[Cell]], Sweep]:
-    cells = training_cells(config)
-    return cells, Sweep(config.sweep_name, tuple(c for group in cells.values() for c in group))
-
-
-def generalisation_study(
-    config: GeneralisationConfig, context: StudyContext
-) -> GeneralisationStudy:
-    """Train (or resume, or skip) the runs, then evaluate every method on the evaluation grid
-    (runs go to ``context.runs_dir / config.sweep_name``)."""
-    cells, sweep = _sweep(config)
-    report = run_sweep(sweep, context.runs_dir, context.execution, progress=context.progress)
-    runs = report.finished_runs(cells)
-    scenario = sweep.cells[0].config(report.sweep_dir).scenario
-    outcomes = evaluate_methods(config, runs, scenario)
-    return GeneralisationStudy(
-        config,
-        scenario,
-        distance_rows(config, outcomes),
-        summary_rows(config, outcomes),
-        sweep_sources(learner_variants(config), cells, report),
-        report,
-    )
-
-
-def _write_study(study: GeneralisationStudy, out_dir: Path) -> list[Path]:
-    written = _write(study.config, study.scenario, study.rows, study.summary, out_dir)
-    return [*written, save_table_csv(study.sources, out_dir / "sources.csv")]
 
 
 _HEADLINE_COLUMNS = (
@@ -625,7 +571,7 @@ _HEADLINE_COLUMNS = (
 )
 
 
-def _table(study: GeneralisationStudy) -> str:
+def _table(study: GeneralisationResult) -> str:
     config = study.config
     low, high = (d / 1e3 for d in config.train_distance_range_m)
     return (
@@ -636,16 +582,34 @@ def _table(study: GeneralisationStudy) -> str:
     )
 
 
-GENERALISATION: Study[GeneralisationConfig, GeneralisationStudy] = Study(
+class Generalisation(Study[GeneralisationConfig, GeneralisationResult]):
+    """Generalisation beyond the training tasks (module docstring)."""
+
+    def grid(self, config: GeneralisationConfig) -> Grid:
+        return Grid.of(learner_variants(config), config, sweep=f"generalisation-{config.budget}")
+
+    def compute(
+        self, config: GeneralisationConfig, runs: TrainedRuns, context: StudyContext
+    ) -> GeneralisationResult:
+        """Evaluate every method on the evaluation grid, in the scenario the runs train in."""
+        scenario = runs.cell_config(LEARNER_KEYS[0]).scenario
+        outcomes = evaluate_methods(config, runs.finished, scenario)
+        return GeneralisationResult(
+            config, scenario, distance_rows(config, outcomes), summary_rows(config, outcomes)
+        )
+
+    def write(self, result: GeneralisationResult, out_dir: Path) -> list[Path]:
+        return _write(result.config, result.scenario, result.rows, result.summary, out_dir)
+
+    def table(self, result: GeneralisationResult) -> str:
+        return _table(result)
+
+
+GENERALISATION = Generalisation(
     name="generalisation",
     description="HATRPO-UCB and MAPPO trained on BSs 1-10 km with a sector of azimuths held "
     "out, evaluated with LAA and RAA 0.5-20 km away at seen and held-out azimuths",
     presets=GENERALISATION_PRESETS,
-    run=generalisation_study,
-    write=_write_study,
-    table=_table,
-    sweeps=lambda config, context: [_sweep(config)[1]],
-    failures=lambda study: study.report.failure_message,
 )
 """Generalisation to unseen BS distances and azimuths."""
 

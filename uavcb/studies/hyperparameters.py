@@ -13,9 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from uavcb.experiments.learning import learning_study
-from uavcb.experiments.stats import CurveFigure
-from uavcb.experiments.sweep import Variant
+from uavcb.experiments.grid import Variant
+from uavcb.experiments.learning import CurveFigure, LearningStudy
 
 __all__ = ["AXES", "FIGURES", "HYPERPARAMETERS", "VARIANTS", "Axis"]
 
@@ -88,7 +87,7 @@ FIGURES: tuple[CurveFigure, ...] = tuple(
 )
 """Fig. 9a-d."""
 
-HYPERPARAMETERS = learning_study(
+HYPERPARAMETERS = LearningStudy(
     name="hyperparameters",
     description="paper Fig. 9: critic loss vs optimiser, learning rate, KL, width",
     variants=VARIANTS,

@@ -29,7 +29,7 @@ of the global reference's, the energy [J], its percentage of the global referenc
 (undefined, and left out, for tasks where it spends less than ``energy_floor_j``), the reward
 gap and the excess energy to the global reference; over tasks the mean with a 95 %
 percentile-bootstrap interval
-(:func:`uavcb.experiments.stats.interval_row`, tasks resampled). Decision latency per task:
+(:func:`uavcb.experiments.stats.summary_row`, tasks resampled). Decision latency per task:
 a policy's deterministic forward pass (:func:`uavcb.evaluate.decision_latency_ms`, one task
 alone and per task in a batch of all tasks), an optimiser's wall time per task (CMA-ES runs all
 tasks in one batch, so its time is shared; DE runs them one by one).
@@ -44,13 +44,12 @@ Outputs (``OUT/``): ``optimality_gap.png/.csv`` (bars with intervals, tidy rows)
 ``optimality_gap_table.csv`` (one row per method), ``optimality_gap_tasks.csv`` (every method
 on every task), ``optimality_gap_references.csv`` (per task the global and the local reference,
 the global winner's start and stage), ``optimality_gap_formations.png/.csv`` (the global
-reference's formations), ``optimality_gap_pareto.png/.csv`` and ``optimality_gap_config.json``.
+reference's formations), ``optimality_gap_pareto.png/.csv`` and (by the runner)
+``optimality_gap_config.json``.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import logging
 import math
 from collections.abc import Mapping, Sequence
@@ -58,7 +57,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 from numpy.typing import NDArray
 
 from uavcb.baselines.search import (
@@ -77,11 +75,11 @@ from uavcb.baselines.search import (
     global_search,
     nsga2_front,
 )
-from uavcb.env.core import Task, UVAAEnv
-from uavcb.env.safety import separate_actions
-from uavcb.evaluate import decision_latency_ms
-from uavcb.experiments.stats import Row, interval_row
-from uavcb.experiments.study import Study
+from uavcb.env.core import Task
+from uavcb.evaluate import MethodDecisions, baseline_decisions, run_decisions
+from uavcb.experiments.stats import summary_row
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
+from uavcb.experiments.tasks import study_task_set
 from uavcb.plotting import (
     PALETTE,
     Rows,
@@ -96,21 +94,15 @@ from uavcb.plotting import (
     save_figure,
     save_table_csv,
 )
-from uavcb.registry import label_of
-from uavcb.runs import DeterministicPolicy, load_policy
 from uavcb.scenario import Scenario
-from uavcb.tables import Column, format_table
-from uavcb.validation import InputError, check_int, check_positive
+from uavcb.tables import Column, Row, format_table
+from uavcb.validation import check_int, check_positive
 
 __all__ = [
     "OptimalityGapConfig",
     "OPTIMALITY_GAP_PRESETS",
-    "MethodDecisions",
-    "OptimalityGapStudy",
-    "baseline_decisions",
-    "evaluation_tasks",
+    "OptimalityGapResult",
     "optimality_gap_study",
-    "run_decisions",
     "write_outputs",
 ]
 
@@ -234,80 +226,6 @@ task and optimiser, minutes on one core) and ``paper`` (32 tasks, 4e5 evaluation
 
 
 # ----------------------------------------------------------------------------- decisions
-@dataclass(frozen=True)
-class MethodDecisions:
-    """What one method decided on every task, and how long it took."""
-
-    method: str
-    """Label (``LAA``, a run's label, ``CMA-ES``, ...)."""
-    kind: str
-    """``start``, ``formation``, ``learned`` or ``optimiser``."""
-    actions: Array
-    """``[T, N, 4]`` actions in [0, 1] (float64), after the C5 safety layer."""
-    latency_ms_per_task: float
-    """Decision time per task [ms]: a policy's batched forward pass over the T tasks divided by
-    T, an optimiser's wall time per task."""
-    latency_ms_single_task: float = math.nan
-    """A policy's forward pass for one task alone [ms]; NaN for the others."""
-    decided: Array | None = None
-    """``[T, N, 4]`` a policy's actions before the safety layer; ``None`` = ``actions`` (the
-    optimisers' candidates are C5-feasible)."""
-
-
-def evaluation_tasks(config: OptimalityGapConfig) -> Task:
-    """The study's T tasks of the paper scenario, float64, from ``task_seed``."""
-    env = UVAAEnv(
-        config.scenario, num_envs=config.tasks, seed=config.task_seed, dtype=torch.float64
-    )
-    return env.sample_tasks()
-
-
-def _policy_decisions(
-    label: str, kind: str, policy: DeterministicPolicy, tasks: Task, repeats: int
-) -> MethodDecisions:
-    """Deterministic decisions of ``policy`` on ``tasks`` (absolute actions, the objective's
-    decision variables), deployed through the C5 safety layer."""
-    decided = policy.absolute_actions(tasks)
-    safe = separate_actions(decided, policy.config.scenario, policy.config.env.safety)
-    env = policy.make_env(tasks.start_positions.shape[0], seed=policy.config.eval_seed)
-    latency = decision_latency_ms(policy, env, repeats)
-    return MethodDecisions(
-        method=label,
-        kind=kind,
-        actions=safe.numpy(),
-        decided=decided.numpy(),
-        latency_ms_per_task=latency["latency_ms_per_task_batched"],
-        latency_ms_single_task=latency["latency_ms_single_task"],
-    )
-
-
-def baseline_decisions(
-    name: str, kind: str, scenario: Scenario, tasks: Task, repeats: int
-) -> MethodDecisions:
-    """A fixed baseline's decisions, in float64 as :func:`uavcb.evaluate.evaluate_formation`
-    (stay then spends exactly zero energy)."""
-    policy = load_policy(name, scenario=scenario, dtype="float64")
-    return _policy_decisions(label_of(name), kind, policy, tasks, repeats)
-
-
-def run_decisions(
-    label: str, run_dir: Path, scenario: Scenario, tasks: Task, repeats: int
-) -> MethodDecisions:
-    policy = load_policy(run_dir)
-    config = policy.config
-    differences = [
-        f"{name}={getattr(config.scenario, name)!r} (study: {getattr(scenario, name)!r})"
-        for name in (f.name for f in dataclasses.fields(Scenario))
-        if getattr(config.scenario, name) != getattr(scenario, name)
-    ]
-    if differences:
-        raise InputError(
-            f"run {label} ({run_dir}) was trained on another scenario than the study's: "
-            f"{', '.join(differences)}; choose the matching --preset"
-        )
-    return _policy_decisions(label, "learned", policy, tasks, repeats)
-
-
 def _optimiser_decisions(results: list[SearchResult]) -> MethodDecisions:
     return MethodDecisions(
         method=results[0].method,
@@ -319,7 +237,7 @@ def _optimiser_decisions(results: list[SearchResult]) -> MethodDecisions:
 
 # ----------------------------------------------------------------------------- the study
 @dataclass(frozen=True)
-class OptimalityGapStudy:
+class OptimalityGapResult:
     """Every method on every task, the statistics over tasks and the Pareto fronts."""
 
     tasks: list[Row]
@@ -395,7 +313,7 @@ def _summary_rows(decisions: list[MethodDecisions], task_rows: list[Row]) -> lis
         for quantity in _QUANTITIES:
             values = np.array([float(r[quantity]) for r in mine])
             values = values[np.isfinite(values)]
-            stats = interval_row(values) if values.size else {}
+            stats = summary_row(values) if values.size else {}
             for statistic in ("mean", "ci_low", "ci_high"):
                 row[f"{quantity}_{statistic}"] = float(stats.get(statistic, math.nan))
             row[f"{quantity}_n"] = int(values.size)
@@ -533,7 +451,9 @@ def _formation_rows(best: list[GlobalSearchResult], tasks: Task, scenario: Scena
     return rows
 
 
-def optimality_gap_study(config: OptimalityGapConfig, progress: bool = False) -> OptimalityGapStudy:
+def optimality_gap_study(
+    config: OptimalityGapConfig, progress: bool = False
+) -> OptimalityGapResult:
     """Run the study.
 
     Args:
@@ -546,7 +466,7 @@ def optimality_gap_study(config: OptimalityGapConfig, progress: bool = False) ->
     """
     runs = config.runs
     scenario = config.scenario
-    tasks = evaluation_tasks(config)
+    tasks = study_task_set(config.scenario, config.tasks, config.task_seed)
     repeats = config.latency_repeats
     decisions = [
         baseline_decisions(START, "start", scenario, tasks, repeats),
@@ -597,7 +517,7 @@ def optimality_gap_study(config: OptimalityGapConfig, progress: bool = False) ->
             progress=progress,
             initial=decided.reshape(config.pareto_tasks, len(decisions), -1),
         )
-    return OptimalityGapStudy(
+    return OptimalityGapResult(
         tasks=task_rows,
         summary=summary,
         figure=_figure_rows(summary),
@@ -608,7 +528,7 @@ def optimality_gap_study(config: OptimalityGapConfig, progress: bool = False) ->
     )
 
 
-def write_outputs(study: OptimalityGapStudy, out_dir: Path) -> list[Path]:
+def write_outputs(study: OptimalityGapResult, out_dir: Path) -> list[Path]:
     """Write the figures (PNG + CSV), the tables and the config; returns the paths written."""
     out_dir = Path(out_dir)
     config = study.config
@@ -645,10 +565,7 @@ def write_outputs(study: OptimalityGapStudy, out_dir: Path) -> list[Path]:
             f"per task) and every method's decision, N = {config.num_uavs}",
             colors=colors,
         )
-    record = {"config": dataclasses.asdict(config)}
-    config_path = out_dir / "optimality_gap_config.json"
-    config_path.write_text(json.dumps(record, indent=2) + "\n")
-    return [*paths, config_path]
+    return paths
 
 
 # ----------------------------------------------------------------------------- figures
@@ -903,7 +820,7 @@ _SUMMARY_COLUMNS = (
 )
 
 
-def _table(study: OptimalityGapStudy) -> str:
+def _table(study: OptimalityGapResult) -> str:
     config = study.config
     return (
         f"Optimality gap on {config.tasks} tasks (N = {config.num_uavs}): mean over tasks with "
@@ -916,13 +833,25 @@ def _table(study: OptimalityGapStudy) -> str:
     )
 
 
-OPTIMALITY_GAP: Study[OptimalityGapConfig, OptimalityGapStudy] = Study(
+class OptimalityGap(Study[OptimalityGapConfig, OptimalityGapResult]):
+    """The optimality-gap study (module docstring)."""
+
+    def compute(
+        self, config: OptimalityGapConfig, runs: TrainedRuns, context: StudyContext
+    ) -> OptimalityGapResult:
+        return optimality_gap_study(config, progress=context.progress)
+
+    def write(self, result: OptimalityGapResult, out_dir: Path) -> list[Path]:
+        return write_outputs(result, out_dir)
+
+    def table(self, result: OptimalityGapResult) -> str:
+        return _table(result)
+
+
+OPTIMALITY_GAP = OptimalityGap(
     name="optimality-gap",
     description="LAA/RAA and trained runs (runs.LABEL=RUN_DIR) against a global (multi-start) "
     "and a local (CMA-ES, DE near stay) per-task reference, with NSGA-II rate-energy fronts",
     presets=OPTIMALITY_GAP_PRESETS,
-    run=lambda config, context: optimality_gap_study(config, progress=context.progress),
-    write=write_outputs,
-    table=_table,
 )
 """Learned policies against per-task optimisation."""

@@ -39,7 +39,7 @@ from torch import Tensor
 
 from uavcb.env.missions import MISSIONS, PAPER_MISSION
 from uavcb.evaluate import MissionFormation, link_geometry, mission_formations
-from uavcb.experiments.study import Study, StudyContext
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.physics import (
     array_factor,
     array_gain,
@@ -723,7 +723,24 @@ def _table(patterns: list[SourcePattern]) -> str:
 
 
 _PATTERNS = PatternsConfig()
-PATTERNS: Study[PatternsConfig, list[SourcePattern]] = Study(
+
+
+class Patterns(Study[PatternsConfig, list[SourcePattern]]):
+    """The patterns study (module docstring)."""
+
+    def compute(
+        self, config: PatternsConfig, runs: TrainedRuns, context: StudyContext
+    ) -> list[SourcePattern]:
+        return _run(config, context)
+
+    def write(self, result: list[SourcePattern], out_dir: Path) -> list[Path]:
+        return _write(result, out_dir)
+
+    def table(self, result: list[SourcePattern]) -> str:
+        return _table(result)
+
+
+PATTERNS = Patterns(
     name="patterns",
     description="beam patterns |AF|^2 (dB) of each formation on each mission leg: cuts through "
     "the BS, -3 dB widths, side lobes, u-v maps (sources=[laa,raa,RUN_DIR])",
@@ -732,8 +749,5 @@ PATTERNS: Study[PatternsConfig, list[SourcePattern]] = Study(
         "quick": _PATTERNS,
         "paper": _PATTERNS,
     },
-    run=_run,
-    write=_write,
-    table=_table,
 )
 """Beam patterns of the mission formations."""

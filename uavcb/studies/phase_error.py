@@ -32,7 +32,7 @@ from scipy.optimize import brentq
 
 from uavcb.env.missions import MISSIONS, PAPER_MISSION
 from uavcb.evaluate import MissionFormation, link_geometry, mission_formations
-from uavcb.experiments.study import Study, StudyContext
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.physics import array_gain, directivity, steering_phases, transmission_rate
 from uavcb.physics.sync import expected_gain, mean_resultant_length, sample_von_mises
 from uavcb.plotting import (
@@ -52,7 +52,7 @@ from uavcb.validation import check_choice
 __all__ = [
     "PhaseErrorConfig",
     "PHASE_ERROR_PRESETS",
-    "PhaseErrorStudy",
+    "PhaseErrorResult",
     "phase_error_study",
     "concentration_for_fraction",
 ]
@@ -104,7 +104,7 @@ PHASE_ERROR_PRESETS: dict[str, PhaseErrorConfig] = {
 
 
 @dataclass(frozen=True, kw_only=True)
-class PhaseErrorStudy:
+class PhaseErrorResult:
     """Rates under phase errors, per method, leg and gamma (paper Fig. 10)."""
 
     rows: list[Row]
@@ -225,7 +225,7 @@ def _study_one(formation: MissionFormation, gamma: float, errors: torch.Tensor) 
 
 def phase_error_study(
     formations: Sequence[MissionFormation], config: PhaseErrorConfig | None = None
-) -> PhaseErrorStudy:
+) -> PhaseErrorResult:
     """Monte-Carlo and closed-form rates of every formation under phase errors.
 
     Args:
@@ -234,7 +234,7 @@ def phase_error_study(
         config: grid and budget (default :class:`PhaseErrorConfig`).
 
     Returns:
-        :class:`PhaseErrorStudy`, rows ordered by method, leg, gamma.
+        :class:`PhaseErrorResult`, rows ordered by method, leg, gamma.
     """
     config = config or PhaseErrorConfig()
     if not formations:
@@ -274,7 +274,7 @@ def phase_error_study(
                 "gamma_99": concentration_for_fraction(formation, 0.99),
             }
         )
-    return PhaseErrorStudy(
+    return PhaseErrorResult(
         rows=rows, summary=summary, draws=config.draws, num_uavs=int(formations[0].weights.numel())
     )
 
@@ -390,11 +390,11 @@ def formations_with_run(run: str, mission_name: str) -> list[MissionFormation]:
     ]
 
 
-def _run(config: PhaseErrorConfig, context: StudyContext) -> PhaseErrorStudy:
+def _run(config: PhaseErrorConfig, context: StudyContext) -> PhaseErrorResult:
     return phase_error_study(formations_with_run(config.run, config.mission), config)
 
 
-def _write(study: PhaseErrorStudy, out_dir: Path) -> list[Path]:
+def _write(study: PhaseErrorResult, out_dir: Path) -> list[Path]:
     num_uavs = study.num_uavs
     paths = plot_phase_error(
         study.rows,
@@ -420,7 +420,7 @@ _SUMMARY_COLUMNS = (
 )
 
 
-def _table(study: PhaseErrorStudy) -> str:
+def _table(study: PhaseErrorResult) -> str:
     return (
         f"Mission rate under phase errors (N = {study.num_uavs}, {study.draws} draws per gamma; "
         "gamma_90/99: closed-form rate at 90 % / 99 % of perfect):\n"
@@ -428,13 +428,25 @@ def _table(study: PhaseErrorStudy) -> str:
     )
 
 
-PHASE_ERROR: Study[PhaseErrorConfig, PhaseErrorStudy] = Study(
+class PhaseError(Study[PhaseErrorConfig, PhaseErrorResult]):
+    """The phase-error study (module docstring)."""
+
+    def compute(
+        self, config: PhaseErrorConfig, runs: TrainedRuns, context: StudyContext
+    ) -> PhaseErrorResult:
+        return _run(config, context)
+
+    def write(self, result: PhaseErrorResult, out_dir: Path) -> list[Path]:
+        return _write(result, out_dir)
+
+    def table(self, result: PhaseErrorResult) -> str:
+        return _table(result)
+
+
+PHASE_ERROR = PhaseError(
     name="phase-error",
     description="paper Fig. 10: mission rate of LAA, RAA (and run=RUN_DIR) under von Mises "
     "phase errors vs gamma",
     presets=PHASE_ERROR_PRESETS,
-    run=_run,
-    write=_write,
-    table=_table,
 )
 """Paper Fig. 10."""

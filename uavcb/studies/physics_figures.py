@@ -30,7 +30,7 @@ from torch import Tensor
 
 from uavcb.baselines.calibration import PAPER_LAA_RATES_BPS
 from uavcb.baselines.geometric import linear_formation
-from uavcb.experiments.study import Study, StudyContext
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.physics import (
     array_gain,
     climb_power,
@@ -616,7 +616,24 @@ def _rate_distance_table(result: RateDistanceResult) -> str:
 
 
 _RATE_FULL = RateDistanceConfig()
-RATE_DISTANCE: Study[RateDistanceConfig, RateDistanceResult] = Study(
+
+
+class RateDistanceFigure(Study[RateDistanceConfig, RateDistanceResult]):
+    """The rate-distance figure (module docstring)."""
+
+    def compute(
+        self, config: RateDistanceConfig, runs: TrainedRuns, context: StudyContext
+    ) -> RateDistanceResult:
+        return _run_rate_distance(config, context)
+
+    def write(self, result: RateDistanceResult, out_dir: Path) -> list[Path]:
+        return _write_rate_distance(result, out_dir)
+
+    def table(self, result: RateDistanceResult) -> str:
+        return _rate_distance_table(result)
+
+
+RATE_DISTANCE = RateDistanceFigure(
     name="rate-distance",
     description="paper Fig. 3: rate of a 16-UAV CB array and of one UAV vs BS distance",
     presets={
@@ -624,9 +641,6 @@ RATE_DISTANCE: Study[RateDistanceConfig, RateDistanceResult] = Study(
         "quick": _RATE_FULL,
         "paper": _RATE_FULL,
     },
-    run=_run_rate_distance,
-    write=_write_rate_distance,
-    table=_rate_distance_table,
 )
 """Paper Fig. 3."""
 
@@ -690,7 +704,24 @@ def _energy_speed_table(result: EnergySpeedResult) -> str:
 
 
 _SPEED_FULL = EnergySpeedConfig()
-ENERGY_SPEED: Study[EnergySpeedConfig, EnergySpeedResult] = Study(
+
+
+class EnergySpeedFigure(Study[EnergySpeedConfig, EnergySpeedResult]):
+    """The energy-speed figure (module docstring)."""
+
+    def compute(
+        self, config: EnergySpeedConfig, runs: TrainedRuns, context: StudyContext
+    ) -> EnergySpeedResult:
+        return _run_energy_speed(config, context)
+
+    def write(self, result: EnergySpeedResult, out_dir: Path) -> list[Path]:
+        return _write_energy_speed(result, out_dir)
+
+    def table(self, result: EnergySpeedResult) -> str:
+        return _energy_speed_table(result)
+
+
+ENERGY_SPEED = EnergySpeedFigure(
     name="energy-speed",
     description="paper Fig. 2: horizontal / climb / descent propulsion power vs speed",
     presets={
@@ -698,8 +729,5 @@ ENERGY_SPEED: Study[EnergySpeedConfig, EnergySpeedResult] = Study(
         "quick": _SPEED_FULL,
         "paper": _SPEED_FULL,
     },
-    run=_run_energy_speed,
-    write=_write_energy_speed,
-    table=_energy_speed_table,
 )
 """Paper Fig. 2."""

@@ -23,13 +23,11 @@ agent over stay (and, for the error-free cluster, where it falls below stay).
 
 Outputs (``OUT/``): ``position_error.png/.csv`` (expected reward and rate vs sigma, one column
 per loop), ``position_error_summary.csv`` (per loop the sigmas where structure stops paying)
-and ``position_error_config.json``.
+and (by the runner) ``position_error_config.json``.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,8 +41,9 @@ from uavcb.baselines.search import (
     start_actions,
 )
 from uavcb.env.core import Task
-from uavcb.experiments.stats import Row, interval_row
-from uavcb.experiments.study import Study, StudyContext
+from uavcb.experiments.stats import Row, summary_row
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
+from uavcb.experiments.tasks import study_task_set
 from uavcb.physics.position import SYNC_LOOPS
 from uavcb.plotting import (
     Rows,
@@ -59,18 +58,14 @@ from uavcb.plotting import (
 from uavcb.registry import label_of
 from uavcb.runs import load_policy
 from uavcb.scenario import Scenario
-from uavcb.studies.optimality_gap import (
-    TINY_GLOBAL_SEARCH,
-    OptimalityGapConfig,
-    evaluation_tasks,
-)
+from uavcb.studies.optimality_gap import TINY_GLOBAL_SEARCH
 from uavcb.tables import Column, format_table
 from uavcb.validation import InputError, check_int, check_positive
 
 __all__ = [
     "PositionErrorConfig",
     "POSITION_ERROR_PRESETS",
-    "PositionErrorStudy",
+    "PositionErrorResult",
     "position_error_study",
     "POSITION_ERROR",
 ]
@@ -149,7 +144,7 @@ for the error-free reference and 8e3 per robust search) and ``paper`` (32 tasks,
 
 
 @dataclass(frozen=True)
-class PositionErrorStudy:
+class PositionErrorResult:
     """Expected outcomes per method, loop and sigma."""
 
     rows: list[Row]
@@ -175,14 +170,12 @@ def _policy_actions(name: str, scenario: Scenario, tasks: Task) -> Array:
     return policy.absolute_actions(tasks, deployed=True).flatten(start_dim=-2).numpy()
 
 
-def position_error_study(config: PositionErrorConfig, progress: bool = False) -> PositionErrorStudy:
+def position_error_study(
+    config: PositionErrorConfig, progress: bool = False
+) -> PositionErrorResult:
     """Run the study (see the module docstring)."""
     scenario = config.scenario
-    tasks = evaluation_tasks(
-        OptimalityGapConfig(
-            num_uavs=config.num_uavs, tasks=config.tasks, task_seed=config.task_seed
-        )
-    )
+    tasks = study_task_set(scenario, config.tasks, config.task_seed)
     index = np.arange(config.tasks)
     fixed = {START: start_actions(tasks, scenario).flatten(start_dim=-2).numpy()}
     fixed |= {label_of(name): _policy_actions(name, scenario, tasks) for name in config.baselines}
@@ -205,8 +198,8 @@ def position_error_study(config: PositionErrorConfig, progress: bool = False) ->
             stay = objective(decided[START], index).reward
             for method, actions in decided.items():
                 evaluation = objective(actions, index)
-                reward = interval_row(evaluation.reward)
-                rate = interval_row(evaluation.rate_bps)
+                reward = summary_row(evaluation.reward)
+                rate = summary_row(evaluation.rate_bps)
                 rows.append(
                     {
                         "method": method,
@@ -219,7 +212,7 @@ def position_error_study(config: PositionErrorConfig, progress: bool = False) ->
                         "violated_pairs_mean": float(evaluation.violated_pairs.mean()),
                     }
                 )
-    return PositionErrorStudy(rows=rows, summary=_summary(rows, config), config=config)
+    return PositionErrorResult(rows=rows, summary=_summary(rows, config), config=config)
 
 
 def _summary(rows: list[Row], config: PositionErrorConfig) -> list[Row]:
@@ -315,7 +308,7 @@ def plot_position_error(
     return save_figure(figure, rows, png_path)
 
 
-def _write(study: PositionErrorStudy, out_dir: Path) -> list[Path]:
+def _write(study: PositionErrorResult, out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     config = study.config
     paths = plot_position_error(
@@ -324,13 +317,7 @@ def _write(study: PositionErrorStudy, out_dir: Path) -> list[Path]:
         title=f"Hover position error: N = {config.num_uavs}, {config.tasks} tasks, mean over "
         "tasks with 95 % bootstrap CI (closed-form expectation)",
     )
-    config_path = out_dir / "position_error_config.json"
-    config_path.write_text(json.dumps({"config": dataclasses.asdict(config)}, indent=2) + "\n")
-    return [
-        *paths,
-        save_table_csv(study.summary, out_dir / "position_error_summary.csv"),
-        config_path,
-    ]
+    return [*paths, save_table_csv(study.summary, out_dir / "position_error_summary.csv")]
 
 
 _COLUMNS = (
@@ -351,7 +338,7 @@ _SUMMARY_COLUMNS = (
 )
 
 
-def _table(study: PositionErrorStudy) -> str:
+def _table(study: PositionErrorResult) -> str:
     config = study.config
     return (
         f"Expected reward under hover position error (N = {config.num_uavs}, {config.tasks} "
@@ -362,17 +349,29 @@ def _table(study: PositionErrorStudy) -> str:
     )
 
 
-def _run(config: PositionErrorConfig, context: StudyContext) -> PositionErrorStudy:
+def _run(config: PositionErrorConfig, context: StudyContext) -> PositionErrorResult:
     return position_error_study(config, progress=context.progress)
 
 
-POSITION_ERROR: Study[PositionErrorConfig, PositionErrorStudy] = Study(
+class PositionError(Study[PositionErrorConfig, PositionErrorResult]):
+    """The position-error study (module docstring)."""
+
+    def compute(
+        self, config: PositionErrorConfig, runs: TrainedRuns, context: StudyContext
+    ) -> PositionErrorResult:
+        return _run(config, context)
+
+    def write(self, result: PositionErrorResult, out_dir: Path) -> list[Path]:
+        return _write(result, out_dir)
+
+    def table(self, result: PositionErrorResult) -> str:
+        return _table(result)
+
+
+POSITION_ERROR = PositionError(
     name="position-error",
     description="expected reward and rate of stay, LAA/RAA, runs (runs.LABEL=RUN_DIR) and the "
     "error-free and robust global references under Gaussian hover error (open/closed loop)",
     presets=POSITION_ERROR_PRESETS,
-    run=_run,
-    write=_write,
-    table=_table,
 )
 """Beyond the paper: hover position errors."""

@@ -26,13 +26,12 @@ learners and LAA (``paper_picture``).
 
 Outputs (``OUT/``): ``reward_scale.png/.csv`` (per setting and method: reward, rate, energy,
 approach, spread, G/N and the kind counts), ``reward_scale_tasks.csv`` (every method on every
-task), ``reward_scale_settings.csv`` (per setting the answer) and ``reward_scale_config.json``.
+task), ``reward_scale_settings.csv`` (per setting the answer) and (by the runner)
+``reward_scale_config.json``.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,17 +48,11 @@ from uavcb.baselines.search import (
 )
 from uavcb.env.core import EnvConfig, Task
 from uavcb.env.features import RewardConfig
-from uavcb.experiments.stats import Row, interval_row
-from uavcb.experiments.study import Study, StudyContext
-from uavcb.experiments.sweep import (
-    PRESETS,
-    Cell,
-    Sweep,
-    SweepReport,
-    Variant,
-    grid_cells,
-    run_sweep,
-)
+from uavcb.evaluate import baseline_decisions, run_decisions
+from uavcb.experiments.grid import Grid, GridConfig, Variant
+from uavcb.experiments.stats import Row, summary_row
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
+from uavcb.experiments.tasks import study_task_set
 from uavcb.plotting import (
     Rows,
     colors_for,
@@ -71,24 +64,19 @@ from uavcb.plotting import (
 )
 from uavcb.registry import label_of
 from uavcb.scenario import Scenario
-from uavcb.studies.optimality_gap import (
-    TINY_GLOBAL_SEARCH,
-    OptimalityGapConfig,
-    baseline_decisions,
-    evaluation_tasks,
-    run_decisions,
-)
+from uavcb.studies.optimality_gap import TINY_GLOBAL_SEARCH
 from uavcb.tables import Column, format_table
-from uavcb.validation import check_choice, check_int, check_positive
+from uavcb.validation import check_int, check_positive
 
 __all__ = [
     "KINDS",
     "RewardScaleConfig",
     "REWARD_SCALE_PRESETS",
-    "RewardScaleStudy",
+    "RewardScaleResult",
     "ScaleSetting",
     "formation_kinds",
-    "reward_scale_study",
+    "reward_scale_result",
+    "training_variants",
     "REWARD_SCALE",
 ]
 
@@ -125,7 +113,7 @@ _FACTORS = (("energy_scale", "E_ref"), ("to_bs_scale", "U2B"), ("cohesion_scale"
 
 
 @dataclass(frozen=True, kw_only=True)
-class RewardScaleConfig:
+class RewardScaleConfig(GridConfig):
     """Scale grid, tasks, learners, training budget, search and kind thresholds."""
 
     num_uavs: int = 16
@@ -142,13 +130,11 @@ class RewardScaleConfig:
     """Factors of the U2U scale kappa (the others at 1) [-]."""
     learners: tuple[str, ...] = ("hatrpo-ucb", "mappo")
     """Registered algorithms trained with every setting's reward."""
-    budget: str = "quick"
-    """Training budget: a preset of :data:`uavcb.experiments.sweep.PRESETS`."""
     train_overrides: tuple[str, ...] = ()
     """Extra run-config overrides of every training run (e.g. ``epochs=100``, a reduced
     budget; named in the table)."""
     seeds: int = 1
-    """Training seeds per learner and setting."""
+    """Training seeds per learner and setting (0 .. seeds - 1)."""
     global_search: GlobalSearchConfig = field(
         default_factory=lambda: GlobalSearchConfig(
             budget=3_000,
@@ -172,9 +158,9 @@ class RewardScaleConfig:
 
     def __post_init__(self) -> None:
         check_int(self, "num_uavs", minimum=2)
-        check_int(self, "tasks", "seeds")
+        super().__post_init__()
+        check_int(self, "tasks")
         check_int(self, "task_seed", minimum=0)
-        check_choice(self, "budget", PRESETS)
         check_positive(self, "stay_m", "gather_fraction", "cluster_spread", "cluster_gain_per_n")
         for name in ("energy_scales", "to_bs_scales", "cohesion_scales"):
             values = getattr(self, name)
@@ -210,11 +196,6 @@ class RewardScaleConfig:
                 if all(s.key != key for s in settings):
                     settings.append(ScaleSetting(key, reward))
         return tuple(settings)
-
-    @property
-    def sweep_name(self) -> str:
-        """Folder of the training runs inside the runs root (shared with the reproduction)."""
-        return f"reproduce-{self.budget}"
 
 
 REWARD_SCALE_PRESETS: dict[str, RewardScaleConfig] = {
@@ -290,7 +271,7 @@ def formation_kinds(
 
 # ----------------------------------------------------------------------------- the study
 @dataclass(frozen=True)
-class RewardScaleStudy:
+class RewardScaleResult:
     """Every method under every setting."""
 
     rows: list[Row]
@@ -302,14 +283,13 @@ class RewardScaleStudy:
     settings: list[Row]
     """Per setting: the global optimum's kind, the least-energy method among learners and LAA
     and ``paper_picture`` (1 when the optimum gathers and HATRPO-UCB flies the least)."""
-    report: SweepReport
-    """What became of every training run."""
     config: RewardScaleConfig
     """The study's configuration."""
 
 
-def _grid(config: RewardScaleConfig) -> tuple[dict[str, list[Cell]], Sweep]:
-    variants = [
+def training_variants(config: RewardScaleConfig) -> tuple[Variant, ...]:
+    """Every learner trained with every setting's reward: key ``<setting>/<algo>``."""
+    return tuple(
         Variant(
             key=f"{setting.key}/{algo}",
             label=label_of(algo),
@@ -322,9 +302,7 @@ def _grid(config: RewardScaleConfig) -> tuple[dict[str, list[Cell]], Sweep]:
         )
         for setting in config.settings
         for algo in config.learners
-    ]
-    grid = grid_cells(variants, PRESETS[config.budget], config.seeds)
-    return grid, Sweep(config.sweep_name, tuple(c for cells in grid.values() for c in cells))
+    )
 
 
 def _task_rows(
@@ -363,7 +341,7 @@ def _summary(task_rows: list[Row]) -> list[Row]:
         groups.setdefault((str(row["setting"]), str(row["method"])), []).append(row)
     rows: list[Row] = []
     for (setting, method), mine in groups.items():
-        reward = interval_row([float(r["reward"]) for r in mine])
+        reward = summary_row([float(r["reward"]) for r in mine])
         counts = Counter(str(r["kind"]) for r in mine)
         rows.append(
             {
@@ -406,17 +384,14 @@ def _setting_rows(rows: list[Row], config: RewardScaleConfig) -> list[Row]:
     return answers
 
 
-def reward_scale_study(config: RewardScaleConfig, context: StudyContext) -> RewardScaleStudy:
-    """Train (or resume) the learners of every setting, then score every method under each."""
-    grid, sweep = _grid(config)
-    report = run_sweep(sweep, context.runs_dir, context.execution, progress=context.progress)
-    finished = report.finished_runs(grid)
+def reward_scale_result(
+    config: RewardScaleConfig, runs: TrainedRuns, context: StudyContext
+) -> RewardScaleResult:
+    """Score stay, LAA, the learners trained with each setting's reward and the global
+    reference under every setting."""
+    finished = runs.finished
     scenario = config.scenario
-    tasks = evaluation_tasks(
-        OptimalityGapConfig(
-            num_uavs=config.num_uavs, tasks=config.tasks, task_seed=config.task_seed
-        )
-    )
+    tasks = study_task_set(scenario, config.tasks, config.task_seed)
     index = np.arange(config.tasks)
     fixed = {
         label_of(START): start_actions(tasks, scenario).numpy(),
@@ -438,11 +413,10 @@ def reward_scale_study(config: RewardScaleConfig, context: StudyContext) -> Rewa
             kinds, measures = formation_kinds(actions, tasks, evaluation.gain, scenario, config)
             task_rows += _task_rows(setting.key, method, seed, evaluation, kinds, measures)
     rows = _summary(task_rows)
-    return RewardScaleStudy(
+    return RewardScaleResult(
         rows=rows,
         tasks=task_rows,
         settings=_setting_rows(rows, config),
-        report=report,
         config=config,
     )
 
@@ -495,7 +469,7 @@ def plot_reward_scale(
     return save_figure(figure, rows, png_path)
 
 
-def _write(study: RewardScaleStudy, out_dir: Path) -> list[Path]:
+def _write(study: RewardScaleResult, out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     config = study.config
     paths = plot_reward_scale(
@@ -504,13 +478,10 @@ def _write(study: RewardScaleStudy, out_dir: Path) -> list[Path]:
         title=f"Reward-scale sensitivity: N = {config.num_uavs}, {config.tasks} tasks, "
         f"learners trained with each setting's reward ({_budget_text(config)})",
     )
-    config_path = out_dir / "reward_scale_config.json"
-    config_path.write_text(json.dumps({"config": dataclasses.asdict(config)}, indent=2) + "\n")
     return [
         *paths,
         save_table_csv(study.tasks, out_dir / "reward_scale_tasks.csv"),
         save_table_csv(study.settings, out_dir / "reward_scale_settings.csv"),
-        config_path,
     ]
 
 
@@ -541,7 +512,7 @@ _SETTING_COLUMNS = (
 )
 
 
-def _table(study: RewardScaleStudy) -> str:
+def _table(study: RewardScaleResult) -> str:
     config = study.config
     return (
         f"Reward-scale sensitivity (N = {config.num_uavs}, {config.tasks} tasks, means over "
@@ -554,15 +525,28 @@ def _table(study: RewardScaleStudy) -> str:
     )
 
 
-REWARD_SCALE: Study[RewardScaleConfig, RewardScaleStudy] = Study(
+class RewardScale(Study[RewardScaleConfig, RewardScaleResult]):
+    """The reward-scale study (module docstring)."""
+
+    def grid(self, config: RewardScaleConfig) -> Grid:
+        return Grid.of(training_variants(config), config)
+
+    def compute(
+        self, config: RewardScaleConfig, runs: TrainedRuns, context: StudyContext
+    ) -> RewardScaleResult:
+        return reward_scale_result(config, runs, context)
+
+    def write(self, result: RewardScaleResult, out_dir: Path) -> list[Path]:
+        return _write(result, out_dir)
+
+    def table(self, result: RewardScaleResult) -> str:
+        return _table(result)
+
+
+REWARD_SCALE = RewardScale(
     name="reward-scale",
     description="E_ref, U2B and U2U scale factors: the global optimum's kind (stay / gather / "
     "cluster), stay, LAA and learners trained with each reward",
     presets=REWARD_SCALE_PRESETS,
-    run=reward_scale_study,
-    write=_write,
-    table=_table,
-    sweeps=lambda config, context: [_grid(config)[1]],
-    failures=lambda study: study.report.failure_message,
 )
 """Beyond the paper: the reward's unstated scales."""

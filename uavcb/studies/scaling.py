@@ -17,7 +17,7 @@ step never forms ``H``: each conjugate-gradient iteration is one Fisher-vector p
 pass of ``O(n_epi W)``, so the actor update costs ``O(N n_epi W (l_conj + l_bt))``. The env's
 pairwise terms (gain ``I^T S I``, U2U distances) are ``O(N^2)`` per task.
 
-:func:`reproduce_scaling` trains HATRPO-UCB and MAPPO for every N of a :class:`ScalingConfig`
+:class:`Scaling` trains HATRPO-UCB and MAPPO for every N of a :class:`ScalingConfig`
 (one sweep ``<runs_dir>/scaling-<budget>/``: resumable, on any backend), evaluates LAA directly
 on the learners' evaluation task set, and writes to ``out``:
 
@@ -61,23 +61,14 @@ from matplotlib.ticker import (
     FuncFormatter,
     NullFormatter,
 )
-from scipy import stats
 from torch import nn
 
 from uavcb.algos.base import Learner
 from uavcb.env.core import UVAAEnv
 from uavcb.evaluate import decision_latency_ms
-from uavcb.experiments.stats import CONFIDENCE, Row, interval_row, load_metrics
-from uavcb.experiments.study import Study, StudyContext
-from uavcb.experiments.sweep import (
-    PRESETS,
-    Cell,
-    Sweep,
-    SweepReport,
-    Variant,
-    grid_cells,
-    run_sweep,
-)
+from uavcb.experiments.grid import Grid, GridConfig, Variant
+from uavcb.experiments.stats import fit_power_law, load_metrics, summary_row
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.plotting import (
     Rows,
     colors_for,
@@ -99,30 +90,28 @@ from uavcb.runs import (
     evaluate_on_tasks,
     load_policy,
 )
-from uavcb.tables import Column, format_table
-from uavcb.validation import check_choice, check_int, is_number
+from uavcb.tables import Column, Row, format_table
+from uavcb.validation import check_int, is_number
 
 __all__ = [
     "BASELINE",
-    "LEARNERS",
+    "LEARNER_ALGOS",
     "QUANTITIES",
     "SCALING_PRESETS",
-    "PowerLawFit",
     "Quantity",
     "SCALING",
     "ScalingConfig",
-    "ScalingReport",
-    "fit_power_law",
+    "ScalingResult",
     "measure_formation",
     "measure_run",
     "network_sizes",
-    "reproduce_scaling",
+    "scaling_result",
     "scaling_variants",
 ]
 
 logger = logging.getLogger(__name__)
 
-LEARNERS: tuple[str, ...] = ("hatrpo-ucb", "mappo")
+LEARNER_ALGOS: tuple[str, ...] = ("hatrpo-ucb", "mappo")
 """Trained methods: (registry name, label)."""
 BASELINE = "laa"
 """The geometric baseline evaluated at every N: (registry name, label)."""
@@ -130,13 +119,13 @@ BASELINE = "laa"
 
 # ----------------------------------------------------------------------------- the grid
 @dataclass(frozen=True, kw_only=True)
-class ScalingConfig:
+class ScalingConfig(GridConfig):
     """Swarm sizes, training budget and latency timing of the scaling study."""
 
     num_uavs: tuple[int, ...] = (4, 8, 16, 32, 64)
     """Swarm sizes N, increasing, each >= 2."""
     budget: str = "quick"
-    """Training budget of every run: a preset of :data:`uavcb.experiments.sweep.PRESETS`
+    """Training budget of every run: a key of :data:`uavcb.experiments.grid.BUDGETS`
     (``scenario.num_uavs`` is set after its overrides)."""
     seeds: int = 2
     """Seeds 0 .. seeds - 1 of every learner and N."""
@@ -151,13 +140,8 @@ class ScalingConfig:
             raise ValueError(f"num_uavs must be integers >= 2, got {sizes!r}")
         if list(sizes) != sorted(set(sizes)):
             raise ValueError(f"num_uavs must be strictly increasing, got {sizes!r}")
-        check_choice(self, "budget", PRESETS)
-        check_int(self, "seeds", "latency_repeats", "latency_rounds")
-
-    @property
-    def sweep_name(self) -> str:
-        """Folder of the training runs inside the runs root."""
-        return f"scaling-{self.budget}"
+        super().__post_init__()
+        check_int(self, "latency_repeats", "latency_rounds")
 
 
 SCALING_PRESETS: dict[str, ScalingConfig] = {
@@ -180,7 +164,7 @@ def scaling_variants(num_uavs: Sequence[int]) -> tuple[Variant, ...]:
             algo=algo,
             overrides=(f"scenario.num_uavs={n}",),
         )
-        for algo in LEARNERS
+        for algo in LEARNER_ALGOS
         for n in num_uavs
     )
 
@@ -348,59 +332,6 @@ def measure_formation(name: str, reference: TrainConfig, scaling: ScalingConfig)
     }
 
 
-# ----------------------------------------------------------------------------- power laws
-@dataclass(frozen=True)
-class PowerLawFit:
-    """Least-squares fit of ``log y = log a + k log N``."""
-
-    slope: float
-    """Exponent k."""
-    intercept: float
-    """``log a`` (natural log)."""
-    ci_low: float
-    """Lower end of the t-interval of k (NaN with fewer than 3 points)."""
-    ci_high: float
-    """Upper end of the t-interval of k."""
-    r2: float
-    """Coefficient of determination in log-log space."""
-    points: int
-    """Points fitted."""
-
-
-def fit_power_law(
-    num_uavs: Sequence[float], values: Sequence[float], confidence: float = CONFIDENCE
-) -> PowerLawFit:
-    """Fit ``y ~ a N^k`` by least squares on ``log y`` vs ``log N``.
-
-    Args:
-        num_uavs: ``[P]`` swarm sizes (repeated for several seeds).
-        values: ``[P]`` measured values; non-finite or non-positive ones are dropped.
-        confidence: coverage of the Student-t interval of k.
-
-    Raises:
-        ValueError: fewer than two distinct N with a usable value.
-    """
-    x, y = np.asarray(num_uavs, dtype=np.float64), np.asarray(values, dtype=np.float64)
-    keep = np.isfinite(y) & (y > 0)
-    x, y = np.log(x[keep]), np.log(y[keep])
-    if np.unique(x).size < 2:
-        raise ValueError(f"a power-law fit needs two distinct N, got {np.exp(np.unique(x))}")
-    fit = stats.linregress(x, y)
-    if x.size > 2:
-        half = stats.t.ppf(0.5 + confidence / 2, x.size - 2) * fit.stderr
-        low, high = fit.slope - half, fit.slope + half
-    else:
-        low = high = math.nan
-    return PowerLawFit(
-        float(fit.slope),
-        float(fit.intercept),
-        float(low),
-        float(high),
-        float(fit.rvalue**2),
-        x.size,
-    )
-
-
 def _cost_models(sizes: Mapping[str, float | int | str]) -> dict[str, tuple[float, float]]:
     """Per cost term, ``(paper's count, MAC count)`` of one method at one N (Sec. 4.2.4).
 
@@ -427,7 +358,7 @@ def _cost_models(sizes: Mapping[str, float | int | str]) -> dict[str, tuple[floa
 
 
 def _model_slope(grid: Sequence[int], values: Sequence[float]) -> float:
-    return fit_power_law(grid, values).slope if values else math.nan
+    return fit_power_law(grid, values).slope.estimate if values else math.nan
 
 
 def _slope_rows(runs: Sequence[Row]) -> list[Row]:
@@ -465,9 +396,9 @@ def _slope_rows(runs: Sequence[Row]) -> list[Row]:
                         "n_min": window[0],
                         "n_max": window[-1],
                         "points": fit.points,
-                        "slope": fit.slope,
-                        "ci_low": fit.ci_low,
-                        "ci_high": fit.ci_high,
+                        "slope": fit.slope.estimate,
+                        "ci_low": fit.slope.low,
+                        "ci_high": fit.slope.high,
                         "r2": fit.r2,
                         "intercept": fit.intercept,
                         "exponent_paper_fixed_widths": 1.0 if predicted else math.nan,
@@ -506,7 +437,7 @@ def _summary_rows(runs: Sequence[Row]) -> list[Row]:
                 ]
                 if values:
                     rows.append(
-                        interval_row(
+                        summary_row(
                             values,
                             quantity=quantity.key,
                             label=quantity.label,
@@ -585,7 +516,7 @@ def _size_rows(runs: Sequence[Row]) -> list[Row]:
 
 # ----------------------------------------------------------------------------- the study
 @dataclass(frozen=True)
-class ScalingReport:
+class ScalingResult:
     """What the scaling study measured."""
 
     config: ScalingConfig
@@ -598,8 +529,6 @@ class ScalingReport:
     """Fitted exponents: ``slopes.csv``."""
     overview: list[Row]
     """Means per method and N: ``overview.csv``."""
-    report: SweepReport
-    """What became of every training run."""
 
 
 _FIGURES = (
@@ -617,13 +546,13 @@ _FIGURES = (
 """(stem, one panel per method (else per quantity), log-log with fits, y label, title)."""
 
 
-def _write(report: ScalingReport, out_dir: Path) -> list[Path]:
-    config = report.config
-    fits = [row for row in report.slopes if row["range"] == "all"]
-    colors = palette_for([*map(label_of, LEARNERS), label_of(BASELINE)])
+def _write(result: ScalingResult, out_dir: Path) -> list[Path]:
+    config = result.config
+    fits = [row for row in result.slopes if row["range"] == "all"]
+    colors = palette_for([*map(label_of, LEARNER_ALGOS), label_of(BASELINE)])
     written: list[Path] = []
     for stem, panel_by_method, log_log, ylabel, title in _FIGURES:
-        rows = _panelled(report.summaries, stem, panel_by_method)
+        rows = _panelled(result.summaries, stem, panel_by_method)
         if not rows:
             continue
         written.extend(
@@ -639,39 +568,30 @@ def _write(report: ScalingReport, out_dir: Path) -> list[Path]:
             )
         )
     for name, table in (
-        ("slopes", report.slopes),
-        ("sizes", _size_rows(report.runs)),
-        ("overview", report.overview),
-        ("runs", report.runs),
+        ("slopes", result.slopes),
+        ("sizes", _size_rows(result.runs)),
+        ("overview", result.overview),
+        ("runs", result.runs),
     ):
         written.append(save_table_csv(table, out_dir / f"{name}.csv"))
     return written
 
 
-def _grid(config: ScalingConfig) -> tuple[dict[str, list[Cell]], Sweep]:
-    grid = grid_cells(scaling_variants(config.num_uavs), PRESETS[config.budget], config.seeds)
-    cells = tuple(cell for variant_cells in grid.values() for cell in variant_cells)
-    return grid, Sweep(config.sweep_name, cells)
-
-
-def reproduce_scaling(config: ScalingConfig, context: StudyContext) -> ScalingReport:
-    """Train (or resume, or skip) every run of the scaling grid, then measure them and LAA
-    (runs go to ``context.runs_dir / config.sweep_name``)."""
-    grid, sweep = _grid(config)
-    report = run_sweep(sweep, context.runs_dir, context.execution, progress=context.progress)
-    finished = report.finished_runs(grid)
-    runs: list[Row] = [
+def scaling_result(config: ScalingConfig, runs: TrainedRuns) -> ScalingResult:
+    """Measure every finished run of the scaling grid, and LAA at every N."""
+    finished = runs.finished
+    measured_runs: list[Row] = [
         {"method": variant.label, "key": variant.key, **measure_run(run_dir, config)}
         for variant in scaling_variants(config.num_uavs)
         for run_dir in finished[variant.key]
     ]
     for n in config.num_uavs:
-        reference = grid[f"{LEARNERS[0]}/n{n}"][0].config(report.sweep_dir)
-        measured = measure_formation(BASELINE, reference, config)
-        runs.append({"method": label_of(BASELINE), "key": f"{BASELINE}/n{n}", **measured})
-    summaries = _summary_rows(runs)
-    return ScalingReport(
-        config, runs, summaries, _slope_rows(runs), _overview_rows(summaries), report
+        run_config = runs.cell_config(f"{LEARNER_ALGOS[0]}/n{n}")
+        measured = measure_formation(BASELINE, run_config, config)
+        measured_runs.append({"method": label_of(BASELINE), "key": f"{BASELINE}/n{n}", **measured})
+    summaries = _summary_rows(measured_runs)
+    return ScalingResult(
+        config, measured_runs, summaries, _slope_rows(measured_runs), _overview_rows(summaries)
     )
 
 
@@ -700,26 +620,39 @@ _SLOPE_COLUMNS = (
 )
 
 
-def _table(report: ScalingReport) -> str:
+def _table(result: ScalingResult) -> str:
     return (
-        f"Scaling with the swarm size N (budget {report.config.budget}), means over seeds:\n"
-        + format_table(report.overview, _OVERVIEW_COLUMNS)
+        f"Scaling with the swarm size N (budget {result.config.budget}), means over seeds:\n"
+        + format_table(result.overview, _OVERVIEW_COLUMNS)
         + "\nFitted exponents k over all N, beside the paper's complexity (Sec. 4.2.4) with "
         "fixed widths, its formula with the real input widths z_0(N), and the networks' MACs:\n"
-        + format_table([r for r in report.slopes if r["range"] == "all"], _SLOPE_COLUMNS)
+        + format_table([r for r in result.slopes if r["range"] == "all"], _SLOPE_COLUMNS)
     )
 
 
-SCALING: Study[ScalingConfig, ScalingReport] = Study(
+class Scaling(Study[ScalingConfig, ScalingResult]):
+    """The scaling study (module docstring)."""
+
+    def grid(self, config: ScalingConfig) -> Grid:
+        return Grid.of(scaling_variants(config.num_uavs), config, sweep=f"scaling-{config.budget}")
+
+    def compute(
+        self, config: ScalingConfig, runs: TrainedRuns, context: StudyContext
+    ) -> ScalingResult:
+        return scaling_result(config, runs)
+
+    def write(self, result: ScalingResult, out_dir: Path) -> list[Path]:
+        return _write(result, out_dir)
+
+    def table(self, result: ScalingResult) -> str:
+        return _table(result)
+
+
+SCALING = Scaling(
     name="scaling",
     description="reward, rate, energy, time per epoch, memory and latency vs swarm size N "
     "(paper Sec. 4.2.4)",
     presets=SCALING_PRESETS,
-    run=reproduce_scaling,
-    write=_write,
-    table=_table,
-    sweeps=lambda config, context: [_grid(config)[1]],
-    failures=lambda report: report.report.failure_message,
 )
 """Cost and outcome versus the swarm size."""
 

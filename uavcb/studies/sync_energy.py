@@ -33,7 +33,7 @@ import torch
 
 from uavcb.env.missions import MISSIONS, PAPER_MISSION
 from uavcb.evaluate import MissionFormation, link_geometry, mission_formations
-from uavcb.experiments.study import Study, StudyContext
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.physics.sync import (
     Perturbation,
     closed_loop_energy,
@@ -56,7 +56,7 @@ from uavcb.validation import check_choice
 __all__ = [
     "SyncEnergyConfig",
     "SYNC_ENERGY_PRESETS",
-    "SyncEnergyStudy",
+    "SyncEnergyResult",
     "sync_energy_study",
     "CONVERGENCE_LEVELS",
 ]
@@ -132,7 +132,7 @@ SYNC_ENERGY_PRESETS: dict[str, SyncEnergyConfig] = {
 
 
 @dataclass(frozen=True, kw_only=True)
-class SyncEnergyStudy:
+class SyncEnergyResult:
     """Convergence and energy of closed- and open-loop synchronisation (paper Fig. 11)."""
 
     convergence: list[Row]
@@ -165,7 +165,7 @@ def _first_reaching(mean: torch.Tensor, level: float) -> int:
 
 def sync_energy_study(
     formations: Sequence[MissionFormation], config: SyncEnergyConfig | None = None
-) -> SyncEnergyStudy:
+) -> SyncEnergyResult:
     """Convergence of one-bit feedback and the energies of both synchronisation schemes.
 
     Args:
@@ -175,7 +175,7 @@ def sync_energy_study(
         config: budget and message sizes (default :class:`SyncEnergyConfig`).
 
     Returns:
-        :class:`SyncEnergyStudy`.
+        :class:`SyncEnergyResult`.
     """
     config = config or SyncEnergyConfig()
     if not formations:
@@ -254,7 +254,7 @@ def sync_energy_study(
             },
         }
         summary.append(entry)
-    return SyncEnergyStudy(
+    return SyncEnergyResult(
         convergence=convergence,
         energy=energy,
         summary=summary,
@@ -407,11 +407,11 @@ def plot_sync_energy(
 # ----------------------------------------------------------------------------- the study
 
 
-def _run(config: SyncEnergyConfig, context: StudyContext) -> SyncEnergyStudy:
+def _run(config: SyncEnergyConfig, context: StudyContext) -> SyncEnergyResult:
     return sync_energy_study(mission_formations(config.formation, MISSIONS[config.mission]), config)
 
 
-def _write(study: SyncEnergyStudy, out_dir: Path) -> list[Path]:
+def _write(study: SyncEnergyResult, out_dir: Path) -> list[Path]:
     config = study.config
     paths = plot_sync_energy(
         study.energy,
@@ -443,7 +443,7 @@ _SUMMARY_COLUMNS = (
 )
 
 
-def _table(study: SyncEnergyStudy) -> str:
+def _table(study: SyncEnergyResult) -> str:
     config = study.config
     lines = [
         f"One-bit feedback, N = {study.num_uavs}, {config.runs} runs, step "
@@ -477,13 +477,25 @@ def _table(study: SyncEnergyStudy) -> str:
     return "\n".join(lines)
 
 
-SYNC_ENERGY: Study[SyncEnergyConfig, SyncEnergyStudy] = Study(
+class SyncEnergy(Study[SyncEnergyConfig, SyncEnergyResult]):
+    """The sync-energy study (module docstring)."""
+
+    def compute(
+        self, config: SyncEnergyConfig, runs: TrainedRuns, context: StudyContext
+    ) -> SyncEnergyResult:
+        return _run(config, context)
+
+    def write(self, result: SyncEnergyResult, out_dir: Path) -> list[Path]:
+        return _write(result, out_dir)
+
+    def table(self, result: SyncEnergyResult) -> str:
+        return _table(result)
+
+
+SYNC_ENERGY = SyncEnergy(
     name="sync-energy",
     description="paper Fig. 11: energy and convergence of closed/open-loop synchronisation "
     "(formation=laa|raa|RUN_DIR)",
     presets=SYNC_ENERGY_PRESETS,
-    run=_run,
-    write=_write,
-    table=_table,
 )
 """Paper Fig. 11."""

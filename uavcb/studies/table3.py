@@ -33,9 +33,10 @@ from numpy.typing import NDArray
 
 from uavcb.env.missions import PAPER_MISSION, Mission
 from uavcb.evaluate import MissionTrace, mission_policy, mission_trace
-from uavcb.experiments.learning import Outputs, learning_study, scenario_of
-from uavcb.experiments.stats import Row, interval_row
-from uavcb.experiments.sweep import Variant
+from uavcb.experiments.grid import Grid, GridConfig, Variant, algorithm_variants
+from uavcb.experiments.learning import LEARNING_PRESETS
+from uavcb.experiments.stats import summary_row
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.plotting import (
     FORMATION_GREYS,
     PALETTE,
@@ -48,11 +49,10 @@ from uavcb.plotting import (
     save_figure,
     save_table_csv,
 )
-from uavcb.registry import label_of
+from uavcb.registry import COMPARED_LEARNERS, label_of
 from uavcb.runs import FIXED_POLICIES, load_policy
 from uavcb.scenario import Scenario
-from uavcb.studies.convergence import LEARNERS
-from uavcb.tables import Column, format_table
+from uavcb.tables import Column, Row, format_table
 
 __all__ = [
     "PAPER_TABLE3",
@@ -78,7 +78,7 @@ Learning", IEEE TMC, Table III: (BS 1 rate [bit/s], BS 1 energy [J], BS 2 rate [
 BS 2 energy [J]) per method; NaN where the paper prints "/" (the formation stays)."""
 
 
-VARIANTS: tuple[Variant, ...] = LEARNERS
+VARIANTS: tuple[Variant, ...] = algorithm_variants(COMPARED_LEARNERS)
 """The learners' runs (the same cells as Fig. 5 and 6)."""
 
 
@@ -99,7 +99,7 @@ def table_rows(
         legs_by_method: method label -> one mission report (list of legs) per seed.
 
     Returns:
-        Rows ``method, bs, quantity`` + :func:`~uavcb.experiments.stats.interval_row`
+        Rows ``method, bs, quantity`` + :func:`~uavcb.experiments.stats.summary_row`
         columns + ``paper`` (NaN where the paper gives none).
     """
     rows: list[Row] = []
@@ -111,7 +111,7 @@ def table_rows(
             for position, (quantity, _) in enumerate(_QUANTITIES):
                 values = [report[leg][quantity] for report in reports]
                 rows.append(
-                    interval_row(
+                    summary_row(
                         values,
                         method=method,
                         bs=leg + 1,
@@ -120,7 +120,7 @@ def table_rows(
                     )
                 )
             rows.extend(
-                interval_row(
+                summary_row(
                     [report[leg][quantity] for report in reports],
                     method=method,
                     bs=leg + 1,
@@ -183,12 +183,10 @@ class Table3Result:
     """The mission flown."""
 
 
-def evaluate_missions(
-    variants: Sequence[Variant], runs: Mapping[str, Sequence[Path]]
-) -> Table3Result:
+def evaluate_missions(runs: TrainedRuns) -> Table3Result:
     """Fly the fixed baselines (LAA, RAA, stay) and every run (each seed) on the paper's
     mission, deployed (C5 safety layer on)."""
-    scenario = scenario_of(runs)
+    scenario, variants, finished = runs.scenario, runs.grid.variants, runs.finished
     mission = PAPER_MISSION
     traces = {
         label_of(name): mission_trace(mission_policy(name, scenario), mission)
@@ -199,7 +197,8 @@ def evaluate_missions(
     }
     for variant in variants:
         flown = [
-            mission_trace(load_policy(run_dir), mission) for run_dir in runs.get(variant.key, ())
+            mission_trace(load_policy(run_dir), mission)
+            for run_dir in finished.get(variant.key, ())
         ]
         legs[variant.label] = [trace.legs for trace in flown]
         if flown:
@@ -288,11 +287,26 @@ def _table3_text(result: Table3Result) -> str:
     )
 
 
-TABLE3 = learning_study(
+class Table3(Study[GridConfig, Table3Result]):
+    """Paper Table III (module docstring)."""
+
+    def grid(self, config: GridConfig) -> Grid:
+        return Grid.of(VARIANTS, config)
+
+    def compute(self, config: GridConfig, runs: TrainedRuns, context: StudyContext) -> Table3Result:
+        return evaluate_missions(runs)
+
+    def write(self, result: Table3Result, out_dir: Path) -> list[Path]:
+        return write_table3(result, out_dir)
+
+    def table(self, result: Table3Result) -> str:
+        return _table3_text(result)
+
+
+TABLE3 = Table3(
     name="table3",
     description="paper Table III: two-BS mission rate and energy, LAA/RAA, flight paths",
-    variants=VARIANTS,
-    outputs=Outputs(compute=evaluate_missions, write=write_table3, table=_table3_text),
+    presets=LEARNING_PRESETS,
 )
 """Paper Table III."""
 

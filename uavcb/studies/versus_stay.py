@@ -11,22 +11,23 @@ on, :meth:`~uavcb.runs.DeterministicPolicy.make_env`) on two task sets:
   tasks on which it reaches at least stay's reward (``tie_tolerance`` counts as reaching it),
   violating pairs of the decision (before the safety layer) and of the flown formation (after),
   flight energy per task and the decision latency per task;
-* the optimality-gap study's tasks (:func:`uavcb.studies.optimality_gap.evaluation_tasks`),
+* the optimality-gap study's tasks (:func:`uavcb.experiments.tasks.study_task_set`),
   where the expected reward under a per-axis Gaussian hover error ``position_error_std_m``
   (closed- or open-loop synchronisation, :mod:`uavcb.physics.position`) is compared with the
   *robust global reference*: :func:`~uavcb.baselines.search.global_search` maximising that
   expected reward, started also from every method's decision so that it is at least as good as
   each.
 
-Intervals: over seeds and tasks together (the crossed two-way bootstrap
-:func:`~uavcb.experiments.stats.seed_task_interval`); the share of tasks over seeds
-(:func:`~uavcb.experiments.stats.interval_row`). Fixed baselines have one "seed". The method's
+Intervals (:func:`~uavcb.experiments.stats.interval_estimate`): over seeds and tasks
+together (the crossed two-way bootstrap of ``[seeds, tasks]`` scores); the share of tasks
+over seeds. Fixed baselines have one "seed". The method's
 targets (:data:`TARGETS`) are checked per method and reported.
 
 Outputs (``OUT/``): ``versus_stay.csv`` (one row per method), ``versus_stay_tasks.csv`` (every
 run on every task of both sets), ``versus_stay_intervals.png/.csv`` (intervals of the reward
 over stay and of the percentage of the robust reference), the learning curves with stay's
-level (``versus_stay_reward.png/.csv``, as the learning studies) and ``sources.csv``.
+level (``versus_stay_reward.png/.csv``, as the learning studies); the runner adds
+``sources.csv`` and the config.
 """
 
 from __future__ import annotations
@@ -42,33 +43,19 @@ from numpy.typing import NDArray
 
 from uavcb.baselines.search import BatchObjective, GlobalSearchConfig, global_search
 from uavcb.env.core import Task
-from uavcb.evaluate import decision_latency_ms
-from uavcb.experiments.learning import (
-    LearningResult,
-    final_values_by_figure,
-    reference_values,
-    sweep_sources,
-    write_curves,
-)
-from uavcb.experiments.stats import CurveFigure, Row, interval_row, seed_task_interval
-from uavcb.experiments.study import Study, StudyContext
-from uavcb.experiments.sweep import (
-    PRESETS,
-    Cell,
-    Sweep,
-    SweepReport,
-    Variant,
-    grid_cells,
-    run_sweep,
-)
+from uavcb.evaluate import decision_latency_ms, deploy
+from uavcb.experiments.grid import Grid, GridConfig, Variant
+from uavcb.experiments.learning import CurveFigure, LearningResult, learning_result, write_curves
+from uavcb.experiments.stats import interval_estimate
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
+from uavcb.experiments.tasks import run_task_set, study_task_set
 from uavcb.physics.position import SYNC_LOOPS
 from uavcb.plotting import FORMATION_GREYS, palette_for, plot_interval_estimates, save_table_csv
 from uavcb.registry import label_of
-from uavcb.runs import DeterministicPolicy, baseline_like, load_config, load_policy
-from uavcb.runs.config import TrainConfig, make_env
+from uavcb.runs import DeterministicPolicy, baseline_like, load_policy
 from uavcb.scenario import Scenario
-from uavcb.studies.optimality_gap import TINY_GLOBAL_SEARCH, OptimalityGapConfig, evaluation_tasks
-from uavcb.tables import Column, format_table
+from uavcb.studies.optimality_gap import TINY_GLOBAL_SEARCH
+from uavcb.tables import Column, Row, format_table
 from uavcb.validation import check_choice, check_int, check_non_negative
 
 __all__ = [
@@ -76,9 +63,9 @@ __all__ = [
     "TARGETS",
     "VARIANTS",
     "VERSUS_STAY",
+    "VersusStay",
     "VersusStayConfig",
-    "VersusStayStudy",
-    "versus_stay_study",
+    "VersusStayResult",
 ]
 
 Array = NDArray[np.float64]
@@ -165,13 +152,9 @@ CURVES = CurveFigure(
 
 
 @dataclass(frozen=True, kw_only=True)
-class VersusStayConfig:
-    """Grid, budget, task sets and the position error of the comparison."""
+class VersusStayConfig(GridConfig):
+    """Grid (budget, seeds, variants), task sets and the position error of the comparison."""
 
-    budget: str = "quick"
-    """Training budget: a preset of :data:`uavcb.experiments.sweep.PRESETS`."""
-    seeds: int = 3
-    """Seeds 0 .. seeds - 1 of every variant."""
     variants: tuple[str, ...] = tuple(variant.key for variant in VARIANTS)
     """Keys of :data:`VARIANTS` to train and compare."""
     run_overrides: tuple[str, ...] = ()
@@ -198,8 +181,8 @@ class VersusStayConfig:
     """Forward passes averaged per latency measurement."""
 
     def __post_init__(self) -> None:
-        check_choice(self, "budget", PRESETS)
-        check_int(self, "seeds", "gap_tasks", "latency_repeats")
+        super().__post_init__()
+        check_int(self, "gap_tasks", "latency_repeats")
         check_int(self, "gap_task_seed", minimum=0)
         check_non_negative(self, "position_error_std_m", "tie_tolerance")
         check_choice(self, "position_sync", SYNC_LOOPS)
@@ -212,18 +195,13 @@ class VersusStayConfig:
             raise ValueError(f"variants must be keys of {sorted(known)}, got {self.variants}")
 
     @property
-    def grid(self) -> tuple[Variant, ...]:
+    def chosen_variants(self) -> tuple[Variant, ...]:
         """The chosen variants, in :data:`VARIANTS` order, with :attr:`run_overrides`."""
         return tuple(
             replace(variant, overrides=(*variant.overrides, *self.run_overrides))
             for variant in VARIANTS
             if variant.key in self.variants
         )
-
-    @property
-    def sweep_name(self) -> str:
-        """The runs folder (shared with the learning studies of the same budget)."""
-        return f"reproduce-{self.budget}"
 
 
 VERSUS_STAY_PRESETS: dict[str, VersusStayConfig] = {
@@ -263,13 +241,13 @@ class Deployed:
     """Deterministic decision time per task in a batch [us] (mean over seeds)."""
 
 
-def deploy(policies: Sequence[DeterministicPolicy], tasks: Task, repeats: int) -> Deployed:
+def deploy_seeds(policies: Sequence[DeterministicPolicy], tasks: Task, repeats: int) -> Deployed:
     """Every policy (one per seed) on ``tasks``, deterministic and through the safety layer."""
     outcomes: list[dict[str, Array]] = []
     latencies = []
     for policy in policies:
-        env = policy.make_env(tasks.start_positions.shape[0], seed=policy.config.eval_seed)
-        result = env.step(policy(env.reset(task=tasks)))
+        flown = deploy(policy, tasks)
+        env, result = flown.env, flown.step
         weights = torch.tensor(policy.config.env.reward.weights, dtype=torch.float64)
         terms = torch.stack(
             [
@@ -292,7 +270,7 @@ def deploy(policies: Sequence[DeterministicPolicy], tasks: Task, repeats: int) -
 
 
 @dataclass(frozen=True)
-class VersusStayStudy:
+class VersusStayResult:
     """What the study measured."""
 
     config: VersusStayConfig
@@ -303,22 +281,11 @@ class VersusStayStudy:
     tasks: list[Row]
     """Every seed of every method on every task of both sets."""
     learning: LearningResult
-    """The grid's runs, sources and learning curves."""
-
-    @property
-    def report(self) -> SweepReport:
-        """What became of every training run."""
-        return self.learning.report
-
-
-def _sweep(config: VersusStayConfig) -> tuple[dict[str, list[Cell]], Sweep]:
-    cells = grid_cells(config.grid, PRESETS[config.budget], config.seeds)
-    return cells, Sweep(config.sweep_name, tuple(c for group in cells.values() for c in group))
+    """The grid's runs and learning curves."""
 
 
 def _interval(values: Array, name: str) -> Row:
-    mean, low, high = seed_task_interval(values)
-    return {name: mean, f"{name}_ci_low": low, f"{name}_ci_high": high}
+    return interval_estimate(values).columns(name)
 
 
 def _method_row(
@@ -331,11 +298,11 @@ def _method_row(
     tolerance: float,
 ) -> Row:
     over_stay = deployed.reward - stay.reward[0]
-    share = interval_row(100.0 * (over_stay >= -tolerance).mean(axis=1))
+    share = interval_estimate(100.0 * (over_stay >= -tolerance).mean(axis=1))
     robust_pct = _interval(100.0 * expected / robust, "robust_pct")
     met = {
         "reward_vs_stay": float(over_stay.mean()) >= 0.0,
-        "at_least_stay_pct": float(share["mean"]) >= 50.0,
+        "at_least_stay_pct": share.estimate >= 50.0,
         "violated_pairs": float(deployed.violated_pairs.max()) == 0.0,
         "robust_pct": float(robust_pct["robust_pct"]) >= 99.0,
     }
@@ -345,9 +312,7 @@ def _method_row(
         "n_seeds": int(deployed.reward.shape[0]),
         **_interval(deployed.reward, "reward"),
         **_interval(over_stay, "reward_vs_stay"),
-        "at_least_stay_pct": share["mean"],
-        "at_least_stay_pct_ci_low": share["ci_low"],
-        "at_least_stay_pct_ci_high": share["ci_high"],
+        **share.columns("at_least_stay_pct"),
         "violations_decided": float(deployed.violations_decided.mean()),
         "violated_pairs": float(deployed.violated_pairs.mean()),
         "energy_kj": float(deployed.energy_j.mean() / 1e3),
@@ -377,55 +342,37 @@ def _task_rows(label: str, task_set: str, values: Mapping[str, Array]) -> list[R
     ]
 
 
-def _reference(runs: Mapping[str, Sequence[Path]]) -> TrainConfig:
-    """The config of the first finished run (every run of the grid shares the evaluation set
-    and the scenario)."""
-    for run_dirs in runs.values():
-        for run_dir in run_dirs:
-            return load_config(Path(run_dir) / "config.yaml")
-    raise ValueError("no finished run to compare")
-
-
-def versus_stay_study(config: VersusStayConfig, context: StudyContext) -> VersusStayStudy:
-    """Train (or resume, or skip) the grid, then deploy every run and the fixed baselines on the
-    evaluation set and the optimality-gap tasks (module docstring)."""
-    cells, sweep = _sweep(config)
-    report = run_sweep(sweep, context.runs_dir, context.execution, progress=context.progress)
-    runs = report.finished_runs(cells)
-    learning = LearningResult(
-        config.grid,
-        runs,
-        sweep_sources(config.grid, cells, report),
-        report,
-        final_values_by_figure(config.grid, (CURVES,), runs),
-        references=reference_values((CURVES,), runs),
-    )
-    if not any(runs.values()):
-        return VersusStayStudy(config, [], [], learning)
-    reference = _reference(runs)
-    scenario: Scenario = reference.scenario
-    eval_tasks = reference_tasks(reference)
-    gap_tasks = evaluation_tasks(
-        OptimalityGapConfig(
-            num_uavs=scenario.num_uavs, tasks=config.gap_tasks, task_seed=config.gap_task_seed
-        )
+def versus_stay_result(
+    config: VersusStayConfig, runs: TrainedRuns, context: StudyContext
+) -> VersusStayResult:
+    """Deploy every finished run and the fixed baselines on the evaluation set and the
+    optimality-gap tasks (module docstring)."""
+    learning = learning_result((CURVES,), runs)
+    finished = learning.runs
+    first = runs.first_config()
+    if first is None:
+        return VersusStayResult(config, [], [], learning)
+    scenario = first.scenario
+    eval_tasks = run_task_set(first)
+    gap_tasks = study_task_set(
+        Scenario(num_uavs=scenario.num_uavs), config.gap_tasks, config.gap_task_seed
     )
     erring = scenario.with_(
         position_error_std_m=config.position_error_std_m, position_sync=config.position_sync
     )
     # the decisions are projected onto C5 already (deployed_actions): the objective flies them
-    objective = BatchObjective(gap_tasks, erring, replace(reference.env, enforce_separation=False))
+    objective = BatchObjective(gap_tasks, erring, replace(first.env, enforce_separation=False))
 
     methods: dict[str, tuple[str, list[DeterministicPolicy]]] = {
-        label_of(name): ("baseline", [baseline_like(name, reference)]) for name in BASELINES
+        label_of(name): ("baseline", [baseline_like(name, first)]) for name in BASELINES
     }
-    labels = {variant.key: variant.label for variant in config.grid}
-    for key, run_dirs in runs.items():
+    labels = runs.grid.labels
+    for key, run_dirs in finished.items():
         if run_dirs:
             methods[labels[key]] = ("learned", [load_policy(run_dir) for run_dir in run_dirs])
 
     deployed = {
-        label: deploy(policies, eval_tasks, config.latency_repeats)
+        label: deploy_seeds(policies, eval_tasks, config.latency_repeats)
         for label, (_, policies) in methods.items()
     }
     decisions = {
@@ -489,13 +436,7 @@ def versus_stay_study(config: VersusStayConfig, context: StudyContext) -> Versus
                 "robust_reward": np.broadcast_to(robust, expected[label].shape),
             },
         )
-    return VersusStayStudy(config, rows, task_rows, learning)
-
-
-def reference_tasks(reference: TrainConfig) -> Task:
-    """The runs' fixed evaluation task set (``eval_tasks`` tasks from ``eval_seed``, as the
-    training loop draws it)."""
-    return make_env(reference, reference.eval_tasks, seed=reference.eval_seed).sample_tasks()
+    return VersusStayResult(config, rows, task_rows, learning)
 
 
 # ----------------------------------------------------------------------------- outputs
@@ -522,9 +463,8 @@ def _interval_rows(rows: Sequence[Row], config: VersusStayConfig) -> list[Row]:
     ]
 
 
-def _write(study: VersusStayStudy, out_dir: Path) -> list[Path]:
+def _write(study: VersusStayResult, out_dir: Path) -> list[Path]:
     written = write_curves((CURVES,), study.learning, out_dir)
-    written.append(save_table_csv(study.learning.sources, out_dir / "sources.csv"))
     if not study.rows:
         return written
     written.append(save_table_csv(study.rows, out_dir / "versus_stay.csv"))
@@ -558,7 +498,7 @@ _COLUMNS = (
 )
 
 
-def _table(study: VersusStayStudy) -> str:
+def _table(study: VersusStayResult) -> str:
     if not study.rows:
         return "no finished run"
     config = study.config
@@ -586,16 +526,29 @@ def label_of_variant(key: str) -> str:
     return next(variant.label for variant in VARIANTS if variant.key == key)
 
 
-VERSUS_STAY: Study[VersusStayConfig, VersusStayStudy] = Study(
+class VersusStay(Study[VersusStayConfig, VersusStayResult]):
+    """Learners against doing nothing (module docstring)."""
+
+    def grid(self, config: VersusStayConfig) -> Grid:
+        return Grid.of(config.chosen_variants, config)
+
+    def compute(
+        self, config: VersusStayConfig, runs: TrainedRuns, context: StudyContext
+    ) -> VersusStayResult:
+        return versus_stay_result(config, runs, context)
+
+    def write(self, result: VersusStayResult, out_dir: Path) -> list[Path]:
+        return _write(result, out_dir)
+
+    def table(self, result: VersusStayResult) -> str:
+        return _table(result)
+
+
+VERSUS_STAY = VersusStay(
     name="versus-stay",
     description="learners against doing nothing: absolute vs displacement actions, the two "
     "observation frames and HATRPO-UCB-D, deployed beside stay, LAA, RAA and the robust "
     "global reference under RTK-class position error",
     presets=VERSUS_STAY_PRESETS,
-    run=versus_stay_study,
-    write=_write,
-    table=_table,
-    sweeps=lambda config, context: [_sweep(config)[1]],
-    failures=lambda study: study.report.failure_message,
 )
 """The comparison with stay and the robust reference (the issue's table)."""
