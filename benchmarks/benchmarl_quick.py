@@ -7,7 +7,7 @@ Budget: 200 iterations x 200 tasks = 40,000 one-slot episodes (``uavcb reproduce
 budget fixes: 200 tasks collected per iteration, PPO minibatches of those 200 (45 passes, the
 default), MADDPG 50 optimiser steps of 128 per iteration (the default 1000 would take hours on
 one core). The trained policy is then scored by
-:func:`uavcb.integrations.benchmarl.evaluate_on_tasks`: deterministic actions on the 256 tasks of
+:func:`uavcb.integrations.benchmarl.evaluate_torchrl_policy`: deterministic actions on the 256 tasks of
 seed 12345, as ``uavcb train`` scores its learners (``eval/reward``).
 
     python benchmarks/benchmarl_quick.py --algo mappo [--frames 40000] [--seed 0] [--out DIR]
@@ -25,7 +25,7 @@ from benchmarl.algorithms import IppoConfig, MaddpgConfig, MappoConfig
 from benchmarl.experiment import Experiment, ExperimentConfig
 from benchmarl.models import MlpConfig
 
-from uavcb.integrations.benchmarl import UVAATask, evaluate_on_tasks
+from uavcb.integrations.benchmarl import UVAATask, evaluate_torchrl_policy
 
 ALGORITHMS = {"mappo": MappoConfig, "ippo": IppoConfig, "maddpg": MaddpgConfig}
 TASKS_PER_ITERATION = 200
@@ -79,7 +79,7 @@ def main() -> None:
         "iterations": experiment.n_iters_performed,
         "wall_s": round(time.perf_counter() - start, 1),
         "final_train_mean_return": float(experiment.mean_return),
-        **evaluate_on_tasks(experiment.policy),
+        **evaluate_torchrl_policy(experiment.policy),
     }
     (args.out / f"{args.algo}-seed{args.seed}.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary))

@@ -24,7 +24,7 @@ from uavcb.integrations.benchmarl import (  # noqa: E402
     UVAAClass,
     UVAATask,
     UVAATaskConfig,
-    evaluate_on_tasks,
+    evaluate_torchrl_policy,
     register,
 )
 from uavcb.scenario import Scenario  # noqa: E402
@@ -102,12 +102,12 @@ def test_benchmarl_learners_train_two_iterations(algorithm, tmp_path):
     experiment.run()
     assert experiment.n_iters_performed == 2 and experiment.total_frames == 2 * ENVS
     assert math.isfinite(experiment.mean_return)
-    scores = evaluate_on_tasks(experiment.policy, num_tasks=16, scenario=Scenario(**SMALL))
+    scores = evaluate_torchrl_policy(experiment.policy, num_tasks=16, scenario=Scenario(**SMALL))
     assert set(scores) == {"eval/reward", "eval/rate_bps", "eval/energy_j", "eval/violations"}
     assert all(math.isfinite(value) for value in scores.values())
     assert scores["eval/rate_bps"] > 0
     # deterministic: the same policy scores the same tasks the same
-    assert evaluate_on_tasks(experiment.policy, 16, scenario=Scenario(**SMALL)) == scores
+    assert evaluate_torchrl_policy(experiment.policy, 16, scenario=Scenario(**SMALL)) == scores
 
 
 def compose(*overrides: str):

@@ -1,6 +1,6 @@
 """Learning studies (``uavcb.experiments.learning``) end to end on the tiny preset.
 
-One module-wide reproduction of every learning study (:func:`uavcb.studies.reproduce_all`: 44
+One module-wide reproduction of every learning study (:func:`uavcb.experiments.runner.reproduce`: 44
 tiny runs, each trained once and shared by the studies that need it, in the session's runs root
 of the ``tiny_context`` fixture) feeds the per-study checks; further tests reuse its runs
 folder, so their sweeps skip every run.
@@ -19,26 +19,18 @@ import numpy as np
 import pytest
 
 from uavcb.cli import main
-from uavcb.experiments.grid import Variant
-from uavcb.experiments.learning import LearningConfig, learning_study
-from uavcb.experiments.stats import CurveFigure, load_metrics
-from uavcb.studies import (
-    STUDIES,
-    StudyContext,
-    ablation,
-    convergence,
-    get_study,
-    hyperparameters,
-    reproduce,
-    reproduce_all,
-    table3,
-)
+from uavcb.experiments.grid import GridConfig, Variant
+from uavcb.experiments.learning import CurveFigure, LearningStudy
+from uavcb.experiments.runner import get_study, reproduce
+from uavcb.experiments.stats import load_metrics
+from uavcb.experiments.study import StudyContext
+from uavcb.studies import STUDIES, ablation, convergence, hyperparameters, table3
 from uavcb.studies.convergence import ENERGY_FIGURES
 from uavcb.studies.table3 import PAPER_TABLE3, SAFETY_QUANTITIES
 from uavcb.validation import InputError
 
 SEEDS = 2
-TINY = LearningConfig(budget="tiny", seeds=SEEDS)
+TINY = GridConfig(budget="tiny", seeds=SEEDS)
 """The tiny preset of every learning study."""
 
 EXPECTED: dict[str, dict[str, int]] = {
@@ -82,7 +74,7 @@ def reproduced(tiny_context: StudyContext, tmp_path_factory: pytest.TempPathFact
     """The output root of every learning study reproduced at once on the tiny preset."""
     out = tmp_path_factory.mktemp("curves")
     configs = [(STUDIES[name], STUDIES[name].config("tiny")) for name in EXPECTED]
-    outputs = reproduce_all(configs, tiny_context, out)
+    outputs = reproduce(configs, tiny_context, out)
     assert [output.study for output in outputs] == list(EXPECTED)
     assert all(output.failure == "" and output.table for output in outputs)
     return out
@@ -91,7 +83,7 @@ def reproduced(tiny_context: StudyContext, tmp_path_factory: pytest.TempPathFact
 def test_every_learning_study_is_expected() -> None:
     learning = {name for name, study in STUDIES.items() if study.presets["tiny"] == TINY}
     assert learning == set(EXPECTED) == set(GRIDS)
-    assert TINY == LearningConfig(budget="tiny", seeds=SEEDS)
+    assert TINY == GridConfig(budget="tiny", seeds=SEEDS)
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
@@ -179,10 +171,10 @@ def test_single_study_from_the_cli_reuses_the_runs(
     assert {row["outcome"] for row in _rows(folder / "sources.csv")} == {"skipped"}
     assert {p: p.stat().st_mtime_ns for p in runs.rglob("metrics.csv")} == before
 
-    # The library call does the same: one study into a folder of its own.
-    output = reproduce(STUDIES["energy"], TINY, tiny_context, tmp_path / "lib")
-    assert output.out_dir == tmp_path / "lib" and output.failure == ""
-    assert tmp_path / "lib" / "fig6_energy.png" in output.written
+    # The library call does the same: the study into a folder of its own.
+    (output,) = reproduce([(STUDIES["energy"], TINY)], tiny_context, tmp_path / "lib")
+    assert output.out_dir == tmp_path / "lib" / "energy" and output.failure == ""
+    assert tmp_path / "lib" / "energy" / "fig6_energy.png" in output.written
     assert {p: p.stat().st_mtime_ns for p in runs.rglob("metrics.csv")} == before
 
 
@@ -193,7 +185,7 @@ def test_failed_runs_are_named_after_the_others_are_written(
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    broken = learning_study(
+    broken = LearningStudy(
         name="broken",
         description="one good variant, one with a bad override",
         variants=(
@@ -202,9 +194,9 @@ def test_failed_runs_are_named_after_the_others_are_written(
         ),
         figures=ENERGY_FIGURES,
     )
-    output = reproduce(broken, broken.config("tiny"), tiny_context, tmp_path / "lib")
+    (output,) = reproduce([(broken, broken.config("tiny"))], tiny_context, tmp_path / "lib")
     assert output.failure.startswith("2 of 4 cells failed: ippo+learner.bogus=1-s0: ")
-    rows = _rows(tmp_path / "lib" / "fig6_energy.csv")
+    rows = _rows(tmp_path / "lib" / "broken" / "fig6_energy.csv")
     assert {row["method"] for row in rows} == {"IPPO"}
 
     # Through the CLI: the outputs are written and printed, then exit status 1 names the runs.
@@ -223,9 +215,9 @@ def test_failed_runs_are_named_after_the_others_are_written(
 
 def test_unknown_study_or_preset_is_one_line() -> None:
     with pytest.raises(InputError, match="unknown study 'fig42'; known: energy-speed, "):
-        get_study("fig42")
+        get_study(STUDIES, "fig42")
     with pytest.raises(InputError, match="preset must be one of tiny, quick, paper"):
-        get_study("energy").config("huge")
+        get_study(STUDIES, "energy").config("huge")
     with pytest.raises(InputError, match="budget"):
-        get_study("energy").config("tiny", ["budget=huge"])
-    assert replace(TINY, seeds=3) == get_study("energy").config("tiny", ["seeds=3"])
+        get_study(STUDIES, "energy").config("tiny", ["budget=huge"])
+    assert replace(TINY, seeds=3) == get_study(STUDIES, "energy").config("tiny", ["seeds=3"])

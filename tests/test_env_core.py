@@ -239,7 +239,7 @@ def independent_outcome(
         "bs_distance_m": distance,
         "elevation_deg": elevation,
         "violated_pairs": violations.sum(dim=-1) / 2,
-        "reference_energy_j": e_ref,
+        "energy_norm_j": e_ref,
         **{f"reward/{name}": value for name, value in terms.items()},
     }
 
@@ -279,7 +279,7 @@ def test_rewards_match_independent_physics(reward):
     off = ~torch.eye(6, dtype=torch.bool)
     torch.testing.assert_close(result.info["min_distance_m"], pair[:, off].min(dim=-1).values)
     # E_ref: flying the box's horizontal diagonal and climbing H_max - H_min
-    assert env.reference_energy_j == pytest.approx(expected["reference_energy_j"], rel=1e-12)
+    assert env.energy_norm_j == pytest.approx(expected["energy_norm_j"], rel=1e-12)
 
 
 def test_flight_time_follows_the_flight_rule():

@@ -19,8 +19,8 @@ from uavcb.experiments.stats import (
     final_values,
     interval_estimate,
     iqm,
-    summary_row,
     smooth,
+    summary_row,
 )
 
 

@@ -1,7 +1,7 @@
 """The study registry (``uavcb.studies``): every registered study has the three presets, runs
-end to end on its ``tiny`` preset through :func:`uavcb.studies.reproduce` (figures as PNG with
-their CSV, a printed table), takes ``key=value`` overrides of its config, and is listed by
-``uavcb reproduce --list``.
+end to end on its ``tiny`` preset through :func:`uavcb.experiments.runner.reproduce` (figures
+as PNG with their CSV, a printed table), takes ``key=value`` overrides of its config, and is
+listed by ``uavcb reproduce --list``.
 
 The learning studies share the session's runs root (the ``tiny_context`` fixture), so each of
 their tiny runs is trained once in the whole suite (about 0.3 s a run).
@@ -18,8 +18,9 @@ from typing import Any
 import pytest
 
 from uavcb.cli import main
-from uavcb.experiments.study import Study, override
-from uavcb.studies import PRESET_NAMES, STUDIES, StudyContext, reproduce
+from uavcb.experiments.runner import reproduce
+from uavcb.experiments.study import PRESET_NAMES, Study, StudyContext, override
+from uavcb.studies import STUDIES
 from uavcb.validation import InputError
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -67,10 +68,11 @@ def test_presets_are_tiny_quick_paper(name: str) -> None:
 @pytest.mark.parametrize("name", list(STUDIES))
 def test_tiny_preset_runs_end_to_end(name: str, tiny_context: StudyContext, tmp_path: Path) -> None:
     """``reproduce`` writes every file it names into the study's folder, among them at least
-    one PNG figure and one CSV table, and returns a non-empty summary and no failure."""
+    one PNG figure and one CSV table and the study's resolved config, and returns a non-empty
+    summary and no failure."""
     study = _study(name)
     out_dir = tmp_path / name
-    output = reproduce(study, study.config("tiny"), tiny_context, out_dir)
+    (output,) = reproduce([(study, study.config("tiny"))], tiny_context, tmp_path)
     assert (output.study, output.out_dir, output.failure) == (name, out_dir, "")
     assert output.table.strip()
     assert output.written and len(set(output.written)) == len(output.written)
@@ -79,6 +81,7 @@ def test_tiny_preset_runs_end_to_end(name: str, tiny_context: StudyContext, tmp_
     pngs = [path for path in output.written if path.suffix == ".png"]
     csvs = [path for path in output.written if path.suffix == ".csv"]
     assert pngs and csvs
+    assert out_dir / f"{name.replace('-', '_')}_config.json" in output.written
     for png in pngs:
         assert png.read_bytes()[:8] == PNG_MAGIC, png
     for table in csvs:
@@ -157,3 +160,25 @@ def test_reproduce_bad_selection_is_one_line_usage_error(
     err = capsys.readouterr().err.strip()
     assert err.startswith("uavcb: error: ") and named in err and "\n" not in err
     assert not any(tmp_path.iterdir())
+
+
+def test_no_study_imports_another_study() -> None:
+    """Studies are declarations: what two studies share lives below them (docs/design.md)."""
+    import ast
+
+    import uavcb.studies
+
+    folder = Path(uavcb.studies.__file__).parent
+    for module in folder.glob("*.py"):
+        if module.name == "__init__.py":
+            continue
+        tree = ast.parse(module.read_text(encoding="utf-8"))
+        imported = [
+            node.module or "" for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+        ] + [
+            alias.name
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Import)
+            for alias in node.names
+        ]
+        assert not [name for name in imported if name.startswith("uavcb.studies")], module.name

@@ -250,7 +250,7 @@ class UVAAEnv:
         high = self._tensor(self.scenario.box_high)
         self._box_low, self._box_span = low, high - low
         self.action_map = self.config.action_map(self.scenario)
-        self.reference_energy_j = self.config.reward.energy_scale * float(
+        self.energy_norm_j = self.config.reward.energy_scale * float(
             flight_energy(low, high, **self._flight).energy_j
         )
         self._task: Task | None = None
@@ -454,7 +454,7 @@ class UVAAEnv:
             flight.energy_j,
             geo,
             self.scenario,
-            self.reference_energy_j,
+            self.energy_norm_j,
             self.config.reward,
         )
         reward = features.total_reward(terms, self.config.reward)

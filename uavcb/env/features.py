@@ -503,7 +503,7 @@ def reward_terms(
     energy_j: Tensor,
     geo: Geometry,
     scenario: Scenario,
-    reference_energy_j: float,
+    energy_norm_j: float,
     config: RewardConfig,
 ) -> RewardTerms:
     """Normalised reward terms of every agent.
@@ -513,7 +513,7 @@ def reward_terms(
         positions: ``[B, N, 3]`` positions flown to [m].
         energy_j: ``[B, N]`` flight energy of each UAV [J].
         geo: :func:`geometry` of the new formation.
-        reference_energy_j: ``E_ref`` [J] (``config.energy_scale`` already applied).
+        energy_norm_j: ``E_ref`` [J] (``config.energy_scale`` already applied).
         config: the distance scales' factors.
     """
     n = positions.shape[-2]
@@ -526,7 +526,7 @@ def reward_terms(
     return RewardTerms(
         transmission=gain / n,
         height=positions[..., 2] / scenario.h_max_m,
-        energy=-energy_j / reference_energy_j,
+        energy=-energy_j / energy_norm_j,
         to_bs=-geo.to_reference / (config.to_bs_scale * diagonal),
         cohesion=-(geo.pairwise.sum(dim=-1) + geo.to_origin)
         / (config.cohesion_scale * n * diagonal),

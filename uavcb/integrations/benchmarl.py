@@ -28,7 +28,7 @@ From the shell, BenchMARL's hydra CLI with this task registered::
 
     python -m uavcb.integrations.benchmarl algorithm=mappo task=uavcb/uvaa task.num_uavs=8
 
-:func:`evaluate_on_tasks` scores a trained policy deterministically on a fixed seeded task set,
+:func:`evaluate_torchrl_policy` scores a trained policy deterministically on a fixed seeded task set,
 the way ``uavcb train`` evaluates its own learners.
 """
 
@@ -59,7 +59,7 @@ __all__ = [
     "UVAATaskConfig",
     "UVAAClass",
     "UVAATask",
-    "evaluate_on_tasks",
+    "evaluate_torchrl_policy",
     "register",
     "main",
 ]
@@ -193,7 +193,7 @@ class UVAATask(Task):
         return self.get_task(config=dataclasses.asdict(config))
 
 
-def evaluate_on_tasks(
+def evaluate_torchrl_policy(
     policy: TensorDictModuleBase,
     num_tasks: int = 256,
     seed: int = 12345,
