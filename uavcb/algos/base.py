@@ -1,7 +1,9 @@
-"""What every learner exchanges with the training loop.
+"""What every learner exchanges with the training loop, and the sizes of its networks.
 
 Episodes are one slot long, so a rollout is one batch of B independent tasks: observations,
 global states, the actions taken, their log-probabilities and the per-agent rewards.
+:func:`network_sizes` counts a learner's input widths, MACs and parameters exactly (the terms of
+the paper's complexity analysis, Sec. 4.2.4).
 """
 
 from __future__ import annotations
@@ -10,10 +12,11 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple, Protocol
 
 import torch
-from torch import Tensor
+from torch import Tensor, nn
 
 from uavcb.env.actions import ActionMap
 from uavcb.env.core import UVAAEnv
+from uavcb.policies.stacked import StackedLinear
 from uavcb.scenario import Scenario
 
 __all__ = [
@@ -23,6 +26,7 @@ __all__ = [
     "Learner",
     "CheckpointMixin",
     "collect_rollout",
+    "network_sizes",
 ]
 
 
@@ -134,3 +138,29 @@ def collect_rollout(env: UVAAEnv, learner: Learner) -> tuple[Rollout, dict[str, 
         result.state,
     )
     return rollout, result.info
+
+
+def _layers(learner: Learner, name: str) -> list[StackedLinear]:
+    module = getattr(learner, name, None)
+    if not isinstance(module, nn.Module):
+        raise ValueError(f"{type(learner).__name__} has no {name} network")
+    return [layer for layer in module.modules() if isinstance(layer, StackedLinear)]
+
+
+def network_sizes(learner: Learner) -> dict[str, int]:
+    """Exact sizes of a learner's ``actor`` and ``critic`` (stacked or shared MLPs).
+
+    Returns:
+        ``actor_input`` / ``critic_input`` (input widths z_0), ``actor_macs`` / ``critic_macs``
+        (``W = sum_i z_{i-1} z_i`` of one agent's network: MACs per sample, biases aside) and
+        ``parameters`` (actor + critic, every agent's rows).
+    """
+    sizes: dict[str, int] = {}
+    for name in ("actor", "critic"):
+        layers = _layers(learner, name)
+        sizes[f"{name}_input"] = int(layers[0].weight.shape[1])
+        sizes[f"{name}_macs"] = sum(int(layer.weight[0].numel()) for layer in layers)
+    sizes["parameters"] = sum(
+        int(p.numel()) for name in ("actor", "critic") for p in getattr(learner, name).parameters()
+    )
+    return sizes

@@ -62,9 +62,8 @@ from matplotlib.ticker import (
     NullFormatter,
 )
 from scipy import stats
-from torch import nn
 
-from uavcb.algos.base import Learner
+from uavcb.algos.base import network_sizes
 from uavcb.env.core import UVAAEnv
 from uavcb.evaluate import decision_latency_ms
 from uavcb.experiments.stats import CONFIDENCE, Row, interval_row, load_metrics
@@ -90,7 +89,6 @@ from uavcb.plotting import (
     palette_for,
     save_table_csv,
 )
-from uavcb.policies.stacked import StackedLinear
 from uavcb.registry import label_of
 from uavcb.runs import (
     DeterministicPolicy,
@@ -115,7 +113,6 @@ __all__ = [
     "fit_power_law",
     "measure_formation",
     "measure_run",
-    "network_sizes",
     "reproduce_scaling",
     "scaling_variants",
 ]
@@ -234,32 +231,6 @@ _TIMERS = {
     "update_s": "timers/update_s",
 }
 """Timer columns of ``runs.csv`` -> columns of ``metrics.csv``."""
-
-
-def _layers(learner: Learner, name: str) -> list[StackedLinear]:
-    module = getattr(learner, name, None)
-    if not isinstance(module, nn.Module):
-        raise ValueError(f"{type(learner).__name__} has no {name} network")
-    return [layer for layer in module.modules() if isinstance(layer, StackedLinear)]
-
-
-def network_sizes(learner: Learner) -> dict[str, int]:
-    """Exact sizes of a learner's ``actor`` and ``critic`` (stacked or shared MLPs).
-
-    Returns:
-        ``actor_input`` / ``critic_input`` (input widths z_0), ``actor_macs`` / ``critic_macs``
-        (``W = sum_i z_{i-1} z_i`` of one agent's network: MACs per sample, biases aside) and
-        ``parameters`` (actor + critic, every agent's rows).
-    """
-    sizes: dict[str, int] = {}
-    for name in ("actor", "critic"):
-        layers = _layers(learner, name)
-        sizes[f"{name}_input"] = int(layers[0].weight.shape[1])
-        sizes[f"{name}_macs"] = sum(int(layer.weight[0].numel()) for layer in layers)
-    sizes["parameters"] = sum(
-        int(p.numel()) for name in ("actor", "critic") for p in getattr(learner, name).parameters()
-    )
-    return sizes
 
 
 def _steady_median(values: np.ndarray) -> float:
