@@ -1,27 +1,54 @@
-"""Learning curves: a metric of several methods versus epoch, mean over seeds with its band."""
+"""Curves with confidence bands: a line per method over x, its interval shaded; learning curves
+(a metric of several methods versus epoch, mean over seeds with its band)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from matplotlib.axes import Axes
 from matplotlib.ticker import FuncFormatter, MaxNLocator
 
-from uavcb.plotting import (
+from uavcb.plotting.figures import Row, Rows, column, methods_of, new_axes, save_figure
+from uavcb.plotting.style import (
     FIGSIZE_IN,
     FORMATION_GREYS,
-    Row,
-    Rows,
-    band_line,
+    LINESTYLES,
+    PALETTE,
     colors_for,
-    column,
     legend_columns,
-    methods_of,
-    new_axes,
-    save_figure,
 )
 
-__all__ = ["plot_learning_curves"]
+__all__ = ["band_line", "plot_learning_curves"]
+
+
+def band_line(
+    axes: Axes,
+    x: Sequence[float],
+    rows: Rows,
+    color: str,
+    index: int,
+    label: str,
+    *,
+    alpha: float = 0.2,
+    marker: str | None = None,
+    linewidth: float = 1.7,
+) -> None:
+    """Draw ``rows``' ``mean`` over ``x`` as a line and ``ci_low``..``ci_high`` as a band;
+    ``index`` (the method's place) picks the line style once the palette's colours repeat."""
+    axes.fill_between(
+        x, column(rows, "ci_low"), column(rows, "ci_high"), color=color, alpha=alpha, linewidth=0
+    )
+    axes.plot(
+        x,
+        column(rows, "mean"),
+        color=color,
+        linestyle=LINESTYLES[index // len(PALETTE) % len(LINESTYLES)],
+        marker=marker,
+        markersize=3.2,
+        linewidth=linewidth,
+        label=label,
+    )
 
 
 def plot_learning_curves(

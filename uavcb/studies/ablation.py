@@ -23,21 +23,12 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-
 from uavcb.env.missions import PAPER_MISSION
 from uavcb.evaluate import mission_trace
 from uavcb.experiments.learning import Outputs, learning_study, scenario_of
 from uavcb.experiments.stats import CurveFigure, Row
 from uavcb.experiments.sweep import Variant
-from uavcb.plotting import (
-    PALETTE,
-    Rows,
-    column,
-    methods_of,
-    save_figure,
-)
+from uavcb.plotting.formations import plot_formations_top_view
 from uavcb.runs import load_policy
 
 __all__ = [
@@ -163,8 +154,8 @@ def write_formation_views(views: FormationViews, out_dir: Path) -> list[Path]:
         plot_formations_top_view(
             views.rows,
             out_dir / "fig8_formation_observation.png",
+            bs_azimuth_rad=dict.fromkeys(views.titles, math.atan2(bs[1], bs[0])),
             box_half_m=views.box_half_m,
-            bs_xy_m=(bs[0], bs[1]),
             titles=views.titles,
             title="BS-1 formation with and without observation enhancement (paper Fig. 8)",
         )
@@ -179,128 +170,3 @@ ABLATION = learning_study(
     outputs=Outputs(compute=formation_views, write=write_formation_views),
 )
 """Paper Fig. 7 and 8."""
-
-
-# ----------------------------------------------------------------------------- figures
-
-
-def plot_formations_top_view(
-    rows: Rows,
-    png_path: str | Path,
-    *,
-    box_half_m: float,
-    bs_xy_m: tuple[float, float] | None = None,
-    titles: Mapping[str, str] | None = None,
-    title: str | None = None,
-) -> tuple[Path, Path]:
-    """Top view of formations, one panel per method (paper Fig. 8).
-
-    The formation's UAVs are coloured by altitude and sized by excitation weight; the start
-    positions are hollow grey circles joined to the formation slots; an arrow points toward
-    the BS.
-
-    Args:
-        rows: columns ``method``, ``uav``, ``stage`` (``start`` or ``formation``), ``x_m``,
-            ``y_m``, ``z_m``, ``weight``.
-        png_path: where to save the PNG; the CSV goes beside it.
-        box_half_m: half side L / 2 of the flight box [m] (the box is outlined).
-        bs_xy_m: horizontal BS position [m] (its direction is drawn).
-        titles: method -> panel title (e.g. with the leg's rate and energy).
-        title: figure title.
-
-    Returns:
-        ``(png_path, csv_path)``.
-    """
-    methods = methods_of(rows)
-    figure = Figure(figsize=(3.7 * max(len(methods), 1) + 0.9, 4.1), layout="constrained")
-    FigureCanvasAgg(figure)
-    grid = figure.subplots(1, max(len(methods), 1), sharey=True, squeeze=False)[0]
-    formation = [row for row in rows if row["stage"] == "formation"]
-    heights = column(formation, "z_m") or [0.0, 1.0]
-    z_low, z_high = min(heights), max(heights)
-    if z_high - z_low < 1e-6:
-        z_low, z_high = z_low - 1.0, z_high + 1.0
-    mappable = None
-    for axes, method in zip(grid, methods, strict=False):
-        mine = {row["uav"]: row for row in formation if row["method"] == method}
-        starts = {
-            row["uav"]: row for row in rows if row["method"] == method and row["stage"] == "start"
-        }
-        for uav, start in starts.items():
-            if uav in mine:
-                axes.plot(
-                    [float(start["x_m"]), float(mine[uav]["x_m"])],
-                    [float(start["y_m"]), float(mine[uav]["y_m"])],
-                    color="0.75",
-                    linewidth=0.6,
-                    zorder=1,
-                )
-        start_rows = list(starts.values())
-        axes.scatter(
-            column(start_rows, "x_m"),
-            column(start_rows, "y_m"),
-            s=18,
-            facecolors="none",
-            edgecolors="0.55",
-            linewidths=0.8,
-            label="start",
-            zorder=2,
-        )
-        slots = list(mine.values())
-        mappable = axes.scatter(
-            column(slots, "x_m"),
-            column(slots, "y_m"),
-            c=column(slots, "z_m"),
-            s=[12 + 40 * w for w in column(slots, "weight")],
-            cmap="viridis",
-            vmin=z_low,
-            vmax=z_high,
-            edgecolors="black",
-            linewidths=0.5,
-            label="formation",
-            zorder=3,
-        )
-        half = box_half_m
-        axes.plot(
-            [-half, half, half, -half, -half],
-            [-half, -half, half, half, -half],
-            color="0.3",
-            linewidth=0.8,
-            linestyle="--",
-        )
-        if bs_xy_m is not None:
-            # A compass in the top-left corner (equal aspect: directions are true).
-            norm = math.hypot(*bs_xy_m) or 1.0
-            ux, uy = bs_xy_m[0] / norm, bs_xy_m[1] / norm
-            centre = (0.13, 0.87)
-            axes.annotate(
-                "",
-                xy=(centre[0] + 0.08 * ux, centre[1] + 0.08 * uy),
-                xytext=(centre[0] - 0.08 * ux, centre[1] - 0.08 * uy),
-                xycoords="axes fraction",
-                arrowprops={"arrowstyle": "-|>", "color": PALETTE[4], "linewidth": 1.6},
-                zorder=5,
-            )
-            axes.text(
-                centre[0],
-                centre[1] - 0.13,
-                "to BS",
-                transform=axes.transAxes,
-                color=PALETTE[4],
-                fontsize=8,
-                ha="center",
-                va="top",
-            )
-        axes.set_xlim(-1.08 * half, 1.08 * half)
-        axes.set_ylim(-1.08 * half, 1.08 * half)
-        axes.set_aspect("equal")
-        axes.grid(True, alpha=0.3)
-        axes.set_xlabel("x (m)")
-        axes.set_title((titles or {}).get(method, method), fontsize=9)
-    grid[0].set_ylabel("y (m)")
-    if mappable is not None:
-        figure.colorbar(mappable, ax=list(grid), label="altitude z (m)", shrink=0.85)
-        grid[0].legend(loc="lower left", fontsize=7.5, markerscale=0.8)
-    if title:
-        figure.suptitle(title, fontsize=10)
-    return save_figure(figure, rows, png_path)

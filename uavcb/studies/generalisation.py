@@ -62,11 +62,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from matplotlib.ticker import (
-    FixedFormatter,
-    FixedLocator,
-    NullFormatter,
-)
 from numpy.typing import NDArray
 from torch import Tensor
 
@@ -93,6 +88,7 @@ from uavcb.plotting import (
     column,
     finish_figure,
     gridded,
+    log_ticks,
     methods_of,
     new_figure,
     palette_for,
@@ -708,11 +704,9 @@ def plot_versus_distance(
             band_line(axes, km, mine, palette[method], index, method, marker="o", linewidth=1.6)
         axes.set_xscale("log")
         if distance_km:
-            axes.set_xlim(min(distance_km), max(distance_km))
-            ticks = [t for t in ROUND_TICKS if min(distance_km) <= t <= max(distance_km)]
-            axes.xaxis.set_major_locator(FixedLocator(ticks))
-            axes.xaxis.set_major_formatter(FixedFormatter([f"{t:g}" for t in ticks]))
-            axes.xaxis.set_minor_formatter(NullFormatter())
+            low, high = min(distance_km), max(distance_km)
+            axes.set_xlim(low, high)
+            log_ticks(axes.xaxis, [t for t in ROUND_TICKS if low <= t <= high])
         axes.set_xlabel("BS distance from the area centre (km)")
         axes.set_title(panel, fontsize=10)
     if log_y and rows and all(float(row["ci_low"]) > 0 for row in rows):

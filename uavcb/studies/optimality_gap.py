@@ -53,7 +53,7 @@ import dataclasses
 import json
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -83,7 +83,6 @@ from uavcb.evaluate import decision_latency_ms
 from uavcb.experiments.stats import Row, interval_row
 from uavcb.experiments.study import Study
 from uavcb.plotting import (
-    PALETTE,
     Rows,
     colors_for,
     column,
@@ -93,9 +92,10 @@ from uavcb.plotting import (
     methods_of,
     new_figure,
     palette_for,
-    save_figure,
+    plot_interval_estimates,
     save_table_csv,
 )
+from uavcb.plotting.formations import plot_formations_top_view
 from uavcb.registry import label_of
 from uavcb.runs import DeterministicPolicy, load_policy
 from uavcb.scenario import Scenario
@@ -608,6 +608,16 @@ def optimality_gap_study(config: OptimalityGapConfig, progress: bool = False) ->
     )
 
 
+def _formation_titles(references: Rows) -> dict[str, str]:
+    """Task -> title of its formation's panel: the global reference's gain, its reward above
+    stay's and the start it descends from."""
+    return {
+        str(row["task"]): f"task {int(row['task'])}: G = {float(row['global_gain']):.1f}, "
+        f"+{float(row['global_minus_stay']):.1f} vs stay\n{row['global_start']}"
+        for row in references
+    }
+
+
 def write_outputs(study: OptimalityGapStudy, out_dir: Path) -> list[Path]:
     """Write the figures (PNG + CSV), the tables and the config; returns the paths written."""
     out_dir = Path(out_dir)
@@ -618,21 +628,27 @@ def write_outputs(study: OptimalityGapStudy, out_dir: Path) -> list[Path]:
         "tasks with 95 % bootstrap CI; global reference = best of a multi-start search per task"
     )
     paths = [
-        *plot_bar_intervals(
+        *plot_interval_estimates(
             study.figure,
             out_dir / "optimality_gap.png",
+            bar="estimate",
+            origins={_PANELS[0][1]: 100.0, _PANELS[1][1]: 100.0},
             log_panels=(_PANELS[-1][1],),
-            bar_origin={_PANELS[0][1]: 100.0, _PANELS[1][1]: 100.0},
             title=title,
             colors=colors,
         ),
         save_table_csv(study.summary, out_dir / "optimality_gap_table.csv"),
         save_table_csv(study.tasks, out_dir / "optimality_gap_tasks.csv"),
         save_table_csv(study.references, out_dir / "optimality_gap_references.csv"),
-        *plot_formations(
+        *plot_formations_top_view(
             study.formations,
-            study.references,
             out_dir / "optimality_gap_formations.png",
+            panel="task",
+            bs_azimuth_rad={
+                str(row["task"]): float(row["bs_azimuth_rad"]) for row in study.formations
+            },
+            centred=True,
+            titles=_formation_titles(study.references),
             title=f"Global reference formations (N = {config.num_uavs}), centred on each "
             "formation's centroid; arrow: toward the BS",
         ),
@@ -652,80 +668,6 @@ def write_outputs(study: OptimalityGapStudy, out_dir: Path) -> list[Path]:
 
 
 # ----------------------------------------------------------------------------- figures
-
-
-def plot_bar_intervals(
-    rows: Rows,
-    png_path: str | Path,
-    *,
-    log_panels: Sequence[str] = (),
-    bar_origin: Mapping[str, float] | None = None,
-    title: str | None = None,
-    colors: Mapping[str, str] | None = None,
-) -> tuple[Path, Path]:
-    """Horizontal bars with confidence intervals, one panel per quantity, one bar per method.
-
-    A bar runs from the panel's origin to the estimate, the whiskers span the interval. With an
-    origin at a reference (e.g. 100 % of an optimiser) a bar's length is the gap to it; the
-    origin is drawn as a dashed line.
-
-    Args:
-        rows: columns ``panel`` (panel title: the quantity with its unit), ``method``,
-            ``estimate``, ``ci_low``, ``ci_high``.
-        png_path: where to save the PNG; the CSV goes beside it.
-        log_panels: panels with a logarithmic x axis (bars start at the axis' left edge).
-        bar_origin: panel -> where its bars start (default 0).
-        title: figure title.
-        colors: method -> colour; others take :data:`PALETTE` in order.
-
-    Returns:
-        ``(png_path, csv_path)``.
-    """
-    panels = methods_of(rows, "panel")
-    methods = methods_of(rows)
-    palette = colors_for(methods, colors)
-    figure = new_figure(3.1 * max(len(panels), 1) + 1.3, 0.36 * len(methods) + 1.6)
-    grid = figure.subplots(1, max(len(panels), 1), sharey=True, squeeze=False)[0]
-    for axes, panel in zip(grid, panels, strict=False):
-        own = [row for row in rows if row["panel"] == panel]
-        if panel in log_panels and min(column(own, "ci_low")) > 0:
-            axes.set_xscale("log")
-            origin = min(column(own, "ci_low")) / 3.0
-        else:
-            origin = (bar_origin or {}).get(str(panel), 0.0)
-            axes.axvline(origin, color="0.35", linestyle="--", linewidth=1.0)
-        for row in own:
-            position = methods.index(str(row["method"]))
-            estimate = float(row["estimate"])
-            low, high = float(row["ci_low"]), float(row["ci_high"])
-            axes.barh(
-                position,
-                estimate - origin,
-                left=origin,
-                height=0.62,
-                color=palette[str(row["method"])],
-                alpha=0.8,
-                hatch="//" if position >= len(PALETTE) else None,  # the palette came round
-            )
-            if high > low:
-                axes.errorbar(
-                    estimate,
-                    position,
-                    xerr=[[estimate - low], [high - estimate]],
-                    fmt="none",
-                    ecolor="black",
-                    elinewidth=1.1,
-                    capsize=3,
-                )
-        axes.set_title(str(panel), fontsize=9)
-        axes.grid(True, axis="x", which="major", alpha=0.4)
-        axes.tick_params(axis="x", labelsize=8)
-        axes.margins(x=0.08)
-    grid[0].set_yticks(range(len(methods)), methods)
-    grid[0].invert_yaxis()
-    if title:
-        figure.suptitle(title, fontsize=9.5)
-    return save_figure(figure, rows, png_path)
 
 
 def plot_pareto_fronts(
@@ -811,77 +753,6 @@ def plot_pareto_fronts(
             markeredgewidth=0.6,
         )
     return finish_figure(figure, rows, png_path, entries, 4.2 * ncols, title, title_size=9.5)
-
-
-def plot_formations(
-    rows: Rows,
-    references: Rows,
-    png_path: str | Path,
-    *,
-    title: str | None = None,
-) -> tuple[Path, Path]:
-    """Top views of formations, one panel per task: every UAV's (x, y) relative to the centroid
-    [m], coloured by its height relative to the centroid, an arrow toward the BS.
-
-    Args:
-        rows: columns ``task``, ``uav``, ``x_m``, ``y_m``, ``z_m``, ``bs_azimuth_rad``.
-        references: per task ``global_start``, ``global_gain`` and ``global_minus_stay``
-            (the panel titles).
-        png_path: where to save the PNG; the CSV (``rows``) goes beside it.
-        title: figure title.
-
-    Returns:
-        ``(png_path, csv_path)``.
-    """
-    tasks = list(dict.fromkeys(int(row["task"]) for row in rows))
-    nrows, ncols = grid_shape(len(tasks), 4)
-    figure = new_figure(3.0 * ncols + 0.6, 3.1 * nrows + 0.8)
-    grid = figure.subplots(nrows, ncols, squeeze=False).ravel()
-    heights = column(rows, "z_m")
-    limit = max(max(abs(h) for h in heights), 1e-3)
-    scatter = None
-    for axes, task in zip(grid, tasks, strict=False):
-        mine = [row for row in rows if int(row["task"]) == task]
-        reference = next(row for row in references if int(row["task"]) == task)
-        x, y = column(mine, "x_m"), column(mine, "y_m")
-        scatter = axes.scatter(
-            x,
-            y,
-            c=column(mine, "z_m"),
-            cmap="coolwarm",
-            vmin=-limit,
-            vmax=limit,
-            s=22,
-            edgecolors="black",
-            linewidths=0.4,
-        )
-        reach = max(max(abs(v) for v in (*x, *y)), 0.5)
-        azimuth = float(mine[0]["bs_azimuth_rad"])
-        axes.annotate(
-            "BS",
-            xy=(0.9 * reach * math.cos(azimuth), 0.9 * reach * math.sin(azimuth)),
-            xytext=(0.0, 0.0),
-            arrowprops={"arrowstyle": "->", "color": "0.3"},
-            fontsize=7,
-            color="0.3",
-        )
-        axes.set_xlim(-1.15 * reach, 1.15 * reach)
-        axes.set_ylim(-1.15 * reach, 1.15 * reach)
-        axes.set_aspect("equal")
-        axes.tick_params(labelsize=7)
-        axes.set_title(
-            f"task {task}: G = {float(reference['global_gain']):.1f}, "
-            f"+{float(reference['global_minus_stay']):.1f} vs stay\n"
-            f"{reference['global_start']}",
-            fontsize=7,
-        )
-    for axes in grid[len(tasks) :]:
-        axes.set_visible(False)
-    if scatter is not None:
-        figure.colorbar(scatter, ax=list(grid), shrink=0.6, label="height - centroid (m)")
-    if title:
-        figure.suptitle(title, fontsize=9.5)
-    return save_figure(figure, rows, png_path)
 
 
 # ----------------------------------------------------------------------------- the study

@@ -23,11 +23,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from matplotlib.ticker import (
-    FixedFormatter,
-    FixedLocator,
-    NullFormatter,
-)
 from scipy.optimize import brentq
 
 from uavcb.env.missions import MISSIONS, PAPER_MISSION
@@ -41,6 +36,7 @@ from uavcb.plotting import (
     colors_for,
     column,
     gridded,
+    log_ticks,
     methods_of,
     new_figure,
     save_figure,
@@ -230,7 +226,7 @@ def phase_error_study(
 
     Args:
         formations: the formations to study (e.g. every leg of LAA, RAA and a trained policy,
-            :func:`uavcb.studies.patterns.mission_formations`); all with the same N.
+            :func:`uavcb.evaluate.mission_formations`); all with the same N.
         config: grid and budget (default :class:`PhaseErrorConfig`).
 
     Returns:
@@ -355,10 +351,7 @@ def plot_phase_error(
         axes.set_xscale("log")
         low_gamma, high_gamma = min(column(own, "gamma")), max(column(own, "gamma"))
         axes.set_xlim(low_gamma, high_gamma)
-        ticks = [t for t in ROUND_TICKS if low_gamma <= t <= high_gamma]
-        axes.xaxis.set_major_locator(FixedLocator(ticks))
-        axes.xaxis.set_major_formatter(FixedFormatter([f"{t:g}" for t in ticks]))
-        axes.xaxis.set_minor_formatter(NullFormatter())
+        log_ticks(axes.xaxis, [t for t in ROUND_TICKS if low_gamma <= t <= high_gamma])
         axes.set_ylim(bottom=0.0)
         axes.set_xlabel(r"Phase-error concentration $\gamma$ ($\approx 1/\sigma^2$, rad$^{-2}$)")
         axes.set_ylabel("Transmission rate (Mbit/s)")

@@ -56,8 +56,6 @@ from pathlib import Path
 import numpy as np
 from matplotlib.artist import Artist
 from matplotlib.ticker import (
-    FixedFormatter,
-    FixedLocator,
     FuncFormatter,
     NullFormatter,
 )
@@ -84,6 +82,7 @@ from uavcb.plotting import (
     finish_figure,
     grid_shape,
     gridded,
+    log_ticks,
     methods_of,
     new_figure,
     palette_for,
@@ -773,9 +772,7 @@ def plot_versus_swarm_size(
                 label=label,
             )
         axes.set_xscale("log")
-        axes.xaxis.set_major_locator(FixedLocator(sizes))
-        axes.xaxis.set_major_formatter(FixedFormatter([str(n) for n in sizes]))
-        axes.xaxis.set_minor_formatter(NullFormatter())
+        log_ticks(axes.xaxis, sizes)
         if log_y and own and all(float(row["ci_low"]) > 0 for row in own):
             axes.set_yscale("log")
             plain = FuncFormatter(lambda value, _: f"{value:g}")

@@ -24,11 +24,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.ticker import (
-    MaxNLocator,
-)
 from numpy.typing import NDArray
 
 from uavcb.env.missions import PAPER_MISSION, Mission
@@ -38,16 +33,12 @@ from uavcb.experiments.stats import Row, interval_row
 from uavcb.experiments.sweep import Variant
 from uavcb.plotting import (
     FORMATION_GREYS,
-    PALETTE,
     Rows,
-    column,
-    grid_shape,
-    methods_of,
     palette_for,
     plot_interval_estimates,
-    save_figure,
     save_table_csv,
 )
+from uavcb.plotting.formations import plot_flight_paths_3d
 from uavcb.registry import label_of
 from uavcb.runs import FIXED_POLICIES, load_policy
 from uavcb.scenario import Scenario
@@ -297,107 +288,7 @@ TABLE3 = learning_study(
 """Paper Table III."""
 
 
-# ----------------------------------------------------------------------------- figures
-
-
-def plot_flight_paths_3d(
-    rows: Rows,
-    png_path: str | Path,
-    *,
-    stages: Sequence[str],
-    bs_xy_m: Sequence[tuple[float, float]] = (),
-    z_range_m: tuple[float, float] | None = None,
-    title: str | None = None,
-    max_columns: int = 4,
-) -> tuple[Path, Path]:
-    """Flight paths of the swarm, one 3-D panel per method.
-
-    Each UAV flies between consecutive stages by the paper's flight rule (Eq. 9): horizontally
-    at its altitude, then vertically; the path is drawn so. Stage positions are marked (the
-    first hollow). Arrows on the floor of the box point toward each BS.
-
-    Args:
-        rows: columns ``method``, ``uav``, ``stage``, ``x_m``, ``y_m``, ``z_m``.
-        png_path: where to save the PNG; the CSV goes beside it.
-        stages: stage names in flight order (legend text as given).
-        bs_xy_m: horizontal BS positions [m], one per leg after the first stage.
-        z_range_m: altitude range of every panel [m] (e.g. H_min, H_max); default the data's.
-        title: figure title.
-        max_columns: panels per row.
-
-    Returns:
-        ``(png_path, csv_path)``.
-    """
-    methods = methods_of(rows)
-    nrows, ncols = grid_shape(max(len(methods), 1), max_columns)
-    figure = Figure(figsize=(3.6 * ncols, 3.4 * nrows + 0.6), layout="constrained")
-    FigureCanvasAgg(figure)
-    markers = ("o", "s", "^", "D", "v")
-    stage_colors = ("0.45", PALETTE[0], PALETTE[4], PALETTE[2], PALETTE[1])
-    xs, ys = column(rows, "x_m"), column(rows, "y_m")
-    reach = max((abs(v) for v in (*xs, *ys)), default=1.0) * 1.05
-    for index, method in enumerate(methods):
-        axes = figure.add_subplot(nrows, ncols, index + 1, projection="3d")
-        mine = [row for row in rows if row["method"] == method]
-        by_uav: dict[object, dict[str, tuple[float, float, float]]] = {}
-        for row in mine:
-            by_uav.setdefault(row["uav"], {})[str(row["stage"])] = (
-                float(row["x_m"]),
-                float(row["y_m"]),
-                float(row["z_m"]),
-            )
-        for points in by_uav.values():
-            for here, there in zip(stages, stages[1:], strict=False):
-                if here in points and there in points:
-                    (x0, y0, z0), (x1, y1, z1) = points[here], points[there]
-                    axes.plot([x0, x1, x1], [y0, y1, y1], [z0, z0, z1], color="0.6", linewidth=0.7)
-        low_z = min(column(rows, "z_m")) if z_range_m is None else z_range_m[0]
-        for position, stage in enumerate(stages):
-            at = [row for row in mine if row["stage"] == stage]
-            axes.scatter(
-                column(at, "x_m"),
-                column(at, "y_m"),
-                column(at, "z_m"),
-                marker=markers[position % len(markers)],
-                s=20,
-                facecolors="none" if position == 0 else stage_colors[position % 5],
-                edgecolors=stage_colors[position % len(stage_colors)],
-                linewidths=0.9,
-                depthshade=False,
-                label=stage if index == 0 else None,
-            )
-        for leg, (bx, by) in enumerate(bs_xy_m):
-            norm = math.hypot(bx, by) or 1.0
-            axes.quiver(
-                0.55 * reach * bx / norm,
-                0.55 * reach * by / norm,
-                low_z,
-                0.4 * reach * bx / norm,
-                0.4 * reach * by / norm,
-                0.0,
-                color=stage_colors[(leg + 1) % len(stage_colors)],
-                linewidth=1.2,
-                arrow_length_ratio=0.15,
-            )
-        axes.set_xlim(-reach, reach)
-        axes.set_ylim(-reach, reach)
-        if z_range_m is not None:
-            axes.set_zlim(*z_range_m)
-        axes.set_box_aspect((1.0, 1.0, 0.55))
-        axes.set_title(method, fontsize=9.5)
-        axes.set_xlabel("x (m)", fontsize=8, labelpad=-2)
-        axes.set_ylabel("y (m)", fontsize=8, labelpad=-2)
-        axes.set_zlabel("z (m)", fontsize=8, labelpad=-2)
-        axes.zaxis.set_major_locator(MaxNLocator(nbins=4))
-        axes.tick_params(labelsize=6.5, pad=-1)
-        axes.view_init(elev=24, azim=-60)
-    if title:
-        figure.suptitle(title, fontsize=10.5)
-    if methods:
-        figure.legend(
-            loc="outside lower center", ncols=len(stages) + 1, fontsize=8.5, frameon=False
-        )
-    return save_figure(figure, rows, png_path)
+# ----------------------------------------------------------------------------- Markdown
 
 
 def save_table_markdown(
