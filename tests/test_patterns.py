@@ -17,13 +17,9 @@ from uavcb.cli import main
 from uavcb.env.missions import PAPER_MISSION
 from uavcb.evaluate import mission_formations
 from uavcb.physics import array_gain, directivity_quadrature, wavelength
+from uavcb.physics.patterns import beam_pattern, pattern_cut, pattern_map
 from uavcb.scenario import Scenario
-from uavcb.studies.patterns import (
-    PATTERNS,
-    beam_pattern,
-    pattern_cut,
-    pattern_map,
-)
+from uavcb.studies.patterns import PATTERNS
 from uavcb.validation import InputError
 
 F64 = torch.float64
