@@ -1,5 +1,6 @@
 """The physics figures through ``uavcb reproduce rate-distance|energy-speed``: files written into
-``<out>/<preset>/<study>/``, their content, and one-line input errors."""
+``<out>/<preset>/<study>/``, their content, and one-line input errors; the link budget of
+:mod:`uavcb.physics.link_budget` itself against the paper's equations."""
 
 from __future__ import annotations
 
@@ -9,8 +10,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from uavcb.cli import main
+from uavcb.physics.link_budget import distance_at_rate, rate_vs_distance
 from uavcb.plotting import save_table_csv
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -84,6 +87,21 @@ def test_rate_distance_table_iii_distances(tmp_path: Path, capsys) -> None:
     far_km, near_km = (float(line.split(" at ")[1].split()[0]) for line in lines)
     assert far_km == pytest.approx(9.32, abs=0.05)
     assert near_km == pytest.approx(1.60, abs=0.02)
+
+
+def test_link_budget_matches_the_equations_and_inverts() -> None:
+    """4 UAVs at 105 m (not the figure's array): the rate of Eq. 1-6 from scratch at two
+    distances, and :func:`distance_at_rate` finds those distances back from the rates."""
+    positions = torch.tensor([[(i - 1.5) * 0.5, 0.0, 105.0] for i in range(4)], dtype=torch.float64)
+    link = {"azimuth_rad": math.pi / 4, "total_power_w": 0.4, "single_power_w": 0.1}
+    distances = (800.0, 3_000.0)
+    curve = rate_vs_distance(
+        positions, torch.tensor(distances, dtype=torch.float64), bandwidth=10e6, **link
+    )
+    for distance, rate in zip(distances, curve.rate_bps_cb.tolist(), strict=True):
+        assert rate == pytest.approx(_reference_rate(distance, 105.0, 4), rel=1e-9)
+        found = distance_at_rate(rate, positions, bandwidth=10e6, **link)
+        assert found == pytest.approx(distance, rel=1e-8)
 
 
 def test_energy_speed_csv_minimum_at_v_me(tmp_path: Path) -> None:

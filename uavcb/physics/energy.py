@@ -35,6 +35,8 @@ __all__ = [
     "max_range_speed",
     "climb_power",
     "descent_power",
+    "PowerSpeed",
+    "power_vs_speed",
     "FlightCost",
     "flight_energy",
 ]
@@ -165,6 +167,58 @@ def descent_power(
         shaft = params.P_I * induced / params.v0 - mass_kg * GRAVITY * v
         return params.P_B + torch.clamp(shaft, min=0.0)
     raise ValueError(f"vertical model must be 'heuristic' or 'momentum', got {model!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PowerSpeed:
+    """Propulsion power versus speed, horizontal and vertical (paper Fig. 2), float64."""
+
+    speed_mps: Tensor
+    """``[S]`` distinct speeds, increasing, with V_me and V_mr among them [m/s]."""
+    power_w_horizontal: Tensor
+    """``[S]`` level flight P(v) (paper Eq. 7) [W]."""
+    power_w_climb_heuristic: Tensor
+    """``[S]`` climb, ``"heuristic"`` model [W]."""
+    power_w_descent_heuristic: Tensor
+    """``[S]`` descent, ``"heuristic"`` model [W]."""
+    power_w_climb_momentum: Tensor
+    """``[S]`` climb, ``"momentum"`` model [W]."""
+    power_w_descent_momentum: Tensor
+    """``[S]`` descent, ``"momentum"`` model [W]."""
+    v_me_mps: float
+    """Maximum-endurance speed argmin P(v) [m/s]."""
+    v_mr_mps: float
+    """Maximum-range speed argmin P(v) / v [m/s]."""
+
+
+def power_vs_speed(speeds_mps: Tensor, mass_kg: float, **rotor: float) -> PowerSpeed:
+    """Horizontal, climb and descent propulsion power versus speed (paper Fig. 2).
+
+    Horizontal: P(v) of paper Eq. 7. Vertical, both models (module docstring): ``heuristic``
+    (climb P(v) + m g v, descent P(v), paper Eq. 8 as a power) and ``momentum`` (axial momentum
+    theory). The exact V_me and V_mr are inserted into the speed grid.
+
+    Args:
+        speeds_mps: ``[S0]`` float64 speeds [m/s], each >= 0.
+        mass_kg: UAV mass of the vertical models [kg].
+        rotor: :class:`RotorParams` fields (paper defaults where absent).
+
+    Returns:
+        :class:`PowerSpeed` at the distinct speeds of ``speeds_mps``, V_me and V_mr, sorted.
+    """
+    v_me = max_endurance_speed(**rotor)
+    v_mr = max_range_speed(**rotor)
+    speeds = torch.unique(torch.cat((speeds_mps, speeds_mps.new_tensor([v_me, v_mr]))))
+    return PowerSpeed(
+        speed_mps=speeds,
+        power_w_horizontal=propulsion_power(speeds, **rotor),
+        power_w_climb_heuristic=climb_power(speeds, mass_kg, "heuristic", **rotor),
+        power_w_descent_heuristic=descent_power(speeds, mass_kg, "heuristic", **rotor),
+        power_w_climb_momentum=climb_power(speeds, mass_kg, "momentum", **rotor),
+        power_w_descent_momentum=descent_power(speeds, mass_kg, "momentum", **rotor),
+        v_me_mps=v_me,
+        v_mr_mps=v_mr,
+    )
 
 
 class FlightCost(NamedTuple):

@@ -15,41 +15,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 import torch
-from matplotlib.ticker import (
-    FixedFormatter,
-    FixedLocator,
-    NullFormatter,
-)
-from scipy.optimize import brentq
 from torch import Tensor
 
 from uavcb.baselines.calibration import PAPER_LAA_RATES_BPS
 from uavcb.baselines.geometric import linear_formation
 from uavcb.experiments.study import Study, StudyContext
-from uavcb.physics import (
-    array_gain,
-    climb_power,
-    descent_power,
-    direction_to,
-    elevation_angle_deg,
-    los_probability,
-    max_endurance_speed,
-    max_range_speed,
-    propulsion_power,
-    transmission_rate,
-)
-from uavcb.plotting import (
-    ROUND_TICKS,
-    Rows,
-    column,
-    new_axes,
-    save_figure,
-)
+from uavcb.physics.energy import PowerSpeed, power_vs_speed
+from uavcb.physics.link_budget import RateDistance, distance_at_rate, rate_vs_distance
+from uavcb.plotting.physics import plot_power_speed, plot_rate_distance
 from uavcb.scenario import ChannelParams, Scenario
 from uavcb.tables import Column, format_table
 from uavcb.validation import check_positive
@@ -60,13 +38,10 @@ __all__ = [
     "MISSION_AZIMUTH_RAD",
     "TABLE_DISTANCES_M",
     "TABLE_SPEEDS_MPS",
-    "PowerSpeed",
-    "RateDistance",
+    "PowerCurve",
+    "RateCurve",
     "ReferencePoint",
     "Row",
-    "distance_at_rate",
-    "power_vs_speed",
-    "rate_vs_distance",
 ]
 
 Row = dict[str, float | str]
@@ -101,12 +76,12 @@ class ReferencePoint:
 
 
 @dataclass(frozen=True, kw_only=True)
-class RateDistance:
-    """Rate of a CB array and of a single UAV versus BS distance (paper Fig. 3)."""
+class RateCurve:
+    """Fig. 3's rows: rate of the LAA as a CB array and of a single UAV versus BS distance."""
 
     rows: list[Row]
-    """Columns: distance_m (horizontal), slant_distance_m, elevation_deg, los_probability,
-    gain_cb (linear), rate_bps_cb, rate_bps_single."""
+    """The fields of :class:`~uavcb.physics.link_budget.RateDistance` as columns, one row per
+    distance."""
     num_uavs: int
     """Array size N."""
     altitude_m: float
@@ -124,73 +99,18 @@ class RateDistance:
 
 
 @dataclass(frozen=True, kw_only=True)
-class PowerSpeed:
-    """Propulsion power versus speed, horizontal and vertical (paper Fig. 2)."""
+class PowerCurve:
+    """Fig. 2's rows: propulsion power versus speed, horizontal and vertical."""
 
     rows: list[Row]
-    """Columns: speed_mps, power_w_horizontal, power_w_climb_heuristic,
-    power_w_descent_heuristic, power_w_climb_momentum, power_w_descent_momentum, mark
-    (``"V_me"``, ``"V_mr"`` or empty)."""
+    """The power fields of :class:`~uavcb.physics.energy.PowerSpeed` as columns, one row per
+    speed, and ``mark`` (``"V_me"``, ``"V_mr"`` or empty)."""
     v_me_mps: float
     """Maximum-endurance speed argmin P(v) [m/s]."""
     v_mr_mps: float
     """Maximum-range speed argmin P(v) / v [m/s]."""
     mass_kg: float
     """UAV mass used by the vertical models [kg]."""
-
-
-def _formation(
-    scenario: Scenario, altitude_m: float | None, spacing_m: float | None
-) -> tuple[Tensor, float, float]:
-    """The LAA slots ``[N, 3]`` of :func:`~uavcb.baselines.geometric.linear_formation`, their
-    altitude [m] and spacing [m]."""
-    positions = linear_formation(scenario, spacing_m=spacing_m, altitude_m=altitude_m, dtype=_DTYPE)
-    return positions, float(positions[0, 2]), float(positions[1, 0] - positions[0, 0])
-
-
-def _rates(
-    scenario: Scenario, distances_m: Tensor, positions: Tensor, azimuth_rad: float
-) -> dict[str, Tensor]:
-    """Every column of Fig. 3 as ``[D]`` tensors (see :class:`RateDistance`)."""
-    channel = scenario.channel
-    origin = positions.mean(dim=0)
-    altitude_m = float(origin[2])
-    bs = torch.stack(
-        (
-            distances_m * math.cos(azimuth_rad),
-            distances_m * math.sin(azimuth_rad),
-            torch.zeros_like(distances_m),
-        ),
-        dim=-1,
-    )
-    theta, phi, slant = direction_to(origin, bs)
-    batch = distances_m.shape[0]
-    gain = array_gain(
-        positions.expand(batch, -1, -1),
-        torch.ones(batch, scenario.num_uavs, dtype=_DTYPE),
-        theta,
-        phi,
-        channel.wavelength,
-        channel.efficiency,
-    )
-    elevation = elevation_angle_deg(torch.full_like(distances_m, altitude_m), distances_m)
-    single_power = channel.tx_power_per_uav_w
-    return {
-        "distance_m": distances_m,
-        "slant_distance_m": slant,
-        "elevation_deg": elevation,
-        "los_probability": los_probability(elevation, channel.los_C, channel.los_D),
-        "gain_cb": gain,
-        "rate_bps_cb": transmission_rate(
-            slant, elevation, gain * scenario.total_tx_power_w, **channel.rate_kwargs()
-        ),
-        "rate_bps_single": transmission_rate(
-            slant,
-            elevation,
-            torch.full_like(slant, channel.efficiency * single_power),
-            **channel.rate_kwargs(),
-        ),
-    }
 
 
 def _positive_grid(values: Sequence[float] | Tensor, name: str, allow_zero: bool) -> Tensor:
@@ -205,333 +125,63 @@ def _positive_grid(values: Sequence[float] | Tensor, name: str, allow_zero: bool
     return grid
 
 
-def distance_at_rate(
-    scenario: Scenario,
-    rate_bps: float,
-    *,
-    altitude_m: float | None = None,
-    spacing_m: float | None = None,
-    azimuth_rad: float = MISSION_AZIMUTH_RAD,
-    bracket_m: tuple[float, float] = (10.0, 1e6),
-) -> float:
-    """Horizontal distance [m] at which the CB array of :func:`rate_vs_distance` gets ``rate_bps``.
-
-    The rate decreases with distance, so the root is unique; found by Brent's method on
-    ``log(distance)``. Raises ValueError if ``rate_bps`` is not reached inside ``bracket_m``.
-    """
-    positions, _, _ = _formation(scenario, altitude_m, spacing_m)
-    return _distance_at_rate(scenario, positions, azimuth_rad, rate_bps, bracket_m)
+def _columns(result: RateDistance | PowerSpeed) -> list[Row]:
+    """The tensor fields of ``result`` as rows (field name -> value), one per entry."""
+    values = {
+        field.name: getattr(result, field.name).tolist()
+        for field in fields(result)
+        if isinstance(getattr(result, field.name), Tensor)
+    }
+    return [dict(zip(values, row, strict=True)) for row in zip(*values.values(), strict=True)]
 
 
-def _distance_at_rate(
-    scenario: Scenario,
-    positions: Tensor,
-    azimuth_rad: float,
-    rate_bps: float,
-    bracket_m: tuple[float, float] = (10.0, 1e6),
-) -> float:
-    def excess(log_distance: float) -> float:
-        distance = torch.tensor([math.exp(log_distance)], dtype=_DTYPE)
-        rate = _rates(scenario, distance, positions, azimuth_rad)["rate_bps_cb"]
-        return math.log(float(rate[0]) / rate_bps)
+def _rate_curve(scenario: Scenario, distances_m: Sequence[float]) -> RateCurve:
+    """Fig. 3 of the LAA baseline (:func:`~uavcb.baselines.geometric.linear_formation`).
 
-    low, high = (math.log(b) for b in bracket_m)
-    if not excess(low) > 0 > excess(high):
-        raise ValueError(f"rate_bps must be reached between {bracket_m} m, got {rate_bps}")
-    return math.exp(brentq(excess, low, high, xtol=1e-10))
-
-
-def rate_vs_distance(
-    scenario: Scenario,
-    distances_m: Sequence[float] | Tensor = DEFAULT_DISTANCES_M,
-    *,
-    altitude_m: float | None = None,
-    spacing_m: float | None = None,
-    azimuth_rad: float = MISSION_AZIMUTH_RAD,
-) -> RateDistance:
-    """Rate of an N-UAV CB array and of one UAV versus the horizontal BS distance (Fig. 3).
-
-    The array is the LAA baseline (:func:`~uavcb.baselines.geometric.linear_formation`):
-    ``scenario.num_uavs`` UAVs on a line along x, spaced ``spacing_m`` (default ``d_min_m``),
-    centred above the area centre at ``altitude_m`` (default the middle of [H_min, H_max]),
-    uniformly excited (I_i = 1), phases steered toward the BS from the centroid (Eq. 6). Its
-    gain is the exact closed form of :func:`uavcb.physics.array_gain`; at d_min = 0.5 m
-    (~4.003 lambda at 2.4 GHz) the elements are almost uncoupled and the gain is N to within
-    1 % in every direction (16.01 at the default azimuth, 15.84 broadside, for N = 16). The BS
-    lies on the ground at ``distances_m`` from the array centre in azimuth ``azimuth_rad``
-    (default :data:`MISSION_AZIMUTH_RAD`). Total power N x per-UAV power; the single UAV sits
-    at the array centre with the per-UAV power and gain eta. Distance in Eq. 2 is the slant
-    distance from the array centre; the elevation angle (Eq. 1) is in degrees. The paper's
-    Table III LAA rates are located on the curve (:attr:`RateDistance.references`).
-
-    Args:
-        scenario: physical parameters (channel, N, flight box, d_min).
-        distances_m: horizontal distances [m], each > 0.
-        altitude_m: array altitude [m], within [H_min, H_max].
-        spacing_m: element spacing [m], >= d_min and fitting the area.
-        azimuth_rad: BS azimuth seen from the array centre [rad].
-
-    Returns:
-        :class:`RateDistance`, one row per distance, in the order given.
+    ``scenario.num_uavs`` UAVs on a line along x, spaced d_min, centred above the area centre at
+    the middle of [H_min, H_max], uniformly excited (I_i = 1), the BS on the ground in azimuth
+    :data:`MISSION_AZIMUTH_RAD` (:func:`uavcb.physics.link_budget.rate_vs_distance`). At
+    d_min = 0.5 m (~4.003 lambda at 2.4 GHz) the elements are almost uncoupled and the gain is
+    N to within 1 % in every direction (16.01 at that azimuth, 15.84 broadside, for N = 16).
+    The paper's Table III LAA rates are located on the curve (:attr:`RateCurve.references`).
     """
     grid = _positive_grid(distances_m, "distances_m", allow_zero=False)
-    positions, altitude, spacing = _formation(scenario, altitude_m, spacing_m)
-    columns = _rates(scenario, grid, positions, azimuth_rad)
-    values = {name: column.tolist() for name, column in columns.items()}
-    rows: list[Row] = [
-        dict(zip(values, row, strict=True)) for row in zip(*values.values(), strict=True)
-    ]
+    positions = linear_formation(scenario, dtype=_DTYPE)
+    channel = scenario.channel
+    link = {
+        "azimuth_rad": MISSION_AZIMUTH_RAD,
+        "total_power_w": scenario.total_tx_power_w,
+        "single_power_w": channel.tx_power_per_uav_w,
+        "efficiency": channel.efficiency,
+        **channel.rate_kwargs(),
+    }
     references = tuple(
         ReferencePoint(
-            label=label,
-            rate_bps=rate,
-            distance_m=_distance_at_rate(scenario, positions, azimuth_rad, rate),
+            label=label, rate_bps=rate, distance_m=distance_at_rate(rate, positions, **link)
         )
         for label, rate in zip(("BS 1 (far)", "BS 2 (near)"), PAPER_LAA_RATES_BPS, strict=True)
     )
-    return RateDistance(
-        rows=rows,
+    return RateCurve(
+        rows=_columns(rate_vs_distance(positions, grid, **link)),
         num_uavs=scenario.num_uavs,
-        altitude_m=altitude,
-        spacing_m=spacing,
+        altitude_m=float(positions[0, 2]),
+        spacing_m=float(positions[1, 0] - positions[0, 0]),
         total_power_w=scenario.total_tx_power_w,
-        single_power_w=scenario.channel.tx_power_per_uav_w,
-        bandwidth_hz=scenario.channel.bandwidth_hz,
+        single_power_w=channel.tx_power_per_uav_w,
+        bandwidth_hz=channel.bandwidth_hz,
         references=references,
     )
 
 
-def power_vs_speed(
-    scenario: Scenario, speeds_mps: Sequence[float] | Tensor = DEFAULT_SPEEDS_MPS
-) -> PowerSpeed:
-    """Horizontal, climb and descent propulsion power versus speed (Fig. 2).
-
-    Horizontal: P(v) of paper Eq. 7. Vertical, both models of :mod:`uavcb.physics.energy`:
-    ``heuristic`` (climb P(v) + m g v, descent P(v), paper Eq. 8 as a power) and ``momentum``
-    (axial momentum theory). The exact V_me and V_mr are inserted into the speed grid and
-    marked in the ``mark`` column.
-
-    Args:
-        scenario: the UAV (mass, rotor) of ``scenario.uav``.
-        speeds_mps: speeds [m/s], each >= 0.
-
-    Returns:
-        :class:`PowerSpeed`, one row per distinct speed, sorted by speed.
-    """
+def _power_curve(scenario: Scenario, speeds_mps: Sequence[float]) -> PowerCurve:
+    """Fig. 2 of ``scenario.uav`` (:func:`uavcb.physics.energy.power_vs_speed`), V_me and V_mr
+    marked."""
     grid = _positive_grid(speeds_mps, "speeds_mps", allow_zero=True)
-    rotor = scenario.uav.rotor.as_kwargs()
     mass = scenario.uav.mass_kg
-    v_me = max_endurance_speed(**rotor)
-    v_mr = max_range_speed(**rotor)
-    speeds = torch.unique(torch.cat((grid, torch.tensor([v_me, v_mr], dtype=_DTYPE))))
-    columns = {
-        "speed_mps": speeds,
-        "power_w_horizontal": propulsion_power(speeds, **rotor),
-        "power_w_climb_heuristic": climb_power(speeds, mass, "heuristic", **rotor),
-        "power_w_descent_heuristic": descent_power(speeds, mass, "heuristic", **rotor),
-        "power_w_climb_momentum": climb_power(speeds, mass, "momentum", **rotor),
-        "power_w_descent_momentum": descent_power(speeds, mass, "momentum", **rotor),
-    }
-    values = {name: column.tolist() for name, column in columns.items()}
-    marks = {v_me: "V_me", v_mr: "V_mr"}
-    rows: list[Row] = []
-    for row in zip(*values.values(), strict=True):
-        entry: Row = dict(zip(values, row, strict=True))
-        entry["mark"] = marks.get(row[0], "")
-        rows.append(entry)
-    return PowerSpeed(rows=rows, v_me_mps=v_me, v_mr_mps=v_mr, mass_kg=mass)
-
-
-# ----------------------------------------------------------------------------- figures
-
-
-def plot_rate_distance(
-    rows: Rows,
-    png_path: str | Path,
-    *,
-    num_uavs: int,
-    total_power_w: float,
-    single_power_w: float,
-    references: Sequence[tuple[str, float, float]] = (),
-    title: str | None = None,
-) -> tuple[Path, Path]:
-    """Transmission rate of a CB array and of one UAV versus BS distance (paper Fig. 3).
-
-    Args:
-        rows: columns ``distance_m``, ``gain_cb``, ``rate_bps_cb``, ``rate_bps_single``.
-        png_path: where to save the PNG; the CSV goes beside it.
-        num_uavs: array size N (legend).
-        total_power_w: total transmit power of the array [W] (legend).
-        single_power_w: transmit power of the single UAV [W] (legend).
-        references: ``(label, rate_bps, distance_m)`` points to mark on the CB curve.
-        title: axes title.
-
-    Returns:
-        ``(png_path, csv_path)``.
-    """
-    distance_km = [d / 1e3 for d in column(rows, "distance_m")]
-    gains = column(rows, "gain_cb")
-    figure, axes = new_axes()
-    axes.loglog(
-        distance_km,
-        column(rows, "rate_bps_cb"),
-        color="C0",
-        linewidth=2.0,
-        label=(
-            f"CB, N = {num_uavs} UAVs (G = {min(gains):.2f}"
-            + (f"-{max(gains):.2f}" if max(gains) - min(gains) > 5e-3 else "")
-            + f", $P_t$ = {total_power_w:g} W)"
-        ),
-    )
-    axes.loglog(
-        distance_km,
-        column(rows, "rate_bps_single"),
-        color="C1",
-        linewidth=2.0,
-        linestyle="--",
-        label=f"single UAV (G = 1, $P_t$ = {single_power_w:g} W)",
-    )
-    left = distance_km[0]
-    bottom = min(column(rows, "rate_bps_single"))
-    for index, (label, rate_bps, distance_m) in enumerate(references):
-        x = distance_m / 1e3
-        axes.plot([left, x], [rate_bps, rate_bps], color="0.45", linestyle=":", linewidth=1.0)
-        axes.plot([x, x], [bottom, rate_bps], color="0.45", linestyle=":", linewidth=1.0)
-        axes.plot(
-            x,
-            rate_bps,
-            marker="o",
-            color="C3",
-            markersize=6,
-            zorder=3,
-            label="paper Table III, LAA rates" if index == 0 else None,
-        )
-        # The CB curve falls with distance: above-right and below-left of a point are clear.
-        right_side = x < math.sqrt(left * distance_km[-1])
-        axes.annotate(
-            f"{label}: {rate_bps / 1e6:.3g} Mbit/s\nat {x:.2f} km",
-            xy=(x, rate_bps),
-            xytext=(8, 6) if right_side else (-8, -10),
-            textcoords="offset points",
-            ha="left" if right_side else "right",
-            va="bottom" if right_side else "top",
-            fontsize=8.5,
-            color="C3",
-        )
-    axes.set_xlim(left, distance_km[-1])
-    ticks = [t for t in ROUND_TICKS if left <= t <= distance_km[-1]]
-    axes.xaxis.set_major_locator(FixedLocator(ticks))
-    axes.xaxis.set_major_formatter(FixedFormatter([f"{t:g}" for t in ticks]))
-    axes.xaxis.set_minor_formatter(NullFormatter())
-    axes.set_xlabel("Horizontal distance from array centre to BS (km)")
-    axes.set_ylabel("Transmission rate (bit/s)")
-    if title:
-        axes.set_title(title, fontsize=10)
-    axes.legend(loc="lower left", fontsize=9)
-    return save_figure(figure, rows, png_path)
-
-
-def plot_power_speed(
-    rows: Rows,
-    png_path: str | Path,
-    *,
-    v_me_mps: float,
-    v_mr_mps: float,
-    title: str | None = None,
-) -> tuple[Path, Path]:
-    """Propulsion power of horizontal and vertical flight versus speed (paper Fig. 2).
-
-    Args:
-        rows: columns ``speed_mps``, ``power_w_horizontal``, ``power_w_climb_heuristic``,
-            ``power_w_descent_heuristic``, ``power_w_climb_momentum``,
-            ``power_w_descent_momentum``; the speeds must include ``v_me_mps`` and ``v_mr_mps``.
-        png_path: where to save the PNG; the CSV goes beside it.
-        v_me_mps: maximum-endurance speed argmin P(v) [m/s] (marked).
-        v_mr_mps: maximum-range speed argmin P(v) / v [m/s] (marked, with the tangent from 0).
-        title: axes title.
-
-    Returns:
-        ``(png_path, csv_path)``.
-    """
-    speed = column(rows, "speed_mps")
-    horizontal = column(rows, "power_w_horizontal")
-    curves = (
-        ("power_w_climb_heuristic", "climb, heuristic: $P(v) + mgv$", "C3", "-"),
-        ("power_w_climb_momentum", "climb, momentum theory", "C3", "--"),
-        ("power_w_descent_heuristic", "descent, heuristic: $P(v)$ (no recovery)", "C0", ":"),
-        ("power_w_descent_momentum", "descent, momentum theory (no recovery)", "C0", "--"),
-    )
-    figure, axes = new_axes()
-    axes.plot(
-        speed,
-        horizontal,
-        color="black",
-        linewidth=2.2,
-        label=f"horizontal: $P(v)$ (Eq. 7), hover $P(0)$ = {horizontal[0]:.1f} W",
-    )
-    for name, label, color, style in curves:
-        axes.plot(
-            speed, column(rows, name), color=color, linestyle=style, linewidth=1.8, label=label
-        )
-    power_at = dict(zip(speed, horizontal, strict=True))
-    p_me, p_mr = power_at[v_me_mps], power_at[v_mr_mps]
-    slope = p_mr / v_mr_mps
-    tangent_end = min(speed[-1], 1.25 * v_mr_mps)
-    axes.plot(
-        [0.0, tangent_end],
-        [0.0, slope * tangent_end],
-        color="0.4",
-        linestyle="-.",
-        linewidth=1.0,
-        label="tangent from origin (min energy per metre)",
-    )
-    axes.plot(
-        v_me_mps,
-        p_me,
-        marker="o",
-        color="C2",
-        markersize=8,
-        zorder=4,
-        linestyle="none",
-        label=f"$V_{{me}}$ = {v_me_mps:.2f} m/s (min power)",
-    )
-    axes.plot(
-        v_mr_mps,
-        p_mr,
-        marker="s",
-        color="C4",
-        markersize=8,
-        zorder=4,
-        linestyle="none",
-        label=f"$V_{{mr}}$ = {v_mr_mps:.2f} m/s (min J/m)",
-    )
-    axes.annotate(
-        f"{p_me:.1f} W",
-        xy=(v_me_mps, p_me),
-        xytext=(0, 9),
-        textcoords="offset points",
-        ha="center",
-        fontsize=8.5,
-        color="C2",
-    )
-    axes.annotate(
-        f"{p_mr:.1f} W",
-        xy=(v_mr_mps, p_mr),
-        xytext=(14, -12),
-        textcoords="offset points",
-        ha="left",
-        fontsize=8.5,
-        color="C4",
-    )
-    top = max(max(column(rows, name)) for name, *_ in curves)
-    axes.set_xlim(speed[0], speed[-1])
-    axes.set_ylim(0.0, 1.05 * max(top, max(horizontal)))
-    axes.set_xlabel("Speed $v$ (m/s)")
-    axes.set_ylabel("Propulsion power (W = J/s)")
-    if title:
-        axes.set_title(title, fontsize=10)
-    axes.legend(loc="upper left", fontsize=8.5)
-    return save_figure(figure, rows, png_path)
+    power = power_vs_speed(grid, mass, **scenario.uav.rotor.as_kwargs())
+    marks = {power.v_me_mps: "V_me", power.v_mr_mps: "V_mr"}
+    rows = [{**row, "mark": marks.get(float(row["speed_mps"]), "")} for row in _columns(power)]
+    return PowerCurve(rows=rows, v_me_mps=power.v_me_mps, v_mr_mps=power.v_mr_mps, mass_kg=mass)
 
 
 # ----------------------------------------------------------------------------- the studies
@@ -556,16 +206,16 @@ class RateDistanceConfig:
 class RateDistanceResult:
     """The figure's curve, the printed table's rows and the scenario they used."""
 
-    curve: RateDistance
-    table: RateDistance
+    curve: RateCurve
+    table: RateCurve
     scenario: Scenario
 
 
 def _run_rate_distance(config: RateDistanceConfig, context: StudyContext) -> RateDistanceResult:
     scenario = Scenario(channel=ChannelParams(bandwidth_hz=config.bandwidth_hz))
     return RateDistanceResult(
-        curve=rate_vs_distance(scenario, config.distances_m),
-        table=rate_vs_distance(scenario, config.table_distances_m),
+        curve=_rate_curve(scenario, config.distances_m),
+        table=_rate_curve(scenario, config.table_distances_m),
         scenario=scenario,
     )
 
@@ -645,15 +295,15 @@ class EnergySpeedConfig:
 class EnergySpeedResult:
     """The figure's curves and the printed table's rows."""
 
-    curve: PowerSpeed
-    table: PowerSpeed
+    curve: PowerCurve
+    table: PowerCurve
 
 
 def _run_energy_speed(config: EnergySpeedConfig, context: StudyContext) -> EnergySpeedResult:
     scenario = Scenario()
     return EnergySpeedResult(
-        curve=power_vs_speed(scenario, config.speeds_mps),
-        table=power_vs_speed(scenario, config.table_speeds_mps),
+        curve=_power_curve(scenario, config.speeds_mps),
+        table=_power_curve(scenario, config.table_speeds_mps),
     )
 
 
