@@ -230,7 +230,7 @@ class GridConfig:
     @property
     def sweep_name(self) -> str:
         """The runs folder of the grid: ``reproduce-<budget>``, shared by every study of this
-        budget (a run needed twice is trained once); a study may name its own."""
+        budget (a run needed twice is trained once); a study config may override it."""
         return f"reproduce-{self.budget}"
 
 

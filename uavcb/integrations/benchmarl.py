@@ -28,8 +28,8 @@ From the shell, BenchMARL's hydra CLI with this task registered::
 
     python -m uavcb.integrations.benchmarl algorithm=mappo task=uavcb/uvaa task.num_uavs=8
 
-:func:`evaluate_torchrl_policy` scores a trained policy deterministically on a fixed seeded task set,
-the way ``uavcb train`` evaluates its own learners.
+:func:`evaluate_torchrl_policy` scores a trained policy deterministically on a fixed seeded task
+set, the way ``uavcb train`` evaluates its own learners.
 """
 
 from __future__ import annotations

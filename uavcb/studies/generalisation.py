@@ -62,11 +62,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from matplotlib.ticker import (
-    FixedFormatter,
-    FixedLocator,
-    NullFormatter,
-)
 from numpy.typing import NDArray
 from torch import Tensor
 
@@ -84,6 +79,7 @@ from uavcb.plotting import (
     column,
     finish_figure,
     gridded,
+    log_ticks,
     methods_of,
     new_figure,
     palette_for,
@@ -198,6 +194,12 @@ class GeneralisationConfig(GridConfig):
     @property
     def sweep_name(self) -> str:
         """Folder of the training runs inside the runs root."""
+        return f"generalisation-{self.budget}"
+
+    @property
+    def sweep_name(self) -> str:
+        """The runs folder of the grid: ``generalisation-<budget>`` (its runs train on a
+        training split of the azimuths)."""
         return f"generalisation-{self.budget}"
 
     @property
@@ -586,7 +588,7 @@ class Generalisation(Study[GeneralisationConfig, GeneralisationResult]):
     """Generalisation beyond the training tasks (module docstring)."""
 
     def grid(self, config: GeneralisationConfig) -> Grid:
-        return Grid.of(learner_variants(config), config, sweep=f"generalisation-{config.budget}")
+        return Grid.of(learner_variants(config), config)
 
     def compute(
         self, config: GeneralisationConfig, runs: TrainedRuns, context: StudyContext
@@ -672,11 +674,9 @@ def plot_versus_distance(
             band_line(axes, km, mine, palette[method], index, method, marker="o", linewidth=1.6)
         axes.set_xscale("log")
         if distance_km:
-            axes.set_xlim(min(distance_km), max(distance_km))
-            ticks = [t for t in ROUND_TICKS if min(distance_km) <= t <= max(distance_km)]
-            axes.xaxis.set_major_locator(FixedLocator(ticks))
-            axes.xaxis.set_major_formatter(FixedFormatter([f"{t:g}" for t in ticks]))
-            axes.xaxis.set_minor_formatter(NullFormatter())
+            low, high = min(distance_km), max(distance_km)
+            axes.set_xlim(low, high)
+            log_ticks(axes.xaxis, [t for t in ROUND_TICKS if low <= t <= high])
         axes.set_xlabel("BS distance from the area centre (km)")
         axes.set_title(panel, fontsize=10)
     if log_y and rows and all(float(row["ci_low"]) > 0 for row in rows):

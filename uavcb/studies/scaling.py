@@ -56,14 +56,11 @@ from pathlib import Path
 import numpy as np
 from matplotlib.artist import Artist
 from matplotlib.ticker import (
-    FixedFormatter,
-    FixedLocator,
     FuncFormatter,
     NullFormatter,
 )
-from torch import nn
 
-from uavcb.algos.base import Learner
+from uavcb.algos.base import network_sizes
 from uavcb.env.core import UVAAEnv
 from uavcb.evaluate import decision_latency_ms
 from uavcb.experiments.grid import Grid, GridConfig, Variant
@@ -76,12 +73,12 @@ from uavcb.plotting import (
     finish_figure,
     grid_shape,
     gridded,
+    log_ticks,
     methods_of,
     new_figure,
     palette_for,
     save_table_csv,
 )
-from uavcb.policies.stacked import StackedLinear
 from uavcb.registry import label_of
 from uavcb.runs import (
     DeterministicPolicy,
@@ -104,7 +101,6 @@ __all__ = [
     "ScalingResult",
     "measure_formation",
     "measure_run",
-    "network_sizes",
     "scaling_result",
     "scaling_variants",
 ]
@@ -142,6 +138,11 @@ class ScalingConfig(GridConfig):
             raise ValueError(f"num_uavs must be strictly increasing, got {sizes!r}")
         super().__post_init__()
         check_int(self, "latency_repeats", "latency_rounds")
+
+    @property
+    def sweep_name(self) -> str:
+        """The runs folder of the scaling grid: ``scaling-<budget>`` (its runs vary N)."""
+        return f"scaling-{self.budget}"
 
 
 SCALING_PRESETS: dict[str, ScalingConfig] = {
@@ -218,32 +219,6 @@ _TIMERS = {
     "update_s": "timers/update_s",
 }
 """Timer columns of ``runs.csv`` -> columns of ``metrics.csv``."""
-
-
-def _layers(learner: Learner, name: str) -> list[StackedLinear]:
-    module = getattr(learner, name, None)
-    if not isinstance(module, nn.Module):
-        raise ValueError(f"{type(learner).__name__} has no {name} network")
-    return [layer for layer in module.modules() if isinstance(layer, StackedLinear)]
-
-
-def network_sizes(learner: Learner) -> dict[str, int]:
-    """Exact sizes of a learner's ``actor`` and ``critic`` (stacked or shared MLPs).
-
-    Returns:
-        ``actor_input`` / ``critic_input`` (input widths z_0), ``actor_macs`` / ``critic_macs``
-        (``W = sum_i z_{i-1} z_i`` of one agent's network: MACs per sample, biases aside) and
-        ``parameters`` (actor + critic, every agent's rows).
-    """
-    sizes: dict[str, int] = {}
-    for name in ("actor", "critic"):
-        layers = _layers(learner, name)
-        sizes[f"{name}_input"] = int(layers[0].weight.shape[1])
-        sizes[f"{name}_macs"] = sum(int(layer.weight[0].numel()) for layer in layers)
-    sizes["parameters"] = sum(
-        int(p.numel()) for name in ("actor", "critic") for p in getattr(learner, name).parameters()
-    )
-    return sizes
 
 
 def _steady_median(values: np.ndarray) -> float:
@@ -634,7 +609,7 @@ class Scaling(Study[ScalingConfig, ScalingResult]):
     """The scaling study (module docstring)."""
 
     def grid(self, config: ScalingConfig) -> Grid:
-        return Grid.of(scaling_variants(config.num_uavs), config, sweep=f"scaling-{config.budget}")
+        return Grid.of(scaling_variants(config.num_uavs), config)
 
     def compute(
         self, config: ScalingConfig, runs: TrainedRuns, context: StudyContext
@@ -735,9 +710,7 @@ def plot_versus_swarm_size(
                 label=label,
             )
         axes.set_xscale("log")
-        axes.xaxis.set_major_locator(FixedLocator(sizes))
-        axes.xaxis.set_major_formatter(FixedFormatter([str(n) for n in sizes]))
-        axes.xaxis.set_minor_formatter(NullFormatter())
+        log_ticks(axes.xaxis, sizes)
         if log_y and own and all(float(row["ci_low"]) > 0 for row in own):
             axes.set_yscale("log")
             plain = FuncFormatter(lambda value, _: f"{value:g}")
