@@ -193,11 +193,6 @@ class GeneralisationConfig(GridConfig):
 
     @property
     def sweep_name(self) -> str:
-        """Folder of the training runs inside the runs root."""
-        return f"generalisation-{self.budget}"
-
-    @property
-    def sweep_name(self) -> str:
         """The runs folder of the grid: ``generalisation-<budget>`` (its runs train on a
         training split of the azimuths)."""
         return f"generalisation-{self.budget}"
