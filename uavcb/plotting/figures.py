@@ -21,6 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FixedFormatter, FixedLocator, NullFormatter
 
 from uavcb.plotting.style import DPI, FIGSIZE_IN, legend_columns
+from uavcb.tables import Row
 
 __all__ = [
     "Row",
@@ -37,8 +38,6 @@ __all__ = [
     "save_table_csv",
 ]
 
-Row = Mapping[str, float | int | str]
-"""One row of a table or figure: column name (with its unit) -> number or label."""
 Rows = Sequence[Row]
 """The rows of a table or figure."""
 

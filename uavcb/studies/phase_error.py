@@ -42,7 +42,7 @@ from uavcb.plotting import (
     save_figure,
     save_table_csv,
 )
-from uavcb.tables import Column, format_table
+from uavcb.tables import Column, Row, format_table
 from uavcb.validation import check_choice
 
 __all__ = [
@@ -53,8 +53,6 @@ __all__ = [
     "concentration_for_fraction",
 ]
 
-Row = dict[str, float | int | str]
-"""One table row: column name (with its unit) -> value."""
 
 _DTYPE = torch.float64
 _Z95 = 1.959963984540054

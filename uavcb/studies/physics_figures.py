@@ -29,7 +29,7 @@ from uavcb.physics.energy import PowerSpeed, power_vs_speed
 from uavcb.physics.link_budget import RateDistance, distance_at_rate, rate_vs_distance
 from uavcb.plotting.physics import plot_power_speed, plot_rate_distance
 from uavcb.scenario import ChannelParams, Scenario
-from uavcb.tables import Column, format_table
+from uavcb.tables import Column, Row, format_table
 from uavcb.validation import check_positive
 
 __all__ = [
@@ -41,11 +41,8 @@ __all__ = [
     "PowerCurve",
     "RateCurve",
     "ReferencePoint",
-    "Row",
 ]
 
-Row = dict[str, float | str]
-"""One table row: column name (with its unit) -> value."""
 
 DEFAULT_DISTANCES_M: tuple[float, ...] = tuple(np.geomspace(500.0, 20_000.0, 161).tolist())
 """Horizontal BS distances of Fig. 3 [m]: 0.5-20 km, log-spaced."""

@@ -41,7 +41,7 @@ from uavcb.baselines.search import (
     start_actions,
 )
 from uavcb.env.core import Task
-from uavcb.experiments.stats import Row, summary_row
+from uavcb.experiments.stats import summary_row
 from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.experiments.tasks import study_task_set
 from uavcb.physics.position import SYNC_LOOPS
@@ -59,7 +59,7 @@ from uavcb.registry import label_of
 from uavcb.runs import load_policy
 from uavcb.scenario import Scenario
 from uavcb.studies.optimality_gap import TINY_GLOBAL_SEARCH
-from uavcb.tables import Column, format_table
+from uavcb.tables import Column, Row, format_table
 from uavcb.validation import InputError, check_int, check_positive
 
 __all__ = [

@@ -50,7 +50,7 @@ from uavcb.env.core import EnvConfig, Task
 from uavcb.env.features import RewardConfig
 from uavcb.evaluate import baseline_decisions, run_decisions
 from uavcb.experiments.grid import Grid, GridConfig, Variant
-from uavcb.experiments.stats import Row, summary_row
+from uavcb.experiments.stats import summary_row
 from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.experiments.tasks import study_task_set
 from uavcb.plotting import (
@@ -65,7 +65,7 @@ from uavcb.plotting import (
 from uavcb.registry import label_of
 from uavcb.scenario import Scenario
 from uavcb.studies.optimality_gap import TINY_GLOBAL_SEARCH
-from uavcb.tables import Column, format_table
+from uavcb.tables import Column, Row, format_table
 from uavcb.validation import check_int, check_positive
 
 __all__ = [

@@ -50,7 +50,7 @@ from uavcb.plotting import (
     save_figure,
     save_table_csv,
 )
-from uavcb.tables import Column, format_table
+from uavcb.tables import Column, Row, format_table
 from uavcb.validation import check_choice
 
 __all__ = [
@@ -61,8 +61,6 @@ __all__ = [
     "CONVERGENCE_LEVELS",
 ]
 
-Row = dict[str, float | int | str]
-"""One table row: column name (with its unit) -> value."""
 
 _DTYPE = torch.float64
 CONVERGENCE_LEVELS = (0.90, 0.95, 0.98)

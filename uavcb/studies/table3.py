@@ -137,14 +137,14 @@ def _paper_rows(rows: Sequence[Row]) -> list[Row]:
     return [row for row in rows if row["quantity"] in dict(_QUANTITIES)]
 
 
-def _markdown_rows(rows: Sequence[Row]) -> tuple[list[dict[str, str]], list[tuple[str, str]]]:
+def _markdown_rows(rows: Sequence[Row]) -> tuple[list[Row], list[tuple[str, str]]]:
     legs = sorted({int(row["bs"]) for row in rows})
     columns = [("Method", "method")]
     for leg in legs:
         for quantity, header in _QUANTITIES:
             columns.append((f"BS {leg} {header}, ours", f"{leg}{quantity}"))
             columns.append(("paper", f"{leg}{quantity}paper"))
-    table: dict[str, dict[str, str]] = {}
+    table: dict[str, Row] = {}
     for row in _paper_rows(rows):
         line = table.setdefault(str(row["method"]), {"method": str(row["method"])})
         quantity = str(row["quantity"])
