@@ -70,7 +70,7 @@ def test_error_free_limit_and_coherence(array) -> None:
     for sync in ("open", "closed"):
         gain = expected_gain_position(positions, weights, theta, phi, WAVELENGTH, 0.0, sync)
         torch.testing.assert_close(gain, exact, rtol=1e-12, atol=0.0)
-    # 1 cm at 2.4 GHz: a 29 deg phase error, rho^2 = 0.78 (DESIGN.md)
+    # 1 cm at 2.4 GHz: a 29 deg phase error, rho^2 = 0.78 (docs/assumptions.md)
     rho = position_coherence(0.01, 0.12491)
     assert rho**2 == pytest.approx(0.777, abs=1e-3)
     # huge errors: open loop keeps only the incoherent sum; closed loop keeps the peak and

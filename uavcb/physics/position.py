@@ -3,7 +3,7 @@
 Every UAV hovers at its commanded position plus an i.i.d. Gaussian error
 ``delta_n ~ N(0, sigma^2 I_3)`` (GNSS hovering ~1-2 m, RTK ~2-5 cm). The gain toward the BS
 direction ``u_0`` is ``G = eta |AF(u_0)|^2 / (I^T S I)`` (:func:`uavcb.physics.directivity`), and
-how much of it survives depends on how the phases are synchronised (DESIGN.md, physics):
+how much of it survives depends on how the phases are synchronised (docs/assumptions.md, position errors):
 
 * ``open`` loop — the phases ``Psi`` are steered from the *nominal* positions, so each element
   adds the phase error ``k u_0 . delta_n``, Gaussian with variance ``k^2 sigma^2``:

@@ -189,7 +189,7 @@ class RateDistanceConfig:
     """Fig. 3: the distance grid and the bandwidth the paper leaves open."""
 
     bandwidth_hz: float = ChannelParams().bandwidth_hz
-    """Transmission bandwidth B [Hz] (the paper gives none; DESIGN.md)."""
+    """Transmission bandwidth B [Hz] (the paper gives none; docs/assumptions.md)."""
     distances_m: tuple[float, ...] = DEFAULT_DISTANCES_M
     """Horizontal BS distances of the figure [m]."""
     table_distances_m: tuple[float, ...] = TABLE_DISTANCES_M
