@@ -23,12 +23,12 @@ from uavcb.experiments.sweep import (
     Sweep,
     SweepFailed,
     Variant,
-    cell_lock,
     cell_status,
     grid_cells,
     run_cell,
     run_sweep,
 )
+from uavcb.runs.lock import run_lock
 from uavcb.studies.hyperparameters import VARIANTS as HYPERPARAMETER_VARIANTS
 
 TINY = PRESETS["tiny"].overrides
@@ -129,11 +129,12 @@ def test_a_failing_cell_is_reported_and_the_others_complete(tmp_path: Path) -> N
 
 def test_a_cell_locked_by_another_sweep_is_not_trained_twice(tmp_path: Path) -> None:
     (cell,) = _cells(("ippo", 0))
-    with cell_lock(tmp_path / "s", cell.name):
+    with run_lock(tmp_path / "s" / cell.name) as lock:
         busy = run_cell(cell, str(tmp_path / "s"))
-    assert (busy.outcome, busy.error) == (
-        "failed",
-        "CellBusy: another process is running this cell",
+    assert busy.outcome == "failed"
+    assert busy.error == (
+        f"RunBusy: run directory {tmp_path / 's' / cell.name} is being written by another "
+        f"process ({lock.holder}); wait for it to end or stop it"
     )
     assert busy.busy  # the sweep waits for such a cell instead of failing it
     assert not (tmp_path / "s" / cell.name).exists()
@@ -147,7 +148,7 @@ def test_a_sweep_waits_for_a_busy_cell_after_its_other_cells(tmp_path: Path) -> 
     released_at: list[float] = []
 
     def other_sweep() -> None:  # holds the busy cell until this sweep has trained the free one
-        with cell_lock(tmp_path / "s", busy_cell.name):
+        with run_lock(tmp_path / "s" / busy_cell.name):
             locked.set()
             free_summary = tmp_path / "s" / free_cell.name / "summary.json"
             deadline = time.time() + 120

@@ -13,7 +13,8 @@ writes its figures (PNG with their data as CSV) and tables into ``<out>/<preset>
 prints its summary table on stdout; ``key=value`` overrides change any field of the study's
 config (e.g. ``uavcb reproduce phase-error run=runs/quick-hatrpo-ucb``). Messages go to stderr
 through ``logging``. Bad input exits with status 2 and one line ``uavcb: error: <message>``;
-failed training runs or unwritable outputs exit with status 1.
+failed training runs or unwritable outputs (also a run directory another process is training)
+exit with status 1.
 
 Each process runs torch on one intra-op thread unless ``UAVCB_NUM_THREADS`` says otherwise
 (DESIGN.md: small networks gain nothing from a second thread and lose much under contention).
@@ -343,7 +344,7 @@ def _exit_status(error: Exception) -> int | None:
     sweep = sys.modules.get("uavcb.experiments.sweep")  # loaded wherever runs can fail
     if sweep is not None and isinstance(error, sweep.SweepFailed):
         return EXIT_FAILED
-    if isinstance(error, OSError):  # an unwritable output
+    if isinstance(error, OSError):  # an unwritable output, a busy run directory (RunBusy)
         return EXIT_FAILED
     return None
 

@@ -12,10 +12,11 @@ is an ordinary training run (:func:`uavcb.runs.build_config` + :func:`uavcb.runs
 
 So an interrupted sweep resumes where it stopped. A failing cell (bad override, a crash in the
 run) is reported as ``<cell name>: <one-line error>`` and does not stop the other cells. A cell
-runs under an exclusive lock (:func:`cell_lock`), so two sweeps sharing a runs folder never
+runs under its run directory's lock (:func:`uavcb.runs.lock.run_lock`, the one ``uavcb train``
+takes), so two sweeps sharing a runs folder, or a sweep and a hand-started ``uavcb train``, never
 train the same run at once: a sweep that finds a cell busy goes on with its other cells and
 waits for the busy ones at the end (then skips them, finished, or trains them if the other
-process died), so its outputs never lack a cell another sweep was still training.
+process died), so its outputs never lack a cell another process was still training.
 
 Backends (:data:`BACKENDS`):
 
@@ -44,7 +45,6 @@ experiment that needs it (the default HATRPO-UCB run serves Fig. 5, 7 and 9).
 from __future__ import annotations
 
 import concurrent.futures
-import fcntl
 import json
 import logging
 import multiprocessing
@@ -52,8 +52,7 @@ import os
 import re
 import sys
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
@@ -73,13 +72,13 @@ from uavcb.runs import (
     load_config,
     train,
 )
+from uavcb.runs.lock import RunBusy, run_lock
 from uavcb.validation import InputError
 
 __all__ = [
     "BACKENDS",
     "PRESETS",
     "Cell",
-    "CellBusy",
     "CellResult",
     "Execution",
     "Preset",
@@ -89,7 +88,6 @@ __all__ = [
     "Variant",
     "canonical_overrides",
     "cell_name",
-    "cell_lock",
     "cell_status",
     "grid_cells",
     "run_cell",
@@ -308,7 +306,7 @@ class CellResult:
     pid: int = 0
     """Process id that ran the cell (0 when skipped)."""
     busy: bool = False
-    """It failed because another process was running it (:class:`CellBusy`)."""
+    """It failed because another process was running it (:class:`~uavcb.runs.lock.RunBusy`)."""
 
     @property
     def ok(self) -> bool:
@@ -361,29 +359,6 @@ def _one_line(error: BaseException) -> str:
     return f"{type(error).__name__}: {text[0]}" if text else type(error).__name__
 
 
-class CellBusy(RuntimeError):
-    """Another process is running this cell."""
-
-
-@contextmanager
-def cell_lock(sweep_dir: Path, name: str, wait: bool = False) -> Iterator[None]:
-    """An exclusive lock on ``<sweep_dir>/.locks/<name>`` while a cell runs (two sweeps sharing
-    a runs folder never train one run at once; POSIX ``flock``, released if the process dies).
-    :class:`CellBusy` if another process holds it, or, with ``wait``, block until it is free.
-    """
-    folder = sweep_dir / ".locks"
-    folder.mkdir(parents=True, exist_ok=True)
-    with (folder / name).open("w") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
-        except BlockingIOError as error:
-            raise CellBusy("another process is running this cell") from error
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
 def run_cell(
     cell: Cell,
     sweep_dir: str,
@@ -394,21 +369,30 @@ def run_cell(
     """Bring one cell to finished (train, resume or skip); never raises for a failed run.
 
     Runs on whatever process the backend chose, with one torch thread. ``config`` is the
-    cell's config when the caller has resolved it already (``cell.config(sweep_dir)``). A cell
-    another process is running fails as :class:`CellBusy`, or, with ``wait``, is waited for.
+    cell's config when the caller has resolved it already (``cell.config(sweep_dir)``). The
+    cell's run directory is locked (:func:`~uavcb.runs.lock.run_lock`) from before its status
+    is read until its training ends, the lock passed on to ``train``: a cell another process
+    is running (another sweep, a ``uavcb train`` by hand) fails as
+    :class:`~uavcb.runs.lock.RunBusy`, or, with ``wait``, is waited for.
     """
     torch.set_num_threads(1)
     start = time.perf_counter()
     run_dir = str(Path(sweep_dir) / cell.name)
     try:
         config = config or cell.config(Path(sweep_dir))
-        with cell_lock(Path(sweep_dir), cell.name, wait):
+        with run_lock(config.run_dir, wait=wait) as lock:
             status = "restart" if force else cell_status(config)
             if status == "finished":
                 return CellResult(cell.name, "skipped", run_dir)
             if status == "restart":
                 logger.warning("%s: stale or incomplete run directory; training anew", run_dir)
-            train(config, resume=status == "resume", force=status == "restart", progress=False)
+            train(
+                config,
+                resume=status == "resume",
+                force=status == "restart",
+                progress=False,
+                lock=lock,
+            )
     except Exception as error:  # noqa: BLE001 - any failure of a cell is reported, not raised
         return CellResult(
             cell.name,
@@ -417,7 +401,7 @@ def run_cell(
             _one_line(error),
             time.perf_counter() - start,
             os.getpid(),
-            busy=isinstance(error, CellBusy),
+            busy=isinstance(error, RunBusy),
         )
     outcome: Outcome = "resumed" if status == "resume" else "trained"
     return CellResult(cell.name, outcome, run_dir, "", time.perf_counter() - start, os.getpid())
@@ -676,6 +660,7 @@ def run_sweep(
 
     def report(result: CellResult) -> None:
         if result.busy:  # run by another process: waited for in a second pass
+            logger.info("%s: %s", result.name, result.error)
             busy.add(result.name)
             return
         results[result.name] = result

@@ -9,7 +9,13 @@ A run lives in ``runs/<name>/``:
 * ``checkpoints/latest.pt`` (and ``epoch_<k>.pt``) — everything needed to resume exactly;
 * ``summary.json`` — initial and final evaluation, wall time, peak memory, when it finished.
 
-An existing run directory is never overwritten without ``force``.
+An existing run directory is never overwritten without ``force``, and only by the process that
+holds its lock (:mod:`uavcb.runs.lock`; ``train`` takes it). Every file a reader loads
+(``config.yaml``, ``meta.json``, ``summary.json``, the checkpoints, ``metrics.csv`` when a resumed
+run rewrites it) is written to ``<file>.tmp`` in the same directory and renamed over the file
+(``os.replace``), so a reader, which takes no lock, sees the old file or the new one, never part of
+one, also while the run trains. ``metrics.csv`` otherwise grows by appended rows (a reader
+during training may see the last row incomplete).
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ import resource
 import shutil
 import subprocess
 import sys
+from collections.abc import Callable
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -105,19 +112,25 @@ def create_run_dir(config: TrainConfig, force: bool) -> Path:
         "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "torch": torch.__version__,
     }
-    (run_dir / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
+    _write_text(run_dir / "meta.json", json.dumps(meta, indent=2) + "\n")
     return run_dir
+
+
+def _replace(path: Path, write: Callable[[Path], object]) -> None:
+    """Write ``path`` atomically: ``write`` fills ``<path>.tmp``, which is renamed over
+    ``path``. The name is fixed: a run directory has one writer."""
+    tmp = path.with_name(path.name + ".tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def _write_text(path: Path, text: str) -> None:
+    _replace(path, lambda tmp: tmp.write_text(text))
 
 
 def write_config(run_dir: Path, config: TrainConfig) -> None:
     """``config.yaml``: the resolved config (rewritten when a resumed run changes its budget)."""
-    (run_dir / "config.yaml").write_text(config_to_yaml(config))
-
-
-def _atomic_save(obj: Any, path: Path) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    _write_text(run_dir / "config.yaml", config_to_yaml(config))
 
 
 def save_checkpoint(run_dir: Path, checkpoint: dict[str, Any], keep_epoch: bool) -> None:
@@ -125,9 +138,9 @@ def save_checkpoint(run_dir: Path, checkpoint: dict[str, Any], keep_epoch: bool)
     ``latest.pt``, and as ``epoch_<k>.pt`` too when ``keep_epoch``."""
     directory = run_dir / "checkpoints"
     checkpoint = {**checkpoint, "version": uavcb.__version__}
-    _atomic_save(checkpoint, directory / CHECKPOINT)
-    if keep_epoch:
-        _atomic_save(checkpoint, directory / f"epoch_{checkpoint['epoch']}.pt")
+    names = [CHECKPOINT, *([f"epoch_{checkpoint['epoch']}.pt"] if keep_epoch else [])]
+    for name in names:
+        _replace(directory / name, lambda tmp: torch.save(checkpoint, tmp))
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
@@ -146,7 +159,7 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
 def write_summary(run_dir: Path, summary: dict[str, Any]) -> None:
     """``summary.json``, stamped with the time the run finished."""
     summary["finished"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    _write_text(run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
 
 
 class MetricsWriter:
@@ -172,12 +185,15 @@ class MetricsWriter:
         self.tensorboard = SummaryWriter(str(run_dir / "tb"), purge_step=start_epoch or None)
 
     def _rewrite(self, rows: list[dict[str, str]]) -> None:
-        with self.path.open("w", newline="") as handle:
-            if self.header is None:
-                return
-            writer = csv.DictWriter(handle, fieldnames=self.header)
-            writer.writeheader()
-            writer.writerows(rows)
+        def write(tmp: Path) -> None:
+            with tmp.open("w", newline="") as handle:
+                if self.header is None:
+                    return
+                writer = csv.DictWriter(handle, fieldnames=self.header)
+                writer.writeheader()
+                writer.writerows(rows)
+
+        _replace(self.path, write)
 
     def write(self, epoch: int, row: dict[str, float]) -> None:
         """Append one epoch's scalars (non-finite values go to the CSV only)."""
