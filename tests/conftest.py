@@ -15,7 +15,7 @@ DEVICES = ["cpu", *(["cuda"] if torch.cuda.is_available() else [])]
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    # One thread per process is the project default on the 2-core machine (docs/design.md, Conventions).
+    # One thread per process is the project default on the 2-core machine (docs/design.md).
     torch.set_num_threads(1)
 
 

@@ -30,7 +30,8 @@ from test_cli_train import TINY, Outcome, _run  # the tiny run (epochs= given af
 from test_cli_train import _train_argv as tiny_train_argv
 
 import uavcb
-from uavcb.experiments.grid import Cell, Execution, Sweep, run_cell, run_sweep
+from uavcb.experiments.grid import Cell
+from uavcb.experiments.sweep import Execution, Sweep, run_cell, run_sweep
 from uavcb.runs import build_config, train
 from uavcb.runs.lock import Holder, RunBusy, lock_file, run_lock
 from uavcb.runs.store import write_summary
