@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from uavcb.baselines.search import start_actions
 from uavcb.env.core import Task
+from uavcb.optimise import start_actions
 from uavcb.studies.reward_scale import RewardScaleConfig, formation_kinds
 
 

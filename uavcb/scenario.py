@@ -162,7 +162,7 @@ class Scenario:
     position_error_std_m: float = 0.0
     """Per-axis standard deviation of each UAV's Gaussian hover error at deployment [m]
     (beyond the paper; 0 = the paper's exact positions; GNSS ~1-2 m, RTK ~2-5 cm). Deployment
-    scoring (:class:`~uavcb.baselines.search.BatchObjective`, the ``position-error`` study)
+    scoring (:class:`~uavcb.optimise.BatchObjective`, the ``position-error`` study)
     replaces the gain by its closed-form expectation (:mod:`uavcb.physics.position`); the
     env's step samples no error, so training sees the nominal positions."""
     position_sync: str = "open"

@@ -1,1 +1,2 @@
-"""Non-learning references: geometric formations (LAA, RAA) and per-task optimisers."""
+"""Non-learning baselines (fixed policies): stay, the geometric formations (LAA, RAA) and the
+mission calibration; the per-task optimisation references are :mod:`uavcb.optimise`."""

@@ -17,7 +17,14 @@ from torch import Tensor
 from uavcb.physics.energy import flight_energy
 from uavcb.scenario import Scenario
 
-__all__ = ["FORMATIONS", "assign_slots", "grid_shape", "linear_formation", "rectangular_formation"]
+__all__ = [
+    "FORMATIONS",
+    "assign_slots",
+    "check_formations",
+    "grid_shape",
+    "linear_formation",
+    "rectangular_formation",
+]
 
 
 def grid_shape(num_uavs: int) -> tuple[int, int]:
@@ -101,3 +108,10 @@ def assign_slots(start: Tensor, slots: Tensor, **flight: Any) -> Tensor:
 
 FORMATIONS = {"laa": linear_formation, "raa": rectangular_formation}
 """Geometric formations by baseline name."""
+
+
+def check_formations(config: object, name: str) -> None:
+    """``config.name`` is a sequence of names of :data:`FORMATIONS` (``laa``, ``raa``)."""
+    unknown = [value for value in getattr(config, name) if value not in FORMATIONS]
+    if unknown:
+        raise ValueError(f"{name} must name formations of {sorted(FORMATIONS)}, got {unknown}")

@@ -63,7 +63,7 @@ class DeterministicPolicy:
         """``[T, N, 4]`` float64 absolute actions (the decided targets mapped onto the flight
         box, paper Eq. 11, and the weights) of this policy's deterministic decisions on the T
         ``tasks``, taken in its own env (observation, action mode, dtype): the common decision
-        variables of policies and optimisers (:class:`~uavcb.baselines.search.BatchObjective`).
+        variables of policies and optimisers (:class:`~uavcb.optimise.BatchObjective`).
         ``deployed`` projects them onto C5 (:func:`~uavcb.env.safety.separate_actions`, the
         config's safety settings); else they are the decisions before any safety layer."""
         env = self.make_env(tasks.start_positions.shape[0], seed=self.config.eval_seed)

@@ -61,7 +61,13 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from uavcb.baselines.search import (
+from uavcb.baselines.geometric import check_formations
+from uavcb.env.core import Task, UVAAEnv
+from uavcb.env.safety import separate_actions
+from uavcb.evaluate import decision_latency_ms
+from uavcb.experiments.stats import Row, interval_row
+from uavcb.experiments.study import Study
+from uavcb.optimise import (
     BatchObjective,
     CMAESConfig,
     DEConfig,
@@ -71,17 +77,11 @@ from uavcb.baselines.search import (
     NSGA2Config,
     ParetoFront,
     SearchResult,
-    check_formations,
     cmaes_search,
     de_search,
     global_search,
     nsga2_front,
 )
-from uavcb.env.core import Task, UVAAEnv
-from uavcb.env.safety import separate_actions
-from uavcb.evaluate import decision_latency_ms
-from uavcb.experiments.stats import Row, interval_row
-from uavcb.experiments.study import Study
 from uavcb.plotting import (
     PALETTE,
     Rows,

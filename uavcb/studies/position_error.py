@@ -36,15 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-from uavcb.baselines.search import (
-    BatchObjective,
-    GlobalSearchConfig,
-    global_search,
-    start_actions,
-)
 from uavcb.env.core import Task
 from uavcb.experiments.stats import Row, interval_row
 from uavcb.experiments.study import Study, StudyContext
+from uavcb.optimise import BatchObjective, GlobalSearchConfig, global_search, start_actions
 from uavcb.physics.position import SYNC_LOOPS
 from uavcb.plotting import (
     Rows,

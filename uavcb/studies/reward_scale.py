@@ -40,13 +40,6 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcb.baselines.search import (
-    BatchObjective,
-    Evaluation,
-    GlobalSearchConfig,
-    global_search,
-    start_actions,
-)
 from uavcb.env.core import EnvConfig, Task
 from uavcb.env.features import RewardConfig
 from uavcb.experiments.stats import Row, interval_row
@@ -59,6 +52,13 @@ from uavcb.experiments.sweep import (
     Variant,
     grid_cells,
     run_sweep,
+)
+from uavcb.optimise import (
+    BatchObjective,
+    Evaluation,
+    GlobalSearchConfig,
+    global_search,
+    start_actions,
 )
 from uavcb.plotting import (
     Rows,

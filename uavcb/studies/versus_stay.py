@@ -40,7 +40,6 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from uavcb.baselines.search import BatchObjective, GlobalSearchConfig, global_search
 from uavcb.env.core import Task
 from uavcb.evaluate import decision_latency_ms
 from uavcb.experiments.learning import (
@@ -61,6 +60,7 @@ from uavcb.experiments.sweep import (
     grid_cells,
     run_sweep,
 )
+from uavcb.optimise import BatchObjective, GlobalSearchConfig, global_search
 from uavcb.physics.position import SYNC_LOOPS
 from uavcb.plotting import FORMATION_GREYS, palette_for, plot_interval_estimates, save_table_csv
 from uavcb.registry import label_of

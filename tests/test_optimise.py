@@ -1,4 +1,4 @@
-"""Per-task optimisers (uavcb.baselines.search): constraints, optimum, Pareto front, configs."""
+"""Per-task optimisation references (uavcb.optimise): constraints, optimum, fronts, configs."""
 
 from __future__ import annotations
 
@@ -9,7 +9,9 @@ import pytest
 import torch
 from scipy.constants import c as SPEED_OF_LIGHT
 
-from uavcb.baselines.search import (
+from uavcb.env.core import Task, UVAAEnv
+from uavcb.env.features import SEPARATION_TOLERANCE_M
+from uavcb.optimise import (
     BatchObjective,
     CMAESConfig,
     DEConfig,
@@ -20,8 +22,6 @@ from uavcb.baselines.search import (
     nsga2_front,
     start_actions,
 )
-from uavcb.env.core import Task, UVAAEnv
-from uavcb.env.features import SEPARATION_TOLERANCE_M
 from uavcb.physics import pairwise_distances
 from uavcb.scenario import ChannelParams, Scenario
 
@@ -277,7 +277,7 @@ def test_budget_below_one_generation_and_bad_candidates_are_errors(
 def test_global_search_beats_local_and_records_its_start(paper_tasks) -> None:
     """The global reference is feasible, at least as good as the local CMA-ES and as every
     start it tried, and names the start its winner descends from."""
-    from uavcb.baselines.search import cluster_actions, global_search
+    from uavcb.optimise import cluster_actions, global_search
     from uavcb.studies.optimality_gap import TINY_GLOBAL_SEARCH
 
     scenario, tasks = paper_tasks
@@ -285,7 +285,14 @@ def test_global_search_beats_local_and_records_its_start(paper_tasks) -> None:
     objective = BatchObjective(tasks, scenario)
     best = global_search(objective, config)
     local = cmaes_search(BatchObjective(tasks, scenario), SMALL_CMAES)
-    clusters, labels = cluster_actions(tasks, scenario, config)
+    clusters, labels = cluster_actions(
+        tasks,
+        scenario,
+        shapes=config.cluster_shapes,
+        spacings_wavelengths=config.cluster_spacings_wavelengths,
+        centre_fractions=config.centre_fractions,
+        gradient_steps=config.gradient_steps,
+    )
     assert len(labels) == clusters.shape[1] == config.num_clusters
     scored = BatchObjective(tasks, scenario)(
         clusters.flatten(start_dim=-2).reshape(-1, 12).numpy(),
@@ -301,7 +308,7 @@ def test_global_search_beats_local_and_records_its_start(paper_tasks) -> None:
 
 
 def test_directivity_shape_keeps_d_min_and_raises_the_gain() -> None:
-    from uavcb.baselines.search import directivity_shape
+    from uavcb.optimise import directivity_shape
     from uavcb.physics import array_gain
 
     scenario = Scenario(num_uavs=8)
