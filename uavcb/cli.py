@@ -85,13 +85,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 def _train(args: argparse.Namespace) -> None:
     """``uavcb train``: train a learner into ``runs/<name>/`` and print its evaluation."""
     from uavcb.evaluate import evaluate_run, format_evaluation
-    from uavcb.runs import build_config, resume_config, train
+    from uavcb.runs import build_config, resume_request, train
     from uavcb.runs.store import check_resumable
 
     config = build_config(args.algo, args.preset, args.overrides)
     if args.resume:  # the saved run with only the changes asked for
         check_resumable(config.run_dir)
-        config = resume_config(config.run_dir, args.preset, args.overrides)
+        config = resume_request(config.run_dir, args.preset, args.overrides)
         if config.algo != args.algo:
             raise UsageError(f"{config.run_dir} is a run of {config.algo}, not of {args.algo}")
     run_dir = train(config, resume=args.resume, force=args.force, progress=not args.no_progress)

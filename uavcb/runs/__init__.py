@@ -10,7 +10,7 @@ from uavcb.runs.config import (
     config_to_yaml,
     load_config,
     make_env,
-    resume_config,
+    resume_request,
 )
 from uavcb.runs.loop import evaluate_on_tasks, train
 from uavcb.runs.policy import (
@@ -41,6 +41,6 @@ __all__ = [
     "make_env",
     "memory_usage",
     "peak_rss_mib",
-    "resume_config",
+    "resume_request",
     "train",
 ]

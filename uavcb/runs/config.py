@@ -39,7 +39,7 @@ __all__ = [
     "load_config",
     "make_env",
     "one_line",
-    "resume_config",
+    "resume_request",
     "structured",
     "to_dataclass",
 ]
@@ -280,7 +280,7 @@ def build_config(
     return _to_config(node)
 
 
-def resume_config(
+def resume_request(
     run_dir: Path, preset: str | None = None, overrides: Sequence[str] = ()
 ) -> TrainConfig:
     """The saved config of ``run_dir`` with ``preset`` and ``overrides`` applied on top: what a

@@ -101,7 +101,7 @@ def _flat(config: TrainConfig) -> dict[str, Any]:
     return walk(OmegaConf.to_container(OmegaConf.structured(config)), "")
 
 
-def resumed_config(requested: TrainConfig, saved: TrainConfig) -> TrainConfig:
+def continued_config(requested: TrainConfig, saved: TrainConfig) -> TrainConfig:
     """The config a resumed run continues with: the saved one, with the requested changes of
     :data:`RESUMABLE_CHANGES` applied (and logged).
 
@@ -150,7 +150,7 @@ def train(
     torch.set_num_threads(config.num_threads)
     start_rss_mib = peak_rss_mib()
     run_dir = config.run_dir
-    # Built from the request: a resumed run continues with it (resumed_config refuses others).
+    # Built from the request: a resumed run continues with it (continued_config refuses others).
     env = make_env(config, config.tasks_per_epoch, seed=config.seed)
     eval_env = make_env(config, config.eval_tasks, seed=config.eval_seed)
     eval_tasks = eval_env.sample_tasks()
@@ -159,7 +159,7 @@ def train(
         if resume:
             check_resumable(run_dir)
             saved = load_config(run_dir / "config.yaml")
-            config = resumed_config(config, saved)
+            config = continued_config(config, saved)
         else:
             create_run_dir(config, force)
         if env.device.type == "cuda":

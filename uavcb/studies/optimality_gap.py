@@ -8,11 +8,11 @@ method decides once per task:
 
 * the geometric baselines LAA and RAA, and every given trained run (deterministic actions);
 * the registered stay baseline (the start formation: nobody flies, I = 1);
-* the per-task optimisers of :mod:`uavcb.baselines.search`, all maximising the same scalarised
+* the per-task optimisers of :mod:`uavcb.optimise`, all maximising the same scalarised
   reward the learners see (mean over agents of the env's reward): the *local* search, CMA-ES
   (small steps) and differential evolution (narrow initial spread) started at stay / LAA, which
   find the best decision near staying; and the *global* search
-  (:func:`uavcb.baselines.search.global_search`), a multi-start search from stay, LAA, RAA,
+  (:func:`uavcb.optimise.global_search`), a multi-start search from stay, LAA, RAA,
   compact clusters of several shapes and spacings and random starts, with restarting CMA-ES, a
   wide DE and a polish, which finds the compact clusters a few wavelengths apart whose negative
   cross terms raise the gain above N.
@@ -34,7 +34,7 @@ a policy's deterministic forward pass (:func:`uavcb.evaluate.decision_latency_ms
 alone and per task in a batch of all tasks), an optimiser's wall time per task (CMA-ES runs all
 tasks in one batch, so its time is shared; DE runs them one by one).
 
-For the first few tasks NSGA-II (:func:`uavcb.baselines.search.nsga2_front`) gives the Pareto
+For the first few tasks NSGA-II (:func:`uavcb.optimise.nsga2_front`) gives the Pareto
 front of rate against flight energy, with every method's (energy, rate) point beside it and the
 best rate the front reaches without spending more energy than the method (and the least energy
 it needs for the method's rate). Every method's decision is in NSGA-II's initial population, so
@@ -59,7 +59,14 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcb.baselines.search import (
+from uavcb.baselines.geometric import check_formations
+from uavcb.env.core import Task
+from uavcb.evaluate import MethodDecisions, baseline_decisions, run_decisions
+from uavcb.experiments.stats import summary_row
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
+from uavcb.experiments.tasks import study_task_set
+from uavcb.optimise import (
+    TINY_GLOBAL_SEARCH,
     BatchObjective,
     CMAESConfig,
     DEConfig,
@@ -69,17 +76,11 @@ from uavcb.baselines.search import (
     NSGA2Config,
     ParetoFront,
     SearchResult,
-    check_formations,
     cmaes_search,
     de_search,
     global_search,
     nsga2_front,
 )
-from uavcb.env.core import Task
-from uavcb.evaluate import MethodDecisions, baseline_decisions, run_decisions
-from uavcb.experiments.stats import summary_row
-from uavcb.experiments.study import Study, StudyContext, TrainedRuns
-from uavcb.experiments.tasks import study_task_set
 from uavcb.plotting import (
     Rows,
     colors_for,
@@ -113,7 +114,7 @@ Array = NDArray[np.float64]
 START = "stay"
 """Registry name of the start formation's baseline (nobody flies, uniform excitation)."""
 GLOBAL = "global"
-"""Label of the global reference (:func:`uavcb.baselines.search.global_search`), what the
+"""Label of the global reference (:func:`uavcb.optimise.global_search`), what the
 percentages are relative to."""
 _LOCAL_OPTIMISERS = ("CMA-ES", "DE")
 """The local search; per task the better of them is the local reference."""
@@ -187,18 +188,6 @@ class OptimalityGapConfig:
         return Scenario(num_uavs=self.num_uavs)
 
 
-TINY_GLOBAL_SEARCH = GlobalSearchConfig(
-    budget=800,
-    cluster_spacings_wavelengths=(4.5,),
-    centre_fractions=(0.0,),
-    random_starts=1,
-    restarts=2,
-    population=8,
-    de_population=8,
-    gradient_steps=20,
-)
-"""The global search of the tiny presets (seconds, N = 3)."""
-
 OPTIMALITY_GAP_PRESETS: dict[str, OptimalityGapConfig] = {
     "tiny": OptimalityGapConfig(
         num_uavs=3,
@@ -259,7 +248,7 @@ class OptimalityGapResult:
     is at least as good in both objectives and better in one)."""
     references: list[Row]
     """Per task: the global and the local reference's reward, rate, energy and gain, the
-    global winner's ``start`` and ``stage`` (:class:`~uavcb.baselines.search.GlobalSearchResult`)
+    global winner's ``start`` and ``stage`` (:class:`~uavcb.optimise.GlobalSearchResult`)
     and its advantage over the local reference and over stay."""
     formations: list[Row]
     """The global reference's formation of every task: task, uav, x_m, y_m, z_m (relative to

@@ -3,7 +3,7 @@
 Every UAV hovers at its commanded position plus an i.i.d. Gaussian error of ``sigma`` per axis
 (:attr:`uavcb.scenario.Scenario.position_error_std_m`). On the optimality-gap study's seeded
 tasks, each method decides once per task and its *expected* reward and rate are scored in
-closed form (:class:`~uavcb.baselines.search.BatchObjective` with the scenario's error: the gain
+closed form (:class:`~uavcb.optimise.BatchObjective` with the scenario's error: the gain
 becomes :func:`uavcb.physics.position.expected_gain_position`, the reward moves by
 ``w_1 (E[G] - G) / N``, the rate is the rate at ``E[G]``), for both synchronisation cases:
 
@@ -14,7 +14,7 @@ becomes :func:`uavcb.physics.position.expected_gain_position`, the reward moves 
   radiated-power term moves, and the cross terms that make a compact cluster beat N fade.
 
 Methods: stay (the start formation), LAA, RAA, the trained runs given as ``runs.LABEL=RUN_DIR``,
-the error-free global reference (:func:`~uavcb.baselines.search.global_search` at sigma = 0,
+the error-free global reference (:func:`~uavcb.optimise.global_search` at sigma = 0,
 then exposed to the error) and the *robust* global reference (the global search re-run for the
 expected reward at each sigma and loop, the error-free reference among its starts). Over tasks
 the mean with a 95 % percentile-bootstrap interval. "Structure stops paying" at the smallest
@@ -34,16 +34,17 @@ from pathlib import Path
 
 import numpy as np
 
-from uavcb.baselines.search import (
+from uavcb.env.core import Task
+from uavcb.experiments.stats import summary_row
+from uavcb.experiments.study import Study, StudyContext, TrainedRuns
+from uavcb.experiments.tasks import study_task_set
+from uavcb.optimise import (
+    TINY_GLOBAL_SEARCH,
     BatchObjective,
     GlobalSearchConfig,
     global_search,
     start_actions,
 )
-from uavcb.env.core import Task
-from uavcb.experiments.stats import summary_row
-from uavcb.experiments.study import Study, StudyContext, TrainedRuns
-from uavcb.experiments.tasks import study_task_set
 from uavcb.physics.position import SYNC_LOOPS
 from uavcb.plotting import (
     Rows,
@@ -58,7 +59,6 @@ from uavcb.plotting import (
 from uavcb.registry import label_of
 from uavcb.runs import load_policy
 from uavcb.scenario import Scenario
-from uavcb.studies.optimality_gap import TINY_GLOBAL_SEARCH
 from uavcb.tables import Column, Row, format_table
 from uavcb.validation import InputError, check_int, check_positive
 

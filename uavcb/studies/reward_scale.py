@@ -9,7 +9,7 @@ factor at a time around the default (``energy_scales``, then ``to_bs_scales`` an
 study's seeded tasks (:func:`uavcb.studies.optimality_gap.evaluation_tasks`), scores under that
 setting's reward:
 
-* the global reference (:func:`uavcb.baselines.search.global_search`, the learners' decisions
+* the global reference (:func:`uavcb.optimise.global_search`, the learners' decisions
   among its starts, so it is at least as good as each);
 * stay (the start formation) and LAA;
 * the learners (``learners``) trained with that reward (one sweep, ``reproduce-<budget>``:
@@ -39,13 +39,6 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcb.baselines.search import (
-    BatchObjective,
-    Evaluation,
-    GlobalSearchConfig,
-    global_search,
-    start_actions,
-)
 from uavcb.env.core import EnvConfig, Task
 from uavcb.env.features import RewardConfig
 from uavcb.evaluate import baseline_decisions, run_decisions
@@ -53,6 +46,14 @@ from uavcb.experiments.grid import Grid, GridConfig, Variant
 from uavcb.experiments.stats import summary_row
 from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.experiments.tasks import study_task_set
+from uavcb.optimise import (
+    TINY_GLOBAL_SEARCH,
+    BatchObjective,
+    Evaluation,
+    GlobalSearchConfig,
+    global_search,
+    start_actions,
+)
 from uavcb.plotting import (
     Rows,
     colors_for,
@@ -64,7 +65,6 @@ from uavcb.plotting import (
 )
 from uavcb.registry import label_of
 from uavcb.scenario import Scenario
-from uavcb.studies.optimality_gap import TINY_GLOBAL_SEARCH
 from uavcb.tables import Column, Row, format_table
 from uavcb.validation import check_int, check_positive
 

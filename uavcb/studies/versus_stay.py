@@ -14,7 +14,7 @@ on, :meth:`~uavcb.runs.DeterministicPolicy.make_env`) on two task sets:
 * the optimality-gap study's tasks (:func:`uavcb.experiments.tasks.study_task_set`),
   where the expected reward under a per-axis Gaussian hover error ``position_error_std_m``
   (closed- or open-loop synchronisation, :mod:`uavcb.physics.position`) is compared with the
-  *robust global reference*: :func:`~uavcb.baselines.search.global_search` maximising that
+  *robust global reference*: :func:`~uavcb.optimise.global_search` maximising that
   expected reward, started also from every method's decision so that it is at least as good as
   each.
 
@@ -41,7 +41,6 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from uavcb.baselines.search import BatchObjective, GlobalSearchConfig, global_search
 from uavcb.env.core import Task
 from uavcb.evaluate import decision_latency_ms, deploy
 from uavcb.experiments.grid import Grid, GridConfig, Variant
@@ -49,12 +48,12 @@ from uavcb.experiments.learning import CurveFigure, LearningResult, learning_res
 from uavcb.experiments.stats import interval_estimate
 from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.experiments.tasks import run_task_set, study_task_set
+from uavcb.optimise import TINY_GLOBAL_SEARCH, BatchObjective, GlobalSearchConfig, global_search
 from uavcb.physics.position import SYNC_LOOPS
 from uavcb.plotting import FORMATION_GREYS, palette_for, plot_interval_estimates, save_table_csv
 from uavcb.registry import label_of
 from uavcb.runs import DeterministicPolicy, baseline_like, load_policy
 from uavcb.scenario import Scenario
-from uavcb.studies.optimality_gap import TINY_GLOBAL_SEARCH
 from uavcb.tables import Column, Row, format_table
 from uavcb.validation import check_choice, check_int, check_non_negative
 
