@@ -7,8 +7,8 @@ Budget: 200 iterations x 200 tasks = 40,000 one-slot episodes (``uavcb reproduce
 budget fixes: 200 tasks collected per iteration, PPO minibatches of those 200 (45 passes, the
 default), MADDPG 50 optimiser steps of 128 per iteration (the default 1000 would take hours on
 one core). The trained policy is then scored by
-:func:`uavcb.integrations.benchmarl.evaluate_torchrl_policy`: deterministic actions on the 256 tasks of
-seed 12345, as ``uavcb train`` scores its learners (``eval/reward``).
+:func:`uavcb.integrations.benchmarl.evaluate_torchrl_policy`: deterministic actions on the 256
+tasks of seed 12345, as ``uavcb train`` scores its learners (``eval/reward``).
 
     python benchmarks/benchmarl_quick.py --algo mappo [--frames 40000] [--seed 0] [--out DIR]
 """

@@ -15,15 +15,15 @@ direction it never saw:
   drawn once) and the same place in its sector, azimuth = low + (k + 1/2) / K (high - low)
   (evenly spread, strictly inside), at every distance and in both groups: a paired design.
   LAA and RAA (:func:`uavcb.evaluate.formation_policy`) fly the same tasks.
-* Statistics: per method, group and distance the mean over seeds and tasks of the rate
-  [bit/s], the swarm's flight energy [J], the reward per agent, the gain and the d_min
-  violations (UAV pairs), with a 95 % percentile-bootstrap interval resampling seeds and tasks
+* Statistics: per method, group and distance the mean over seeds and tasks of the rate [bit/s],
+  the swarm's flight energy [J], the reward per agent, the gain and the d_min violations (UAV
+  pairs), with a 95 % percentile-bootstrap interval resampling seeds and tasks
   (:func:`uavcb.experiments.stats.interval_estimate` of the ``[seeds, tasks]`` scores); and
-  ``rate_vs_laa``, the rate over LAA's rate on the same task: the rate falls with distance
-  (paper Eq. 2-3), the ratio does not, so it is the comparable quantity across distances; ``energy_vs_laa`` likewise pairs
-  each task's energy with LAA's from the same start (the start formation dominates the spread
-  of the energy). The summary averages each task over the distances below, inside and above
-  the training range.
+  ``rate_vs_laa``, the rate over LAA's rate on the same task: the rate falls with distance (paper
+  Eq. 2-3), the ratio does not, so it is the comparable quantity across distances;
+  ``energy_vs_laa`` likewise pairs each task's energy with LAA's from the same start (the start
+  formation dominates the spread of the energy). The summary averages each task over the distances
+  below, inside and above the training range.
 
 Out-of-range BSs in the env and the observation (checked by tests/test_generalisation.py):
 
