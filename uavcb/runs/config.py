@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import dataclasses
 import typing
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import torch
 import yaml
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, ListConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 from uavcb.algos.base import EnvSpec, Learner
@@ -267,11 +267,22 @@ def build_config(
         raise ConfigError(
             f"{algo} is a fixed policy with nothing to train; use `uavcb evaluate {algo}`"
         )
+    return _with_budget_and_overrides(lambda: _schema(spec), preset, overrides)
+
+
+def _with_budget_and_overrides(
+    base: Callable[[], DictConfig | ListConfig], preset: str | None, overrides: Sequence[str]
+) -> TrainConfig:
+    """The config node ``base()`` with the run budget ``preset`` and ``overrides`` merged on top.
+
+    Raises:
+        ConfigError: an unknown preset or key, or a bad value (one line).
+    """
     if preset is not None and preset not in RUN_BUDGETS:
         raise ConfigError(f"preset must be one of {sorted(RUN_BUDGETS)}, got {preset!r}")
     check_overrides(overrides)
     try:
-        node = _schema(spec)
+        node = base()
         if preset is not None:
             node = OmegaConf.merge(node, OmegaConf.create(RUN_BUDGETS[preset]))
         node = OmegaConf.merge(node, OmegaConf.from_dotlist(list(overrides)))
@@ -290,17 +301,11 @@ def resume_request(
         ConfigError: no or a corrupt ``config.yaml``, an unknown preset or key, a bad value.
     """
     saved = load_config(Path(run_dir) / "config.yaml")
-    if preset is not None and preset not in RUN_BUDGETS:
-        raise ConfigError(f"preset must be one of {sorted(RUN_BUDGETS)}, got {preset!r}")
-    check_overrides(overrides)
-    try:
-        node = OmegaConf.merge(_schema(get_algorithm(saved.algo)), structured(saved))
-        if preset is not None:
-            node = OmegaConf.merge(node, OmegaConf.create(RUN_BUDGETS[preset]))
-        node = OmegaConf.merge(node, OmegaConf.from_dotlist(list(overrides)))
-    except OmegaConfBaseException as error:
-        raise ConfigError(one_line(error)) from error
-    return _to_config(node)
+
+    def base() -> DictConfig | ListConfig:
+        return OmegaConf.merge(_schema(get_algorithm(saved.algo)), structured(saved))
+
+    return _with_budget_and_overrides(base, preset, overrides)
 
 
 def config_to_yaml(config: TrainConfig) -> str:
