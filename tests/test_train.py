@@ -454,3 +454,30 @@ def test_laa_reference_respects_d_min() -> None:
     for leg in evaluate_formation("laa"):
         assert leg["min_distance_m"] == pytest.approx(0.5, rel=1e-9)
         assert leg["violated_pairs"] == 0.0
+
+
+@pytest.mark.parametrize(
+    ("override", "section_key", "suggestion"),
+    [
+        (
+            "scenario.carrier_frequency_hz=915e6",
+            "position_sync",
+            "scenario.channel.carrier_frequency_hz",
+        ),
+        ("learner.critc_lr=0.1", "critic_epochs", "learner.critic_lr"),
+    ],
+)
+def test_an_unknown_key_names_its_section_and_the_closest_key(
+    override: str, section_key: str, suggestion: str
+) -> None:
+    with pytest.raises(ConfigError) as raised:
+        build_config("hatrpo-ucb", None, [override])
+    message = str(raised.value)
+    assert "\n" not in message and override.split("=")[0] in message
+    assert section_key in message.split("valid keys here: ")[1]  # the section's keys
+    assert message.endswith(f"did you mean {suggestion}?")
+
+
+def test_a_range_that_is_not_a_pair_names_its_key() -> None:
+    with pytest.raises(ConfigError, match=r"bs_distance_range_m must be a \(low, high\) pair"):
+        build_config("hatrpo-ucb", None, ["scenario.bs_distance_range_m=[3000]"])

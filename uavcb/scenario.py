@@ -193,6 +193,8 @@ class Scenario:
         )
         check_non_negative(self, "position_error_std_m")
         check_choice(self, "position_sync", SYNC_LOOPS)
+        for name in ("bs_distance_range_m", "bs_azimuth_range_rad"):
+            _require(len(getattr(self, name)) == 2, name, getattr(self, name), "a (low, high) pair")
         low, high = self.bs_distance_range_m
         _require(
             0 < low <= high,

@@ -10,6 +10,7 @@ preset of :data:`RUN_BUDGETS` and dotted overrides (OmegaConf), and :func:`load_
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import typing
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -19,7 +20,7 @@ from typing import Any
 import torch
 import yaml
 from omegaconf import DictConfig, ListConfig, OmegaConf, open_dict
-from omegaconf.errors import OmegaConfBaseException
+from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 
 from uavcb.algos.base import EnvSpec, Learner
 from uavcb.env.core import ACTION_DIM, EnvConfig, UVAAEnv
@@ -231,10 +232,35 @@ def _to_config(node: Any, where: str = "") -> TrainConfig:
 
 
 def one_line(error: OmegaConfBaseException) -> str:
-    """An OmegaConf error as one line that names the offending key."""
+    """An OmegaConf error as one line that names the offending key; for an unknown key, also
+    the valid keys of its section and the closest key anywhere in the config."""
     message = str(error).splitlines()[0] if str(error) else type(error).__name__
-    key = getattr(error, "full_key", None)
-    return f"{key}: {message}" if key and key not in message else message
+    key = str(getattr(error, "full_key", None) or "")
+    line = f"{key}: {message}" if key and key not in message else message
+    section = getattr(error, "parent_node", None)
+    if isinstance(error, ConfigKeyError) and isinstance(section, DictConfig) and key:
+        line += f"; valid keys here: {', '.join(str(name) for name in section.keys())}"
+        root = section._get_root()
+        candidates = _dotted_keys(root) if isinstance(root, DictConfig) else []
+        close = difflib.get_close_matches(key, candidates, n=1, cutoff=0.5)
+        leaf = key.rsplit(".", 1)[-1]
+        same_leaf = [name for name in candidates if name.rsplit(".", 1)[-1] == leaf]
+        if same_leaf or close:
+            line += f"; did you mean {(same_leaf or close)[0]}?"
+    return line
+
+
+def _dotted_keys(node: DictConfig, prefix: str = "") -> list[str]:
+    """Every leaf key of ``node`` as a dotted path."""
+    keys: list[str] = []
+    for name in node.keys():
+        value = node._get_node(name)
+        path = prefix + str(name)
+        if isinstance(value, DictConfig):
+            keys.extend(_dotted_keys(value, path + "."))
+        else:
+            keys.append(path)
+    return keys
 
 
 def check_overrides(overrides: Sequence[str]) -> None:
