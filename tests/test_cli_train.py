@@ -312,3 +312,50 @@ def test_version_and_help_import_neither_torch_nor_matplotlib(flag: str) -> None
     else:
         for command in ("train", "evaluate", "list", "reproduce"):
             assert command in done.stdout, command
+
+
+def _printed(argv: list[str]) -> str:
+    stdout = io.StringIO()
+    with contextlib.redirect_stdout(stdout):
+        assert main(argv) == 0
+    return stdout.getvalue()
+
+
+def test_show_config_lists_every_key_with_its_value_and_doc(tmp_path: Path) -> None:
+    """Every key an override can set is printed with its resolved value and its one-line doc
+    (and nothing is trained)."""
+    from dataclasses import fields, is_dataclass
+
+    from uavcb.runs import build_config
+
+    argv = ["--preset", "quick", "scenario.channel.carrier_frequency_hz=915e6"]
+    printed = _printed(
+        ["train", "--algo", "hatrpo-ucb", "--show-config", *argv, f"runs_dir={tmp_path}"]
+    )
+    lines = {
+        key: value.split("  # ", 1)
+        for key, value in (line.split(" = ", 1) for line in printed.splitlines())
+    }
+    assert lines["scenario.channel.carrier_frequency_hz"][0].strip() == "915000000.0"
+    assert "[Hz]" in lines["scenario.channel.carrier_frequency_hz"][1]
+    assert lines["epochs"][0].strip() == "200"  # the quick budget
+    assert all(len(value) == 2 and value[1] for value in lines.values())  # every key has a doc
+
+    def leaves(config: object, prefix: str = "") -> list[str]:
+        names = []
+        for item in fields(config):  # type: ignore[arg-type]
+            value = getattr(config, item.name)
+            path = f"{prefix}{item.name}"
+            names += leaves(value, path + ".") if is_dataclass(value) else [path]
+        return names
+
+    assert list(lines) == leaves(build_config("hatrpo-ucb", "quick", []))
+    assert not any(tmp_path.iterdir())
+
+
+def test_show_config_of_a_study_is_its_resolved_preset() -> None:
+    printed = _printed(
+        ["reproduce", "versus-stay", "--preset", "tiny", "gap_tasks=5", "--show-config"]
+    )
+    assert printed.splitlines()[0] == "# versus-stay"
+    assert "\ngap_tasks = 5 " in printed and "\nrobust_search.budget = 800 " in printed

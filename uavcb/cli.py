@@ -89,6 +89,11 @@ def _train(args: argparse.Namespace) -> None:
     from uavcb.runs.store import check_resumable
 
     config = build_config(args.algo, args.preset, args.overrides)
+    if args.show_config:
+        from uavcb.fields import format_fields
+
+        print(format_fields(config))
+        return
     if args.resume:  # the saved run with only the changes asked for
         check_resumable(config.run_dir)
         config = resume_request(config.run_dir, args.preset, args.overrides)
@@ -172,6 +177,11 @@ def _reproduce(args: argparse.Namespace) -> None:
         progress=not args.no_progress,
     )
     chosen = select(STUDIES, args.study, args.preset, args.overrides, args.seeds)
+    if args.show_config:
+        from uavcb.fields import format_fields
+
+        print("\n\n".join(f"# {study.name}\n{format_fields(config)}" for study, config in chosen))
+        return
     outputs = reproduce(chosen, context, args.out / args.preset)
     for output in outputs:
         print(output.table)
@@ -191,6 +201,11 @@ def _add_reproduce(commands: argparse._SubParsersAction) -> None:
     reproduce.add_argument("study", nargs="?", metavar="STUDY|all", help="a study, or all")
     reproduce.add_argument("overrides", nargs="*", metavar="key=value")
     reproduce.add_argument("--list", action="store_true", help="list the studies and presets")
+    reproduce.add_argument(
+        "--show-config",
+        action="store_true",
+        help="print every key of the study's resolved config with its value and doc, then exit",
+    )
     reproduce.add_argument(
         "--preset",
         choices=STUDY_PRESETS,
@@ -265,6 +280,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--preset", choices=tuple(RUN_BUDGETS), default=None, help="budget (default: the paper's)"
     )
     train.add_argument("--resume", action="store_true", help="continue an existing run")
+    train.add_argument(
+        "--show-config",
+        action="store_true",
+        help="print every key of the resolved config with its value and doc, then exit",
+    )
     train.add_argument("--force", action="store_true", help="overwrite an existing run")
     train.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     train.add_argument(
