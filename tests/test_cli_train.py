@@ -359,3 +359,27 @@ def test_show_config_of_a_study_is_its_resolved_preset() -> None:
     )
     assert printed.splitlines()[0] == "# versus-stay"
     assert "\ngap_tasks = 5 " in printed and "\nrobust_search.budget = 800 " in printed
+
+
+def test_evaluate_scores_named_baselines_in_the_runs_scenario(
+    trained: tuple[Path, Outcome],
+) -> None:
+    """``uavcb evaluate RUN stay laa``: the baselines on the run's tasks (its N), one row each
+    (not a second "stay" and "LAA" row from the paper scenario)."""
+    runs_dir, _ = trained
+    outcome = _run(["evaluate", str(runs_dir / "x"), "stay", "laa"])
+    assert outcome.code == 0, outcome.err
+    task_set = outcome.out.split("Fixed task set")[1].splitlines()[3:]
+    rows = {
+        line.split()[0]: line.split()
+        for line in task_set
+        if line.split()[:1] in (["stay"], ["LAA"])
+    }
+    counts = [line.split()[0] for line in task_set].count
+    assert counts("stay") == 1 and counts("LAA") == 1
+    num_uavs = int(
+        next(item for item in TINY if item.startswith("scenario.num_uavs=")).split("=")[1]
+    )
+    assert float(rows["stay"][5]) == pytest.approx(num_uavs, rel=0.05)  # gain of N far-apart UAVs
+    assert float(rows["stay"][4]) == 0.0  # stay flies nowhere
+    assert float(rows["stay"][2]) == 0.0  # "vs stay" of stay itself

@@ -107,9 +107,9 @@ def _train(args: argparse.Namespace) -> None:
 
 def _evaluate(args: argparse.Namespace) -> None:
     """``uavcb evaluate SOURCE [SOURCE ...]``: side by side."""
-    from uavcb.evaluate import evaluate_run, format_evaluation
+    from uavcb.evaluate import evaluate_sources, format_evaluation
 
-    print(format_evaluation(*(evaluate_run(source, args.mission) for source in args.sources)))
+    print(format_evaluation(*evaluate_sources(args.sources, args.mission)))
 
 
 def _list(args: argparse.Namespace) -> None:

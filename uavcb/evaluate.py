@@ -34,6 +34,7 @@ import dataclasses
 import json
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,7 +50,7 @@ from uavcb.env.safety import SAFETY_INFO
 from uavcb.physics import direction_to, elevation_angle_deg
 from uavcb.registry import label_of
 from uavcb.runs.loop import outcome_metrics
-from uavcb.runs.policy import DeterministicPolicy, baseline_like, load_policy
+from uavcb.runs.policy import FIXED_POLICIES, DeterministicPolicy, baseline_like, load_policy
 from uavcb.scenario import Scenario
 from uavcb.tables import Column, format_table
 from uavcb.validation import InputError
@@ -69,6 +70,7 @@ __all__ = [
     "evaluate_formation",
     "evaluate_policy",
     "evaluate_run",
+    "evaluate_sources",
     "format_evaluation",
     "link_geometry",
     "policy_label",
@@ -186,6 +188,12 @@ def evaluate_policy(
     }
 
 
+def _mission(name: str) -> Mission:
+    if name not in MISSIONS:
+        raise InputError(f"mission must be one of {sorted(MISSIONS)}, got {name!r}")
+    return MISSIONS[name]
+
+
 def evaluate_run(
     source: Path | str, mission_name: str = PAPER_MISSION.name, write: bool = True
 ) -> dict[str, Any]:
@@ -193,13 +201,31 @@ def evaluate_run(
 
     A run directory gets ``evaluation.json`` unless ``write`` is False.
     """
-    if mission_name not in MISSIONS:
-        raise InputError(f"mission must be one of {sorted(MISSIONS)}, got {mission_name!r}")
-    policy = load_policy(source)
-    report = evaluate_policy(policy, MISSIONS[mission_name])
+    report = evaluate_policy(load_policy(source), _mission(mission_name))
     if write and Path(source).is_dir():
         (Path(source) / "evaluation.json").write_text(json.dumps(report, indent=2) + "\n")
     return report
+
+
+def evaluate_sources(
+    sources: Sequence[Path | str], mission_name: str = PAPER_MISSION.name
+) -> list[dict[str, Any]]:
+    """Evaluate several runs and fixed baselines side by side (``uavcb evaluate``): a named
+    baseline is scored in the scenario and on the task set of the first run among ``sources``
+    (:func:`~uavcb.runs.baseline_like`), so that every row is on the same tasks; with no run,
+    in the paper scenario. Run directories get ``evaluation.json``.
+
+    Raises:
+        InputError: an unknown mission, or a source that is neither a run nor a baseline.
+    """
+    runs = [source for source in sources if str(source) not in FIXED_POLICIES]
+    first = load_policy(runs[0]).config if runs else None
+    return [
+        evaluate_policy(baseline_like(str(source), first), _mission(mission_name))
+        if str(source) in FIXED_POLICIES and first is not None
+        else evaluate_run(source, mission_name)
+        for source in sources
+    ]
 
 
 _LEG_COLUMNS = (
@@ -233,9 +259,11 @@ def format_evaluation(*reports: dict[str, Any]) -> str:
     to stay's on the same tasks, rate, energy per task, violations before and after the safety
     layer, decision latency per task in a batch)."""
     first = reports[0]
+    shown = {r["label"] for r in reports}
+    references = [name for name in first["references"] if label_of(name) not in shown]
     legs = [{"method": r["label"], **leg} for r in reports for leg in r["legs"]]
-    for name, reference_legs in first["references"].items():
-        legs += [{"method": label_of(name), **leg} for leg in reference_legs]
+    for name in references:
+        legs += [{"method": label_of(name), **leg} for leg in first["references"][name]]
     stay = first["reference_task_sets"]["stay"]["eval/reward"]
     task_sets = [
         {
@@ -246,8 +274,8 @@ def format_evaluation(*reports: dict[str, Any]) -> str:
         for r in reports
     ]
     task_sets += [
-        {"method": label_of(name), **values, "latency_us": float("nan")}
-        for name, values in first["reference_task_sets"].items()
+        {"method": label_of(name), **first["reference_task_sets"][name], "latency_us": math.nan}
+        for name in references
     ]
     for row in task_sets:
         row["vs_stay"] = row["eval/reward"] - stay
