@@ -10,6 +10,7 @@ import warnings
 from pathlib import Path
 
 import pytest
+import torch
 import yaml
 
 pytest.importorskip("benchmarl")
@@ -174,3 +175,17 @@ def test_register_is_idempotent():
         register()
         register()
     assert task_config_registry[TASK_NAME] is UVAATask.UVAA
+
+
+def test_a_parameter_free_policy_is_scored() -> None:
+    """A constant policy (no parameters: no device to read from them) is scored on the CPU."""
+    from tensordict.nn import TensorDictModule
+
+    def centre(observation: torch.Tensor) -> torch.Tensor:
+        return torch.full((*observation.shape[:-1], 4), 0.5)
+
+    constant = TensorDictModule(
+        centre, in_keys=[("uav", "observation")], out_keys=[("uav", "action")]
+    )
+    scores = evaluate_torchrl_policy(constant, num_tasks=8, scenario=Scenario(**SMALL))
+    assert math.isfinite(scores["eval/reward"]) and scores["eval/rate_bps"] > 0

@@ -217,7 +217,7 @@ def evaluate_torchrl_policy(
         ``eval/reward`` (mean over tasks and agents, paper Eq. 14), ``eval/rate_bps``,
         ``eval/energy_j`` (total per task) and ``eval/violations`` (pairs per task).
     """
-    device = next(iter(policy.parameters())).device
+    device = next((parameter.device for parameter in policy.parameters()), torch.device("cpu"))
     env = UVAAEnv(scenario, num_envs=num_tasks, device=device, seed=seed, config=config)
     observation = env.reset(task=env.sample_tasks())
     tensordict = TensorDict(
