@@ -51,6 +51,38 @@ def test_bad_config_and_discrete_actions_are_refused():
         UVAATask.UVAA.get_task(config=SMALL).get_env_fun(4, False, 0, "cpu")
 
 
+@pytest.mark.parametrize(
+    ("config", "named"),
+    [
+        ({"action_mode": "teleport"}, "action_mode"),
+        ({"actionmode": "displacement"}, "actionmode"),
+        ({"scenario_overrides": ["channel.carrier_frequency=915e6"]}, "carrier_frequency"),
+        ({"env_overrides": ["reward.energy_scale=-1"]}, "energy_scale"),
+    ],
+)
+def test_a_bad_task_config_is_refused_when_the_task_is_made(config: dict, named: str) -> None:
+    with pytest.raises(ValueError, match=named):
+        UVAATask.UVAA.get_task(config=config)
+
+
+def test_the_task_takes_the_env_config_and_the_scenario() -> None:
+    config = {
+        **SMALL,
+        "action_mode": "displacement",
+        "observation_frame": "reference",
+        "scenario_overrides": ["channel.carrier_frequency_hz=915e6"],
+        "env_overrides": ["reward.energy_scale=4.0"],
+    }
+    task = UVAATask.UVAA.get_task(config=config)
+    made = task._task_config()
+    assert made.scenario().channel.carrier_frequency_hz == 915e6
+    assert made.env_config().action_mode == "displacement"
+    assert made.env_config().observation_frame == "reference"
+    assert made.env_config().reward.energy_scale == 4.0
+    env = task.get_env_fun(ENVS, True, 0, "cpu")()
+    assert env.batch_size == (ENVS,)
+
+
 def test_task_specs():
     task = UVAATask.UVAA.get_task(config=SMALL)
     env = task.get_env_fun(ENVS, True, 0, "cpu")()

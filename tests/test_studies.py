@@ -19,7 +19,8 @@ import pytest
 
 from uavcb.cli import main
 from uavcb.experiments.runner import reproduce
-from uavcb.experiments.study import PRESET_NAMES, Study, StudyContext, override
+from uavcb.experiments.study import PRESET_NAMES, Study, StudyContext
+from uavcb.runs.config import override
 from uavcb.studies import STUDIES
 from uavcb.validation import InputError
 

@@ -26,23 +26,20 @@ are written.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, is_dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Generic, TypeVar
-
-from omegaconf import OmegaConf
-from omegaconf.errors import OmegaConfBaseException
 
 from uavcb.experiments.grid import Grid
 from uavcb.experiments.sweep import Execution, SweepReport
 from uavcb.presets import STUDY_PRESETS
 from uavcb.runs import TrainConfig, load_config
-from uavcb.runs.config import one_line, structured, to_dataclass
+from uavcb.runs.config import override
 from uavcb.scenario import Scenario
 from uavcb.tables import Row
 from uavcb.validation import InputError
 
-__all__ = ["PRESET_NAMES", "Study", "StudyContext", "TrainedRuns", "override"]
+__all__ = ["PRESET_NAMES", "Study", "StudyContext", "TrainedRuns"]
 
 PRESET_NAMES = STUDY_PRESETS
 """The presets every study has, smallest first."""
@@ -163,28 +160,3 @@ class Study(Generic[ConfigT, ResultT]):
     def table(self, result: ResultT) -> str:
         """The printed summary."""
         raise NotImplementedError
-
-
-def override(config: ConfigT, overrides: Sequence[str]) -> ConfigT:
-    """``config`` (a frozen dataclass) with dotted ``key=value`` overrides applied and validated
-    by the dataclass's own ``__post_init__``.
-
-    Raises:
-        InputError: an override that is not ``key=value``, an unknown key, a value of the wrong
-            type or one the config rejects (one line naming the key).
-    """
-    if not overrides:
-        return config
-    if not is_dataclass(config):
-        raise TypeError(f"overrides need a dataclass config, got {type(config).__name__}")
-    for item in overrides:
-        if "=" not in item:
-            raise InputError(f"override must look like key=value, got {item!r}")
-    try:
-        node = OmegaConf.merge(structured(config), OmegaConf.from_dotlist(list(overrides)))
-        result = to_dataclass(node)
-    except OmegaConfBaseException as error:
-        raise InputError(one_line(error)) from error
-    except ValueError as error:  # the config's own validation
-        raise InputError(str(error)) from error
-    return result

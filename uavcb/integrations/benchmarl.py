@@ -38,8 +38,9 @@ import dataclasses
 import sys
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import torch
 import yaml
@@ -52,6 +53,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from uavcb.env.core import EnvConfig, UVAAEnv
 from uavcb.env.torchrl import GROUP, make_torchrl_env
+from uavcb.runs.config import override
 from uavcb.scenario import Scenario
 
 __all__ = [
@@ -73,7 +75,8 @@ CONF_DIR = Path(__file__).resolve().parent / "conf"
 
 @dataclass(kw_only=True)
 class UVAATaskConfig:
-    """What BenchMARL's task builds: the paper's scenario with N UAVs and the env's features.
+    """What BenchMARL's task builds: the scenario with N UAVs and the env's config, both
+    validated when the config is made (a bad value raises ``ValueError`` naming its key).
 
     Not frozen: hydra merges the yaml into this schema, which OmegaConf 2.3 refuses for frozen
     dataclasses."""
@@ -82,28 +85,55 @@ class UVAATaskConfig:
     """Number N of UAVs (agents)."""
     observation: str = "enhanced"
     """Local observation: 'enhanced' (paper Eq. 10) or 'plain' (Cartesian, ablation)."""
+    observation_frame: str = "bs"
+    """Frame of the enhanced observation's angles: 'bs' (the paper's) or 'reference'."""
+    action_mode: str = "absolute"
+    """What an action means: 'absolute' (the paper's target, Eq. 11) or 'displacement'."""
     global_state: str = "agent_specific"
     """Kind of ``("uav", "global_state")``: 'agent_specific', 'ep' or 'fp'."""
     terminal_observation: bool = False
     """Compute the observation after the (terminal) step instead of zeros."""
+    scenario_overrides: list[str] = field(default_factory=list)
+    """``key=value`` overrides of the scenario (``uavcb train --show-config`` lists its keys
+    under ``scenario.``), e.g. ``channel.carrier_frequency_hz=915e6``."""
+    env_overrides: list[str] = field(default_factory=list)
+    """``key=value`` overrides of the env config (keys under ``env.``), e.g.
+    ``reward.energy_scale=4.0``."""
 
     def __post_init__(self) -> None:
         self.scenario()
         self.env_config()
 
     def scenario(self) -> Scenario:
-        """The paper's scenario with ``num_uavs`` UAVs."""
-        return Scenario(num_uavs=self.num_uavs)
+        """The paper's scenario with ``num_uavs`` UAVs and the scenario overrides."""
+        return override(Scenario(num_uavs=self.num_uavs), self.scenario_overrides)
 
     def env_config(self) -> EnvConfig:
-        """Observation and global state of the env (the paper's reward)."""
-        return EnvConfig(observation=self.observation, global_state=self.global_state)
+        """The env's observation, action mode and global state, with the env overrides."""
+        config = EnvConfig(
+            observation=self.observation,
+            observation_frame=self.observation_frame,
+            action_mode=self.action_mode,
+            global_state=self.global_state,
+        )
+        return override(config, self.env_overrides)
 
 
 class UVAAClass(TaskClass):
-    """BenchMARL's view of the UVAA game (:class:`UVAATask` builds it with a config dict)."""
+    """BenchMARL's view of the UVAA game (:class:`UVAATask` builds it with a config dict, which
+    is validated here: an unknown key or a bad value raises ``ValueError`` naming it)."""
+
+    def __init__(self, name: str, config: dict[str, Any] | None) -> None:
+        super().__init__(name, config)
+        self._task_config()
 
     def _task_config(self) -> UVAATaskConfig:
+        known = {item.name for item in dataclasses.fields(UVAATaskConfig)}
+        unknown = sorted(set(self.config) - known)
+        if unknown:
+            raise ValueError(
+                f"unknown UVAA task key(s) {', '.join(unknown)}; valid: {', '.join(sorted(known))}"
+            )
         return UVAATaskConfig(**self.config)
 
     def get_env_fun(

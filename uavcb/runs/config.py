@@ -40,6 +40,7 @@ __all__ = [
     "load_config",
     "make_env",
     "one_line",
+    "override",
     "resume_request",
     "structured",
     "to_dataclass",
@@ -398,3 +399,31 @@ def build_learner(config: TrainConfig, env: UVAAEnv) -> Learner:
     return get_algorithm(config.algo).build(
         spec, config.learner, seed=config.seed, device=env.device, dtype=env.dtype
     )
+
+
+DataclassT = typing.TypeVar("DataclassT")
+
+
+def override(config: DataclassT, overrides: Sequence[str]) -> DataclassT:
+    """``config`` (a frozen dataclass) with dotted ``key=value`` overrides applied and validated
+    by the dataclass's own ``__post_init__``.
+
+    Raises:
+        InputError: an override that is not ``key=value``, an unknown key, a value of the wrong
+            type or one the config rejects (one line naming the key).
+    """
+    if not overrides:
+        return config
+    if not dataclasses.is_dataclass(config):
+        raise TypeError(f"overrides need a dataclass config, got {type(config).__name__}")
+    for item in overrides:
+        if "=" not in item:
+            raise InputError(f"override must look like key=value, got {item!r}")
+    try:
+        node = OmegaConf.merge(structured(config), OmegaConf.from_dotlist(list(overrides)))
+        result = to_dataclass(node)
+    except OmegaConfBaseException as error:
+        raise InputError(one_line(error)) from error
+    except ValueError as error:  # the config's own validation
+        raise InputError(str(error)) from error
+    return result
