@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run figures test test-slow bench lint clean
+.PHONY: run figures test test-slow bench lint docs clean
 
 # pyproject.toml states ranges; constraints.txt pins the exact versions installed here and in CI.
 # The integration tests need TorchRL, BenchMARL and hydra. BenchMARL goes in with --no-deps and
@@ -16,7 +16,7 @@ PIP_CHECK_ALLOWED := ^No broken requirements found|^benchmarl [0-9.]+ requires (
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -c constraints.txt -e '.[dev,ray,slurm,torchrl]' $(BENCHMARL_DEPS)
+	$(BIN)/pip install --quiet -c constraints.txt -e '.[dev,docs,ray,slurm,torchrl]' $(BENCHMARL_DEPS)
 	$(BIN)/pip install --quiet -c constraints.txt --no-deps benchmarl
 	$(BIN)/pip check | grep -v -E '$(PIP_CHECK_ALLOWED)'; test $$? -eq 1 \
 		|| { echo 'pip check: broken requirements (above)'; exit 1; }
@@ -45,9 +45,14 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_train.py
 
 lint: $(STAMP)
-	$(BIN)/ruff check uavcb tests benchmarks
-	$(BIN)/ruff format --check uavcb tests benchmarks
+	$(BIN)/ruff check uavcb tests benchmarks docs examples
+	$(BIN)/ruff format --check uavcb tests benchmarks docs examples
 	$(BIN)/mypy
 
+# The documentation site (docs/conf.py): every warning is an error; the gallery and the API
+# pages are generated during the build (docs/_generated/, git-ignored). Output: docs/_build/html.
+docs: $(STAMP)
+	$(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
+
 clean:
-	rm -rf $(VENV)
+	rm -rf $(VENV) docs/_build docs/_generated
