@@ -308,8 +308,8 @@ class OnPolicyLearner(CheckpointMixin):
     ``update``: the critic's values give the advantages ``A = r - V`` and the normalised targets
     (:func:`one_slot_advantages`), the subclass's actor step uses the advantages, then the critic
     regresses the targets (:func:`fit_critic`). A subclass builds its networks with
-    :meth:`_build`, says what its critic reads (:meth:`_critic_batch`) and steps its actor
-    (:meth:`_update_actor`).
+    ``_build``, says what its critic reads (``_critic_batch``) and steps its actor
+    (``_update_actor``).
     """
 
     config: OnPolicyConfig

@@ -6,7 +6,7 @@ Each agent ``i`` has a deterministic actor ``mu_i(o_i)`` in ``[0, 1]^A`` and a c
 ``Q_i(x, a_1, ..., a_N)``. With ``critic_input="observations"`` (Lowe et al., and the paper's
 "centralised Q critics taking all observations and actions") ``x = (o_1, ..., o_N)`` for every
 agent; with ``"state"`` agent ``i``'s critic reads its global state ``x_i = s_i`` instead. One
-gradient step on a minibatch of joint transitions from the buffer:
+gradient step on a minibatch of joint transitions from the buffer: ::
 
     critic (Lowe et al. Eq. 6):  L(phi_i) = E[(Q_i(x, a) - y_i)^2],
                                  y_i = c r_i + gamma (1 - d) Q'_i(x', mu'_1(o'_1), ..., mu'_N(o'_N))

@@ -169,8 +169,9 @@ def gauss_newton_fvp(
 
     At the old policy the Hessian of the mean KL is exactly ``J^T F J / B``, with ``J`` the
     Jacobian of the distribution parameters with respect to the network parameters and ``F`` the
-    distribution's Fisher information (closed form, :meth:`DistributionHead.fisher`). The product
-    needs one forward-mode and one reverse-mode product with ``J``
+    distribution's Fisher information (closed form,
+    :meth:`~uavcb.policies.heads.DistributionHead.fisher`). The product needs one forward-mode
+    and one reverse-mode product with ``J``
     (:class:`~uavcb.policies.actor.AgentLinearisation`) instead of a second derivative of the KL,
     which for the Beta head runs through digamma/trigamma graphs: the same matrix at a fraction
     of the cost.

@@ -136,7 +136,7 @@ class FormationPolicy(_FixedPolicy[FormationConfig]):
     Args:
         spec: sizes of the game; ``spec.scenario`` must be set.
         config: which formation.
-        seed, device, dtype: as :class:`_FixedPolicy`.
+        seed, device, dtype: as ``_FixedPolicy``.
     """
 
     def __init__(
@@ -162,7 +162,7 @@ class FormationPolicy(_FixedPolicy[FormationConfig]):
 
 class StayPolicy(_FixedPolicy[StayConfig]):
     """Every UAV keeps its current position, every weight ``config.weight``; nothing to learn
-    (constructor as :class:`_FixedPolicy`)."""
+    (constructor as ``_FixedPolicy``)."""
 
     @torch.no_grad()
     def act(self, obs: Tensor, state: Tensor, deterministic: bool = True) -> PolicyOutput:

@@ -384,7 +384,7 @@ class UVAAEnv:
 
     def actions_to_targets(self, actions: Tensor) -> tuple[Tensor, Tensor]:
         """Map ``[B, N, 4]`` actions in [0, 1] to target positions ``[B, N, 3]`` [m] and
-        weights ``[B, N]`` from the current tasks' start (:attr:`action_map`)."""
+        weights ``[B, N]`` from the current tasks' start (``action_map``)."""
         return self.action_map.targets(actions, self.task.start_positions)
 
     def targets_to_actions(self, targets: Tensor, weights: Tensor) -> Tensor:

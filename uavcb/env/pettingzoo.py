@@ -2,8 +2,8 @@
 
 A thin layer over :class:`~uavcb.env.core.UVAAEnv` with ``num_envs=1``: agents ``"uav_0"`` ..
 ``"uav_{N-1}"`` all act at once, observations are ``np.float32`` arrays, rewards Python floats.
-One episode is one time slot, so every agent terminates after the first :meth:`step` and
-``agents`` becomes empty, as PettingZoo asks.
+One episode is one time slot, so every agent terminates after the first
+:meth:`UVAAParallelEnv.step` and ``agents`` becomes empty, as PettingZoo asks.
 
 Infos have one fixed schema per agent (:mod:`uavcb.env.schema`): the same keys and shapes at
 ``reset()`` and ``step()``, scalars as Python floats and vectors as float64 arrays; the outcome
@@ -231,7 +231,8 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
 
     def state(self) -> np.ndarray:
         """EP global state of the current formation: every UAV's normalised (x, y, z, I) in
-        index order and the reference point (``float32 [4 N + 3]``, :class:`StateLayout`)."""
+        index order and the reference point (``float32 [4 N + 3]``,
+        :class:`~uavcb.env.features.StateLayout`)."""
         positions, weights, _ = self._current_formation()
         bs = self.core.task.bs_position
         geo = features.geometry(positions, bs, self.scenario, self.core.config.frame)

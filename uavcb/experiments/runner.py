@@ -42,7 +42,9 @@ ALL = "all"
 """The name that reproduces every study."""
 
 ConfigT = TypeVar("ConfigT")
+"""A study's config type (its frozen dataclass)."""
 ResultT = TypeVar("ResultT")
+"""What a study's :meth:`~uavcb.experiments.study.Study.compute` returns."""
 
 Chosen = tuple[Study[Any, Any], Any]
 """A study and its config."""

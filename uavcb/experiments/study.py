@@ -48,7 +48,9 @@ PRESET_NAMES = STUDY_PRESETS
 """The presets every study has, smallest first."""
 
 ConfigT = TypeVar("ConfigT")
+"""A study's config type (its frozen dataclass)."""
 ResultT = TypeVar("ResultT")
+"""What a study's :meth:`~uavcb.experiments.study.Study.compute` returns."""
 
 
 @dataclass(frozen=True, kw_only=True)

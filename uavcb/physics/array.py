@@ -8,7 +8,7 @@ Conventions (see ``docs/assumptions.md``):
 * elements are isotropic (``w(theta, phi) = 1``, paper Sec. 3.1).
 
 The array gain (paper Eq. 4, ``eq:array_gain``) is computed in closed form. With isotropic
-elements and phases ``Psi``, the radiated power integral is
+elements and phases ``Psi``, the radiated power integral is ::
 
     integral |AF|^2 dOmega = 4 pi sum_m sum_n I_m I_n cos(Psi_m - Psi_n) sinc(k d_mn),
 

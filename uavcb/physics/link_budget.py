@@ -74,8 +74,9 @@ def rate_vs_distance(
         total_power_w: total transmit power of the array P_t [W].
         single_power_w: transmit power of the single UAV [W].
         efficiency: antenna efficiency eta.
-        bandwidth, carrier_frequency, noise_psd_dbm_hz, path_loss_exponent, mu_los_db,
-            mu_nlos_db, C, D: the channel, as in :func:`uavcb.physics.channel.transmission_rate`.
+        bandwidth, carrier_frequency, noise_psd_dbm_hz, path_loss_exponent: the channel, as
+            in :func:`uavcb.physics.channel.transmission_rate`.
+        mu_los_db, mu_nlos_db, C, D: the LoS model, as there.
 
     Returns:
         :class:`RateDistance`, in the order of ``distances_m``.

@@ -23,7 +23,7 @@ how much of it survives depends on how the phases are synchronised (docs/assumpt
   feedback), so the peak stays ``(sum I)^2``; the radiated power moves with the true
   positions, ``S_mn = cos(k u_0 . D) sinc(k |D|)`` with ``D = d + Delta``. Averaging the plane
   waves over ``Delta`` gives, with ``w = 2 k^2 sigma^2 + j k u_0 . d``, ``d_perp`` the part of
-  ``d`` orthogonal to ``u_0`` and ``q = sqrt(w^2 - k^2 |d_perp|^2)``,
+  ``d`` orthogonal to ``u_0`` and ``q = sqrt(w^2 - k^2 |d_perp|^2)``, ::
 
       E[cos(k u_0 . D) sinc(k |D|)] = Re[exp(-w) sinh(q) / q],
 

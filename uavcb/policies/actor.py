@@ -58,7 +58,8 @@ class StackedActor(StackedModule):
         )
 
     def split_agent_params(self, flat: Tensor) -> tuple[list[Tensor], list[tuple[Tensor, Tensor]]]:
-        """Views of one agent's flat parameters (layout of :meth:`flat_agent_params`).
+        """Views of one agent's flat parameters (layout of
+        :meth:`~uavcb.policies.stacked.StackedModule.flat_agent_params`).
 
         Returns:
             The head's parameter rows and the MLP's ``(weight [in, out], bias [out])`` layers.
@@ -125,7 +126,8 @@ class AgentLinearisation:
     parameters ``p(theta) [batch, act_dim, 2]`` and products with their Jacobian
     ``J = dp / dtheta``: ``J v`` (forward mode) and ``J^T u`` (reverse mode). They are written out
     for the ReLU MLP (``h_k = relu(h_{k-1} W_k + b_k)``, so ``dh_k = m_k (h_{k-1} dW_k + db_k +
-    dh_{k-1} W_k)`` with ``m_k`` the ReLU mask) and the head (:meth:`DistributionHead.agent_jvp`),
+    dh_{k-1} W_k)`` with ``m_k`` the ReLU mask) and the head
+    (:meth:`~uavcb.policies.heads.DistributionHead.agent_jvp`),
     on that agent's weights alone: no autograd graph and ~10 small matmuls per product, about
     half the cost of double back-propagation. ``theta`` may require gradients: then ``params``
     carries its autograd graph (for the KL-Hessian Fisher-vector product).
@@ -133,7 +135,8 @@ class AgentLinearisation:
     Args:
         actor: the stacked actor (ReLU hidden layers).
         obs: ``[batch, obs_dim]`` the agent's observations.
-        theta: ``[n_agent_params]`` the agent's flat parameters (:meth:`flat_agent_params`).
+        theta: ``[n_agent_params]`` the agent's flat parameters
+            (:meth:`~uavcb.policies.stacked.StackedModule.flat_agent_params`).
     """
 
     def __init__(self, actor: StackedActor, obs: Tensor, theta: Tensor) -> None:

@@ -140,7 +140,8 @@ def train(
     Raises:
         RunBusy: another process is writing the run directory; nothing was touched.
         FileExistsError: the run directory exists and neither ``resume`` nor ``force``.
-        FileNotFoundError / ValueError: ``resume`` without a (valid) checkpoint.
+        FileNotFoundError: ``resume`` without a checkpoint.
+        ValueError: ``resume`` with a checkpoint that is not valid.
         ConfigError: ``resume`` with changes other than :data:`RESUMABLE_CHANGES`, or a CUDA
             device on a machine without one.
         ValueError: ``lock`` is the lock of another directory.

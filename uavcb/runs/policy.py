@@ -159,9 +159,9 @@ def load_policy(
             directory.
         scenario: the scenario of a fixed policy (default the paper's).
         env_config: the env config of a fixed policy (default its registry entry's).
-        dtype: ``"float32"`` or ``"float64"`` for a fixed policy (default float32).
-        A trained run always acts in its own saved scenario, env and dtype; giving any of the
-        three with a run directory is an error.
+        dtype: ``"float32"`` or ``"float64"`` for a fixed policy (default float32). A trained
+            run always acts in its own saved scenario, env and dtype; giving any of the three
+            with a run directory is an error.
 
     Raises:
         InputError: ``source`` is neither a fixed policy nor a run directory, or a run

@@ -14,7 +14,7 @@ direction it never saw:
   ``tasks_per_distance`` tasks. Task k has the same start formation and start weights (seeded,
   drawn once) and the same place in its sector, azimuth = low + (k + 1/2) / K (high - low)
   (evenly spread, strictly inside), at every distance and in both groups: a paired design.
-  LAA and RAA (:func:`uavcb.evaluate.formation_policy`) fly the same tasks.
+  LAA and RAA (:func:`uavcb.runs.load_policy`) fly the same tasks.
 * Statistics: per method, group and distance the mean over seeds and tasks of the rate [bit/s],
   the swarm's flight energy [J], the reward per agent, the gain and the d_min violations (UAV
   pairs), with a 95 % percentile-bootstrap interval resampling seeds and tasks
@@ -116,7 +116,7 @@ Outcomes = dict[str, dict[str, Array]]
 """method label -> metric -> ``[S, G, D, K]`` values (seeds, azimuth groups, distances, tasks)."""
 
 LEARNER_KEYS: tuple[str, ...] = ("mappo", "hatrpo-ucb")
-"""The trained methods (keys of :data:`uavcb.studies.convergence.LEARNERS`)."""
+"""The trained methods (names of :data:`uavcb.registry.ALGORITHMS`)."""
 
 RATIO_BASELINE = "LAA"
 """The method whose rate on the same task normalises ``rate_vs_laa``."""
@@ -639,7 +639,7 @@ def plot_versus_distance(
         shaded_label: legend label of the shaded range.
         legend_title: title of the legend (what the lines and bands are).
         title: figure title.
-        colors: method -> colour; others take :data:`PALETTE` in order.
+        colors: method -> colour; others take :data:`~uavcb.plotting.style.PALETTE` in order.
 
     Returns:
         ``(png_path, csv_path)``.

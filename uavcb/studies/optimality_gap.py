@@ -592,7 +592,7 @@ def plot_pareto_fronts(
             the point breaks d_min and is not comparable with the feasible front).
         png_path: where to save the PNG; the CSV goes beside it.
         title: figure title.
-        colors: method -> colour; others take :data:`PALETTE` in order.
+        colors: method -> colour; others take :data:`~uavcb.plotting.style.PALETTE` in order.
 
     Returns:
         ``(png_path, csv_path)``.

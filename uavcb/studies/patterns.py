@@ -3,7 +3,7 @@
 The patterns, their cuts and metrics (-3 dB widths, peak side lobes) and maps are those of
 :mod:`uavcb.physics.patterns`, drawn by :func:`uavcb.plotting.patterns.plot_beam_pattern`.
 :func:`~uavcb.evaluate.mission_formations` gives the formation a method flies on each leg of a
-mission: LAA or RAA (:func:`uavcb.evaluate.formation_policy`) or a trained run's deterministic
+mission: LAA or RAA (:func:`uavcb.runs.load_policy`) or a trained run's deterministic
 policy (:func:`uavcb.runs.load_learner`), flown through :func:`uavcb.env.run_mission`.
 """
 

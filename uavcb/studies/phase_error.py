@@ -1,7 +1,7 @@
 """Rate of the two-BS mission under imperfect synchronisation (paper Sec. 5.6, Fig. 10).
 
 Each UAV's carrier carries a residual phase error ``eps_i``, i.i.d. von Mises (Tikhonov) with
-concentration ``gamma`` (paper Eq. 24-25). For a formation steered to its BS the gain becomes
+concentration ``gamma`` (paper Eq. 24-25). For a formation steered to its BS the gain becomes ::
 
     G(eps) = eta |sum_i I_i exp(j (Psi_i + eps_i)) exp(j k u_0 . r_i)|^2 / (I^T S(Psi + eps) I),
 

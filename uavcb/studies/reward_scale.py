@@ -6,7 +6,7 @@ The paper does not state the scales of its reward terms (Eq. 13-14); uavcb's def
 (E_ref, the U2B distance scale D_box and the U2U scale kappa = N D_box). This study varies one
 factor at a time around the default (``energy_scales``, then ``to_bs_scales`` and
 ``cohesion_scales`` at the default energy scale) and, for each setting, on the optimality-gap
-study's seeded tasks (:func:`uavcb.studies.optimality_gap.evaluation_tasks`), scores under that
+study's seeded tasks (:func:`uavcb.experiments.tasks.study_task_set`), scores under that
 setting's reward:
 
 * the global reference (:func:`uavcb.optimise.global_search`, the learners' decisions
@@ -436,7 +436,7 @@ def plot_reward_scale(
     """One panel per quantity against the setting, one marker line per method.
 
     Args:
-        rows: columns ``setting``, ``method`` and those of :data:`_PANELS` (``reward_mean``,
+        rows: columns ``setting``, ``method`` and those of ``_PANELS`` (``reward_mean``,
             ``energy_j`` [J], ``rate_bps`` [bit/s], ``approach`` [-]).
         png_path: where to save the PNG; the CSV goes beside it.
         title: figure title.

@@ -183,7 +183,7 @@ class Quantity:
     """Stem of the figure that draws it: ``metrics_vs_n``, ``timers_vs_n``, ``memory_vs_n`` or
     ``latency_vs_n``."""
     cost: str = ""
-    """Term of the paper's complexity analysis that predicts it (:func:`_cost_models`):
+    """Term of the paper's complexity analysis that predicts it (``_cost_models``):
     ``inference``, ``actor``, ``critic``, ``update``, ``epoch``; empty = no prediction."""
 
 
@@ -252,7 +252,7 @@ def measure_run(run_dir: Path, scaling: ScalingConfig) -> Row:
 
     Final metrics come from ``summary.json`` (the last evaluation), timers from
     ``metrics.csv``, memory from ``summary.json``; the decision latency is timed here on a
-    batch of ``eval_tasks`` tasks (:func:`_latency`).
+    batch of ``eval_tasks`` tasks (``_latency``).
     """
     policy = load_policy(run_dir)
     config, learner = policy.config, policy.learner
@@ -339,7 +339,7 @@ def _model_slope(grid: Sequence[int], values: Sequence[float]) -> float:
 def _slope_rows(runs: Sequence[Row]) -> list[Row]:
     """Fitted exponents of every timed or sized quantity per method: over all N (range
     ``all``) and between neighbouring N (range ``<N1>-<N2>``), each from every run of those N
-    (all seeds), beside the exponents of the paper's formulas (:func:`_cost_models`) over the
+    (all seeds), beside the exponents of the paper's formulas (``_cost_models``) over the
     same N."""
     rows: list[Row] = []
     for quantity in QUANTITIES:
@@ -659,7 +659,7 @@ def plot_versus_swarm_size(
         log_y: logarithmic y axes (a panel with a bound <= 0 stays linear).
         ylabel: y-axis label of every panel (when the panel titles do not give the unit).
         title: figure title.
-        colors: series -> colour; others take :data:`PALETTE` in order.
+        colors: series -> colour; others take :data:`~uavcb.plotting.style.PALETTE` in order.
         max_columns: panels per row.
 
     Returns:
