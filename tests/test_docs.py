@@ -1,0 +1,43 @@
+"""The generated pages of the documentation site (docs/generate.py): the gallery shows every
+committed figure with the command that made it, and the API reference has a page per module."""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def generate():
+    spec = importlib.util.spec_from_file_location("generate", ROOT / "docs" / "generate.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_gallery_shows_every_committed_figure(generate) -> None:
+    page = generate.gallery_page()
+    listed = subprocess.run(
+        ["git", "ls-files", "results"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
+    figures = [name for name in listed if name.endswith(".png")]
+    assert figures
+    for name in figures:
+        assert f":::{{figure}} ../../{name}\n" in page, name
+    assert page.count("uavcb reproduce ") == len(figures)
+
+
+def test_every_module_has_an_api_page(generate, tmp_path: Path) -> None:
+    generate.api_pages(tmp_path)
+    pages = {path.stem for path in (tmp_path / "api").glob("uavcb*.rst")}
+    sources = {
+        ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+        for path in (ROOT / "uavcb").rglob("*.py")
+    }
+    assert pages == sources
