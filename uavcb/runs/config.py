@@ -402,6 +402,7 @@ def build_learner(config: TrainConfig, env: UVAAEnv) -> Learner:
 
 
 DataclassT = typing.TypeVar("DataclassT")
+"""A config type (a dataclass) that :func:`override` returns unchanged in kind."""
 
 
 def override(config: DataclassT, overrides: Sequence[str]) -> DataclassT:
