@@ -106,3 +106,34 @@ def test_config_validation() -> None:
         OptimalityGapConfig(tasks=0)
     with pytest.raises(ValueError, match="energy_floor_j"):
         OptimalityGapConfig(energy_floor_j=-1.0)
+
+
+def test_the_scenario_is_any_scenario_by_overrides() -> None:
+    config = OPTIMALITY_GAP.config(
+        "tiny", ["scenario.channel.carrier_frequency_hz=915e6", "scenario.num_uavs=4"]
+    )
+    assert config.scenario.channel.carrier_frequency_hz == 915e6
+    assert config.scenario.num_uavs == 4
+
+
+@pytest.mark.parametrize("study", ["optimality-gap", "position-error"])
+def test_a_run_of_another_band_is_refused_naming_the_field(
+    study: str, trained_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The run is N = 3 at 2.4 GHz; the study at N = 3 and 915 MHz refuses it (before, the
+    position-error study compared only N and scored the run at the study's band)."""
+    argv = ["reproduce", study, "--preset", "tiny", f"runs.p={trained_run}", "--out", str(tmp_path)]
+    argv += ["scenario.channel.carrier_frequency_hz=915e6"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "channel=" in err and "915000000.0" in err
+    assert "scenario.<field>" in err
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_run_is_scored_under_a_hover_error_it_did_not_train_with(trained_run: Path) -> None:
+    from uavcb.evaluate import check_run_scenario
+    from uavcb.runs import load_config
+
+    trained = load_config(trained_run / "config.yaml").scenario
+    check_run_scenario("p", trained_run, trained, trained.with_(position_error_std_m=0.02))

@@ -59,7 +59,9 @@ __all__ = [
     "COMPARED_BASELINES",
     "Deployment",
     "MethodDecisions",
+    "DEPLOYMENT_FIELDS",
     "baseline_decisions",
+    "check_run_scenario",
     "deploy",
     "policy_decisions",
     "run_decisions",
@@ -498,18 +500,34 @@ def run_decisions(
     """A trained run's decisions on ``tasks`` of ``scenario``.
 
     Raises:
-        InputError: the run was trained on another scenario (one line naming the fields).
+        InputError: the run was trained on another scenario (:func:`check_run_scenario`).
     """
     policy = load_policy(run_dir)
-    config = policy.config
+    check_run_scenario(label, run_dir, policy.config.scenario, scenario)
+    return policy_decisions(label, "learned", policy, tasks, repeats)
+
+
+DEPLOYMENT_FIELDS: tuple[str, ...] = ("position_error_std_m", "position_sync")
+"""Scenario fields of deployment, not training (the hover error): a run may be scored under
+another value of them."""
+
+
+def check_run_scenario(
+    label: str, run_dir: Path | str, trained: Scenario, wanted: Scenario
+) -> None:
+    """Refuse to score a run on a scenario it was not trained in (:data:`DEPLOYMENT_FIELDS`
+    aside).
+
+    Raises:
+        InputError: one line naming every field that differs, the run's value and the study's.
+    """
     differences = [
-        f"{name}={getattr(config.scenario, name)!r} (study: {getattr(scenario, name)!r})"
-        for name in (f.name for f in dataclasses.fields(Scenario))
-        if getattr(config.scenario, name) != getattr(scenario, name)
+        f"{name}={getattr(trained, name)!r} (study: {getattr(wanted, name)!r})"
+        for name in (item.name for item in dataclasses.fields(Scenario))
+        if name not in DEPLOYMENT_FIELDS and getattr(trained, name) != getattr(wanted, name)
     ]
     if differences:
         raise InputError(
             f"run {label} ({run_dir}) was trained on another scenario than the study's: "
-            f"{', '.join(differences)}; choose the matching --preset"
+            f"{', '.join(differences)}; set the study's scenario.<field> to the run's"
         )
-    return policy_decisions(label, "learned", policy, tasks, repeats)

@@ -144,8 +144,11 @@ _PANELS = (
 class OptimalityGapConfig:
     """Tasks, methods and optimiser budgets of the optimality-gap study."""
 
-    num_uavs: int = 16
-    """Swarm size N of the paper scenario; trained runs must share the study's scenario."""
+    scenario: Scenario = field(default_factory=Scenario)
+    """The scenario of the tasks: the paper's by default, any field by ``scenario.<key>=value``
+    (``scenario.num_uavs=8``, ``scenario.channel.carrier_frequency_hz=915e6``; a nonzero
+    ``scenario.position_error_std_m`` scores every decision by its expected reward under that
+    hover error). Trained runs must share it (the hover error aside)."""
     tasks: int = 12
     """Evaluation tasks T (seeded starts and BSs of the training distribution)."""
     task_seed: int = 31415
@@ -172,7 +175,6 @@ class OptimalityGapConfig:
     then no percentage of it (``energy_pct`` NaN, the task left out of that mean)."""
 
     def __post_init__(self) -> None:
-        check_int(self, "num_uavs", minimum=2)
         check_int(self, "tasks", "latency_repeats")
         check_int(self, "task_seed", "pareto_tasks", minimum=0)
         check_positive(self, "energy_floor_j")
@@ -182,15 +184,10 @@ class OptimalityGapConfig:
             )
         check_formations(self, "baselines")
 
-    @property
-    def scenario(self) -> Scenario:
-        """The paper scenario with ``num_uavs`` UAVs."""
-        return Scenario(num_uavs=self.num_uavs)
-
 
 OPTIMALITY_GAP_PRESETS: dict[str, OptimalityGapConfig] = {
     "tiny": OptimalityGapConfig(
-        num_uavs=3,
+        scenario=Scenario(num_uavs=3),
         tasks=4,
         cmaes=CMAESConfig(budget=400, population=12),
         de=DEConfig(budget=400, population=20),
@@ -469,7 +466,7 @@ def optimality_gap_study(
         ),
     ]
     objective = BatchObjective(tasks, scenario)
-    logger.info("optimising %d tasks of N = %d UAVs", config.tasks, config.num_uavs)
+    logger.info("optimising %d tasks of N = %d UAVs", config.tasks, config.scenario.num_uavs)
     results: dict[str, list[SearchResult]] = {
         "CMA-ES": cmaes_search(objective, config.cmaes, progress=progress),
         "DE": de_search(objective, config.de, progress=progress),
@@ -533,8 +530,9 @@ def write_outputs(study: OptimalityGapResult, out_dir: Path) -> list[Path]:
     config = study.config
     colors = palette_for([str(row["method"]) for row in study.summary])
     title = (
-        f"Per-task optimality gap: N = {config.num_uavs} UAVs, {config.tasks} tasks; mean over "
-        "tasks with 95 % bootstrap CI; global reference = best of a multi-start search per task"
+        f"Per-task optimality gap: N = {config.scenario.num_uavs} UAVs, {config.tasks} tasks; "
+        "mean over tasks with 95 % bootstrap CI; global reference = best of a multi-start "
+        "search per task"
     )
     paths = [
         *plot_interval_estimates(
@@ -558,7 +556,7 @@ def write_outputs(study: OptimalityGapResult, out_dir: Path) -> list[Path]:
             },
             centred=True,
             titles=_formation_titles(study.references),
-            title=f"Global reference formations (N = {config.num_uavs}), centred on each "
+            title=f"Global reference formations (N = {config.scenario.num_uavs}), centred on each "
             "formation's centroid; arrow: toward the BS",
         ),
     ]
@@ -567,7 +565,7 @@ def write_outputs(study: OptimalityGapResult, out_dir: Path) -> list[Path]:
             study.pareto,
             out_dir / "optimality_gap_pareto.png",
             title=f"Rate vs flight energy: NSGA-II fronts ({config.nsga2.budget} evaluations "
-            f"per task) and every method's decision, N = {config.num_uavs}",
+            f"per task) and every method's decision, N = {config.scenario.num_uavs}",
             colors=colors,
         )
     return paths
@@ -683,9 +681,9 @@ _SUMMARY_COLUMNS = (
 def _table(study: OptimalityGapResult) -> str:
     config = study.config
     return (
-        f"Optimality gap on {config.tasks} tasks (N = {config.num_uavs}): mean over tasks with "
-        "95 % bootstrap CI. Global reference: per task the best of a multi-start search (stay, "
-        "LAA, RAA, compact clusters, random starts; restarting CMA-ES, wide DE, polish; "
+        f"Optimality gap on {config.tasks} tasks (N = {config.scenario.num_uavs}): mean over tasks "
+        "with 95 % bootstrap CI. Global reference: per task the best of a multi-start search "
+        "(stay, LAA, RAA, compact clusters, random starts; restarting CMA-ES, wide DE, polish; "
         f"{config.global_search.budget} evaluations per task). Local reference: per task the "
         "better of CMA-ES and DE started at stay / LAA with small steps "
         f"({config.cmaes.budget} / {config.de.budget} evaluations), the best decision near "

@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from uavcb.env.core import Task
+from uavcb.evaluate import check_run_scenario
 from uavcb.experiments.stats import summary_row
 from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.experiments.tasks import study_task_set
@@ -60,7 +61,7 @@ from uavcb.registry import label_of
 from uavcb.runs import load_policy
 from uavcb.scenario import Scenario
 from uavcb.tables import Column, Row, format_table
-from uavcb.validation import InputError, check_int, check_positive
+from uavcb.validation import check_int, check_positive
 
 __all__ = [
     "PositionErrorConfig",
@@ -83,8 +84,10 @@ _STATISTICS = ("mean", "ci_low", "ci_high")
 class PositionErrorConfig:
     """Grid, tasks, methods and search budgets of the position-error study."""
 
-    num_uavs: int = 16
-    """Swarm size N of the paper scenario; trained runs must share it."""
+    scenario: Scenario = field(default_factory=Scenario)
+    """The scenario of the tasks: the paper's by default, any field by ``scenario.<key>=value``
+    (``scenario.num_uavs=8``, ``scenario.channel.carrier_frequency_hz=915e6``); its hover
+    error is the study's grid (``sigmas_m``, ``syncs``). Trained runs must share it."""
     tasks: int = 12
     """Evaluation tasks T (the optimality-gap study's, from ``task_seed``)."""
     task_seed: int = 31415
@@ -96,7 +99,7 @@ class PositionErrorConfig:
     baselines: tuple[str, ...] = ("laa", "raa")
     """Geometric baselines."""
     runs: dict[str, str] = field(default_factory=dict)
-    """Trained runs, label -> run directory (each must share the study's N)."""
+    """Trained runs, label -> run directory (each must share the study's scenario)."""
     global_search: GlobalSearchConfig = field(default_factory=GlobalSearchConfig)
     """The error-free global reference's search (per task)."""
     robust_search: GlobalSearchConfig = field(
@@ -107,7 +110,6 @@ class PositionErrorConfig:
     """Reward per agent over stay below which structure no longer pays."""
 
     def __post_init__(self) -> None:
-        check_int(self, "num_uavs", minimum=2)
         check_int(self, "tasks")
         check_int(self, "task_seed", minimum=0)
         check_positive(self, "pays_threshold")
@@ -117,15 +119,10 @@ class PositionErrorConfig:
         if unknown or not self.syncs:
             raise ValueError(f"syncs must name loops of {SYNC_LOOPS}, got {self.syncs}")
 
-    @property
-    def scenario(self) -> Scenario:
-        """The paper scenario with ``num_uavs`` UAVs and no position error."""
-        return Scenario(num_uavs=self.num_uavs)
-
 
 POSITION_ERROR_PRESETS: dict[str, PositionErrorConfig] = {
     "tiny": PositionErrorConfig(
-        num_uavs=3,
+        scenario=Scenario(num_uavs=3),
         tasks=3,
         sigmas_m=(0.0, 0.01, 0.5),
         global_search=TINY_GLOBAL_SEARCH,
@@ -162,11 +159,7 @@ def _policy_actions(name: str, scenario: Scenario, tasks: Task) -> Array:
     """``[T, 4N]`` deterministic absolute actions of a baseline or run on ``tasks``, deployed
     through the C5 safety layer."""
     policy = load_policy(name, scenario=scenario) if name in ("laa", "raa") else load_policy(name)
-    if policy.config.scenario.num_uavs != scenario.num_uavs:
-        raise InputError(
-            f"run {name} has num_uavs={policy.config.scenario.num_uavs}, the study "
-            f"{scenario.num_uavs}; choose the matching --preset"
-        )
+    check_run_scenario(name, name, policy.config.scenario, scenario)
     return policy.absolute_actions(tasks, deployed=True).flatten(start_dim=-2).numpy()
 
 
@@ -174,7 +167,7 @@ def position_error_study(
     config: PositionErrorConfig, progress: bool = False
 ) -> PositionErrorResult:
     """Run the study (see the module docstring)."""
-    scenario = config.scenario
+    scenario = config.scenario.with_(position_error_std_m=0.0)  # the grid sets the error
     tasks = study_task_set(scenario, config.tasks, config.task_seed)
     index = np.arange(config.tasks)
     fixed = {START: start_actions(tasks, scenario).flatten(start_dim=-2).numpy()}
@@ -314,8 +307,8 @@ def _write(study: PositionErrorResult, out_dir: Path) -> list[Path]:
     paths = plot_position_error(
         study.rows,
         out_dir / "position_error.png",
-        title=f"Hover position error: N = {config.num_uavs}, {config.tasks} tasks, mean over "
-        "tasks with 95 % bootstrap CI (closed-form expectation)",
+        title=f"Hover position error: N = {config.scenario.num_uavs}, {config.tasks} tasks, "
+        "mean over tasks with 95 % bootstrap CI (closed-form expectation)",
     )
     return [*paths, save_table_csv(study.summary, out_dir / "position_error_summary.csv")]
 
@@ -341,8 +334,8 @@ _SUMMARY_COLUMNS = (
 def _table(study: PositionErrorResult) -> str:
     config = study.config
     return (
-        f"Expected reward under hover position error (N = {config.num_uavs}, {config.tasks} "
-        "tasks, mean over tasks):\n"
+        f"Expected reward under hover position error (N = {config.scenario.num_uavs}, "
+        f"{config.tasks} tasks, mean over tasks):\n"
         + format_table(study.rows, _COLUMNS)
         + f"\nWhere structure stops paying (robust gain over stay < {config.pays_threshold}):\n"
         + format_table(study.summary, _SUMMARY_COLUMNS)
