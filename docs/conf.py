@@ -35,7 +35,7 @@ copyright = "uavcb contributors"  # noqa: A001  (Sphinx's name)
 extensions = ["sphinx.ext.autodoc", "sphinx.ext.napoleon", "myst_parser"]
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build", "derive.py", "generate.py", "conf.py"]
+exclude_patterns = ["_build", "derive.py", "generate.py", "leaderboard.py", "conf.py"]
 html_theme = "furo"
 html_title = f"uavcb {release}"
 

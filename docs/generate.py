@@ -13,12 +13,14 @@
 
 from __future__ import annotations
 
+import importlib.util
 import re
 import shutil
 import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from types import ModuleType
 
 ROOT = Path(__file__).resolve().parent.parent
 """The repository."""
@@ -197,11 +199,23 @@ def gallery_page() -> str:
     return "\n".join(lines)
 
 
+def leaderboard_module() -> ModuleType:
+    """``docs/leaderboard.py``, loaded from beside this file (it is also a script of its own)."""
+    spec = importlib.util.spec_from_file_location(
+        "leaderboard", Path(__file__).with_name("leaderboard.py")
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def main(out: Path) -> None:
     """Write the API pages and the gallery into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     api_pages(out)
     (out / "gallery.md").write_text(gallery_page(), encoding="utf-8")
+    (out / "leaderboard.md").write_text(leaderboard_module().page(), encoding="utf-8")
 
 
 if __name__ == "__main__":

@@ -41,3 +41,15 @@ def test_every_module_has_an_api_page(generate, tmp_path: Path) -> None:
         for path in (ROOT / "uavcb").rglob("*.py")
     }
     assert pages == sources
+
+
+def test_the_committed_leaderboard_is_current(generate, tmp_path: Path) -> None:
+    """``results/leaderboard.csv`` is what ``python docs/leaderboard.py`` writes from the
+    committed study CSVs now, and its page has a table per budget and task set."""
+    leaderboard = generate.leaderboard_module()
+    fresh = leaderboard.write_csv(tmp_path / "leaderboard.csv")
+    assert fresh.read_text() == (ROOT / "results" / "leaderboard.csv").read_text()
+    page = leaderboard.page()
+    for heading in ("## quick: evaluation set", "## quick: optimality-gap tasks"):
+        assert heading in page
+    assert "| stay |" in page
