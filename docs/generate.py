@@ -210,12 +210,57 @@ def leaderboard_module() -> ModuleType:
     return module
 
 
+def _field_rows(config: object, prefix: str = "") -> list[str]:
+    from uavcb.fields import documented_fields
+
+    return [
+        f"| `{prefix}{key}` | `{value!r}` | {doc.replace('|', '/')} |"
+        for key, value, doc in documented_fields(config)
+    ]
+
+
+def configuration_page() -> str:
+    """Every key a ``key=value`` override of ``uavcb train`` can set: the run, scenario and env
+    keys (as for every algorithm), then each learner's ``learner.*`` keys, with the default
+    (the registry preset's) and the field's one-line doc, read from the config dataclasses."""
+    from uavcb.registry import ALGORITHMS
+    from uavcb.runs import build_config
+
+    header = ["| key | default | meaning |", "|---|---|---|"]
+    rows = [
+        row
+        for row in _field_rows(build_config("hatrpo-ucb", None, []))
+        if not row.startswith("| `learner.")
+    ]
+    lines = [
+        "# Configuration reference",
+        "",
+        "Every key of `uavcb train --algo ALGO [--preset P] [key=value ...]`, generated from the",
+        "config dataclasses' field docstrings (`uavcb.fields`); `--show-config` prints the same",
+        "for a resolved config. The run, scenario and env keys below are HATRPO-UCB's registry",
+        "preset (an algorithm's preset may set some env keys otherwise: `--show-config` tells).",
+        "",
+        "## Run, scenario and env",
+        "",
+        *header,
+        *rows,
+    ]
+    for name, spec in ALGORITHMS.items():
+        if not spec.trainable:
+            continue
+        learner = build_config(name, None, []).learner
+        lines += ["", f"## `learner.*` of {name}", "", *header, *_field_rows(learner, "learner.")]
+    return "\n".join(lines) + "\n"
+
+
 def main(out: Path) -> None:
-    """Write the API pages and the gallery into ``out``."""
+    """Write the API pages, the gallery, the leaderboard and the configuration reference into
+    ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     api_pages(out)
     (out / "gallery.md").write_text(gallery_page(), encoding="utf-8")
     (out / "leaderboard.md").write_text(leaderboard_module().page(), encoding="utf-8")
+    (out / "configuration.md").write_text(configuration_page(), encoding="utf-8")
 
 
 if __name__ == "__main__":

@@ -53,3 +53,15 @@ def test_the_committed_leaderboard_is_current(generate, tmp_path: Path) -> None:
     for heading in ("## quick: evaluation set", "## quick: optimality-gap tasks"):
         assert heading in page
     assert "| stay |" in page
+
+
+def test_the_configuration_reference_lists_every_key(generate) -> None:
+    from uavcb.fields import documented_fields
+    from uavcb.registry import ALGORITHMS
+    from uavcb.runs import build_config
+
+    page = generate.configuration_page()
+    for name, spec in ALGORITHMS.items():
+        if spec.trainable:
+            for key, _, doc in documented_fields(build_config(name, None, [])):
+                assert f"| `{key}` |" in page and doc, (name, key)
