@@ -191,12 +191,12 @@ class HATRPO(OnPolicyLearner):
         theta = self.actor.flat_agent_params(agent)
         last_log_prob = old_log_prob  # of the latest candidate evaluated
 
-        def surrogate_and_kl(new: Tensor) -> tuple[Tensor, Tensor]:
+        def surrogate(new: Tensor) -> Tensor:
             nonlocal last_log_prob
             log_prob = head.log_prob(new, actions)
             last_log_prob = log_prob.detach()
             ratio = torch.exp(log_prob - old_log_prob)
-            return (ratio * weighted_advantage).mean(), head.kl(old, new).mean()  # Eq. 19
+            return (ratio * weighted_advantage).mean()  # Eq. 19
 
         # H = Hessian of the KL at the old policy (the Fisher information), Eq. 20
         if cfg.fvp == "gauss_newton":
@@ -209,15 +209,16 @@ class HATRPO(OnPolicyLearner):
         # g = J^T dL/dp, Eq. 21: the surrogate's gradient in the distribution parameters p,
         # back through the network
         new = policy.params.detach().requires_grad_()
-        surrogate, _ = surrogate_and_kl(new)
-        (surrogate_grad,) = torch.autograd.grad(surrogate, new)
+        surrogate_old = surrogate(new)
+        (surrogate_grad,) = torch.autograd.grad(surrogate_old, new)
         with torch.no_grad():
-            gradient = policy.vjp(surrogate_grad)
+            gradient = policy.vjp(surrogate_grad).clone()  # vjp reuses its buffer
         step = natural_step(gradient, fvp, cfg.max_kl, cfg.cg_iterations)
 
         @torch.no_grad()
         def evaluate(candidate: Tensor) -> tuple[Tensor, Tensor]:
-            return surrogate_and_kl(AgentLinearisation(self.actor, obs, candidate).params)
+            new = AgentLinearisation(self.actor, obs, candidate).params
+            return surrogate(new), head.kl(old, new).mean()  # Eq. 19 and its constraint
 
         result = backtracking_line_search(
             evaluate,
@@ -228,7 +229,7 @@ class HATRPO(OnPolicyLearner):
             steps=cfg.line_search_steps,
             accept_ratio=cfg.accept_ratio,
             decay=cfg.backtrack_decay,
-            surrogate_old=float(surrogate.detach()),
+            surrogate_old=float(surrogate_old.detach()),
         )
         # The search stops at the accepted candidate, whose log-probabilities it just computed;
         # a rejected step restores the old policy (ratio 1).

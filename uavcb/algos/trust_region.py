@@ -108,15 +108,15 @@ def _conjugate_gradient(
     x = torch.zeros_like(b)
     residual = b.clone()
     direction = b.clone()
-    residual_sq = residual @ residual
+    residual_sq = torch.dot(residual, residual)
     for _ in range(iterations):
         if float(residual_sq) <= residual_tol:
             break
         f_direction = fvp(direction)
-        alpha = residual_sq / (direction @ f_direction)
+        alpha = residual_sq / torch.dot(direction, f_direction)
         x = x + alpha * direction
         residual = residual - alpha * f_direction
-        residual_sq_new = residual @ residual
+        residual_sq_new = torch.dot(residual, residual)
         direction = residual + (residual_sq_new / residual_sq) * direction
         residual_sq = residual_sq_new
     return x, residual
@@ -188,12 +188,14 @@ def gauss_newton_fvp(
     if damping < 0.0:
         raise ValueError(f"damping={damping}: must be >= 0")
     weight = fisher / fisher.shape[0]  # F / B
+    # a 0-dim tensor: a Python float would be wrapped and converted on every product
+    damping_scalar = torch.tensor(damping, dtype=fisher.dtype, device=fisher.device)
 
     def fvp(vector: Tensor) -> Tensor:
         jacobian_vector = jvp(vector)  # J v
         # F J v / B: 2 x 2 blocks, as a broadcast product (a batched matmul is ~5x slower)
         weighted = (weight * jacobian_vector.unsqueeze(-2)).sum(dim=-1)
-        return vjp(weighted) + damping * vector  # J^T F J v / B + damping v
+        return vjp(weighted) + damping_scalar * vector  # J^T F J v / B + damping v
 
     return fvp
 

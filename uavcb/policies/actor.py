@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from functools import cached_property
 
@@ -129,8 +130,12 @@ class AgentLinearisation:
     dh_{k-1} W_k)`` with ``m_k`` the ReLU mask) and the head
     (:meth:`~uavcb.policies.heads.DistributionHead.agent_jvp`),
     on that agent's weights alone: no autograd graph and ~10 small matmuls per product, about
-    half the cost of double back-propagation. ``theta`` may require gradients: then ``params``
-    carries its autograd graph (for the KL-Hessian Fisher-vector product).
+    half the cost of double back-propagation. What every product of a conjugate gradient reuses
+    is made once, on first use: the ReLU masks, the head's derivative, the transposed operands of
+    the reverse pass and the flat buffer it writes into, so a product is its matmuls and a few
+    element-wise calls, without views, transposes or concatenations of its own beyond one view
+    per parameter of the vector. ``theta`` may require gradients: then ``params`` carries its
+    autograd graph (for the KL-Hessian Fisher-vector product).
 
     Args:
         actor: the stacked actor (ReLU hidden layers).
@@ -160,9 +165,47 @@ class AgentLinearisation:
         """ReLU mask of each hidden layer (0 or 1 in the float dtype), ``[batch, out_k]``."""
         return [(h > 0).to(h.dtype) for h in self.inputs[1:]]
 
+    @cached_property
+    def derivative(self) -> Tensor:
+        """The head's derivative at ``raw``
+        (:meth:`~uavcb.policies.heads.DistributionHead.agent_derivative`)."""
+        return self.head.agent_derivative(self.raw, self.params)
+
+    @cached_property
+    def transposed(self) -> list[tuple[Tensor, Tensor]]:
+        """``(h_{k-1}^T [in_k, batch], W_k^T [out_k, in_k])`` of each layer: the reverse-mode
+        product's operands, as views made once."""
+        return [(h.T, weight.T) for h, (weight, _) in zip(self.inputs, self.layers, strict=True)]
+
+    @cached_property
+    def _layout(self) -> list[tuple[tuple[int, ...], tuple[int, ...], int]]:
+        """``(shape, strides, offset)`` of each parameter in the flat layout (head first)."""
+        layout, offset = [], 0
+        for parameter in self.actor.parameters():
+            shape = tuple(parameter.shape[1:])
+            layout.append((shape, parameter.stride()[1:], offset))
+            offset += math.prod(shape)
+        return layout
+
+    def _views(self, flat: Tensor) -> tuple[list[Tensor], list[tuple[Tensor, Tensor]]]:
+        """As :meth:`StackedActor.split_agent_params` for a contiguous ``flat``, in one
+        ``as_strided`` call per parameter."""
+        base = flat.storage_offset()
+        views = [flat.as_strided(shape, strides, base + o) for shape, strides, o in self._layout]
+        n_own = len(views) - 2 * len(self.layers)
+        body = views[n_own:]
+        return views[:n_own], list(zip(body[0::2], body[1::2], strict=True))
+
+    @cached_property
+    def _vjp_buffer(self) -> tuple[Tensor, list[Tensor], list[tuple[Tensor, Tensor]]]:
+        """The flat buffer :meth:`vjp` writes into, with its head and layer views."""
+        raw = self.raw
+        buffer = torch.empty(self.actor.n_agent_params, dtype=raw.dtype, device=raw.device)
+        return (buffer, *self._views(buffer))
+
     def jvp(self, vector: Tensor) -> Tensor:
-        """``J v``: ``[n_agent_params] -> [batch, act_dim, 2]``."""
-        own_tangent, tangents = self.actor.split_agent_params(vector)
+        """``J v``: ``[n_agent_params] -> [batch, act_dim, 2]`` (``vector`` contiguous)."""
+        own_tangent, tangents = self._views(vector)
         (d_weight, d_bias), *deeper = tangents
         tangent = torch.addmm(d_bias, self.inputs[0], d_weight)
         for k, ((d_weight, d_bias), (weight, _)) in enumerate(
@@ -170,14 +213,23 @@ class AgentLinearisation:
         ):
             tangent = tangent * self.masks[k - 1]  # dh_{k-1}
             tangent = torch.addmm(d_bias, self.inputs[k], d_weight).addmm_(tangent, weight)
-        return self.head.agent_jvp(self.raw, self.params, tangent, own_tangent)
+        return self.head.agent_jvp(self.derivative, tangent, own_tangent)
 
     def vjp(self, cotangent: Tensor) -> Tensor:
-        """``J^T u``: ``[batch, act_dim, 2] -> [n_agent_params]`` (flat layout)."""
-        u, own_grads = self.head.agent_vjp(self.raw, self.params, cotangent)
-        grads: list[Tensor] = []
+        """``J^T u``: ``[batch, act_dim, 2] -> [n_agent_params]`` (flat layout).
+
+        The result is a buffer of this linearisation that the next call overwrites: clone it to
+        keep it.
+        """
+        buffer, own_out, layers_out = self._vjp_buffer
+        u, own_grads = self.head.agent_vjp(self.derivative, cotangent)
+        for grad, out in zip(own_grads, own_out, strict=True):
+            out.copy_(grad)
         for k in reversed(range(len(self.layers))):
-            grads += [u.sum(dim=0), self.inputs[k].T @ u]  # bias, weight of layer k
+            inputs_t, weight_t = self.transposed[k]
+            weight_out, bias_out = layers_out[k]
+            torch.sum(u, dim=0, out=bias_out)
+            torch.mm(inputs_t, u, out=weight_out)
             if k:
-                u = (u @ self.layers[k][0].T) * self.masks[k - 1]
-        return torch.cat([grad.reshape(-1) for grad in (*own_grads, *reversed(grads))])
+                u = torch.mm(u, weight_t).mul_(self.masks[k - 1])
+        return buffer

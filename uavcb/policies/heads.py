@@ -104,22 +104,30 @@ class DistributionHead(nn.Module, ABC):
         """
 
     @abstractmethod
-    def agent_jvp(
-        self, raw: Tensor, params: Tensor, raw_tangent: Tensor, own_tangent: Sequence[Tensor]
-    ) -> Tensor:
-        """Forward-mode derivative of :meth:`agent_forward` at ``raw``: ``[batch, act_dim, 2]``.
+    def agent_derivative(self, raw: Tensor, params: Tensor) -> Tensor:
+        """What :meth:`agent_jvp` and :meth:`agent_vjp` need of the point ``raw``, computed once
+        per linearisation (the Fisher-vector products of a trust-region step reuse it).
 
         Args:
             raw: ``[batch, n_inputs]`` the point; ``params`` its :meth:`agent_forward`.
+        """
+
+    @abstractmethod
+    def agent_jvp(
+        self, derivative: Tensor, raw_tangent: Tensor, own_tangent: Sequence[Tensor]
+    ) -> Tensor:
+        """Forward-mode derivative of :meth:`agent_forward`: ``[batch, act_dim, 2]``.
+
+        Args:
+            derivative: :meth:`agent_derivative` at the point.
             raw_tangent: ``[batch, n_inputs]`` tangent of ``raw``.
             own_tangent: tangents of the agent's head parameters.
         """
 
     @abstractmethod
-    def agent_vjp(
-        self, raw: Tensor, params: Tensor, cotangent: Tensor
-    ) -> tuple[Tensor, list[Tensor]]:
-        """Reverse-mode derivative of :meth:`agent_forward`: cotangent ``[batch, act_dim, 2]`` ->
+    def agent_vjp(self, derivative: Tensor, cotangent: Tensor) -> tuple[Tensor, list[Tensor]]:
+        """Reverse-mode derivative of :meth:`agent_forward` (``derivative``:
+        :meth:`agent_derivative` at the point): cotangent ``[batch, act_dim, 2]`` ->
         (``[batch, n_inputs]`` cotangent of ``raw``, gradients of the agent's head parameters).
         """
 
@@ -192,17 +200,19 @@ class BetaHead(DistributionHead):
         """As :meth:`forward` (the Beta head has no parameters of its own)."""
         return self(raw)
 
-    def agent_jvp(
-        self, raw: Tensor, params: Tensor, raw_tangent: Tensor, own_tangent: Sequence[Tensor]
-    ) -> Tensor:
-        """``sigmoid(raw + c) * raw_tangent``: softplus' derivative, element by element."""
-        return (torch.sigmoid(self._shifted(raw)) * raw_tangent).unflatten(-1, (self.act_dim, 2))
+    def agent_derivative(self, raw: Tensor, params: Tensor) -> Tensor:
+        """``sigmoid(raw + c)`` ``[batch, n_inputs]``: softplus' derivative, element by element."""
+        return torch.sigmoid(self._shifted(raw))
 
-    def agent_vjp(
-        self, raw: Tensor, params: Tensor, cotangent: Tensor
-    ) -> tuple[Tensor, list[Tensor]]:
+    def agent_jvp(
+        self, derivative: Tensor, raw_tangent: Tensor, own_tangent: Sequence[Tensor]
+    ) -> Tensor:
+        """``sigmoid(raw + c) * raw_tangent``."""
+        return (derivative * raw_tangent).unflatten(-1, (self.act_dim, 2))
+
+    def agent_vjp(self, derivative: Tensor, cotangent: Tensor) -> tuple[Tensor, list[Tensor]]:
         """``sigmoid(raw + c) * cotangent`` and no head parameters."""
-        return torch.sigmoid(self._shifted(raw)) * cotangent.flatten(-2), []
+        return derivative * cotangent.flatten(-2), []
 
     def log_prob(self, params: Tensor, actions: Tensor) -> Tensor:
         """``sum_d (alpha-1) log x + (beta-1) log(1-x) - log B(alpha, beta)``, ``x`` clamped."""
@@ -300,18 +310,19 @@ class GaussianHead(DistributionHead):
         mean = ACTION_CENTRE + raw
         return torch.stack((mean, own[0].exp().expand_as(mean)), dim=-1)
 
+    def agent_derivative(self, raw: Tensor, params: Tensor) -> Tensor:
+        """The std ``[batch, act_dim]`` (``d std / d log_std``; the mean's derivative is 1)."""
+        return params[..., 1]
+
     def agent_jvp(
-        self, raw: Tensor, params: Tensor, raw_tangent: Tensor, own_tangent: Sequence[Tensor]
+        self, derivative: Tensor, raw_tangent: Tensor, own_tangent: Sequence[Tensor]
     ) -> Tensor:
         """``(raw_tangent, std * log_std_tangent)``."""
-        std = params[..., 1]
-        return torch.stack((raw_tangent, std * own_tangent[0]), dim=-1)
+        return torch.stack((raw_tangent, derivative * own_tangent[0]), dim=-1)
 
-    def agent_vjp(
-        self, raw: Tensor, params: Tensor, cotangent: Tensor
-    ) -> tuple[Tensor, list[Tensor]]:
+    def agent_vjp(self, derivative: Tensor, cotangent: Tensor) -> tuple[Tensor, list[Tensor]]:
         """Mean cotangent to ``raw``; ``sum_batch cotangent_std * std`` to ``log_std_i``."""
-        return cotangent[..., 0], [(cotangent[..., 1] * params[..., 1]).sum(dim=0)]
+        return cotangent[..., 0], [(cotangent[..., 1] * derivative).sum(dim=0)]
 
     def log_prob(self, params: Tensor, actions: Tensor) -> Tensor:
         """``sum_d -(x - mu)^2 / (2 sigma^2) - log sigma - log(2 pi) / 2``."""

@@ -50,7 +50,7 @@ class StackedModule(nn.Module):
     @property
     def n_agent_params(self) -> int:
         """Number of parameters of one agent."""
-        return sum(parameter[0].numel() for parameter in self.parameters())
+        return sum(math.prod(parameter.shape[1:]) for parameter in self.parameters())
 
     def flat_agent_params(self, agent: int) -> Tensor:
         """Agent ``agent``'s parameters as a detached copy, ``[n_agent_params]``."""
