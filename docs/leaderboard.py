@@ -72,37 +72,29 @@ def rows(results: Path = RESULTS) -> list[dict[str, str]]:
         gap = results / budget / "optimality-gap" / "optimality_gap_table.csv"
         if versus.is_file():
             for row in _read(versus):
-                if row["kind"] == "optimiser":
-                    continue
+                common = {"budget": budget, "method": row["method"], "kind": row["kind"]}
+                common |= {"violated_pairs": row["violated_pairs"], "source": _relative(versus)}
+                if row["kind"] != "optimiser":  # the robust reference decides on the gap tasks
+                    table.append(
+                        {
+                            **common,
+                            "task_set": "evaluation set",
+                            "reward": row["reward"],
+                            "reward_ci_low": row["reward_ci_low"],
+                            "reward_ci_high": row["reward_ci_high"],
+                            "pct_of_reference": "",
+                            "reference": "",
+                        }
+                    )
                 table.append(
                     {
-                        "budget": budget,
-                        "task_set": "evaluation set",
-                        "method": row["method"],
-                        "kind": row["kind"],
-                        "reward": row["reward"],
-                        "reward_ci_low": row["reward_ci_low"],
-                        "reward_ci_high": row["reward_ci_high"],
-                        "pct_of_reference": "",
-                        "reference": "",
-                        "violated_pairs": row["violated_pairs"],
-                        "source": _relative(versus),
-                    }
-                )
-            for row in _read(versus):
-                table.append(
-                    {
-                        "budget": budget,
+                        **common,
                         "task_set": "optimality-gap tasks, 2 cm hover error",
-                        "method": row["method"],
-                        "kind": row["kind"],
                         "reward": row["expected_reward"],
                         "reward_ci_low": row["expected_reward_ci_low"],
                         "reward_ci_high": row["expected_reward_ci_high"],
                         "pct_of_reference": row["robust_pct"],
                         "reference": "global (robust)",
-                        "violated_pairs": row["violated_pairs"],
-                        "source": _relative(versus),
                     }
                 )
         if gap.is_file():

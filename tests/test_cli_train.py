@@ -283,7 +283,7 @@ def test_an_internal_error_is_not_a_usage_error(
     def broken(*args: object, **kwargs: object) -> NoReturn:
         raise ValueError("boom")
 
-    monkeypatch.setattr(uavcb.evaluate, "evaluate_run", broken)
+    monkeypatch.setattr(uavcb.evaluate, "evaluate_policy", broken)  # what every source runs
     with pytest.raises(ValueError, match="boom"):
         main(["evaluate", str(trained[0] / "x")])
     monkeypatch.setattr(uavcb.runs, "build_config", broken)

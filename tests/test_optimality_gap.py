@@ -132,8 +132,14 @@ def test_a_run_of_another_band_is_refused_naming_the_field(
 
 
 def test_a_run_is_scored_under_a_hover_error_it_did_not_train_with(trained_run: Path) -> None:
+    """The hover error is a deployment field: it may differ; a field of training may not."""
     from uavcb.evaluate import check_run_scenario
     from uavcb.runs import load_config
+    from uavcb.validation import InputError
 
     trained = load_config(trained_run / "config.yaml").scenario
-    check_run_scenario("p", trained_run, trained, trained.with_(position_error_std_m=0.02))
+    erring = trained.with_(position_error_std_m=0.02, position_sync="closed")
+    check_run_scenario("p", trained_run, trained, erring)  # accepted
+    with pytest.raises(InputError, match=r"d_min_m=0\.5 \(study: 0\.4\)") as raised:
+        check_run_scenario("p", trained_run, trained, erring.with_(d_min_m=0.4))
+    assert "position_error_std_m" not in str(raised.value)

@@ -203,7 +203,15 @@ def evaluate_run(
 
     A run directory gets ``evaluation.json`` unless ``write`` is False.
     """
-    report = evaluate_policy(load_policy(source), _mission(mission_name))
+    return _recorded(source, load_policy(source), _mission(mission_name), write)
+
+
+def _recorded(
+    source: Path | str, policy: DeterministicPolicy, mission: Mission, write: bool = True
+) -> dict[str, Any]:
+    """:func:`evaluate_policy`, written to ``evaluation.json`` when ``source`` is a run
+    directory (and ``write``)."""
+    report = evaluate_policy(policy, mission)
     if write and Path(source).is_dir():
         (Path(source) / "evaluation.json").write_text(json.dumps(report, indent=2) + "\n")
     return report
@@ -220,14 +228,16 @@ def evaluate_sources(
     Raises:
         InputError: an unknown mission, or a source that is neither a run nor a baseline.
     """
-    runs = [source for source in sources if str(source) not in FIXED_POLICIES]
-    first = load_policy(runs[0]).config if runs else None
-    return [
-        evaluate_policy(baseline_like(str(source), first), _mission(mission_name))
-        if str(source) in FIXED_POLICIES and first is not None
-        else evaluate_run(source, mission_name)
-        for source in sources
-    ]
+    mission = _mission(mission_name)
+    runs = {str(s): load_policy(s) for s in sources if str(s) not in FIXED_POLICIES}
+    first = next(iter(runs.values())).config if runs else None
+
+    def policy_of(source: str) -> DeterministicPolicy:
+        if source in runs:
+            return runs[source]
+        return load_policy(source) if first is None else baseline_like(source, first)
+
+    return [_recorded(source, policy_of(str(source)), mission) for source in sources]
 
 
 _LEG_COLUMNS = (

@@ -33,7 +33,7 @@ __all__ = [
     "reproduce",
     "select",
     "train_grids",
-    "write_config",
+    "write_study_config",
 ]
 
 logger = logging.getLogger(__name__)
@@ -147,7 +147,7 @@ def compute_study(
     return study.compute(config, runs, context)
 
 
-def write_config(study: Study[Any, Any], config: Any, out_dir: Path) -> Path:
+def write_study_config(study: Study[Any, Any], config: Any, out_dir: Path) -> Path:
     """The study's resolved config as ``<out_dir>/<study>_config.json``."""
     path = out_dir / f"{study.name.replace('-', '_')}_config.json"
     path.write_text(json.dumps({"config": dataclasses.asdict(config)}, indent=2) + "\n")
@@ -173,7 +173,7 @@ def reproduce(chosen: Sequence[Chosen], context: StudyContext, out_root: Path) -
         written = study.write(result, out_dir)
         if grid.cells:
             written.append(save_table_csv(runs.sources, out_dir / "sources.csv"))
-        written.append(write_config(study, config, out_dir))
+        written.append(write_study_config(study, config, out_dir))
         for path in written:
             logger.info("wrote %s", path)
         outputs.append(

@@ -25,6 +25,7 @@ are written.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -123,7 +124,7 @@ class TrainedRuns:
         return self.report.failure_message
 
 
-class Study(Generic[ConfigT, ResultT]):
+class Study(ABC, Generic[ConfigT, ResultT]):
     """One registered study (see the module docstring); subclasses define :meth:`compute`,
     :meth:`write` and :meth:`table`, and :meth:`grid` when they train runs."""
 
@@ -151,14 +152,14 @@ class Study(Generic[ConfigT, ResultT]):
         """The training runs :meth:`compute` reads (none: a study that trains nothing)."""
         return Grid.empty()
 
+    @abstractmethod
     def compute(self, config: ConfigT, runs: TrainedRuns, context: StudyContext) -> ResultT:
         """Everything the study measures, from the finished runs of its grid."""
-        raise NotImplementedError
 
+    @abstractmethod
     def write(self, result: ResultT, out_dir: Path) -> list[Path]:
         """Write the figures and tables into ``out_dir``; return the files."""
-        raise NotImplementedError
 
+    @abstractmethod
     def table(self, result: ResultT) -> str:
         """The printed summary."""
-        raise NotImplementedError

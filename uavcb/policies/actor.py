@@ -58,19 +58,37 @@ class StackedActor(StackedModule):
             generator=generator,
         )
 
+    @cached_property
+    def _agent_layout(self) -> tuple[tuple[tuple[int, ...], tuple[int, ...], int], ...]:
+        """``(shape, strides, offset)`` of each parameter in one agent's flat layout (head
+        first; the shapes never change after construction)."""
+        layout, offset = [], 0
+        for parameter in self.parameters():
+            shape = tuple(parameter.shape[1:])
+            strides = tuple(math.prod(shape[k + 1 :]) for k in range(len(shape)))
+            layout.append((shape, strides, offset))
+            offset += math.prod(shape)
+        return tuple(layout)
+
     def split_agent_params(self, flat: Tensor) -> tuple[list[Tensor], list[tuple[Tensor, Tensor]]]:
         """Views of one agent's flat parameters (layout of
-        :meth:`~uavcb.policies.stacked.StackedModule.flat_agent_params`).
+        :meth:`~uavcb.policies.stacked.StackedModule.flat_agent_params`), one ``as_strided`` call
+        per parameter (the Fisher-vector products of a trust-region step split every vector).
+
+        Args:
+            flat: ``[n_agent_params]`` contiguous (may require gradients).
 
         Returns:
             The head's parameter rows and the MLP's ``(weight [in, out], bias [out])`` layers.
         """
-        shapes = [parameter.shape[1:] for parameter in self.parameters()]
+        if flat.dim() != 1 or flat.stride() != (1,):
+            raise ValueError(f"flat must be a contiguous 1-D tensor, got stride {flat.stride()}")
+        base = flat.storage_offset()
         views = [
-            chunk.view(shape)
-            for chunk, shape in zip(flat.split([s.numel() for s in shapes]), shapes, strict=True)
+            flat.as_strided(shape, strides, base + offset)
+            for shape, strides, offset in self._agent_layout
         ]
-        n_own = len(list(self.head.parameters()))
+        n_own = len(views) - 2 * len(self.body.layers)
         body = views[n_own:]
         return views[:n_own], list(zip(body[0::2], body[1::2], strict=True))
 
@@ -178,34 +196,15 @@ class AgentLinearisation:
         return [(h.T, weight.T) for h, (weight, _) in zip(self.inputs, self.layers, strict=True)]
 
     @cached_property
-    def _layout(self) -> list[tuple[tuple[int, ...], tuple[int, ...], int]]:
-        """``(shape, strides, offset)`` of each parameter in the flat layout (head first)."""
-        layout, offset = [], 0
-        for parameter in self.actor.parameters():
-            shape = tuple(parameter.shape[1:])
-            layout.append((shape, parameter.stride()[1:], offset))
-            offset += math.prod(shape)
-        return layout
-
-    def _views(self, flat: Tensor) -> tuple[list[Tensor], list[tuple[Tensor, Tensor]]]:
-        """As :meth:`StackedActor.split_agent_params` for a contiguous ``flat``, in one
-        ``as_strided`` call per parameter."""
-        base = flat.storage_offset()
-        views = [flat.as_strided(shape, strides, base + o) for shape, strides, o in self._layout]
-        n_own = len(views) - 2 * len(self.layers)
-        body = views[n_own:]
-        return views[:n_own], list(zip(body[0::2], body[1::2], strict=True))
-
-    @cached_property
     def _vjp_buffer(self) -> tuple[Tensor, list[Tensor], list[tuple[Tensor, Tensor]]]:
         """The flat buffer :meth:`vjp` writes into, with its head and layer views."""
         raw = self.raw
         buffer = torch.empty(self.actor.n_agent_params, dtype=raw.dtype, device=raw.device)
-        return (buffer, *self._views(buffer))
+        return (buffer, *self.actor.split_agent_params(buffer))
 
     def jvp(self, vector: Tensor) -> Tensor:
         """``J v``: ``[n_agent_params] -> [batch, act_dim, 2]`` (``vector`` contiguous)."""
-        own_tangent, tangents = self._views(vector)
+        own_tangent, tangents = self.actor.split_agent_params(vector)
         (d_weight, d_bias), *deeper = tangents
         tangent = torch.addmm(d_bias, self.inputs[0], d_weight)
         for k, ((d_weight, d_bias), (weight, _)) in enumerate(

@@ -35,6 +35,7 @@ __all__ = [
     "TrainConfig",
     "build_config",
     "check_overrides",
+    "dotted",
     "build_learner",
     "config_to_yaml",
     "load_config",
@@ -242,7 +243,7 @@ def one_line(error: OmegaConfBaseException) -> str:
     if isinstance(error, ConfigKeyError) and isinstance(section, DictConfig) and key:
         line += f"; valid keys here: {', '.join(str(name) for name in section.keys())}"
         root = section._get_root()
-        candidates = _dotted_keys(root) if isinstance(root, DictConfig) else []
+        candidates = list(dotted(root)) if isinstance(root, DictConfig) else []
         close = difflib.get_close_matches(key, candidates, n=1, cutoff=0.5)
         leaf = key.rsplit(".", 1)[-1]
         same_leaf = [name for name in candidates if name.rsplit(".", 1)[-1] == leaf]
@@ -251,17 +252,19 @@ def one_line(error: OmegaConfBaseException) -> str:
     return line
 
 
-def _dotted_keys(node: DictConfig, prefix: str = "") -> list[str]:
-    """Every leaf key of ``node`` as a dotted path."""
-    keys: list[str] = []
-    for name in node.keys():
-        value = node._get_node(name)
-        path = prefix + str(name)
-        if isinstance(value, DictConfig):
-            keys.extend(_dotted_keys(value, path + "."))
-        else:
-            keys.append(path)
-    return keys
+def dotted(node: DictConfig) -> dict[str, Any]:
+    """Every leaf of the config ``node`` by dotted key (``scenario.channel.bandwidth_hz``)."""
+
+    def walk(value: Any, prefix: str) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            return {prefix.rstrip("."): value}
+        return {
+            key: leaf
+            for name, child in value.items()
+            for key, leaf in walk(child, f"{prefix}{name}.").items()
+        }
+
+    return walk(OmegaConf.to_container(node), "")
 
 
 def check_overrides(overrides: Sequence[str]) -> None:

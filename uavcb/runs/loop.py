@@ -15,10 +15,8 @@ from collections.abc import Mapping
 from contextlib import nullcontext
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
 
 import torch
-from omegaconf import OmegaConf
 from tqdm import tqdm
 
 from uavcb.algos.base import Learner, collect_rollout
@@ -28,8 +26,10 @@ from uavcb.runs.config import (
     TrainConfig,
     build_learner,
     config_to_yaml,
+    dotted,
     load_config,
     make_env,
+    structured,
 )
 from uavcb.runs.lock import RunLock, lock_file, run_lock
 from uavcb.runs.store import (
@@ -86,21 +86,6 @@ def evaluate_on_tasks(learner: Learner, env: UVAAEnv, tasks: Task) -> dict[str, 
     return outcome_metrics("eval", result.reward, result.info)
 
 
-def _flat(config: TrainConfig) -> dict[str, Any]:
-    """``config`` as dotted key -> value."""
-
-    def walk(node: Any, prefix: str) -> dict[str, Any]:
-        if not isinstance(node, dict):
-            return {prefix.rstrip("."): node}
-        return {
-            key: value
-            for name, child in node.items()
-            for key, value in walk(child, f"{prefix}{name}.").items()
-        }
-
-    return walk(OmegaConf.to_container(OmegaConf.structured(config)), "")
-
-
 def continued_config(requested: TrainConfig, saved: TrainConfig) -> TrainConfig:
     """The config a resumed run continues with: the saved one, with the requested changes of
     :data:`RESUMABLE_CHANGES` applied (and logged).
@@ -108,7 +93,7 @@ def continued_config(requested: TrainConfig, saved: TrainConfig) -> TrainConfig:
     Raises:
         ConfigError: the request changes anything else; the message names each key.
     """
-    wanted, kept = _flat(requested), _flat(saved)
+    wanted, kept = dotted(structured(requested)), dotted(structured(saved))
     changed = sorted(key for key in wanted if wanted[key] != kept.get(key))
     refused = [key for key in changed if key not in RESUMABLE_CHANGES]
     if refused:

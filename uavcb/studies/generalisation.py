@@ -65,11 +65,12 @@ import torch
 from numpy.typing import NDArray
 from torch import Tensor
 
-from uavcb.env.core import Task, UVAAEnv
+from uavcb.env.core import Task
 from uavcb.evaluate import deploy
 from uavcb.experiments.grid import Grid, GridConfig, Variant, algorithm_variants
 from uavcb.experiments.stats import interval_estimate
 from uavcb.experiments.study import Study, StudyContext, TrainedRuns
+from uavcb.experiments.tasks import study_task_set
 from uavcb.plotting import (
     FORMATION_GREYS,
     ROUND_TICKS,
@@ -289,8 +290,7 @@ def evaluation_tasks(config: GeneralisationConfig, scenario: Scenario) -> Evalua
     ``a_gk = low_g + (k + 1/2) / K (high_g - low_g)``.
     """
     k = config.tasks_per_distance
-    sampler = UVAAEnv(scenario, num_envs=k, seed=config.eval_seed, dtype=_F64)
-    start = sampler.sample_tasks()
+    start = study_task_set(scenario, k, config.eval_seed)
     fraction = (torch.arange(k, dtype=_F64) + 0.5) / k  # [K]
     azimuth = torch.stack(
         [low + (high - low) * fraction for _, (low, high) in config.azimuth_groups]
@@ -568,17 +568,6 @@ _HEADLINE_COLUMNS = (
 )
 
 
-def _table(study: GeneralisationResult) -> str:
-    config = study.config
-    low, high = (d / 1e3 for d in config.train_distance_range_m)
-    return (
-        f"Trained on BS {low:g}-{high:g} km at azimuths {_degrees(config.train_azimuth_range_rad)} "
-        f"(held out: {_degrees(config.heldout_azimuth_range_rad)}); deterministic actions; per "
-        "distance band the mean over seeds and tasks (rate / LAA's rate on the same task with "
-        "its 95 % bootstrap CI):\n" + format_table(headline_rows(study.summary), _HEADLINE_COLUMNS)
-    )
-
-
 class Generalisation(Study[GeneralisationConfig, GeneralisationResult]):
     """Generalisation beyond the training tasks (module docstring)."""
 
@@ -599,7 +588,16 @@ class Generalisation(Study[GeneralisationConfig, GeneralisationResult]):
         return _write(result.config, result.scenario, result.rows, result.summary, out_dir)
 
     def table(self, result: GeneralisationResult) -> str:
-        return _table(result)
+        config = result.config
+        low, high = (d / 1e3 for d in config.train_distance_range_m)
+        return (
+            f"Trained on BS {low:g}-{high:g} km at azimuths "
+            f"{_degrees(config.train_azimuth_range_rad)} "
+            f"(held out: {_degrees(config.heldout_azimuth_range_rad)}); deterministic actions; per "
+            "distance band the mean over seeds and tasks (rate / LAA's rate on the same task with "
+            "its 95 % bootstrap CI):\n"
+            + format_table(headline_rows(result.summary), _HEADLINE_COLUMNS)
+        )
 
 
 GENERALISATION = Generalisation(

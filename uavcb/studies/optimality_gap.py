@@ -104,7 +104,6 @@ __all__ = [
     "OPTIMALITY_GAP_PRESETS",
     "OptimalityGapResult",
     "optimality_gap_study",
-    "write_outputs",
 ]
 
 logger = logging.getLogger(__name__)
@@ -524,53 +523,6 @@ def _formation_titles(references: Rows) -> dict[str, str]:
     }
 
 
-def write_outputs(study: OptimalityGapResult, out_dir: Path) -> list[Path]:
-    """Write the figures (PNG + CSV), the tables and the config; returns the paths written."""
-    out_dir = Path(out_dir)
-    config = study.config
-    colors = palette_for([str(row["method"]) for row in study.summary])
-    title = (
-        f"Per-task optimality gap: N = {config.scenario.num_uavs} UAVs, {config.tasks} tasks; "
-        "mean over tasks with 95 % bootstrap CI; global reference = best of a multi-start "
-        "search per task"
-    )
-    paths = [
-        *plot_interval_estimates(
-            study.figure,
-            out_dir / "optimality_gap.png",
-            bar="estimate",
-            origins={_PANELS[0][1]: 100.0, _PANELS[1][1]: 100.0},
-            log_panels=(_PANELS[-1][1],),
-            title=title,
-            colors=colors,
-        ),
-        save_table_csv(study.summary, out_dir / "optimality_gap_table.csv"),
-        save_table_csv(study.tasks, out_dir / "optimality_gap_tasks.csv"),
-        save_table_csv(study.references, out_dir / "optimality_gap_references.csv"),
-        *plot_formations_top_view(
-            study.formations,
-            out_dir / "optimality_gap_formations.png",
-            panel="task",
-            bs_azimuth_rad={
-                str(row["task"]): float(row["bs_azimuth_rad"]) for row in study.formations
-            },
-            centred=True,
-            titles=_formation_titles(study.references),
-            title=f"Global reference formations (N = {config.scenario.num_uavs}), centred on each "
-            "formation's centroid; arrow: toward the BS",
-        ),
-    ]
-    if study.pareto:
-        paths += plot_pareto_fronts(
-            study.pareto,
-            out_dir / "optimality_gap_pareto.png",
-            title=f"Rate vs flight energy: NSGA-II fronts ({config.nsga2.budget} evaluations "
-            f"per task) and every method's decision, N = {config.scenario.num_uavs}",
-            colors=colors,
-        )
-    return paths
-
-
 # ----------------------------------------------------------------------------- figures
 
 
@@ -678,19 +630,6 @@ _SUMMARY_COLUMNS = (
 )
 
 
-def _table(study: OptimalityGapResult) -> str:
-    config = study.config
-    return (
-        f"Optimality gap on {config.tasks} tasks (N = {config.scenario.num_uavs}): mean over tasks "
-        "with 95 % bootstrap CI. Global reference: per task the best of a multi-start search "
-        "(stay, LAA, RAA, compact clusters, random starts; restarting CMA-ES, wide DE, polish; "
-        f"{config.global_search.budget} evaluations per task). Local reference: per task the "
-        "better of CMA-ES and DE started at stay / LAA with small steps "
-        f"({config.cmaes.budget} / {config.de.budget} evaluations), the best decision near "
-        "staying:\n" + format_table(study.summary, _SUMMARY_COLUMNS)
-    )
-
-
 class OptimalityGap(Study[OptimalityGapConfig, OptimalityGapResult]):
     """The optimality-gap study (module docstring)."""
 
@@ -700,10 +639,64 @@ class OptimalityGap(Study[OptimalityGapConfig, OptimalityGapResult]):
         return optimality_gap_study(config, progress=context.progress)
 
     def write(self, result: OptimalityGapResult, out_dir: Path) -> list[Path]:
-        return write_outputs(result, out_dir)
+        """Write the figures (PNG + CSV), the tables and the config; returns the paths written."""
+        out_dir = Path(out_dir)
+        config = result.config
+        colors = palette_for([str(row["method"]) for row in result.summary])
+        title = (
+            f"Per-task optimality gap: N = {config.scenario.num_uavs} UAVs, {config.tasks} tasks; "
+            "mean over tasks with 95 % bootstrap CI; global reference = best of a multi-start "
+            "search per task"
+        )
+        paths = [
+            *plot_interval_estimates(
+                result.figure,
+                out_dir / "optimality_gap.png",
+                bar="estimate",
+                origins={_PANELS[0][1]: 100.0, _PANELS[1][1]: 100.0},
+                log_panels=(_PANELS[-1][1],),
+                title=title,
+                colors=colors,
+            ),
+            save_table_csv(result.summary, out_dir / "optimality_gap_table.csv"),
+            save_table_csv(result.tasks, out_dir / "optimality_gap_tasks.csv"),
+            save_table_csv(result.references, out_dir / "optimality_gap_references.csv"),
+            *plot_formations_top_view(
+                result.formations,
+                out_dir / "optimality_gap_formations.png",
+                panel="task",
+                bs_azimuth_rad={
+                    str(row["task"]): float(row["bs_azimuth_rad"]) for row in result.formations
+                },
+                centred=True,
+                titles=_formation_titles(result.references),
+                title=f"Global reference formations (N = {config.scenario.num_uavs}), centred "
+                "on each "
+                "formation's centroid; arrow: toward the BS",
+            ),
+        ]
+        if result.pareto:
+            paths += plot_pareto_fronts(
+                result.pareto,
+                out_dir / "optimality_gap_pareto.png",
+                title=f"Rate vs flight energy: NSGA-II fronts ({config.nsga2.budget} evaluations "
+                f"per task) and every method's decision, N = {config.scenario.num_uavs}",
+                colors=colors,
+            )
+        return paths
 
     def table(self, result: OptimalityGapResult) -> str:
-        return _table(result)
+        config = result.config
+        return (
+            f"Optimality gap on {config.tasks} tasks (N = {config.scenario.num_uavs}): mean "
+            "over tasks "
+            "with 95 % bootstrap CI. Global reference: per task the best of a multi-start search "
+            "(stay, LAA, RAA, compact clusters, random starts; restarting CMA-ES, wide DE, polish; "
+            f"{config.global_search.budget} evaluations per task). Local reference: per task the "
+            "better of CMA-ES and DE started at stay / LAA with small steps "
+            f"({config.cmaes.budget} / {config.de.budget} evaluations), the best decision near "
+            "staying:\n" + format_table(result.summary, _SUMMARY_COLUMNS)
+        )
 
 
 OPTIMALITY_GAP = OptimalityGap(

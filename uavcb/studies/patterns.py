@@ -73,35 +73,6 @@ class SourcePattern:
     pattern: BeamPattern
 
 
-def _run(config: PatternsConfig, context: StudyContext) -> list[SourcePattern]:
-    mission = MISSIONS[config.mission]
-    names = [Path(source).name.lower() for source in config.sources]
-    if len(set(names)) < len(names):
-        raise InputError(f"sources must have distinct names (file names), got {names}")
-    return [
-        SourcePattern(name, formation, formation_pattern(formation, resolution=config.resolution))
-        for name, source in zip(names, config.sources, strict=True)
-        for formation in mission_formations(source, mission)
-    ]
-
-
-def _write(patterns: list[SourcePattern], out_dir: Path) -> list[Path]:
-    written: list[Path] = []
-    for entry in patterns:
-        formation, pattern = entry.formation, entry.pattern
-        written.extend(
-            plot_beam_pattern(
-                pattern,
-                out_dir / f"pattern_{entry.source}_leg{formation.leg}.png",
-                title=f"{formation.method} formation on leg {formation.leg}, steered to BS "
-                f"{formation.leg}: N = {formation.weights.numel()}, aperture "
-                f"{pattern.aperture_m:.2f} m = {pattern.aperture_m / pattern.wavelength_m:.1f} "
-                f"$\\lambda$, gain {pattern.gain:.3f}",
-            )
-        )
-    return written
-
-
 _PATTERN_COLUMNS = (
     Column("method", "method"),
     Column("leg", "leg"),
@@ -116,28 +87,6 @@ _PATTERN_COLUMNS = (
 )
 
 
-def _table(patterns: list[SourcePattern]) -> str:
-    rows = [
-        {
-            "method": entry.formation.method,
-            "leg": entry.formation.leg,
-            "gain": entry.pattern.gain,
-            "axis": cut.axis,
-            "steer_deg": math.degrees(cut.steer_rad),
-            "peak_deg": math.degrees(cut.peak_rad),
-            "hpbw_deg": math.degrees(cut.hpbw_rad),
-            "hpbw_arc_deg": math.degrees(cut.hpbw_arc_rad),
-            "psl_db": cut.psl_db,
-            "psl_deg": math.degrees(cut.psl_rad),
-        }
-        for entry in patterns
-        for cut in (entry.pattern.theta_cut, entry.pattern.phi_cut)
-    ]
-    return "Beam patterns steered to each leg's BS (cuts through the BS direction):\n" + (
-        format_table(rows, _PATTERN_COLUMNS)
-    )
-
-
 _PATTERNS = PatternsConfig()
 
 
@@ -147,13 +96,54 @@ class Patterns(Study[PatternsConfig, list[SourcePattern]]):
     def compute(
         self, config: PatternsConfig, runs: TrainedRuns, context: StudyContext
     ) -> list[SourcePattern]:
-        return _run(config, context)
+        mission = MISSIONS[config.mission]
+        names = [Path(source).name.lower() for source in config.sources]
+        if len(set(names)) < len(names):
+            raise InputError(f"sources must have distinct names (file names), got {names}")
+        return [
+            SourcePattern(
+                name, formation, formation_pattern(formation, resolution=config.resolution)
+            )
+            for name, source in zip(names, config.sources, strict=True)
+            for formation in mission_formations(source, mission)
+        ]
 
     def write(self, result: list[SourcePattern], out_dir: Path) -> list[Path]:
-        return _write(result, out_dir)
+        written: list[Path] = []
+        for entry in result:
+            formation, pattern = entry.formation, entry.pattern
+            written.extend(
+                plot_beam_pattern(
+                    pattern,
+                    out_dir / f"pattern_{entry.source}_leg{formation.leg}.png",
+                    title=f"{formation.method} formation on leg {formation.leg}, steered to BS "
+                    f"{formation.leg}: N = {formation.weights.numel()}, aperture "
+                    f"{pattern.aperture_m:.2f} m = {pattern.aperture_m / pattern.wavelength_m:.1f} "
+                    f"$\\lambda$, gain {pattern.gain:.3f}",
+                )
+            )
+        return written
 
     def table(self, result: list[SourcePattern]) -> str:
-        return _table(result)
+        rows = [
+            {
+                "method": entry.formation.method,
+                "leg": entry.formation.leg,
+                "gain": entry.pattern.gain,
+                "axis": cut.axis,
+                "steer_deg": math.degrees(cut.steer_rad),
+                "peak_deg": math.degrees(cut.peak_rad),
+                "hpbw_deg": math.degrees(cut.hpbw_rad),
+                "hpbw_arc_deg": math.degrees(cut.hpbw_arc_rad),
+                "psl_db": cut.psl_db,
+                "psl_deg": math.degrees(cut.psl_rad),
+            }
+            for entry in result
+            for cut in (entry.pattern.theta_cut, entry.pattern.phi_cut)
+        ]
+        return "Beam patterns steered to each leg's BS (cuts through the BS direction):\n" + (
+            format_table(rows, _PATTERN_COLUMNS)
+        )
 
 
 PATTERNS = Patterns(

@@ -381,22 +381,6 @@ def formations_with_run(run: str, mission_name: str) -> list[MissionFormation]:
     ]
 
 
-def _run(config: PhaseErrorConfig, context: StudyContext) -> PhaseErrorResult:
-    return phase_error_study(formations_with_run(config.run, config.mission), config)
-
-
-def _write(study: PhaseErrorResult, out_dir: Path) -> list[Path]:
-    num_uavs = study.num_uavs
-    paths = plot_phase_error(
-        study.rows,
-        out_dir / "phase_error.png",
-        draws=study.draws,
-        title=f"Two-BS mission under von Mises phase errors: N = {num_uavs} UAVs, "
-        f"{study.draws} draws per $\\gamma$ (paper Fig. 10)",
-    )
-    return [*paths, save_table_csv(study.summary, out_dir / "phase_error_summary.csv")]
-
-
 _SUMMARY_COLUMNS = (
     Column("method", "method"),
     Column("leg", "leg"),
@@ -411,27 +395,32 @@ _SUMMARY_COLUMNS = (
 )
 
 
-def _table(study: PhaseErrorResult) -> str:
-    return (
-        f"Mission rate under phase errors (N = {study.num_uavs}, {study.draws} draws per gamma; "
-        "gamma_90/99: closed-form rate at 90 % / 99 % of perfect):\n"
-        + format_table(study.summary, _SUMMARY_COLUMNS)
-    )
-
-
 class PhaseError(Study[PhaseErrorConfig, PhaseErrorResult]):
     """The phase-error study (module docstring)."""
 
     def compute(
         self, config: PhaseErrorConfig, runs: TrainedRuns, context: StudyContext
     ) -> PhaseErrorResult:
-        return _run(config, context)
+        return phase_error_study(formations_with_run(config.run, config.mission), config)
 
     def write(self, result: PhaseErrorResult, out_dir: Path) -> list[Path]:
-        return _write(result, out_dir)
+        num_uavs = result.num_uavs
+        paths = plot_phase_error(
+            result.rows,
+            out_dir / "phase_error.png",
+            draws=result.draws,
+            title=f"Two-BS mission under von Mises phase errors: N = {num_uavs} UAVs, "
+            f"{result.draws} draws per $\\gamma$ (paper Fig. 10)",
+        )
+        return [*paths, save_table_csv(result.summary, out_dir / "phase_error_summary.csv")]
 
     def table(self, result: PhaseErrorResult) -> str:
-        return _table(result)
+        return (
+            f"Mission rate under phase errors (N = {result.num_uavs}, {result.draws} draws per "
+            "gamma; "
+            "gamma_90/99: closed-form rate at 90 % / 99 % of perfect):\n"
+            + format_table(result.summary, _SUMMARY_COLUMNS)
+        )
 
 
 PHASE_ERROR = PhaseError(

@@ -208,35 +208,6 @@ class RateDistanceResult:
     scenario: Scenario
 
 
-def _run_rate_distance(config: RateDistanceConfig, context: StudyContext) -> RateDistanceResult:
-    scenario = Scenario(channel=ChannelParams(bandwidth_hz=config.bandwidth_hz))
-    return RateDistanceResult(
-        curve=_rate_curve(scenario, config.distances_m),
-        table=_rate_curve(scenario, config.table_distances_m),
-        scenario=scenario,
-    )
-
-
-def _write_rate_distance(result: RateDistanceResult, out_dir: Path) -> list[Path]:
-    data, channel = result.curve, result.scenario.channel
-    title = (
-        f"N = {data.num_uavs} UAVs at {data.altitude_m:g} m, B = {data.bandwidth_hz / 1e6:g} MHz, "
-        f"$f_c$ = {channel.carrier_frequency_hz / 1e9:g} GHz, C = {channel.los_C:g}, "
-        f"D = {channel.los_D:g}"
-    )
-    return list(
-        plot_rate_distance(
-            data.rows,
-            out_dir / "rate_distance.png",
-            num_uavs=data.num_uavs,
-            total_power_w=data.total_power_w,
-            single_power_w=data.single_power_w,
-            references=[(ref.label, ref.rate_bps, ref.distance_m) for ref in data.references],
-            title=title,
-        )
-    )
-
-
 _RATE_COLUMNS = (
     Column("distance (km)", "distance_m", 1e-3, ".1f"),
     Column("elevation (deg)", "elevation_deg", 1.0, ".3f"),
@@ -245,21 +216,6 @@ _RATE_COLUMNS = (
     Column("rate CB (bit/s)", "rate_bps_cb", 1.0, ".4e"),
     Column("rate single (bit/s)", "rate_bps_single", 1.0, ".4e"),
 )
-
-
-def _rate_distance_table(result: RateDistanceResult) -> str:
-    data = result.curve
-    lines = [
-        f"Rate vs BS distance: N = {data.num_uavs}, P_t = {data.total_power_w:g} W, "
-        f"altitude {data.altitude_m:g} m, B = {data.bandwidth_hz / 1e6:g} MHz",
-        format_table(result.table.rows, _RATE_COLUMNS),
-    ]
-    lines += [
-        f"paper Table III LAA {ref.label}: {ref.rate_bps:.4g} bit/s at "
-        f"{ref.distance_m / 1e3:.3f} km"
-        for ref in data.references
-    ]
-    return "\n".join(lines)
 
 
 _RATE_FULL = RateDistanceConfig()
@@ -271,13 +227,46 @@ class RateDistanceFigure(Study[RateDistanceConfig, RateDistanceResult]):
     def compute(
         self, config: RateDistanceConfig, runs: TrainedRuns, context: StudyContext
     ) -> RateDistanceResult:
-        return _run_rate_distance(config, context)
+        scenario = Scenario(channel=ChannelParams(bandwidth_hz=config.bandwidth_hz))
+        return RateDistanceResult(
+            curve=_rate_curve(scenario, config.distances_m),
+            table=_rate_curve(scenario, config.table_distances_m),
+            scenario=scenario,
+        )
 
     def write(self, result: RateDistanceResult, out_dir: Path) -> list[Path]:
-        return _write_rate_distance(result, out_dir)
+        data, channel = result.curve, result.scenario.channel
+        title = (
+            f"N = {data.num_uavs} UAVs at {data.altitude_m:g} m, B = "
+            f"{data.bandwidth_hz / 1e6:g} MHz, "
+            f"$f_c$ = {channel.carrier_frequency_hz / 1e9:g} GHz, C = {channel.los_C:g}, "
+            f"D = {channel.los_D:g}"
+        )
+        return list(
+            plot_rate_distance(
+                data.rows,
+                out_dir / "rate_distance.png",
+                num_uavs=data.num_uavs,
+                total_power_w=data.total_power_w,
+                single_power_w=data.single_power_w,
+                references=[(ref.label, ref.rate_bps, ref.distance_m) for ref in data.references],
+                title=title,
+            )
+        )
 
     def table(self, result: RateDistanceResult) -> str:
-        return _rate_distance_table(result)
+        data = result.curve
+        lines = [
+            f"Rate vs BS distance: N = {data.num_uavs}, P_t = {data.total_power_w:g} W, "
+            f"altitude {data.altitude_m:g} m, B = {data.bandwidth_hz / 1e6:g} MHz",
+            format_table(result.table.rows, _RATE_COLUMNS),
+        ]
+        lines += [
+            f"paper Table III LAA {ref.label}: {ref.rate_bps:.4g} bit/s at "
+            f"{ref.distance_m / 1e3:.3f} km"
+            for ref in data.references
+        ]
+        return "\n".join(lines)
 
 
 RATE_DISTANCE = RateDistanceFigure(
@@ -310,27 +299,6 @@ class EnergySpeedResult:
     table: PowerCurve
 
 
-def _run_energy_speed(config: EnergySpeedConfig, context: StudyContext) -> EnergySpeedResult:
-    scenario = Scenario()
-    return EnergySpeedResult(
-        curve=_power_curve(scenario, config.speeds_mps),
-        table=_power_curve(scenario, config.table_speeds_mps),
-    )
-
-
-def _write_energy_speed(result: EnergySpeedResult, out_dir: Path) -> list[Path]:
-    data = result.curve
-    return list(
-        plot_power_speed(
-            data.rows,
-            out_dir / "energy_speed.png",
-            v_me_mps=data.v_me_mps,
-            v_mr_mps=data.v_mr_mps,
-            title=f"Rotary-wing UAV, m = {data.mass_kg:g} kg (Zeng 2019 rotor)",
-        )
-    )
-
-
 _POWER_COLUMNS = (
     Column("speed (m/s)", "speed_mps", 1.0, ".2f"),
     Column("", "mark"),
@@ -342,14 +310,6 @@ _POWER_COLUMNS = (
 )
 
 
-def _energy_speed_table(result: EnergySpeedResult) -> str:
-    data = result.curve
-    return (
-        f"Propulsion power vs speed: V_me = {data.v_me_mps:.4f} m/s, "
-        f"V_mr = {data.v_mr_mps:.4f} m/s\n" + format_table(result.table.rows, _POWER_COLUMNS)
-    )
-
-
 _SPEED_FULL = EnergySpeedConfig()
 
 
@@ -359,13 +319,30 @@ class EnergySpeedFigure(Study[EnergySpeedConfig, EnergySpeedResult]):
     def compute(
         self, config: EnergySpeedConfig, runs: TrainedRuns, context: StudyContext
     ) -> EnergySpeedResult:
-        return _run_energy_speed(config, context)
+        scenario = Scenario()
+        return EnergySpeedResult(
+            curve=_power_curve(scenario, config.speeds_mps),
+            table=_power_curve(scenario, config.table_speeds_mps),
+        )
 
     def write(self, result: EnergySpeedResult, out_dir: Path) -> list[Path]:
-        return _write_energy_speed(result, out_dir)
+        data = result.curve
+        return list(
+            plot_power_speed(
+                data.rows,
+                out_dir / "energy_speed.png",
+                v_me_mps=data.v_me_mps,
+                v_mr_mps=data.v_mr_mps,
+                title=f"Rotary-wing UAV, m = {data.mass_kg:g} kg (Zeng 2019 rotor)",
+            )
+        )
 
     def table(self, result: EnergySpeedResult) -> str:
-        return _energy_speed_table(result)
+        data = result.curve
+        return (
+            f"Propulsion power vs speed: V_me = {data.v_me_mps:.4f} m/s, "
+            f"V_mr = {data.v_mr_mps:.4f} m/s\n" + format_table(result.table.rows, _POWER_COLUMNS)
+        )
 
 
 ENERGY_SPEED = EnergySpeedFigure(

@@ -301,18 +301,6 @@ def plot_position_error(
     return save_figure(figure, rows, png_path)
 
 
-def _write(study: PositionErrorResult, out_dir: Path) -> list[Path]:
-    out_dir = Path(out_dir)
-    config = study.config
-    paths = plot_position_error(
-        study.rows,
-        out_dir / "position_error.png",
-        title=f"Hover position error: N = {config.scenario.num_uavs}, {config.tasks} tasks, "
-        "mean over tasks with 95 % bootstrap CI (closed-form expectation)",
-    )
-    return [*paths, save_table_csv(study.summary, out_dir / "position_error_summary.csv")]
-
-
 _COLUMNS = (
     Column("method", "method"),
     Column("sync", "sync"),
@@ -331,34 +319,34 @@ _SUMMARY_COLUMNS = (
 )
 
 
-def _table(study: PositionErrorResult) -> str:
-    config = study.config
-    return (
-        f"Expected reward under hover position error (N = {config.scenario.num_uavs}, "
-        f"{config.tasks} tasks, mean over tasks):\n"
-        + format_table(study.rows, _COLUMNS)
-        + f"\nWhere structure stops paying (robust gain over stay < {config.pays_threshold}):\n"
-        + format_table(study.summary, _SUMMARY_COLUMNS)
-    )
-
-
-def _run(config: PositionErrorConfig, context: StudyContext) -> PositionErrorResult:
-    return position_error_study(config, progress=context.progress)
-
-
 class PositionError(Study[PositionErrorConfig, PositionErrorResult]):
     """The position-error study (module docstring)."""
 
     def compute(
         self, config: PositionErrorConfig, runs: TrainedRuns, context: StudyContext
     ) -> PositionErrorResult:
-        return _run(config, context)
+        return position_error_study(config, progress=context.progress)
 
     def write(self, result: PositionErrorResult, out_dir: Path) -> list[Path]:
-        return _write(result, out_dir)
+        out_dir = Path(out_dir)
+        config = result.config
+        paths = plot_position_error(
+            result.rows,
+            out_dir / "position_error.png",
+            title=f"Hover position error: N = {config.scenario.num_uavs}, {config.tasks} tasks, "
+            "mean over tasks with 95 % bootstrap CI (closed-form expectation)",
+        )
+        return [*paths, save_table_csv(result.summary, out_dir / "position_error_summary.csv")]
 
     def table(self, result: PositionErrorResult) -> str:
-        return _table(result)
+        config = result.config
+        return (
+            f"Expected reward under hover position error (N = {config.scenario.num_uavs}, "
+            f"{config.tasks} tasks, mean over tasks):\n"
+            + format_table(result.rows, _COLUMNS)
+            + f"\nWhere structure stops paying (robust gain over stay < {config.pays_threshold}):\n"
+            + format_table(result.summary, _SUMMARY_COLUMNS)
+        )
 
 
 POSITION_ERROR = PositionError(

@@ -469,22 +469,6 @@ def plot_reward_scale(
     return save_figure(figure, rows, png_path)
 
 
-def _write(study: RewardScaleResult, out_dir: Path) -> list[Path]:
-    out_dir = Path(out_dir)
-    config = study.config
-    paths = plot_reward_scale(
-        study.rows,
-        out_dir / "reward_scale.png",
-        title=f"Reward-scale sensitivity: N = {config.num_uavs}, {config.tasks} tasks, "
-        f"learners trained with each setting's reward ({_budget_text(config)})",
-    )
-    return [
-        *paths,
-        save_table_csv(study.tasks, out_dir / "reward_scale_tasks.csv"),
-        save_table_csv(study.settings, out_dir / "reward_scale_settings.csv"),
-    ]
-
-
 def _budget_text(config: RewardScaleConfig) -> str:
     extra = f" + {' '.join(config.train_overrides)}" if config.train_overrides else ""
     return f"budget {config.budget}{extra}, {config.seeds} seed(s)"
@@ -512,19 +496,6 @@ _SETTING_COLUMNS = (
 )
 
 
-def _table(study: RewardScaleResult) -> str:
-    config = study.config
-    return (
-        f"Reward-scale sensitivity (N = {config.num_uavs}, {config.tasks} tasks, means over "
-        f"tasks; learners trained with each setting's reward, {_budget_text(config)}; global "
-        f"reference {config.global_search.budget} evaluations per task):\n"
-        + format_table(study.rows, _COLUMNS)
-        + "\nPer setting: the global optimum's kind, the least-energy method among the learners "
-        "and LAA, and whether both match the paper (the swarm gathers, HATRPO-UCB the "
-        "thriftiest):\n" + format_table(study.settings, _SETTING_COLUMNS)
-    )
-
-
 class RewardScale(Study[RewardScaleConfig, RewardScaleResult]):
     """The reward-scale study (module docstring)."""
 
@@ -537,10 +508,32 @@ class RewardScale(Study[RewardScaleConfig, RewardScaleResult]):
         return reward_scale_result(config, runs, context)
 
     def write(self, result: RewardScaleResult, out_dir: Path) -> list[Path]:
-        return _write(result, out_dir)
+        out_dir = Path(out_dir)
+        config = result.config
+        paths = plot_reward_scale(
+            result.rows,
+            out_dir / "reward_scale.png",
+            title=f"Reward-scale sensitivity: N = {config.num_uavs}, {config.tasks} tasks, "
+            f"learners trained with each setting's reward ({_budget_text(config)})",
+        )
+        return [
+            *paths,
+            save_table_csv(result.tasks, out_dir / "reward_scale_tasks.csv"),
+            save_table_csv(result.settings, out_dir / "reward_scale_settings.csv"),
+        ]
 
     def table(self, result: RewardScaleResult) -> str:
-        return _table(result)
+        config = result.config
+        return (
+            f"Reward-scale sensitivity (N = {config.num_uavs}, {config.tasks} tasks, means over "
+            f"tasks; learners trained with each setting's reward, {_budget_text(config)}; global "
+            f"reference {config.global_search.budget} evaluations per task):\n"
+            + format_table(result.rows, _COLUMNS)
+            + "\nPer setting: the global optimum's kind, the least-energy method among the "
+            "learners "
+            "and LAA, and whether both match the paper (the swarm gathers, HATRPO-UCB the "
+            "thriftiest):\n" + format_table(result.settings, _SETTING_COLUMNS)
+        )
 
 
 REWARD_SCALE = RewardScale(

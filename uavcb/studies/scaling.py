@@ -521,37 +521,6 @@ _FIGURES = (
 """(stem, one panel per method (else per quantity), log-log with fits, y label, title)."""
 
 
-def _write(result: ScalingResult, out_dir: Path) -> list[Path]:
-    config = result.config
-    fits = [row for row in result.slopes if row["range"] == "all"]
-    colors = palette_for([*map(label_of, LEARNER_ALGOS), label_of(BASELINE)])
-    written: list[Path] = []
-    for stem, panel_by_method, log_log, ylabel, title in _FIGURES:
-        rows = _panelled(result.summaries, stem, panel_by_method)
-        if not rows:
-            continue
-        written.extend(
-            plot_versus_swarm_size(
-                rows,
-                out_dir / f"{stem}.png",
-                fits=_panelled(fits, stem, panel_by_method) if log_log else (),
-                log_y=log_log,
-                ylabel=ylabel,
-                title=f"{title}\nbudget {config.budget}, seeds: {config.seeds}; mean over seeds, "
-                "95 % bootstrap CI" + ("; dashed: fitted $N^k$" if log_log else ""),
-                colors=None if panel_by_method else colors,
-            )
-        )
-    for name, table in (
-        ("slopes", result.slopes),
-        ("sizes", _size_rows(result.runs)),
-        ("overview", result.overview),
-        ("runs", result.runs),
-    ):
-        written.append(save_table_csv(table, out_dir / f"{name}.csv"))
-    return written
-
-
 def scaling_result(config: ScalingConfig, runs: TrainedRuns) -> ScalingResult:
     """Measure every finished run of the scaling grid, and LAA at every N."""
     finished = runs.finished
@@ -595,16 +564,6 @@ _SLOPE_COLUMNS = (
 )
 
 
-def _table(result: ScalingResult) -> str:
-    return (
-        f"Scaling with the swarm size N (budget {result.config.budget}), means over seeds:\n"
-        + format_table(result.overview, _OVERVIEW_COLUMNS)
-        + "\nFitted exponents k over all N, beside the paper's complexity (Sec. 4.2.4) with "
-        "fixed widths, its formula with the real input widths z_0(N), and the networks' MACs:\n"
-        + format_table([r for r in result.slopes if r["range"] == "all"], _SLOPE_COLUMNS)
-    )
-
-
 class Scaling(Study[ScalingConfig, ScalingResult]):
     """The scaling study (module docstring)."""
 
@@ -617,10 +576,44 @@ class Scaling(Study[ScalingConfig, ScalingResult]):
         return scaling_result(config, runs)
 
     def write(self, result: ScalingResult, out_dir: Path) -> list[Path]:
-        return _write(result, out_dir)
+        config = result.config
+        fits = [row for row in result.slopes if row["range"] == "all"]
+        colors = palette_for([*map(label_of, LEARNER_ALGOS), label_of(BASELINE)])
+        written: list[Path] = []
+        for stem, panel_by_method, log_log, ylabel, title in _FIGURES:
+            rows = _panelled(result.summaries, stem, panel_by_method)
+            if not rows:
+                continue
+            written.extend(
+                plot_versus_swarm_size(
+                    rows,
+                    out_dir / f"{stem}.png",
+                    fits=_panelled(fits, stem, panel_by_method) if log_log else (),
+                    log_y=log_log,
+                    ylabel=ylabel,
+                    title=f"{title}\nbudget {config.budget}, seeds: {config.seeds}; mean over "
+                    "seeds, "
+                    "95 % bootstrap CI" + ("; dashed: fitted $N^k$" if log_log else ""),
+                    colors=None if panel_by_method else colors,
+                )
+            )
+        for name, table in (
+            ("slopes", result.slopes),
+            ("sizes", _size_rows(result.runs)),
+            ("overview", result.overview),
+            ("runs", result.runs),
+        ):
+            written.append(save_table_csv(table, out_dir / f"{name}.csv"))
+        return written
 
     def table(self, result: ScalingResult) -> str:
-        return _table(result)
+        return (
+            f"Scaling with the swarm size N (budget {result.config.budget}), means over seeds:\n"
+            + format_table(result.overview, _OVERVIEW_COLUMNS)
+            + "\nFitted exponents k over all N, beside the paper's complexity (Sec. 4.2.4) with "
+            "fixed widths, its formula with the real input widths z_0(N), and the networks' MACs:\n"
+            + format_table([r for r in result.slopes if r["range"] == "all"], _SLOPE_COLUMNS)
+        )
 
 
 SCALING = Scaling(

@@ -405,27 +405,6 @@ def plot_sync_energy(
 # ----------------------------------------------------------------------------- the study
 
 
-def _run(config: SyncEnergyConfig, context: StudyContext) -> SyncEnergyResult:
-    return sync_energy_study(mission_formations(config.formation, MISSIONS[config.mission]), config)
-
-
-def _write(study: SyncEnergyResult, out_dir: Path) -> list[Path]:
-    config = study.config
-    paths = plot_sync_energy(
-        study.energy,
-        study.convergence,
-        out_dir / "sync_energy.png",
-        num_uavs=study.num_uavs,
-        paper_generations=config.energy_generations,
-        converged_generation=study.generations_to[config.perturbations[0]][0.95],
-        budget_j=ENERGY_BUDGET_J,
-        title=f"Synchronisation energy, {study.method} formation, N = {study.num_uavs}: "
-        f"first-order radio (50 nJ/bit, 100 pJ/bit/m$^2$), feedback {config.feedback_bits} bit, "
-        f"pilot {config.pilot_bits} bit, beacon {config.beacon_bits} bit (paper Fig. 11)",
-    )
-    return [*paths, save_table_csv(study.summary, out_dir / "sync_energy_summary.csv")]
-
-
 _SUMMARY_COLUMNS = (
     Column("leg", "leg"),
     Column("BS dist. (km)", "bs_distance_m", 1e-3, ".3f"),
@@ -441,53 +420,65 @@ _SUMMARY_COLUMNS = (
 )
 
 
-def _table(study: SyncEnergyResult) -> str:
-    config = study.config
-    lines = [
-        f"One-bit feedback, N = {study.num_uavs}, {config.runs} runs, step "
-        f"{config.step_rad:g} rad: first generation where the mean power reaches"
-    ]
-    for law, reached in study.generations_to.items():
-        lines.append(
-            f"  {law:10s} "
-            + ", ".join(
-                f"{level:.0%} of coherent: {reached[level] if reached[level] >= 0 else 'not'}"
-                for level in CONVERGENCE_LEVELS
-            )
-            + f" (of {config.generations} generations)"
-        )
-    lines.append(f"Energy per generation and cumulative ({study.method} formation):")
-    lines.append(format_table(study.summary, _SUMMARY_COLUMNS))
-    for entry in study.summary:
-        energies = {
-            "UAVs (closed loop)": float(entry["closed_uav_cum_j_paper"]),
-            "BS feedback (closed loop)": float(entry["closed_bs_cum_j_paper"]),
-            "open loop": float(entry["open_cum_j_paper"]),
-        }
-        lines.append(
-            f"leg {entry['leg']}, {config.energy_generations} generations: "
-            + ", ".join(
-                f"{who} {joules:.3g} J ({'<' if joules < ENERGY_BUDGET_J else '>='} "
-                f"{ENERGY_BUDGET_J:g} J)"
-                for who, joules in energies.items()
-            )
-        )
-    return "\n".join(lines)
-
-
 class SyncEnergy(Study[SyncEnergyConfig, SyncEnergyResult]):
     """The sync-energy study (module docstring)."""
 
     def compute(
         self, config: SyncEnergyConfig, runs: TrainedRuns, context: StudyContext
     ) -> SyncEnergyResult:
-        return _run(config, context)
+        return sync_energy_study(
+            mission_formations(config.formation, MISSIONS[config.mission]), config
+        )
 
     def write(self, result: SyncEnergyResult, out_dir: Path) -> list[Path]:
-        return _write(result, out_dir)
+        config = result.config
+        paths = plot_sync_energy(
+            result.energy,
+            result.convergence,
+            out_dir / "sync_energy.png",
+            num_uavs=result.num_uavs,
+            paper_generations=config.energy_generations,
+            converged_generation=result.generations_to[config.perturbations[0]][0.95],
+            budget_j=ENERGY_BUDGET_J,
+            title=f"Synchronisation energy, {result.method} formation, N = {result.num_uavs}: "
+            f"first-order radio (50 nJ/bit, 100 pJ/bit/m$^2$), feedback {config.feedback_bits} "
+            "bit, "
+            f"pilot {config.pilot_bits} bit, beacon {config.beacon_bits} bit (paper Fig. 11)",
+        )
+        return [*paths, save_table_csv(result.summary, out_dir / "sync_energy_summary.csv")]
 
     def table(self, result: SyncEnergyResult) -> str:
-        return _table(result)
+        config = result.config
+        lines = [
+            f"One-bit feedback, N = {result.num_uavs}, {config.runs} runs, step "
+            f"{config.step_rad:g} rad: first generation where the mean power reaches"
+        ]
+        for law, reached in result.generations_to.items():
+            lines.append(
+                f"  {law:10s} "
+                + ", ".join(
+                    f"{level:.0%} of coherent: {reached[level] if reached[level] >= 0 else 'not'}"
+                    for level in CONVERGENCE_LEVELS
+                )
+                + f" (of {config.generations} generations)"
+            )
+        lines.append(f"Energy per generation and cumulative ({result.method} formation):")
+        lines.append(format_table(result.summary, _SUMMARY_COLUMNS))
+        for entry in result.summary:
+            energies = {
+                "UAVs (closed loop)": float(entry["closed_uav_cum_j_paper"]),
+                "BS feedback (closed loop)": float(entry["closed_bs_cum_j_paper"]),
+                "open loop": float(entry["open_cum_j_paper"]),
+            }
+            lines.append(
+                f"leg {entry['leg']}, {config.energy_generations} generations: "
+                + ", ".join(
+                    f"{who} {joules:.3g} J ({'<' if joules < ENERGY_BUDGET_J else '>='} "
+                    f"{ENERGY_BUDGET_J:g} J)"
+                    for who, joules in energies.items()
+                )
+            )
+        return "\n".join(lines)
 
 
 SYNC_ENERGY = SyncEnergy(

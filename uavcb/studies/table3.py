@@ -52,7 +52,6 @@ __all__ = [
     "Table3Result",
     "evaluate_missions",
     "table_rows",
-    "write_table3",
 ]
 
 PAPER_TABLE3: dict[str, tuple[float, float, float, float]] = {
@@ -197,87 +196,6 @@ def evaluate_missions(runs: TrainedRuns) -> Table3Result:
     return Table3Result(table_rows(legs), traces, scenario, tuple(variants), mission)
 
 
-def write_table3(result: Table3Result, out_dir: Path) -> list[Path]:
-    """The table (CSV, Markdown), its interval figure and the flight paths."""
-    rows, mission, scenario = result.rows, result.mission, result.scenario
-    written = [save_table_csv(rows, out_dir / "table3.csv")]
-    markdown, columns = _markdown_rows(rows)
-    written.append(save_table_markdown(markdown, out_dir / "table3.md", columns))
-    interval = [
-        {
-            "panel": f"BS {row['bs']} {dict(_QUANTITIES)[str(row['quantity'])]}",
-            "method": row["method"],
-            "estimate": row["mean"],
-            "ci_low": row["ci_low"],
-            "ci_high": row["ci_high"],
-            "n_seeds": row["n_seeds"],
-            "reference": row["paper"],
-        }
-        for row in _paper_rows(rows)
-    ]
-    written.extend(
-        plot_interval_estimates(
-            interval,
-            out_dir / "table3_intervals.png",
-            title="Two-BS mission (paper Table III): mean over seeds, 95 % bootstrap CI",
-            reference_label="paper Table III",
-            colors={
-                **palette_for([variant.label for variant in result.variants]),
-                **FORMATION_GREYS,
-            },
-        )
-    )
-    path_rows: list[Row] = [
-        {
-            "method": method,
-            "uav": uav,
-            "stage": trace.stages[stage],
-            "x_m": float(trace.positions_m[stage, uav, 0]),
-            "y_m": float(trace.positions_m[stage, uav, 1]),
-            "z_m": float(trace.positions_m[stage, uav, 2]),
-            "weight": float(trace.weights[stage, uav]),
-        }
-        for method, trace in result.traces.items()
-        for stage in range(len(trace.stages))
-        for uav in range(trace.positions_m.shape[1])
-    ]
-    first = next(iter(result.traces.values()))
-    written.extend(
-        plot_flight_paths_3d(
-            path_rows,
-            out_dir / "table3_flight_paths.png",
-            stages=first.stages,
-            bs_xy_m=[(bs[0], bs[1]) for bs in mission.bs_positions_m],
-            z_range_m=(scenario.h_min_m, scenario.h_max_m),
-            title="Flight paths of the two-BS mission (first seed): horizontal, then vertical; "
-            "arrows point to BS 1 and BS 2",
-        )
-    )
-    return written
-
-
-def _table3_text(result: Table3Result) -> str:
-    markdown, columns = _markdown_rows(result.rows)
-    safety = {
-        (str(row["method"]), int(row["bs"]), str(row["quantity"])): float(row["mean"])
-        for row in result.rows
-        if row["quantity"] in SAFETY_QUANTITIES
-    }
-    notes = [
-        f"{method} BS {bs}: {safety[method, bs, 'violated_pairs_decided']:.2g} -> "
-        f"{safety[method, bs, 'violated_pairs']:.2g} pairs, "
-        f"{safety[method, bs, 'safety_energy_j']:+.3g} J"
-        for method, bs, quantity in safety
-        if quantity == "violated_pairs_decided"
-    ]
-    return (
-        "Two-BS mission (paper Table III), mean over seeds [95 % CI]:\n"
-        + format_table(markdown, [Column(header, key) for header, key in columns])
-        + "\nC5 safety layer (violating pairs decided -> flown, energy added): "
-        + "; ".join(notes)
-    )
-
-
 class Table3(Study[GridConfig, Table3Result]):
     """Paper Table III (module docstring)."""
 
@@ -288,10 +206,83 @@ class Table3(Study[GridConfig, Table3Result]):
         return evaluate_missions(runs)
 
     def write(self, result: Table3Result, out_dir: Path) -> list[Path]:
-        return write_table3(result, out_dir)
+        """The table (CSV, Markdown), its interval figure and the flight paths."""
+        rows, mission, scenario = result.rows, result.mission, result.scenario
+        written = [save_table_csv(rows, out_dir / "table3.csv")]
+        markdown, columns = _markdown_rows(rows)
+        written.append(save_table_markdown(markdown, out_dir / "table3.md", columns))
+        interval = [
+            {
+                "panel": f"BS {row['bs']} {dict(_QUANTITIES)[str(row['quantity'])]}",
+                "method": row["method"],
+                "estimate": row["mean"],
+                "ci_low": row["ci_low"],
+                "ci_high": row["ci_high"],
+                "n_seeds": row["n_seeds"],
+                "reference": row["paper"],
+            }
+            for row in _paper_rows(rows)
+        ]
+        written.extend(
+            plot_interval_estimates(
+                interval,
+                out_dir / "table3_intervals.png",
+                title="Two-BS mission (paper Table III): mean over seeds, 95 % bootstrap CI",
+                reference_label="paper Table III",
+                colors={
+                    **palette_for([variant.label for variant in result.variants]),
+                    **FORMATION_GREYS,
+                },
+            )
+        )
+        path_rows: list[Row] = [
+            {
+                "method": method,
+                "uav": uav,
+                "stage": trace.stages[stage],
+                "x_m": float(trace.positions_m[stage, uav, 0]),
+                "y_m": float(trace.positions_m[stage, uav, 1]),
+                "z_m": float(trace.positions_m[stage, uav, 2]),
+                "weight": float(trace.weights[stage, uav]),
+            }
+            for method, trace in result.traces.items()
+            for stage in range(len(trace.stages))
+            for uav in range(trace.positions_m.shape[1])
+        ]
+        first = next(iter(result.traces.values()))
+        written.extend(
+            plot_flight_paths_3d(
+                path_rows,
+                out_dir / "table3_flight_paths.png",
+                stages=first.stages,
+                bs_xy_m=[(bs[0], bs[1]) for bs in mission.bs_positions_m],
+                z_range_m=(scenario.h_min_m, scenario.h_max_m),
+                title="Flight paths of the two-BS mission (first seed): horizontal, then vertical; "
+                "arrows point to BS 1 and BS 2",
+            )
+        )
+        return written
 
     def table(self, result: Table3Result) -> str:
-        return _table3_text(result)
+        markdown, columns = _markdown_rows(result.rows)
+        safety = {
+            (str(row["method"]), int(row["bs"]), str(row["quantity"])): float(row["mean"])
+            for row in result.rows
+            if row["quantity"] in SAFETY_QUANTITIES
+        }
+        notes = [
+            f"{method} BS {bs}: {safety[method, bs, 'violated_pairs_decided']:.2g} -> "
+            f"{safety[method, bs, 'violated_pairs']:.2g} pairs, "
+            f"{safety[method, bs, 'safety_energy_j']:+.3g} J"
+            for method, bs, quantity in safety
+            if quantity == "violated_pairs_decided"
+        ]
+        return (
+            "Two-BS mission (paper Table III), mean over seeds [95 % CI]:\n"
+            + format_table(markdown, [Column(header, key) for header, key in columns])
+            + "\nC5 safety layer (violating pairs decided -> flown, energy added): "
+            + "; ".join(notes)
+        )
 
 
 TABLE3 = Table3(

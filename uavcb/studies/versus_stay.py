@@ -462,24 +462,6 @@ def _interval_rows(rows: Sequence[Row], config: VersusStayConfig) -> list[Row]:
     ]
 
 
-def _write(study: VersusStayResult, out_dir: Path) -> list[Path]:
-    written = write_curves((CURVES,), study.learning, out_dir)
-    if not study.rows:
-        return written
-    written.append(save_table_csv(study.rows, out_dir / "versus_stay.csv"))
-    written.append(save_table_csv(study.tasks, out_dir / "versus_stay_tasks.csv"))
-    learned = [str(row["method"]) for row in study.rows if row["kind"] == "learned"]
-    written.extend(
-        plot_interval_estimates(
-            _interval_rows(study.rows, study.config),
-            out_dir / "versus_stay_intervals.png",
-            title="Deployed decisions (C5 safety layer on)\nmean over seeds and tasks, 95 % CI",
-            colors={**palette_for(learned), **FORMATION_GREYS},
-        )
-    )
-    return written
-
-
 _COLUMNS = (
     Column("method", "method"),
     Column("reward", "reward", 1.0, ".2f"),
@@ -495,29 +477,6 @@ _COLUMNS = (
     Column("", "robust_pct_ci_high", 1.0, ".2f"),
     Column("us/task", "latency_us_per_task", 1.0, ".2f"),
 )
-
-
-def _table(study: VersusStayResult) -> str:
-    if not study.rows:
-        return "no finished run"
-    config = study.config
-    lines = [
-        f"Deployed on the evaluation set (reward, vs stay, share of tasks, violations, energy) "
-        f"and on {config.gap_tasks} optimality-gap tasks under a {config.position_error_std_m:g} m "
-        f"hover error ({config.position_sync} loop: % of the robust global reference); mean "
-        "over seeds and tasks [95 % CI]:",
-        format_table(study.rows, _COLUMNS),
-    ]
-    ours = next((row for row in study.rows if row["method"] == label_of_variant(OURS)), None)
-    if ours is not None:
-        lines.append(
-            "HATRPO-UCB-D targets: "
-            + "; ".join(
-                f"{text}: {'met' if ours[f'target_{name}'] else 'not met'}"
-                for name, text in TARGETS.items()
-            )
-        )
-    return "\n".join(lines)
 
 
 def label_of_variant(key: str) -> str:
@@ -537,10 +496,44 @@ class VersusStay(Study[VersusStayConfig, VersusStayResult]):
         return versus_stay_result(config, runs, context)
 
     def write(self, result: VersusStayResult, out_dir: Path) -> list[Path]:
-        return _write(result, out_dir)
+        written = write_curves((CURVES,), result.learning, out_dir)
+        if not result.rows:
+            return written
+        written.append(save_table_csv(result.rows, out_dir / "versus_stay.csv"))
+        written.append(save_table_csv(result.tasks, out_dir / "versus_stay_tasks.csv"))
+        learned = [str(row["method"]) for row in result.rows if row["kind"] == "learned"]
+        written.extend(
+            plot_interval_estimates(
+                _interval_rows(result.rows, result.config),
+                out_dir / "versus_stay_intervals.png",
+                title="Deployed decisions (C5 safety layer on)\nmean over seeds and tasks, 95 % CI",
+                colors={**palette_for(learned), **FORMATION_GREYS},
+            )
+        )
+        return written
 
     def table(self, result: VersusStayResult) -> str:
-        return _table(result)
+        if not result.rows:
+            return "no finished run"
+        config = result.config
+        lines = [
+            f"Deployed on the evaluation set (reward, vs stay, share of tasks, violations, energy) "
+            f"and on {config.gap_tasks} optimality-gap tasks under a "
+            f"{config.position_error_std_m:g} m "
+            f"hover error ({config.position_sync} loop: % of the robust global reference); mean "
+            "over seeds and tasks [95 % CI]:",
+            format_table(result.rows, _COLUMNS),
+        ]
+        ours = next((row for row in result.rows if row["method"] == label_of_variant(OURS)), None)
+        if ours is not None:
+            lines.append(
+                "HATRPO-UCB-D targets: "
+                + "; ".join(
+                    f"{text}: {'met' if ours[f'target_{name}'] else 'not met'}"
+                    for name, text in TARGETS.items()
+                )
+            )
+        return "\n".join(lines)
 
 
 VERSUS_STAY = VersusStay(
