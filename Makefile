@@ -9,15 +9,18 @@ STAMP := $(VENV)/.installed
 # The integration tests need TorchRL, BenchMARL and hydra. BenchMARL goes in with --no-deps and
 # its runtime dependencies by hand: it also lists torchvision and av (video logging only), and
 # PyPI's torchvision is a CUDA build that does not import beside the CPU torch. `pip check` must
-# then report nothing but those two.
+# then report nothing but those two. MOMAland (uavcb.env.momaland) likewise: its API needs only
+# PettingZoo, Gymnasium, NumPy and requests; wandb, pygame and PyOpenGL serve its own
+# environments and scripts.
 BENCHMARL_DEPS := 'torchrl>=0.11.1,<0.12' 'tensordict>=0.11' 'hydra-core>=1.3'
-PIP_CHECK_ALLOWED := ^No broken requirements found|^benchmarl [0-9.]+ requires (torchvision|av),
+MOMALAND_DEPS := 'requests>=2'
+PIP_CHECK_ALLOWED := ^No broken requirements found|^benchmarl [0-9.]+ requires (torchvision|av),|^momaland [0-9.]+ requires (wandb|pygame|pyopengl|pyopengl-accelerate),
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -c constraints.txt -e '.[dev,docs,ray,slurm,torchrl]' $(BENCHMARL_DEPS)
-	$(BIN)/pip install --quiet -c constraints.txt --no-deps benchmarl
+	$(BIN)/pip install --quiet -c constraints.txt -e '.[dev,docs,ray,slurm,torchrl]' $(BENCHMARL_DEPS) $(MOMALAND_DEPS)
+	$(BIN)/pip install --quiet -c constraints.txt --no-deps benchmarl momaland
 	$(BIN)/pip check | grep -v -E '$(PIP_CHECK_ALLOWED)'; test $$? -eq 1 \
 		|| { echo 'pip check: broken requirements (above)'; exit 1; }
 	touch $(STAMP)

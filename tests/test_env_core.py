@@ -43,6 +43,8 @@ INFO_SHAPES = {  # key -> shape as a function of (B, N)
     "reward/to_bs": lambda b, n: (b, n),
     "reward/cohesion": lambda b, n: (b, n),
     "reward/violations": lambda b, n: (b, n),
+    "reward_vector": lambda b, n: (b, n, 6),
+    "objectives": lambda b, n: (b, 2),
 }
 
 

@@ -1,4 +1,4 @@
-"""The README's "Use from TorchRL / BenchMARL / PettingZoo" snippets run as written."""
+"""The README's "Use from TorchRL / BenchMARL / PettingZoo / MOMAland" snippets run as written."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 README = Path(__file__).resolve().parents[1] / "README.md"
-SECTION = "## Use from TorchRL / BenchMARL / PettingZoo"
+SECTION = "## Use from TorchRL / BenchMARL / PettingZoo / MOMAland"
 
 
 def snippets() -> list[str]:
@@ -21,12 +21,13 @@ def snippets() -> list[str]:
 
 def test_the_section_has_one_snippet_per_library():
     blocks = snippets()
-    assert len(blocks) == 3
-    for block, entry in zip(blocks, ("make_torchrl_env", "UVAATask", "parallel_env"), strict=True):
+    entries = ("make_torchrl_env", "UVAATask", "parallel_env", "LinearizeReward")
+    assert len(blocks) == len(entries)
+    for block, entry in zip(blocks, entries, strict=True):
         assert entry in block
 
 
-@pytest.mark.parametrize("index", range(3), ids=["torchrl", "benchmarl", "pettingzoo"])
+@pytest.mark.parametrize("index", range(4), ids=["torchrl", "benchmarl", "pettingzoo", "momaland"])
 def test_snippet_runs(index, tmp_path, monkeypatch):
     pytest.importorskip("benchmarl")
     monkeypatch.chdir(tmp_path)  # BenchMARL writes its experiment folder here

@@ -405,7 +405,10 @@ class UVAAEnv:
             ``bs_distance_m [B]``, ``elevation_deg [B]``, ``min_distance_m [B]``,
             ``violated_pairs [B]``, ``positions [B, N, 3]``, ``weights [B, N]``,
             ``clipped_fraction [B]``, each reward term before weighting under
-            ``reward/<term>`` (see :class:`~uavcb.env.features.RewardTerms`) and the safety
+            ``reward/<term>`` (see :class:`~uavcb.env.features.RewardTerms`), the same terms as
+            one vector ``reward_vector [B, N, 6]`` (:func:`~uavcb.env.features.reward_vector`),
+            the physical objectives ``objectives [B, 2]`` (rate [bit/s], swarm energy [J]:
+            :data:`~uavcb.env.features.OBJECTIVES`) and the safety
             layer's :data:`~uavcb.env.safety.SAFETY_INFO` (``positions`` are the flown targets:
             the decided ones, projected onto C5 when ``config.enforce_separation``).
         """
@@ -487,6 +490,8 @@ class UVAAEnv:
             "weights": weights,
             "clipped_fraction": clipped_fraction,
             **{f"reward/{name}": value for name, value in terms._asdict().items()},
+            "reward_vector": features.reward_vector(terms),
+            "objectives": torch.stack((rate, flight.energy_j.sum(dim=-1)), dim=-1),
         }
         self._last_formation = (positions, weights)
         self._stepped = True

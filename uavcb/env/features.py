@@ -86,6 +86,12 @@ class RewardConfig:
     cohesion_scale: float = 1.0
     """Factor of the U2U scale kappa (1 = N D_box) [-]."""
 
+    @property
+    def vector_weights(self) -> tuple[float, ...]:
+        """The weights of :func:`reward_vector` whose dot product is the scalar reward:
+        ``(w1, ..., w5, violation_penalty)``."""
+        return (*self.weights, self.violation_penalty)
+
     def __post_init__(self) -> None:
         for name in ("energy_scale", "to_bs_scale", "cohesion_scale"):
             value = getattr(self, name)
@@ -531,6 +537,33 @@ def reward_terms(
         cohesion=-(geo.pairwise.sum(dim=-1) + geo.to_origin)
         / (config.cohesion_scale * n * diagonal),
         violations=violations,
+    )
+
+
+REWARD_VECTOR: tuple[str, ...] = RewardTerms._fields
+"""Components of the per-agent reward vector (:func:`reward_vector`), every one to maximise:
+the :class:`RewardTerms` in order, ``violations`` negated."""
+
+OBJECTIVES: tuple[str, ...] = ("rate_bps", "total_energy_j")
+"""The two physical objectives of a task (paper Sec. 3, UCBMOP): the transmission rate R_T
+[bit/s], to maximise, and the swarm's flight energy E_total [J], to minimise."""
+
+
+def reward_vector(terms: RewardTerms) -> Tensor:
+    """``[B, N, 6]`` per-agent reward vector (:data:`REWARD_VECTOR`): r_TR, r_H, r_EC, r_U2B,
+    r_U2U and minus the violations; its dot product with :meth:`RewardConfig.vector_weights`
+    is :func:`total_reward` (to the rounding of the summation order)."""
+    per_agent = terms.height
+    return torch.stack(
+        (
+            terms.transmission.unsqueeze(-1).expand_as(per_agent),
+            terms.height,
+            terms.energy,
+            terms.to_bs,
+            terms.cohesion,
+            -terms.violations,
+        ),
+        dim=-1,
     )
 
 

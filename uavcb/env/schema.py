@@ -60,10 +60,14 @@ OUTCOME_SHAPES: dict[str, tuple[int, ...]] = {
     "reward/to_bs": (),
     "reward/cohesion": (),
     "reward/violations": (),
+    "reward_vector": (len(features.REWARD_VECTOR),),
+    "objectives": (len(features.OBJECTIVES),),
     **{key: () for key in SAFETY_INFO},
 }
 """The slot's outcome (:meth:`~uavcb.env.core.UVAAEnv.step` ``info``, the swarm's values repeated
-per agent; ``position_m`` and ``weight`` are the core's ``positions`` and ``weights``)."""
+per agent; ``position_m`` and ``weight`` are the core's ``positions`` and ``weights``;
+``reward_vector`` is the agent's :data:`~uavcb.env.features.REWARD_VECTOR`, ``objectives`` the
+swarm's rate [bit/s] and flight energy [J])."""
 
 INFO_SHAPES: dict[str, tuple[int, ...]] = {**START_SHAPES, **OUTCOME_SHAPES}
 """Every info key and its trailing shape per agent."""
@@ -133,5 +137,6 @@ def agent_infos(task: Task, outcome: dict[str, Tensor] | None) -> dict[str, Tens
             infos[key] = nan.expand(batch, n, *shape)
             continue
         value = outcome[_CORE_NAMES.get(key, key)]
-        infos[key] = value.unsqueeze(1).expand(batch, n) if value.ndim == 1 else value
+        shared = value.ndim == 1 + len(shape)  # [B, *shape]: one value for the swarm
+        infos[key] = value.unsqueeze(1).expand(batch, n, *shape) if shared else value
     return infos

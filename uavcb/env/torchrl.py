@@ -16,6 +16,10 @@ Gymnasium boxes):
 * ``("uav", "action")`` ``[B, N, 4]`` T in [0, 1]: (x, y, z, I), a target in the flight box or
   a move from the start (``config.action_mode``, :mod:`uavcb.env.actions`).
 * ``("uav", "reward")`` ``[B, N, 1]`` T: paper Eq. 14 per agent.
+* ``("uav", "info", "reward_vector")`` ``[B, N, 6]`` T: the same reward as a vector for
+  multi-objective learners (:data:`~uavcb.env.features.REWARD_VECTOR`; its dot product with
+  ``config.reward.vector_weights`` is the reward), and ``("uav", "info", "objectives")``
+  ``[B, N, 2]`` the swarm's rate [bit/s] and flight energy [J].
 
 One episode is one slot, so every task terminates at every step (``truncated`` is always
 False) and TorchRL resets all of them; a reset of only some tasks is refused with a
