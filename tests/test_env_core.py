@@ -136,7 +136,7 @@ def test_same_seed_same_tasks_and_outcomes(device):
             observation = env.reset()
             result = env.step(random_actions(env, seed=episode))
             episodes.append(
-                (*env.task, observation.obs, observation.state, result.reward, result.obs)
+                (*env.task[:3], observation.obs, observation.state, result.reward, result.obs)
             )
         runs.append(episodes)
     for first, second in zip(*runs, strict=True):
@@ -159,9 +159,10 @@ def test_reset_seed_restarts_the_stream():
     tasks.append(env.task)
     env.reset()  # something else in between
     env.reset(seed=5)
-    assert all(torch.equal(a, b) for a, b in zip(env.task, tasks[0], strict=True))
+    assert env.task.energy_scale is None  # an unconditioned env's tasks have no preference
+    assert all(torch.equal(a, b) for a, b in zip(env.task[:3], tasks[0][:3], strict=True))
     env.reset()
-    assert all(torch.equal(a, b) for a, b in zip(env.task, tasks[1], strict=True))
+    assert all(torch.equal(a, b) for a, b in zip(env.task[:3], tasks[1][:3], strict=True))
 
 
 # ---------------------------------------------------------------------- rewards vs physics

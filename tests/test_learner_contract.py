@@ -15,8 +15,9 @@ import torch
 
 from uavcb.algos.base import EnvSpec, Learner, Rollout, collect_rollout
 from uavcb.env import UVAAEnv
-from uavcb.env.core import ACTION_DIM, EnvConfig
+from uavcb.env.core import ACTION_DIM
 from uavcb.registry import ALGORITHMS, AlgorithmSpec
+from uavcb.runs.config import build_config
 from uavcb.scenario import Scenario
 
 TRAINABLE = sorted(name for name, spec in ALGORITHMS.items() if spec.trainable)
@@ -38,7 +39,7 @@ def _setup(name: str, seed: int = 0) -> tuple[UVAAEnv, Learner]:
         Scenario(num_uavs=NUM_UAVS),
         num_envs=TASKS,
         seed=0,
-        config=EnvConfig(**spec.overrides.get("env", {})),
+        config=build_config(name).env,
     )
     env_spec = EnvSpec(NUM_UAVS, env.observation_dim, env.state_dim, ACTION_DIM, env.scenario)
     learner = spec.build(env_spec, _config(spec), seed=seed, device="cpu", dtype=torch.float32)

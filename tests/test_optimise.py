@@ -205,7 +205,9 @@ def test_pareto_front_is_feasible_non_dominated_and_starts_at_zero_energy(
                 front.total_energy_j[others] < front.total_energy_j[i]
             )
             assert not (better & strictly).any()
-        single = Task(*(tensor[t : t + 1].expand(k, *tensor.shape[1:]) for tensor in tasks))
+        single = tasks.map(
+            lambda tensor, row=t, copies=k: tensor[row : row + 1].expand(copies, *tensor.shape[1:])
+        )
         info = _outcome(scenario, single, front.actions)
         _assert_c1_to_c5(scenario, info)
         np.testing.assert_allclose(info["rate_bps"].numpy(), front.rate_bps, rtol=1e-12)

@@ -270,7 +270,7 @@ def test_invalid_actions_and_arguments():
 
 def test_matches_the_core_env_on_an_explicit_task():
     core = UVAAEnv(SMALL, num_envs=1, seed=0)
-    task = Task(*(t[0] for t in core.sample_tasks()))  # unbatched [N, 3], [N], [3]
+    task = core.sample_tasks().map(lambda t: t[0])  # unbatched [N, 3], [N], [3]
     env = parallel_env(scenario=SMALL)
     obs, infos = env.reset(options={"task": task})
     expected = core.reset(task=task)

@@ -64,6 +64,18 @@ class AlgorithmSpec:
         return self.learner(spec, config, seed=seed, device=device, dtype=dtype)
 
 
+_DISPLACEMENT_ENV: dict[str, Any] = {
+    "observation": "enhanced",
+    "global_state": "agent_specific",
+    "action_mode": "displacement",
+    "displacement_range_m": 50.0,
+    "displacement_exponent": 3.0,
+    "weight_exponent": 3.0,
+    "enforce_separation": True,
+}
+"""HATRPO-UCB-D's env: cubic displacement actions and weights, the C5 layer in training."""
+
+
 def _entries() -> dict[str, AlgorithmSpec]:
     specs = [
         AlgorithmSpec(
@@ -83,15 +95,20 @@ def _entries() -> dict[str, AlgorithmSpec]:
             "layer in training",
             learner=HATRPO,
             config_factory=lambda: HATRPOConfig(policy="beta"),
+            overrides={"env": _DISPLACEMENT_ENV},
+        ),
+        AlgorithmSpec(
+            name="hatrpo-ucb-pc",
+            label="HATRPO-UCB-PC",
+            description="ours, preference-conditioned: HATRPO-UCB-D trained over energy "
+            "preferences E_ref x [0.25, 4] (log-uniform per task, observed), one policy for "
+            "every energy weight",
+            learner=HATRPO,
+            config_factory=lambda: HATRPOConfig(policy="beta"),
             overrides={
                 "env": {
-                    "observation": "enhanced",
-                    "global_state": "agent_specific",
-                    "action_mode": "displacement",
-                    "displacement_range_m": 50.0,
-                    "displacement_exponent": 3.0,
-                    "weight_exponent": 3.0,
-                    "enforce_separation": True,
+                    **_DISPLACEMENT_ENV,
+                    "preference": {"conditioned": True, "energy_scale_range": [0.25, 4.0]},
                 }
             },
         ),

@@ -18,6 +18,7 @@ mapped to ``(x, y, z, I)`` by :class:`~uavcb.env.actions.ActionMap`: affinely on
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import partial
@@ -33,6 +34,7 @@ from uavcb.env.features import (
     GlobalStateKind,
     ObservationFrame,
     ObservationKind,
+    PreferenceConfig,
     RewardConfig,
 )
 from uavcb.env.safety import SafetyConfig
@@ -80,6 +82,8 @@ class EnvConfig:
     """Critic input: 'agent_specific' (HATRPO-UCB), 'ep' (environment-provided) or 'fp'."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """Reward weights and penalty."""
+    preference: PreferenceConfig = field(default_factory=PreferenceConfig)
+    """A per-task energy preference the agents observe (off by default: the paper's reward)."""
     initial_weights: str = "uniform"
     """Excitation weights at a sampled task's start: 'uniform' (U[0, 1] per UAV) or 'ones'
     (assumption)."""
@@ -144,6 +148,20 @@ class Task(NamedTuple):
     """``[B, N]`` (or ``[N]``) excitation weights at the start."""
     bs_position: Tensor
     """``[B, 3]`` (or ``[3]``) ground BS position [m]."""
+    energy_scale: Tensor | None = None
+    """``[B]`` (or ``[]``) energy preference s of a conditioned env
+    (:class:`~uavcb.env.features.PreferenceConfig`); ``None``: 1 for an unconditioned env,
+    the preference range's centre for a conditioned one."""
+
+    def map(self, function: Callable[[Tensor], Tensor]) -> Task:
+        """The tasks with ``function`` applied to every tensor (e.g. a slice, a dtype)."""
+        scale = self.energy_scale
+        return Task(
+            function(self.start_positions),
+            function(self.start_weights),
+            function(self.bs_position),
+            None if scale is None else function(scale),
+        )
 
 
 class Observation(NamedTuple):
@@ -239,11 +257,15 @@ class UVAAEnv:
             self.generator.seed()
         else:
             self.generator.manual_seed(seed)
-        self.observation_dim = features.observation_dim(
-            self.config.observation_kind, self.num_agents
+        preference = self.config.preference.size
+        self.observation_dim = (
+            features.observation_dim(self.config.observation_kind, self.num_agents) + preference
         )
-        self.state_dim = features.state_dim(
-            self.config.global_state_kind, self.config.observation_kind, self.num_agents
+        self.state_dim = (
+            features.state_dim(
+                self.config.global_state_kind, self.config.observation_kind, self.num_agents
+            )
+            + preference
         )
         self._flight = self.scenario.uav.flight_kwargs()
         low = self._tensor(self.scenario.box_low)
@@ -303,20 +325,38 @@ class UVAAEnv:
         )
 
     def sample_tasks(self, batch: int | None = None) -> Task:
-        """B tasks from the scenario's task distribution (start, weights, BS)."""
+        """B tasks from the scenario's task distribution (start, weights, BS) and, conditioned,
+        their energy preference (log-uniform in the range, drawn last)."""
         batch = self.num_envs if batch is None else batch
         positions = self.sample_positions(batch)
         if self.config.initial_weights == "uniform":
             weights = self._uniform(batch, self.num_agents)
         else:
             weights = torch.ones(batch, self.num_agents, dtype=self.dtype, device=self.device)
-        return Task(positions, weights, self.sample_bs_positions(batch))
+        bs_position = self.sample_bs_positions(batch)
+        if not self.config.preference.conditioned:
+            return Task(positions, weights, bs_position)
+        low, high = (math.log(v) for v in self.config.preference.energy_scale_range)
+        energy_scale = torch.exp(low + (high - low) * self._uniform(batch))
+        return Task(positions, weights, bs_position, energy_scale)
 
     def _validated(self, task: Task) -> Task:
         b, n = self.num_envs, self.num_agents
-        expected = {"start_positions": (b, n, 3), "start_weights": (b, n), "bs_position": (b, 3)}
-        tensors = []
+        expected = {
+            "start_positions": (b, n, 3),
+            "start_weights": (b, n),
+            "bs_position": (b, 3),
+            "energy_scale": (b,),
+        }
+        preference = self.config.preference
+        if task.energy_scale is not None and not preference.conditioned:
+            raise ValueError("task energy_scale needs an env with preference.conditioned=true")
+        if task.energy_scale is None and preference.conditioned:
+            task = task._replace(energy_scale=torch.tensor(preference.centre))
+        tensors: dict[str, Tensor] = {}
         for name, value in zip(Task._fields, task, strict=True):
+            if value is None:
+                continue
             value = self._tensor(value)
             shape = expected[name]
             if value.shape == shape[1:]:
@@ -327,8 +367,9 @@ class UVAAEnv:
                 )
             if not bool(torch.isfinite(value).all()):
                 raise ValueError(f"task {name} must be finite")
-            tensors.append(value)
-        positions, weights, _ = tensors
+            tensors[name] = value
+        positions, weights = tensors["start_positions"], tensors["start_weights"]
+        energy_scale = tensors.get("energy_scale")
         slack = 4 * torch.finfo(self.dtype).eps * max(abs(v) for v in self.scenario.box_high)
         if not bool(
             (
@@ -342,7 +383,9 @@ class UVAAEnv:
             )
         if not bool(((weights >= 0) & (weights <= 1)).all()):
             raise ValueError("task start_weights must lie in [0, 1]")
-        return Task(*tensors)
+        if energy_scale is not None and not bool((energy_scale > 0).all()):
+            raise ValueError("task energy_scale must be > 0")
+        return Task(**tensors)
 
     # ------------------------------------------------------------------ game
     def observe(
@@ -351,20 +394,32 @@ class UVAAEnv:
         weights: Tensor,
         bs_position: Tensor,
         geo: features.Geometry | None = None,
+        energy_scale: Tensor | None = None,
     ) -> Observation:
-        """Observations and global states of formations toward their BS (tensors ``[B, ...]``)."""
+        """Observations and global states of formations toward their BS (tensors ``[B, ...]``);
+        a conditioned env appends the tasks' ``[B]`` preferences ``energy_scale`` as
+        ``log_4(s)`` to both (:meth:`reset` and :meth:`step` pass the current tasks')."""
         if geo is None:
             geo = features.geometry(positions, bs_position, self.scenario, self.config.frame)
-        return Observation(
-            *features.observation_and_state(
-                self.config.observation_kind,
-                self.config.global_state_kind,
-                positions,
-                weights,
-                bs_position,
-                geo,
-                self.scenario,
+        obs, state = features.observation_and_state(
+            self.config.observation_kind,
+            self.config.global_state_kind,
+            positions,
+            weights,
+            bs_position,
+            geo,
+            self.scenario,
+        )
+        if self.config.preference.conditioned != (energy_scale is not None):
+            raise ValueError(
+                "a conditioned env observes with the tasks' energy_scale, others without"
             )
+        if energy_scale is None:
+            return Observation(obs, state)
+        feature = features.preference_feature(energy_scale)[:, None, None]
+        return Observation(
+            torch.cat((obs, feature.expand(*obs.shape[:-1], 1)), dim=-1),
+            torch.cat((state, feature.expand(*state.shape[:-1], 1)), dim=-1),
         )
 
     def reset(self, seed: int | None = None, task: Task | None = None) -> Observation:
@@ -373,7 +428,10 @@ class UVAAEnv:
             self.generator.manual_seed(seed)
         self._task = self.sample_tasks() if task is None else self._validated(task)
         self._stepped = False
-        return self.observe(*self._task)
+        task = self._task
+        return self.observe(
+            task.start_positions, task.start_weights, task.bs_position, None, task.energy_scale
+        )
 
     @property
     def task(self) -> Task:
@@ -451,13 +509,16 @@ class UVAAEnv:
             **self.scenario.channel.rate_kwargs(),
         )
         flight = flight_energy(task.start_positions, positions, **self._flight)
+        energy_norm_j: float | Tensor = self.energy_norm_j
+        if task.energy_scale is not None:
+            energy_norm_j = self.energy_norm_j * task.energy_scale.unsqueeze(-1)
         terms = features.reward_terms(
             gain,
             positions,
             flight.energy_j,
             geo,
             self.scenario,
-            self.energy_norm_j,
+            energy_norm_j,
             self.config.reward,
         )
         reward = features.total_reward(terms, self.config.reward)
@@ -497,7 +558,10 @@ class UVAAEnv:
         self._stepped = True
         done = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
         return StepResult(
-            reward, done, info, partial(self.observe, positions, weights, task.bs_position, geo)
+            reward,
+            done,
+            info,
+            partial(self.observe, positions, weights, task.bs_position, geo, task.energy_scale),
         )
 
     def next_leg(self, bs_position: Tensor) -> Observation:
@@ -505,4 +569,4 @@ class UVAAEnv:
         if not self._stepped or self._task is None:
             raise RuntimeError("next_leg() needs a played slot: call step() first")
         positions, weights = self._last_formation
-        return self.reset(task=Task(positions, weights, bs_position))
+        return self.reset(task=Task(positions, weights, bs_position, self._task.energy_scale))

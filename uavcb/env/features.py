@@ -105,6 +105,64 @@ class RewardConfig:
             )
 
 
+PREFERENCE_LOG_BASE = 4.0
+"""The observed preference feature is ``log_4(s)`` of the energy preference s: [-1, 1] over
+s in [1/4, 4], the same map at training and at evaluation whatever the range."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class PreferenceConfig:
+    """A preference the agents see (issue 22): the energy weight of the reward, per task.
+
+    A conditioned task's energy reference is ``s E_ref`` (the reward's energy term
+    ``-E_i / (s E_ref)``, on top of :attr:`RewardConfig.energy_scale`): s < 1 weighs the flight
+    energy more, s > 1 less. Sampled tasks draw s log-uniform from :attr:`energy_scale_range`
+    (after the rest of the task, so their start and BS are an unconditioned env's); explicit
+    tasks without one get the range's geometric centre (a one-point range fixes s, the way to
+    evaluate at a given preference). The agents observe ``log_4(s)``
+    (:data:`PREFERENCE_LOG_BASE`) as the last entry of their observation and global state.
+    """
+
+    conditioned: bool = False
+    """Draw, reward and observe a per-task preference (off = the paper's one fixed reward)."""
+    energy_scale_range: tuple[float, float] = (1.0, 1.0)
+    """Range [s_low, s_high] of the energy preference s [-] (log-uniform)."""
+
+    def __post_init__(self) -> None:
+        low, high = self.energy_scale_range
+        if not (math.isfinite(low) and math.isfinite(high) and 0 < low <= high):
+            raise ValueError(
+                "preference.energy_scale_range must be two finite numbers 0 < low <= high, "
+                f"got {tuple(self.energy_scale_range)!r}"
+            )
+        if not self.conditioned and (low, high) != (1.0, 1.0):
+            raise ValueError(
+                "preference.energy_scale_range needs preference.conditioned=true (a preference "
+                "the agents cannot see would be noise in their reward)"
+            )
+
+    @property
+    def size(self) -> int:
+        """Entries the preference adds to an observation and a global state (0 or 1)."""
+        return int(self.conditioned)
+
+    @property
+    def centre(self) -> float:
+        """The range's geometric centre: the preference of explicit tasks without one."""
+        low, high = self.energy_scale_range
+        return math.sqrt(low * high)
+
+    def feature_bounds(self) -> tuple[float, float]:
+        """Bounds of the observed ``log_4(s)`` over the range."""
+        low, high = self.energy_scale_range
+        return math.log(low, PREFERENCE_LOG_BASE), math.log(high, PREFERENCE_LOG_BASE)
+
+
+def preference_feature(energy_scale: Tensor) -> Tensor:
+    """``[B]`` observed preference ``log_4(s)`` of ``[B]`` energy preferences s."""
+    return torch.log(energy_scale) / math.log(PREFERENCE_LOG_BASE)
+
+
 class Geometry(NamedTuple):
     """Geometric quantities of B formations of N UAVs toward their BS (all SI)."""
 
@@ -509,7 +567,7 @@ def reward_terms(
     energy_j: Tensor,
     geo: Geometry,
     scenario: Scenario,
-    energy_norm_j: float,
+    energy_norm_j: float | Tensor,
     config: RewardConfig,
 ) -> RewardTerms:
     """Normalised reward terms of every agent.
@@ -519,7 +577,8 @@ def reward_terms(
         positions: ``[B, N, 3]`` positions flown to [m].
         energy_j: ``[B, N]`` flight energy of each UAV [J].
         geo: :func:`geometry` of the new formation.
-        energy_norm_j: ``E_ref`` [J] (``config.energy_scale`` already applied).
+        energy_norm_j: ``E_ref`` [J] (``config.energy_scale`` already applied), or ``[B, 1]``
+            per task (a conditioned preference, :class:`PreferenceConfig`).
         config: the distance scales' factors.
     """
     n = positions.shape[-2]

@@ -232,15 +232,22 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
     def state(self) -> np.ndarray:
         """EP global state of the current formation: every UAV's normalised (x, y, z, I) in
         index order and the reference point (``float32 [4 N + 3]``,
-        :class:`~uavcb.env.features.StateLayout`)."""
+        :class:`~uavcb.env.features.StateLayout`), and a conditioned env's preference."""
         positions, weights, _ = self._current_formation()
-        bs = self.core.task.bs_position
-        geo = features.geometry(positions, bs, self.scenario, self.core.config.frame)
+        task = self.core.task
+        geo = features.geometry(positions, task.bs_position, self.scenario, self.core.config.frame)
         obs = features.observe(
-            self.core.config.observation_kind, positions, weights, bs, self.scenario, geo
+            self.core.config.observation_kind,
+            positions,
+            weights,
+            task.bs_position,
+            self.scenario,
+            geo,
         )
-        ep = features.global_state("ep", obs, positions, weights, geo, self.scenario)
-        return ep[0, 0].to(torch.float32).cpu().numpy().copy()
+        ep = features.global_state("ep", obs, positions, weights, geo, self.scenario)[0, 0]
+        if task.energy_scale is not None:
+            ep = torch.cat((ep, features.preference_feature(task.energy_scale)))
+        return ep.to(torch.float32).cpu().numpy().copy()
 
     def global_state(self, agent: str) -> np.ndarray:
         """``agent``'s own global state of the current formation (``float32 [S]``, the kind of

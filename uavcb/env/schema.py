@@ -87,10 +87,21 @@ def action_box() -> spaces.Box:
     return _box(np.zeros(ACTION_DIM), np.ones(ACTION_DIM))
 
 
+def _with_preference(
+    config: EnvConfig, low: np.ndarray, high: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds with a conditioned env's last entry, the observed preference ``log_4(s)``."""
+    if not config.preference.conditioned:
+        return low, high
+    feature_low, feature_high = config.preference.feature_bounds()
+    return np.append(low, feature_low), np.append(high, feature_high)
+
+
 def observation_box(config: EnvConfig, num_agents: int) -> spaces.Box:
-    """One agent's observation ``Box(float32, [O])`` (:func:`features.observation_bounds`)."""
+    """One agent's observation ``Box(float32, [O])`` (:func:`features.observation_bounds`, and
+    the preference of a conditioned env last)."""
     low, high = features.observation_bounds(config.observation_kind, num_agents)
-    return _box(low.numpy(), high.numpy())
+    return _box(*_with_preference(config, low.numpy(), high.numpy()))
 
 
 def state_box(config: EnvConfig, num_agents: int, kind: str | None = None) -> spaces.Box:
@@ -98,12 +109,14 @@ def state_box(config: EnvConfig, num_agents: int, kind: str | None = None) -> sp
 
     EP (:class:`~uavcb.env.features.StateLayout`): normalised UAV x, y in [-1, 1], z and I in
     [0, 1], the reference point likewise; agent-specific adds theta / pi in [0, 1], phi / pi in
-    [-1, 1] and distances / D_box in [0, 1]; FP is every agent's observation bounds.
+    [-1, 1] and distances / D_box in [0, 1]; FP is every agent's observation bounds; a
+    conditioned env's preference last.
     """
     kind = config.global_state if kind is None else kind
     if kind == "fp":
         obs_low, obs_high = features.observation_bounds(config.observation_kind, num_agents)
-        return _box(np.tile(obs_low.numpy(), num_agents), np.tile(obs_high.numpy(), num_agents))
+        tiled = np.tile(obs_low.numpy(), num_agents), np.tile(obs_high.numpy(), num_agents)
+        return _box(*_with_preference(config, *tiled))
     layout = features.StateLayout(num_agents)
     size = layout.agent_specific_size if kind == "agent_specific" else layout.environment_size
     low, high = np.zeros(size), np.ones(size)
@@ -111,7 +124,7 @@ def state_box(config: EnvConfig, num_agents: int, kind: str | None = None) -> sp
     low[layout.reference] = [-1.0, -1.0, 0.0]
     if kind == "agent_specific":
         low[layout.own.start + 1] = -1.0  # phi_i / pi
-    return _box(low, high)
+    return _box(*_with_preference(config, low, high))
 
 
 def agent_infos(task: Task, outcome: dict[str, Tensor] | None) -> dict[str, Tensor]:

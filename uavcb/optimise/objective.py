@@ -80,7 +80,7 @@ class BatchObjective:
         env_config = EnvConfig() if env_config is None else env_config
         self.env_config = dataclasses.replace(env_config, action_mode="absolute")
         self.device = torch.device(device)
-        self.tasks = Task(*(torch.as_tensor(t, dtype=DTYPE, device=self.device) for t in tasks))
+        self.tasks = tasks.map(lambda t: torch.as_tensor(t, dtype=DTYPE, device=self.device))
         if self.tasks.start_positions.ndim != 3:
             raise ValueError(
                 "tasks must be batched: start_positions [T, N, 3], got shape "
@@ -131,7 +131,7 @@ class BatchObjective:
             raise ValueError("candidates must be finite and lie in [0, 1]")
         rows = torch.as_tensor(index, device=self.device)
         env = self._env(index.size)
-        env.reset(task=Task(*(tensor[rows] for tensor in self.tasks)))
+        env.reset(task=self.tasks.map(lambda tensor: tensor[rows]))
         actions = torch.as_tensor(candidates, device=self.device).unflatten(
             -1, (self.num_agents, ACTION_DIM)
         )

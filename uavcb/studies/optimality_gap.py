@@ -494,7 +494,7 @@ def optimality_gap_study(
     summary = _summary_rows(decisions, task_rows)
     fronts: list[ParetoFront] = []
     if config.pareto_tasks:
-        subset = Task(*(tensor[: config.pareto_tasks] for tensor in tasks))
+        subset = tasks.map(lambda tensor: tensor[: config.pareto_tasks])
         decided = np.stack([d.actions[: config.pareto_tasks] for d in decisions], axis=1)
         fronts = nsga2_front(
             BatchObjective(subset, scenario),
