@@ -120,7 +120,7 @@ def test_run_overrides_reach_every_variant() -> None:
 
 def test_reward_terms_add_up_to_the_difference_to_stay(study) -> None:
     """With no violation flown, the weighted terms' differences sum to the reward's."""
-    from uavcb.studies.versus_stay import TERMS
+    from uavcb.experiments.comparison import TERMS
 
     for row in study.rows[:-1]:
         total = sum(row[f"vs_stay_{name}"] for name in TERMS)

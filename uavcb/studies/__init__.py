@@ -24,6 +24,7 @@ from uavcb.studies.reward_scale import REWARD_SCALE
 from uavcb.studies.scaling import SCALING
 from uavcb.studies.sync_energy import SYNC_ENERGY
 from uavcb.studies.table3 import TABLE3
+from uavcb.studies.trade_off import TRADE_OFF
 from uavcb.studies.versus_stay import VERSUS_STAY
 
 __all__ = ["STUDIES"]
@@ -47,6 +48,7 @@ STUDIES: dict[str, Study[Any, Any]] = {
         SCALING,  # beyond the paper: cost and outcome vs N
         GENERALISATION,  # beyond the paper: unseen BS distances and azimuths
         VERSUS_STAY,  # beyond the paper: learners against doing nothing
+        TRADE_OFF,  # beyond the paper: the rate-energy trade-off for every preference
     )
 }
 """Every registered study by name, in the paper's order."""

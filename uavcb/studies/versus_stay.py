@@ -32,30 +32,22 @@ level (``versus_stay_reward.png/.csv``, as the learning studies); the runner add
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-import torch
 from numpy.typing import NDArray
 
-from uavcb.env.core import Task
-from uavcb.evaluate import decision_latency_ms, deploy
-from uavcb.experiments.grid import Grid, GridConfig, Variant
+from uavcb.experiments.comparison import ROBUST, ComparisonConfig, compare_deployed
+from uavcb.experiments.grid import Grid, Variant
 from uavcb.experiments.learning import CurveFigure, LearningResult, learning_result, write_curves
-from uavcb.experiments.stats import interval_estimate
 from uavcb.experiments.study import Study, StudyContext, TrainedRuns
-from uavcb.experiments.tasks import run_task_set, study_task_set
-from uavcb.optimise import TINY_GLOBAL_SEARCH, BatchObjective, GlobalSearchConfig, global_search
-from uavcb.physics.position import SYNC_LOOPS
+from uavcb.optimise import TINY_GLOBAL_SEARCH, GlobalSearchConfig
 from uavcb.plotting import FORMATION_GREYS, palette_for, plot_interval_estimates, save_table_csv
 from uavcb.registry import label_of
 from uavcb.runs import DeterministicPolicy, baseline_like, load_policy
-from uavcb.scenario import Scenario
 from uavcb.tables import Column, Row, format_table
-from uavcb.validation import check_choice, check_int, check_non_negative
 
 __all__ = [
     "BASELINES",
@@ -120,17 +112,11 @@ VARIANTS: tuple[Variant, ...] = (
 """The paper's method as published, the action mode and observation readings one at a time,
 and the method of our own with each of its parts removed (last: the full method)."""
 
-TERMS: tuple[str, ...] = ("transmission", "height", "energy", "to_bs", "cohesion")
-"""The weighted reward terms whose differences to stay's the rows give (``vs_stay_<term>``)."""
-
 OURS = "ours"
 """The key of the method of our own."""
 
 BASELINES: tuple[str, ...] = ("stay", "laa", "raa")
 """Fixed references deployed on the same tasks (stay first: every difference is to it)."""
-
-ROBUST = "global (robust)"
-"""The robust global reference's label."""
 
 TARGETS: dict[str, str] = {
     "reward_vs_stay": "mean reward over stay >= 0",
@@ -151,7 +137,7 @@ CURVES = CurveFigure(
 
 
 @dataclass(frozen=True, kw_only=True)
-class VersusStayConfig(GridConfig):
+class VersusStayConfig(ComparisonConfig):
     """Grid (budget, seeds, variants), task sets and the position error of the comparison."""
 
     variants: tuple[str, ...] = tuple(variant.key for variant in VARIANTS)
@@ -160,31 +146,9 @@ class VersusStayConfig(GridConfig):
     """``key=value`` run-config overrides of every variant, e.g.
     ``[env.reward.energy_scale=4.0]`` (a reward where moving pays); the baselines are scored
     with the runs' reward."""
-    gap_tasks: int = 12
-    """Tasks of the optimality-gap set (the optimality-gap study's first ``gap_tasks``)."""
-    gap_task_seed: int = 31415
-    """Seed of the optimality-gap tasks (the optimality-gap study's)."""
-    position_error_std_m: float = 0.02
-    """Per-axis hover error sigma [m] of the robust comparison: RTK-class GNSS hovering
-    (~1-2 cm horizontally, 2-3 cm vertically; docs/assumptions.md)."""
-    position_sync: str = "closed"
-    """Synchronisation under position error: 'closed' (phases re-aligned on the BS, the
-    realistic case) or 'open'."""
-    robust_search: GlobalSearchConfig = field(
-        default_factory=lambda: GlobalSearchConfig(budget=8_000, restarts=2)
-    )
-    """The robust reference's search budget (per task)."""
-    tie_tolerance: float = 1e-3
-    """A reward within this of stay's counts as reaching it (reward per agent)."""
-    latency_repeats: int = 20
-    """Forward passes averaged per latency measurement."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        check_int(self, "gap_tasks", "latency_repeats")
-        check_int(self, "gap_task_seed", minimum=0)
-        check_non_negative(self, "position_error_std_m", "tie_tolerance")
-        check_choice(self, "position_sync", SYNC_LOOPS)
         for item in self.run_overrides:
             if "=" not in item:
                 raise ValueError(f"run_overrides must look like key=value, got {item!r}")
@@ -222,53 +186,6 @@ optimality-gap tasks) and ``paper`` (2000 epochs, 3 seeds, 32 tasks)."""
 
 
 @dataclass(frozen=True)
-class Deployed:
-    """One method's deployed outcome on a task set, one row per seed: ``[S, K]`` arrays."""
-
-    reward: Array
-    """Reward per agent (mean over agents, d_min penalty included)."""
-    violations_decided: Array
-    """Violating pairs of the decisions (before the safety layer)."""
-    violated_pairs: Array
-    """Violating pairs of the flown formations (after it)."""
-    energy_j: Array
-    """Flight energy of the swarm [J]."""
-    terms: Array
-    """``[S, K, 5]`` the weighted reward terms (transmission, height, energy, U2B, U2U; mean
-    over agents, paper Eq. 14)."""
-    latency_us: float
-    """Deterministic decision time per task in a batch [us] (mean over seeds)."""
-
-
-def deploy_seeds(policies: Sequence[DeterministicPolicy], tasks: Task, repeats: int) -> Deployed:
-    """Every policy (one per seed) on ``tasks``, deterministic and through the safety layer."""
-    outcomes: list[dict[str, Array]] = []
-    latencies = []
-    for policy in policies:
-        flown = deploy(policy, tasks)
-        env, result = flown.env, flown.step
-        weights = torch.tensor(policy.config.env.reward.weights, dtype=torch.float64)
-        terms = torch.stack(
-            [
-                result.info[f"reward/{name}"].double().reshape(len(result.reward), -1).mean(-1)
-                for name in TERMS
-            ],
-            dim=-1,
-        )
-        info = {
-            "reward": result.reward.mean(dim=-1),
-            "violations_decided": result.info["violated_pairs_decided"],
-            "violated_pairs": result.info["violated_pairs"],
-            "energy_j": result.info["total_energy_j"],
-            "terms": terms * weights,
-        }
-        outcomes.append({key: value.double().cpu().numpy() for key, value in info.items()})
-        latencies.append(decision_latency_ms(policy, env, repeats)["latency_ms_per_task_batched"])
-    stacked = {key: np.stack([outcome[key] for outcome in outcomes]) for key in outcomes[0]}
-    return Deployed(**stacked, latency_us=1e3 * float(np.mean(latencies)))
-
-
-@dataclass(frozen=True)
 class VersusStayResult:
     """What the study measured."""
 
@@ -283,62 +200,14 @@ class VersusStayResult:
     """The grid's runs and learning curves."""
 
 
-def _interval(values: Array, name: str) -> Row:
-    return interval_estimate(values).columns(name)
-
-
-def _method_row(
-    label: str,
-    kind: str,
-    deployed: Deployed,
-    stay: Deployed,
-    expected: Array,
-    robust: Array,
-    tolerance: float,
-) -> Row:
-    over_stay = deployed.reward - stay.reward[0]
-    share = interval_estimate(100.0 * (over_stay >= -tolerance).mean(axis=1))
-    robust_pct = _interval(100.0 * expected / robust, "robust_pct")
-    met = {
-        "reward_vs_stay": float(over_stay.mean()) >= 0.0,
-        "at_least_stay_pct": share.estimate >= 50.0,
-        "violated_pairs": float(deployed.violated_pairs.max()) == 0.0,
-        "robust_pct": float(robust_pct["robust_pct"]) >= 99.0,
-    }
+def _targets(row: Row) -> dict[str, bool]:
+    """Which of :data:`TARGETS` a method's row meets."""
     return {
-        "method": label,
-        "kind": kind,
-        "n_seeds": int(deployed.reward.shape[0]),
-        **_interval(deployed.reward, "reward"),
-        **_interval(over_stay, "reward_vs_stay"),
-        **share.columns("at_least_stay_pct"),
-        "violations_decided": float(deployed.violations_decided.mean()),
-        "violated_pairs": float(deployed.violated_pairs.mean()),
-        "energy_kj": float(deployed.energy_j.mean() / 1e3),
-        **{
-            f"vs_stay_{name}": float((deployed.terms[..., k] - stay.terms[0, :, k]).mean())
-            for k, name in enumerate(TERMS)
-        },
-        **_interval(expected, "expected_reward"),
-        **robust_pct,
-        "latency_us_per_task": deployed.latency_us,
-        **{f"target_{name}": value for name, value in met.items()},
+        "reward_vs_stay": float(row["reward_vs_stay"]) >= 0.0,
+        "at_least_stay_pct": float(row["at_least_stay_pct"]) >= 50.0,
+        "violated_pairs": float(row["violated_pairs"]) == 0.0,
+        "robust_pct": float(row["robust_pct"]) >= 99.0,
     }
-
-
-def _task_rows(label: str, task_set: str, values: Mapping[str, Array]) -> list[Row]:
-    seeds, tasks = next(iter(values.values())).shape
-    return [
-        {
-            "method": label,
-            "task_set": task_set,
-            "seed": seed,
-            "task": task,
-            **{name: float(array[seed, task]) for name, array in values.items()},
-        }
-        for seed in range(seeds)
-        for task in range(tasks)
-    ]
 
 
 def versus_stay_result(
@@ -351,17 +220,6 @@ def versus_stay_result(
     first = runs.first_config()
     if first is None:
         return VersusStayResult(config, [], [], learning)
-    scenario = first.scenario
-    eval_tasks = run_task_set(first)
-    gap_tasks = study_task_set(
-        Scenario(num_uavs=scenario.num_uavs), config.gap_tasks, config.gap_task_seed
-    )
-    erring = scenario.with_(
-        position_error_std_m=config.position_error_std_m, position_sync=config.position_sync
-    )
-    # the decisions are projected onto C5 already (deployed_actions): the objective flies them
-    objective = BatchObjective(gap_tasks, erring, replace(first.env, enforce_separation=False))
-
     methods: dict[str, tuple[str, list[DeterministicPolicy]]] = {
         label_of(name): ("baseline", [baseline_like(name, first)]) for name in BASELINES
     }
@@ -369,73 +227,8 @@ def versus_stay_result(
     for key, run_dirs in finished.items():
         if run_dirs:
             methods[labels[key]] = ("learned", [load_policy(run_dir) for run_dir in run_dirs])
-
-    deployed = {
-        label: deploy_seeds(policies, eval_tasks, config.latency_repeats)
-        for label, (_, policies) in methods.items()
-    }
-    decisions = {
-        label: [
-            policy.absolute_actions(gap_tasks, deployed=True).flatten(start_dim=-2).numpy()
-            for policy in policies
-        ]
-        for label, (_, policies) in methods.items()
-    }
-    index = np.arange(config.gap_tasks)
-    expected = {
-        label: np.stack([objective(actions, index).reward for actions in per_seed])
-        for label, per_seed in decisions.items()
-    }
-    initial = {
-        f"{label} s{seed}": actions
-        for label, per_seed in decisions.items()
-        for seed, actions in enumerate(per_seed)
-    }
-    robust_results = global_search(objective, config.robust_search, context.progress, initial)
-    robust_actions = np.stack([result.actions.reshape(-1) for result in robust_results])
-    robust = objective(robust_actions, index).reward[None, :]
-
-    stay = deployed[label_of("stay")]
-    rows = [
-        _method_row(
-            label, kind, deployed[label], stay, expected[label], robust, config.tie_tolerance
-        )
-        for label, (kind, _) in methods.items()
-    ]
-    deployed_only = {key: math.nan for key in rows[0] if key not in ("method", "kind")}
-    rows.append(
-        {
-            **deployed_only,
-            "method": ROBUST,
-            "kind": "optimiser",
-            "n_seeds": 1,
-            **_interval(robust, "expected_reward"),
-            **_interval(np.full_like(robust, 100.0), "robust_pct"),
-        }
-    )
-    task_rows: list[Row] = []
-    for label in methods:
-        outcome = deployed[label]
-        task_rows += _task_rows(
-            label,
-            "evaluation",
-            {
-                "reward": outcome.reward,
-                "reward_vs_stay": outcome.reward - stay.reward[0],
-                "violations_decided": outcome.violations_decided,
-                "violated_pairs": outcome.violated_pairs,
-                "energy_j": outcome.energy_j,
-            },
-        )
-        task_rows += _task_rows(
-            label,
-            "optimality-gap",
-            {
-                "expected_reward": expected[label],
-                "robust_reward": np.broadcast_to(robust, expected[label].shape),
-            },
-        )
-    return VersusStayResult(config, rows, task_rows, learning)
+    comparison = compare_deployed(methods, first, config, context.progress, _targets)
+    return VersusStayResult(config, comparison.rows, comparison.tasks, learning)
 
 
 # ----------------------------------------------------------------------------- outputs
