@@ -80,7 +80,7 @@ def test_half_action_is_stay_and_costs_no_energy():
     env = displacement_env()
     env.reset()
     result = env.step(torch.full((8, 4, 4), 0.5, dtype=torch.float64))
-    torch.testing.assert_close(result.info["positions"], env.task.start_positions)
+    torch.testing.assert_close(result.info["position_m"], env.task.start_positions)
     assert float(result.info["total_energy_j"].abs().max()) == 0.0
 
 
@@ -114,11 +114,11 @@ def test_bad_action_and_frame_settings_name_the_field(changes, message):
 def test_mission_leg_two_moves_from_leg_one():
     env = displacement_env(num_envs=1)
     env.reset()
-    first = env.step(torch.full((1, 4, 4), 1.0, dtype=torch.float64)).info["positions"]
+    first = env.step(torch.full((1, 4, 4), 1.0, dtype=torch.float64)).info["position_m"]
     env.next_leg(torch.tensor([[5000.0, 0.0, 0.0]], dtype=torch.float64))
     torch.testing.assert_close(env.task.start_positions, first)
     second = env.step(torch.full((1, 4, 4), 0.5, dtype=torch.float64))
-    torch.testing.assert_close(second.info["positions"], first)
+    torch.testing.assert_close(second.info["position_m"], first)
     assert float(second.info["total_energy_j"].abs().max()) == 0.0
 
 
@@ -133,7 +133,7 @@ def test_fixed_baselines_fly_the_same_formation_in_both_modes(name):
         policy = load_policy(name, scenario=scenario, env_config=config, dtype="float64")
         env = policy.make_env(6, seed=0)
         actions = policy(env.reset(task=tasks))
-        formations[config.action_mode] = env.step(actions).info["positions"]
+        formations[config.action_mode] = env.step(actions).info["position_m"]
         if name == "stay" and config.action_mode == "displacement":
             torch.testing.assert_close(actions[..., :3], torch.full_like(actions[..., :3], 0.5))
     torch.testing.assert_close(formations["absolute"], formations["displacement"])
@@ -191,7 +191,7 @@ def test_training_rollout_in_displacement_mode_with_a_learner():
     )
     env = make_env(config, num_envs=4, seed=0)
     rollout, info = collect_rollout(env, build_learner(config, env))
-    moves = (info["positions"] - env.task.start_positions).abs()
+    moves = (info["position_m"] - env.task.start_positions).abs()
     assert float(moves.max()) <= config.env.displacement_range_m + 1e-5
     assert rollout.actions.shape == (4, 3, 4)
 
@@ -222,10 +222,10 @@ def test_baselines_beside_a_displacement_run_keep_their_own_action_mode():
     assert laa.config.env.action_mode == "absolute"
     assert laa.config.env.reward == run.env.reward
     env = laa.make_env(6, seed=run.eval_seed)
-    flown = env.step(laa(env.reset())).info["positions"]
+    flown = env.step(laa(env.reset())).info["position_m"]
     free = load_policy("laa", scenario=run.scenario)
     free_env = free.make_env(6, seed=run.eval_seed)
-    torch.testing.assert_close(flown, free_env.step(free(free_env.reset())).info["positions"])
+    torch.testing.assert_close(flown, free_env.step(free(free_env.reset())).info["position_m"])
 
 
 def test_weight_exponent_maps_the_weight_action_and_back():

@@ -34,8 +34,8 @@ INFO_SHAPES = {  # key -> shape as a function of (B, N)
     "violated_pairs_decided": lambda b, n: (b,),
     "safety_energy_j": lambda b, n: (b,),
     "safety_displacement_m": lambda b, n: (b,),
-    "positions": lambda b, n: (b, n, 3),
-    "weights": lambda b, n: (b, n),
+    "position_m": lambda b, n: (b, n, 3),
+    "weight": lambda b, n: (b, n),
     "clipped_fraction": lambda b, n: (b,),
     "reward/transmission": lambda b, n: (b,),
     "reward/height": lambda b, n: (b, n),
@@ -275,7 +275,7 @@ def test_rewards_match_independent_physics(reward):
         torch.testing.assert_close(result.info[key], expected[key], rtol=1e-9, atol=1e-9, msg=key)
     torch.testing.assert_close(result.reward, expected["total"], rtol=1e-9, atol=1e-9)
     torch.testing.assert_close(result.info["total_energy_j"], expected["energy_j"].sum(dim=-1))
-    pair = pairwise_distances(result.info["positions"])
+    pair = pairwise_distances(result.info["position_m"])
     off = ~torch.eye(6, dtype=torch.bool)
     torch.testing.assert_close(result.info["min_distance_m"], pair[:, off].min(dim=-1).values)
     # E_ref: flying the box's horizontal diagonal and climbing H_max - H_min
@@ -287,7 +287,7 @@ def test_flight_time_follows_the_flight_rule():
     env.reset()
     result = env.step(random_actions(env))
     v = env.scenario.uav.max_endurance_speed
-    move = result.info["positions"] - env.task.start_positions
+    move = result.info["position_m"] - env.task.start_positions
     expected = (move[..., :2].norm(dim=-1) + move[..., 2].abs()) / v
     torch.testing.assert_close(result.info["flight_time_s"], expected, rtol=1e-9, atol=1e-9)
 
@@ -297,7 +297,7 @@ def test_flying_to_where_you_are_costs_nothing():
     env.reset()
     stay = actions_for(env, env.task.start_positions, env.task.start_weights)
     result = env.step(stay)
-    torch.testing.assert_close(result.info["positions"], env.task.start_positions)
+    torch.testing.assert_close(result.info["position_m"], env.task.start_positions)
     assert result.info["energy_j"].abs().max() < 1e-9
     assert result.info["flight_time_s"].abs().max() < 1e-12
     assert torch.equal(result.info["reward/energy"].abs(), torch.zeros(6, 8, dtype=F64))
@@ -417,8 +417,8 @@ def test_action_errors_and_clipping():
     manual = env.step(actions.clamp(0, 1))
     assert torch.equal(manual.reward, clipped.reward)
     assert torch.equal(manual.info["clipped_fraction"], torch.zeros(2, dtype=F64))
-    assert torch.equal(clipped.info["positions"][0, 0, 0], torch.tensor(-50.0, dtype=F64))
-    assert torch.equal(clipped.info["weights"][0, 1], torch.tensor(1.0, dtype=F64))
+    assert torch.equal(clipped.info["position_m"][0, 0, 0], torch.tensor(-50.0, dtype=F64))
+    assert torch.equal(clipped.info["weight"][0, 1], torch.tensor(1.0, dtype=F64))
 
 
 # ---------------------------------------------------------------------- missions
@@ -430,17 +430,17 @@ def test_chained_mission_starts_where_the_first_leg_ended():
     leg1 = env.step(random_actions(env, seed=1))
     bs2 = torch.tensor([[1500.0, 0.0, 0.0], [0.0, -2000.0, 0.0], [800.0, 900.0, 0.0]], dtype=F64)
     observation = env.next_leg(bs2)
-    assert torch.equal(env.task.start_positions, leg1.info["positions"])
-    assert torch.equal(env.task.start_weights, leg1.info["weights"])
+    assert torch.equal(env.task.start_positions, leg1.info["position_m"])
+    assert torch.equal(env.task.start_weights, leg1.info["weight"])
     assert torch.equal(env.task.bs_position, bs2)
-    expected = env.observe(leg1.info["positions"], leg1.info["weights"], bs2)
+    expected = env.observe(leg1.info["position_m"], leg1.info["weight"], bs2)
     assert torch.equal(observation.obs, expected.obs)
     assert torch.equal(observation.state, expected.state)
 
     actions2 = random_actions(env, seed=2)
     leg2 = env.step(actions2)
     energy = flight_energy(
-        leg1.info["positions"], leg2.info["positions"], **env.scenario.uav.flight_kwargs()
+        leg1.info["position_m"], leg2.info["position_m"], **env.scenario.uav.flight_kwargs()
     ).energy_j
     torch.testing.assert_close(leg2.info["energy_j"], energy)
     independent = independent_outcome(env.scenario, env.task, actions2, RewardConfig())

@@ -213,9 +213,9 @@ def test_float32_observations_within_bounds_for_unrounded_box(observation):
     state = features.global_state(
         "ep",
         result.obs,
-        result.info["positions"],
-        result.info["weights"],
-        features.geometry(result.info["positions"], env.task.bs_position, scenario),
+        result.info["position_m"],
+        result.info["weight"],
+        features.geometry(result.info["position_m"], env.task.bs_position, scenario),
         scenario,
     )
     assert (result.obs >= low).all() and (result.obs <= high).all()

@@ -66,11 +66,11 @@ def test_mission_legs_chain() -> None:
 
     infos = run_mission(env, act, PAPER_MISSION)
     assert len(infos) == 2
-    torch.testing.assert_close(starts[1], infos[0]["positions"])
+    torch.testing.assert_close(starts[1], infos[0]["position_m"])
     start0, _ = PAPER_MISSION.start(env)
     torch.testing.assert_close(starts[0][0], start0)
     leg2 = flight_energy(
-        infos[0]["positions"], infos[1]["positions"], **env.scenario.uav.flight_kwargs()
+        infos[0]["position_m"], infos[1]["position_m"], **env.scenario.uav.flight_kwargs()
     ).energy_j
     torch.testing.assert_close(infos[1]["energy_j"], leg2)
 

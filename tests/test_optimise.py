@@ -46,7 +46,7 @@ def _outcome(scenario: Scenario, tasks: Task, actions: np.ndarray) -> dict[str, 
 
 
 def _assert_c1_to_c5(scenario: Scenario, info: dict[str, torch.Tensor]) -> None:
-    positions, weights = info["positions"], info["weights"]
+    positions, weights = info["position_m"], info["weight"]
     low, high = (
         torch.tensor(scenario.box_low, dtype=F64),
         torch.tensor(scenario.box_high, dtype=F64),

@@ -224,8 +224,7 @@ def test_info_schema_covers_the_core_info():
     core = UVAAEnv(SMALL, num_envs=2, seed=0)
     core.reset()
     info = core.step(torch.rand(2, 3, 4)).info
-    renamed = {"position_m": "positions", "weight": "weights"}
-    assert {renamed.get(key, key) for key in schema.OUTCOME_SHAPES} == set(info)
+    assert set(schema.OUTCOME_SHAPES) == set(info)  # one set of names, the core's and the adapters'
 
 
 @pytest.mark.parametrize("global_state", ["agent_specific", "ep", "fp"])
@@ -287,10 +286,10 @@ def test_matches_the_core_env_on_an_explicit_task():
         assert rewards[agent] == result.reward[0, i].item()
         assert infos[agent]["energy_j"] == result.info["energy_j"][0, i].item()
         assert infos[agent]["rate_bps"] == result.info["rate_bps"][0].item()
-        np.testing.assert_allclose(infos[agent]["position_m"], result.info["positions"][0, i])
+        np.testing.assert_allclose(infos[agent]["position_m"], result.info["position_m"][0, i])
     ep = UVAAEnv(SMALL, num_envs=1, config=EnvConfig(global_state="ep"))
     expected_state = ep.observe(
-        result.info["positions"], result.info["weights"], core.task.bs_position
+        result.info["position_m"], result.info["weight"], core.task.bs_position
     ).state[0, 0]
     np.testing.assert_array_equal(env.state(), expected_state.numpy())
 

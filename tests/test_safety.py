@@ -101,6 +101,6 @@ def test_stay_keeps_the_start_and_the_weights_one():
     env = policy.make_env(3, seed=2)
     observation = env.reset()
     info = env.step(policy(observation)).info
-    torch.testing.assert_close(info["positions"], env.task.start_positions)
+    torch.testing.assert_close(info["position_m"], env.task.start_positions)
     assert float(info["total_energy_j"].abs().max()) < 1e-6
-    assert torch.equal(info["weights"], torch.ones(3, 5, dtype=F64))
+    assert torch.equal(info["weight"], torch.ones(3, 5, dtype=F64))

@@ -90,7 +90,7 @@ def test_matches_the_core_env():
     for key in ("rate_bps", "gain", "total_energy_j"):
         torch.testing.assert_close(info[key], result.info[key].unsqueeze(1).expand(B, N))
     torch.testing.assert_close(info["energy_j"], result.info["energy_j"])
-    torch.testing.assert_close(info["position_m"], result.info["positions"])
+    torch.testing.assert_close(info["position_m"], result.info["position_m"])
     torch.testing.assert_close(info["start_position_m"], core.task.start_positions)
     assert out["done"].all() and out["terminated"].all() and not out["truncated"].any()
     assert out["done"].shape == (B, 1)

@@ -349,8 +349,8 @@ def mission_trace(policy: DeterministicPolicy, mission: Mission = PAPER_MISSION)
     env = policy.make_env(1, seed=policy.config.eval_seed)
     start, weights = mission.start(env)
     infos = run_mission(env, policy, mission)
-    positions = [start, *(info["positions"][0] for info in infos)]
-    excitations = [weights, *(info["weights"][0] for info in infos)]
+    positions = [start, *(info["position_m"][0] for info in infos)]
+    excitations = [weights, *(info["weight"][0] for info in infos)]
     return MissionTrace(
         stages=("start", *(f"BS {leg + 1} formation" for leg in range(len(infos)))),
         positions_m=torch.stack(positions).double().cpu().numpy(),

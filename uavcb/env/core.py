@@ -403,10 +403,10 @@ class UVAAEnv:
             :class:`StepResult`; ``info`` holds, per task: ``rate_bps [B]``, ``gain [B]``
             (linear), ``energy_j [B, N]``, ``total_energy_j [B]``, ``flight_time_s [B, N]``,
             ``bs_distance_m [B]``, ``elevation_deg [B]``, ``min_distance_m [B]``,
-            ``violated_pairs [B]``, ``positions [B, N, 3]``, ``weights [B, N]``,
+            ``violated_pairs [B]``, ``position_m [B, N, 3]``, ``weight [B, N]``,
             ``clipped_fraction [B]``, each reward term before weighting under
             ``reward/<term>`` (see :class:`~uavcb.env.features.RewardTerms`) and the safety
-            layer's :data:`~uavcb.env.safety.SAFETY_INFO` (``positions`` are the flown targets:
+            layer's :data:`~uavcb.env.safety.SAFETY_INFO` (``position_m`` are the flown targets:
             the decided ones, projected onto C5 when ``config.enforce_separation``).
         """
         task = self.task
@@ -483,8 +483,8 @@ class UVAAEnv:
             "min_distance_m": geo.to_others.amin(dim=(-1, -2)),
             "violated_pairs": violated_pairs,
             **separation,
-            "positions": positions,
-            "weights": weights,
+            "position_m": positions,
+            "weight": weights,
             "clipped_fraction": clipped_fraction,
             **{f"reward/{name}": value for name, value in terms._asdict().items()},
         }

@@ -197,7 +197,7 @@ class UVAAParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
             np.stack(rows)[None], dtype=self.core.dtype, device=self.core.device
         )
         result = self.core.step(joint)
-        self._formation = (result.info["positions"], result.info["weights"], result.observation)
+        self._formation = (result.info["position_m"], result.info["weight"], result.observation)
         infos = self._per_agent_infos(
             {**schema.agent_infos(self.core.task, result.info), "global_state": result.state}
         )

@@ -62,14 +62,11 @@ OUTCOME_SHAPES: dict[str, tuple[int, ...]] = {
     "reward/violations": (),
     **{key: () for key in SAFETY_INFO},
 }
-"""The slot's outcome (:meth:`~uavcb.env.core.UVAAEnv.step` ``info``, the swarm's values repeated
-per agent; ``position_m`` and ``weight`` are the core's ``positions`` and ``weights``)."""
+"""The slot's outcome (:meth:`~uavcb.env.core.UVAAEnv.step` ``info`` under the same keys, the
+swarm's values repeated per agent)."""
 
 INFO_SHAPES: dict[str, tuple[int, ...]] = {**START_SHAPES, **OUTCOME_SHAPES}
 """Every info key and its trailing shape per agent."""
-
-_CORE_NAMES = {"position_m": "positions", "weight": "weights"}
-"""Info keys whose core ``info`` entry has another name."""
 
 
 def _box(low: np.ndarray, high: np.ndarray) -> spaces.Box:
@@ -132,6 +129,6 @@ def agent_infos(task: Task, outcome: dict[str, Tensor] | None) -> dict[str, Tens
         if outcome is None:
             infos[key] = nan.expand(batch, n, *shape)
             continue
-        value = outcome[_CORE_NAMES.get(key, key)]
+        value = outcome[key]
         infos[key] = value.unsqueeze(1).expand(batch, n) if value.ndim == 1 else value
     return infos

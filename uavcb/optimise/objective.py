@@ -138,7 +138,7 @@ class BatchObjective:
         result = env.step(actions)
         np.add.at(self.evaluations, index, 1)
         info = result.info
-        separations = pairwise_distances(info["positions"])[:, self._pairs[0], self._pairs[1]]
+        separations = pairwise_distances(info["position_m"])[:, self._pairs[0], self._pairs[1]]
         reward, rate, gain = result.reward.mean(dim=-1), info["rate_bps"], info["gain"]
         if self.scenario.position_error_std_m > 0:
             reward, rate, gain = self._under_position_error(
@@ -174,11 +174,11 @@ class BatchObjective:
         error is zero-mean and the UAVs fly to the nominal ones). The rate is the rate at
         ``G_e``: ``B log2(1 + snr G_e / G)`` with the nominal ``snr = 2^(R / B) - 1`` (an upper
         bound of the expected rate, by Jensen)."""
-        scenario, positions = self.scenario, info["positions"]
+        scenario, positions = self.scenario, info["position_m"]
         theta, phi, _ = direction_to(positions.mean(dim=-2), bs_position)
         expected = expected_gain_position(
             positions,
-            info["weights"],
+            info["weight"],
             theta,
             phi,
             scenario.channel.wavelength,
