@@ -26,7 +26,7 @@ from typing import Any, Literal, NamedTuple, cast, get_args
 import torch
 from torch import Tensor
 
-from uavcb.env import features, safety
+from uavcb.env import features, hover, safety
 from uavcb.env.actions import ACTION_MODES, ActionMap, ActionMode
 from uavcb.env.features import (
     OBSERVATION_FRAMES,
@@ -90,6 +90,10 @@ class EnvConfig:
     the paper's d_min penalty only. Deployment results turn it on."""
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     """The projection's margin, iterations, tie-breaking and box clipping."""
+    hover_error: str = "sampled"
+    """How a step scores the scenario's hover error (``position_error_std_m`` > 0): 'sampled'
+    (one Gaussian draw per UAV from the env's generator, what training sees) or 'expected' (the
+    closed-form expected gain, what deployed evaluation reports), :mod:`uavcb.env.hover`."""
 
     def __post_init__(self) -> None:
         # Plain ``str`` fields checked here, not ``Literal``: OmegaConf < 2.4 (hydra's pin)
@@ -99,6 +103,7 @@ class EnvConfig:
         check_choice(self, "initial_weights", get_args(InitialWeights))
         check_choice(self, "observation_frame", OBSERVATION_FRAMES)
         check_choice(self, "action_mode", ACTION_MODES)
+        check_choice(self, "hover_error", hover.HOVER_ERRORS)
         check_positive(self, "displacement_range_m", "displacement_exponent", "weight_exponent")
         for name in ("displacement_exponent", "weight_exponent"):
             if getattr(self, name) < 1:
@@ -407,7 +412,10 @@ class UVAAEnv:
             ``clipped_fraction [B]``, each reward term before weighting under
             ``reward/<term>`` (see :class:`~uavcb.env.features.RewardTerms`) and the safety
             layer's :data:`~uavcb.env.safety.SAFETY_INFO` (``position_m`` are the flown targets:
-            the decided ones, projected onto C5 when ``config.enforce_separation``).
+            the decided ones, projected onto C5 when ``config.enforce_separation``). Under a
+            hover error (``scenario.position_error_std_m > 0``) the gain, rate, reward and
+            ``reward/transmission`` are those of :mod:`uavcb.env.hover` (a draw or the
+            expectation, ``config.hover_error``); the positions stay the nominal targets.
         """
         task = self.task
         if self._stepped:
@@ -458,6 +466,24 @@ class UVAAEnv:
             self.config.reward,
         )
         reward = features.total_reward(terms, self.config.reward)
+        if self.scenario.position_error_std_m > 0:
+            erring = hover.hover_gain(
+                positions,
+                weights,
+                bs_theta,
+                bs_phi,
+                self.scenario,
+                self.config.hover_error,
+                self.generator,
+            )
+            reward, rate, gain = hover.with_gain(
+                hover.Outcome(reward, rate, gain),
+                erring,
+                self.config.reward.weights[0],
+                self.num_agents,
+                self.scenario.channel.bandwidth_hz,
+            )
+            terms = terms._replace(transmission=gain / self.num_agents)
         violated_pairs = terms.violations.sum(dim=-1) / 2
         separation = (
             safety.separation_info(

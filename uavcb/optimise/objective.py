@@ -14,7 +14,6 @@ Eq. 14, d_min penalty included), in float64; under a hover position error
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
@@ -23,8 +22,8 @@ import torch
 from numpy.typing import NDArray
 
 from uavcb.env.core import ACTION_DIM, EnvConfig, Task, UVAAEnv
+from uavcb.env.hover import Outcome, hover_gain, with_gain
 from uavcb.physics.array import direction_to, pairwise_distances
-from uavcb.physics.position import expected_gain_position
 from uavcb.scenario import Scenario
 
 __all__ = ["Array", "BatchObjective", "DTYPE", "Evaluation", "Index"]
@@ -101,7 +100,7 @@ class BatchObjective:
     def _env(self, batch: int) -> UVAAEnv:
         if batch not in self._envs:
             self._envs[batch] = UVAAEnv(
-                self.scenario,
+                self.scenario.with_(position_error_std_m=0.0),  # nominal; then _expected
                 num_envs=batch,
                 device=self.device,
                 dtype=DTYPE,
@@ -141,9 +140,7 @@ class BatchObjective:
         separations = pairwise_distances(info["position_m"])[:, self._pairs[0], self._pairs[1]]
         reward, rate, gain = result.reward.mean(dim=-1), info["rate_bps"], info["gain"]
         if self.scenario.position_error_std_m > 0:
-            reward, rate, gain = self._under_position_error(
-                reward, rate, gain, info, self.tasks.bs_position[rows]
-            )
+            reward, rate, gain = self._expected(Outcome(reward, rate, gain), info, rows)
         return Evaluation(
             *(
                 tensor.cpu().numpy()
@@ -158,39 +155,19 @@ class BatchObjective:
             )
         )
 
-    def _under_position_error(
-        self,
-        reward: torch.Tensor,
-        rate: torch.Tensor,
-        gain: torch.Tensor,
-        info: dict[str, torch.Tensor],
-        bs_position: torch.Tensor,
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``[B]`` expected reward, rate and gain under the scenario's hover error.
-
-        The gain becomes its closed form :func:`~uavcb.physics.position.expected_gain_position`
-        ``G_e``; the reward is linear in the gain (``w_1 G / N``, paper Eq. 14), so it moves by
-        ``w_1 (G_e - G) / N``; the energy and distance terms stay at the nominal positions (the
-        error is zero-mean and the UAVs fly to the nominal ones). The rate is the rate at
-        ``G_e``: ``B log2(1 + snr G_e / G)`` with the nominal ``snr = 2^(R / B) - 1`` (an upper
-        bound of the expected rate, by Jensen)."""
-        scenario, positions = self.scenario, info["position_m"]
-        theta, phi, _ = direction_to(positions.mean(dim=-2), bs_position)
-        expected = expected_gain_position(
-            positions,
-            info["weight"],
-            theta,
-            phi,
-            scenario.channel.wavelength,
-            scenario.position_error_std_m,
-            scenario.position_sync,  # type: ignore[arg-type]  # validated by the Scenario
-            scenario.channel.efficiency,
-        )
-        weight = self.env_config.reward.weights[0]
-        bandwidth = scenario.channel.bandwidth_hz
-        snr_per_gain = torch.expm1(rate / bandwidth * math.log(2.0)) / gain.clamp_min(1e-300)
-        return (
-            reward + weight * (expected - gain) / self.num_agents,
-            bandwidth * torch.log2(1.0 + snr_per_gain * expected),
+    def _expected(
+        self, nominal: Outcome, info: dict[str, torch.Tensor], rows: torch.Tensor
+    ) -> Outcome:
+        """``[B]`` expected reward, rate and gain under the scenario's hover error
+        (:func:`~uavcb.env.hover.hover_gain` ``expected``, :func:`~uavcb.env.hover.with_gain`)
+        of the nominal outcome: the mean over agents of the reward, shifted once."""
+        positions = info["position_m"]
+        theta, phi, _ = direction_to(positions.mean(dim=-2), self.tasks.bs_position[rows])
+        expected = hover_gain(positions, info["weight"], theta, phi, self.scenario, "expected")
+        return with_gain(
+            nominal,
             expected,
+            self.env_config.reward.weights[0],
+            self.num_agents,
+            self.scenario.channel.bandwidth_hz,
         )

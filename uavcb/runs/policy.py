@@ -28,6 +28,7 @@ __all__ = [
     "DeterministicPolicy",
     "baseline_config",
     "baseline_like",
+    "deployed_env",
     "load_learner",
     "load_policy",
 ]
@@ -79,12 +80,19 @@ class DeterministicPolicy:
 
     def make_env(self, num_envs: int, seed: int, *, deployed: bool = True) -> UVAAEnv:
         """An env of ``num_envs`` tasks in which this policy acts: ``deployed`` with the C5
-        safety layer on (:attr:`~uavcb.env.core.EnvConfig.enforce_separation`), else in its
-        config's env as trained (the training evaluation's ``eval/*``)."""
+        safety layer on (:attr:`~uavcb.env.core.EnvConfig.enforce_separation`) and the hover
+        error in its closed-form expectation (:attr:`~uavcb.env.core.EnvConfig.hover_error`),
+        else in its config's env as trained."""
         config = self.config
         if deployed:
-            config = replace(config, env=replace(config.env, enforce_separation=True))
+            config = replace(config, env=deployed_env(config.env))
         return make_env(config, num_envs, seed)
+
+
+def deployed_env(config: EnvConfig) -> EnvConfig:
+    """``config`` as every deployed decision is scored: the C5 safety layer on, the hover error
+    in its closed-form expectation."""
+    return replace(config, enforce_separation=True, hover_error="expected")
 
 
 def baseline_config(name: str, scenario: Scenario | None = None) -> TrainConfig:
