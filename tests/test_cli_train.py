@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import re
 import shutil
 import subprocess
@@ -79,7 +80,7 @@ def _assert_mission_table(out: str, runs: int = 1) -> None:
     assert sum(line.split()[:2] == [label, "1"] for line in table) == runs
     assert sum(line.split()[:2] == [label, "2"] for line in table) == runs
     assert sum(line.split()[:1] == ["LAA"] for line in table) == 3  # two legs, the task set
-    task_set = table[next(i for i, line in enumerate(table) if "Fixed task set" in line) :]
+    task_set = table[next(i for i, line in enumerate(table) if "Task set run-eval" in line) :]
     assert sum(line.split()[:1] == [label] for line in task_set) == runs
     stay = next(line for line in task_set if line.split()[:1] == ["stay"])
     assert stay.split()[2] == "+0.000"
@@ -96,7 +97,7 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Outcome]:
 def test_list_prints_algorithms_presets_and_missions() -> None:
     outcome = _run(["list"])
     assert outcome.code == 0 and outcome.err == ""
-    for section in ("algorithms:", "presets:", "missions:"):
+    for section in ("algorithms:", "presets:", "missions:", "task sets:", "protocols:"):
         assert section in outcome.out
     names = {line.split()[0] for line in outcome.out.splitlines() if line.startswith("  ")}
     assert {"hatrpo-ucb", "hatrpo"} <= names
@@ -369,7 +370,7 @@ def test_evaluate_scores_named_baselines_in_the_runs_scenario(
     runs_dir, _ = trained
     outcome = _run(["evaluate", str(runs_dir / "x"), "stay", "laa"])
     assert outcome.code == 0, outcome.err
-    task_set = outcome.out.split("Fixed task set")[1].splitlines()[3:]
+    task_set = outcome.out.split("Task set run-eval")[1].splitlines()[3:]
     rows = {
         line.split()[0]: line.split()
         for line in task_set
@@ -383,3 +384,69 @@ def test_evaluate_scores_named_baselines_in_the_runs_scenario(
     assert float(rows["stay"][5]) == pytest.approx(num_uavs, rel=0.05)  # gain of N far-apart UAVs
     assert float(rows["stay"][4]) == 0.0  # stay flies nowhere
     assert float(rows["stay"][2]) == 0.0  # "vs stay" of stay itself
+
+
+def _task_set_rows(out: str) -> dict[str, list[str]]:
+    """The task-set table's rows by method (the run's label without its directory)."""
+    table = [
+        re.sub(r" \[[^\]]*\]", "", line) for line in out.split("Task set run-eval")[1].splitlines()
+    ]
+    return {line.split()[0]: line.split() for line in table[3:] if line.split()}
+
+
+def test_summary_carries_the_number_uavcb_evaluate_reports(trained: tuple[Path, Outcome]) -> None:
+    """One run, one protocol number: summary.json's deployed_eval is what uavcb evaluate prints
+    (final_eval is the raw training curve's, and says so)."""
+    runs_dir, outcome = trained
+    summary = json.loads((runs_dir / "x" / "summary.json").read_text())
+    assert summary["protocols"] == {
+        "task_set": "run-eval",
+        "initial_eval": "raw",
+        "final_eval": "raw",
+        "deployed_eval": "deployed",
+    }
+    evaluation = json.loads((runs_dir / "x" / "evaluation.json").read_text())
+    assert evaluation["protocol"] == "deployed" and evaluation["task_set_name"] == "run-eval"
+    for key, value in evaluation["task_set"].items():
+        assert summary["deployed_eval"][key] == pytest.approx(value, rel=1e-6, abs=1e-9), key
+    row = _task_set_rows(outcome.out)[ALGORITHMS["hatrpo-ucb"].label]
+    assert float(row[1]) == pytest.approx(summary["deployed_eval"]["eval/reward"], abs=1e-3)
+
+
+def test_evaluate_takes_overrides_of_the_evaluation(
+    trained: tuple[Path, Outcome], tmp_path: Path
+) -> None:
+    """``uavcb evaluate RUN stay key=value``: the hover error lowers every gain (it was ignored),
+    a custom mission without code, nothing of the run overwritten, other keys refused."""
+    run_dir = Path(shutil.copytree(trained[0] / "x", tmp_path / "x"))
+    nominal = _run(["evaluate", str(run_dir), "stay"])  # rewrites evaluation.json
+    before = (run_dir / "evaluation.json").read_bytes()
+    erring = _run(
+        [
+            "evaluate",
+            str(run_dir),
+            "stay",
+            "scenario.position_error_std_m=0.02",
+            "mission.bs_positions_m=[[3000,0,0],[0,-3000,0]]",
+        ]
+    )
+    assert erring.code == 0, erring.err
+    assert "bs_positions_m=[[3000,0,0],[0,-3000,0]]" in erring.out  # the mission is named
+    for method in ("stay", ALGORITHMS["hatrpo-ucb"].label):
+        gain, gain_erring = (float(_task_set_rows(o.out)[method][5]) for o in (nominal, erring))
+        assert gain_erring < 0.7 * gain, method  # open loop at 2 cm, 2.4 GHz: rho^2 = 0.45
+    assert (run_dir / "evaluation.json").read_bytes() == before
+    refused = _run(["evaluate", str(run_dir), "scenario.num_uavs=4"])
+    _assert_one_error_line(refused, "scenario.num_uavs=4", "scenario.position_error_std_m")
+    bad_mission = _run(["evaluate", str(run_dir), "mission.bs=[1,2,3]"])
+    _assert_one_error_line(bad_mission, "bs_positions_m")
+
+
+def test_training_sees_the_hover_error(trained: tuple[Path, Outcome], tmp_path: Path) -> None:
+    """``scenario.position_error_std_m`` acts in training (it trained exactly as 0.0)."""
+    outcome = _run(_train_argv(tmp_path, "--no-evaluation", "scenario.position_error_std_m=0.02"))
+    assert outcome.code == 0, outcome.err
+    nominal = json.loads((trained[0] / "x" / "summary.json").read_text())
+    erring = json.loads((tmp_path / "x" / "summary.json").read_text())
+    for protocol in ("initial_eval", "deployed_eval"):
+        assert erring[protocol]["eval/gain"] < 0.9 * nominal[protocol]["eval/gain"], protocol

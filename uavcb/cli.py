@@ -3,8 +3,8 @@
 Commands::
 
     uavcb train --algo hatrpo-ucb [--preset quick|paper] [--resume] [--force] [key=value ...]
-    uavcb evaluate RUN_DIR|laa|raa [--mission paper-two-bs]  # mission, task set, latency
-    uavcb list                                               # algorithms, presets, missions
+    uavcb evaluate RUN_DIR|laa|raa ... [--mission paper-two-bs] [key=value ...]
+    uavcb list                          # algorithms, presets, missions, task sets, protocols
     uavcb reproduce --list                                   # the studies and their presets
     uavcb reproduce STUDY|all [--preset tiny|quick|paper] [--out results] [key=value ...]
 
@@ -109,13 +109,18 @@ def _evaluate(args: argparse.Namespace) -> None:
     """``uavcb evaluate SOURCE [SOURCE ...]``: side by side."""
     from uavcb.evaluate import evaluate_sources, format_evaluation
 
-    print(format_evaluation(*evaluate_sources(args.sources, args.mission)))
+    sources = [item for item in args.sources if "=" not in item]  # argparse takes all positionals
+    overrides = [*(item for item in args.sources if "=" in item), *args.overrides]
+    if not sources:
+        raise UsageError("name a run directory or a baseline to evaluate")
+    print(format_evaluation(*evaluate_sources(sources, args.mission, overrides)))
 
 
 def _list(args: argparse.Namespace) -> None:
     """``uavcb list``: what can be trained and evaluated."""
     from uavcb.env.missions import MISSIONS
     from uavcb.registry import ALGORITHMS
+    from uavcb.runs.scoring import PROTOCOLS, TASK_SETS
 
     print("algorithms:")
     for name, spec in ALGORITHMS.items():
@@ -126,6 +131,12 @@ def _list(args: argparse.Namespace) -> None:
     print("missions:")
     for name, mission in MISSIONS.items():
         print(f"  {name:12s} {len(mission.bs_positions_m)} BSs, start seed {mission.start_seed}")
+    print("task sets:")
+    for name, description in TASK_SETS.items():
+        print(f"  {name:12s} {description}")
+    print("protocols:")
+    for name, description in PROTOCOLS.items():
+        print(f"  {name:12s} {description}")
 
 
 # ----------------------------------------------------------------------------- reproduce
@@ -294,14 +305,21 @@ def build_parser() -> argparse.ArgumentParser:
     train.set_defaults(handler=_train)
 
     evaluate = commands.add_parser(
-        "evaluate", help="evaluate a run or a fixed baseline (mission, task set, latency)"
+        "evaluate",
+        help="evaluate a run or a fixed baseline (mission, task set, latency)",
+        description="Score runs and fixed baselines side by side in the first run's scenario, "
+        "on its run-eval task set, deployed (uavcb list: task sets, protocols). key=value "
+        "changes the evaluation: scenario.position_error_std_m, scenario.position_sync, "
+        "scenario.bs_distance_range_m, scenario.bs_azimuth_range_rad, eval_tasks, eval_seed, "
+        "mission.<field> (e.g. 'mission.bs_positions_m=[[3000,0,0],[0,3000,0]]').",
     )
     evaluate.add_argument(
         "sources",
         nargs="+",
-        metavar="RUN_DIR|laa|raa|stay",
-        help="runs or fixed baselines, reported side by side",
+        metavar="RUN_DIR|laa|raa|stay|key=value",
+        help="runs or fixed baselines, reported side by side; key=value overrides",
     )
+    evaluate.set_defaults(overrides=[])
     evaluate.add_argument("--mission", default="paper-two-bs", help="mission (uavcb list)")
     evaluate.set_defaults(handler=_evaluate)
 

@@ -35,12 +35,13 @@ import json
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+import yaml
 from numpy.typing import NDArray
 from torch import Tensor
 
@@ -49,8 +50,15 @@ from uavcb.env.missions import MISSIONS, PAPER_MISSION, Mission, run_mission
 from uavcb.env.safety import SAFETY_INFO
 from uavcb.physics import direction_to, elevation_angle_deg
 from uavcb.registry import label_of
-from uavcb.runs.loop import outcome_metrics
-from uavcb.runs.policy import FIXED_POLICIES, DeterministicPolicy, baseline_like, load_policy
+from uavcb.runs.config import TrainConfig, make_env, override
+from uavcb.runs.policy import (
+    FIXED_POLICIES,
+    DeterministicPolicy,
+    baseline_like,
+    deployed_env,
+    load_policy,
+)
+from uavcb.runs.scoring import PROTOCOLS, Act, score_tasks
 from uavcb.scenario import Scenario
 from uavcb.tables import Column, format_table
 from uavcb.validation import InputError
@@ -80,7 +88,10 @@ __all__ = [
     "mission_policy",
     "mission_trace",
     "mission_report",
-    "safety_metrics",
+    "EVALUATION_KEYS",
+    "score",
+    "with_evaluation_overrides",
+    "mission_with",
 ]
 
 _FORMATION_DTYPE = torch.float64
@@ -110,16 +121,6 @@ def mission_report(infos: list[dict[str, Tensor]]) -> list[dict[str, float]]:
     ]
 
 
-def safety_metrics(prefix: str, info: dict[str, Tensor]) -> dict[str, float]:
-    """The safety layer over a batch of tasks under ``prefix/``: the mean violating pairs of the
-    decisions and energy added [J], the largest displacement of a UAV [m]."""
-    return {
-        f"{prefix}/violations_decided": float(info["violated_pairs_decided"].mean()),
-        f"{prefix}/safety_energy_j": float(info["safety_energy_j"].mean()),
-        f"{prefix}/safety_displacement_m": float(info["safety_displacement_m"].max()),
-    }
-
-
 def evaluate_formation(
     name: str, scenario: Scenario | None = None, mission: Mission = PAPER_MISSION
 ) -> list[dict[str, float]]:
@@ -127,9 +128,7 @@ def evaluate_formation(
     return mission_trace(mission_policy(name, scenario), mission).legs
 
 
-def decision_latency_ms(
-    policy: DeterministicPolicy, env: UVAAEnv, repeats: int = 50
-) -> dict[str, float]:
+def decision_latency_ms(policy: Act, env: UVAAEnv, repeats: int = 50) -> dict[str, float]:
     """Deterministic decision time: one task alone, and per task within ``env``'s batch [ms]."""
     observation = env.reset()
     single = Observation(observation.obs[:1], observation.state[:1])
@@ -147,17 +146,81 @@ def decision_latency_ms(
     }
 
 
-def _task_set(policy: DeterministicPolicy) -> tuple[dict[str, float], UVAAEnv]:
-    """The policy's deployed outcome on its config's fixed task set (``eval/*`` and
-    :func:`safety_metrics`), and the env it acted in."""
-    config = policy.config
-    env = policy.make_env(config.eval_tasks, seed=config.eval_seed)
-    result = env.step(policy(env.reset(task=env.sample_tasks())))
-    metrics = {
-        **outcome_metrics("eval", result.reward, result.info),
-        **safety_metrics("eval", result.info),
+def score(
+    policy: Act,
+    config: TrainConfig | None = None,
+    tasks: Task | None = None,
+    task_set: str = "run-eval",
+    repeats: int = 50,
+) -> dict[str, Any]:
+    """The scoring protocol (:mod:`uavcb.runs.scoring`, ``deployed``) for any decision rule:
+    a trained run's or a fixed baseline's :class:`~uavcb.runs.policy.DeterministicPolicy`, an
+    optimiser's decisions replayed, or any callable observations -> actions (parameter-free
+    included).
+
+    Args:
+        policy: the decision rule; a callable that is not a ``DeterministicPolicy`` needs
+            ``config``.
+        config: the run config it acts in (scenario, observation, action mode, dtype, device,
+            ``eval_tasks`` and ``eval_seed``); default the policy's own.
+        tasks: the T tasks; default the config's ``run-eval`` task set (``eval_tasks`` from
+            ``eval_seed``, as ``eval/*``).
+        task_set: the name of ``tasks`` (:data:`~uavcb.runs.scoring.TASK_SETS`) in the report.
+        repeats: forward passes timed for the latency.
+
+    Returns:
+        ``task_set``, ``protocol`` (``"deployed"``), :func:`~uavcb.runs.scoring.score_tasks`'s
+        ``eval/*`` means (reward, ``vs_stay``, rate, energy, gain, violations decided and flown,
+        safety energy) and :func:`decision_latency_ms`.
+
+    Raises:
+        InputError: a callable without ``config``.
+    """
+    if config is None:
+        if not isinstance(policy, DeterministicPolicy):
+            raise InputError("a callable policy needs the config it acts in (config=...)")
+        config = policy.config
+    deployed = replace(config, env=deployed_env(config.env))
+    if tasks is None:
+        tasks = make_env(config, config.eval_tasks, seed=config.eval_seed).sample_tasks()
+    env = make_env(deployed, tasks.start_positions.shape[0], seed=config.eval_seed)
+    return {
+        "task_set": task_set,
+        "protocol": "deployed",
+        **score_tasks(policy, env, tasks),
+        **decision_latency_ms(policy, env, repeats),
     }
-    return metrics, env
+
+
+EVALUATION_KEYS: tuple[str, ...] = (
+    "scenario.position_error_std_m",
+    "scenario.position_sync",
+    "scenario.bs_distance_range_m",
+    "scenario.bs_azimuth_range_rad",
+    "eval_tasks",
+    "eval_seed",
+)
+"""Keys ``uavcb evaluate`` may change of every scored policy's config (the hover error and its
+loop, the BS distribution of the task set, its size and seed); ``mission.<field>`` changes the
+mission (e.g. ``mission.bs_positions_m=[[3000,0,0],[0,3000,0]]``)."""
+
+
+def with_evaluation_overrides(
+    policy: DeterministicPolicy, overrides: Sequence[str]
+) -> DeterministicPolicy:
+    """``policy`` scored under other values of :data:`EVALUATION_KEYS` (what it decides is
+    unchanged: its learner is kept).
+
+    Raises:
+        InputError: a key outside :data:`EVALUATION_KEYS`, or a bad value (naming the key).
+    """
+    unknown = [item for item in overrides if item.partition("=")[0] not in EVALUATION_KEYS]
+    if unknown:
+        raise InputError(
+            f"uavcb evaluate cannot change {', '.join(unknown)}; it changes "
+            f"{', '.join(EVALUATION_KEYS)} and mission.<field>"
+        )
+    return replace(policy, config=override(policy.config, overrides))
 
 
 def policy_label(policy: DeterministicPolicy) -> str:
@@ -169,23 +232,32 @@ def policy_label(policy: DeterministicPolicy) -> str:
 def evaluate_policy(
     policy: DeterministicPolicy, mission: Mission = PAPER_MISSION
 ) -> dict[str, Any]:
-    """The whole protocol for a policy, deployed (C5 safety layer on): mission legs, task set
-    (``eval/*`` and :func:`safety_metrics`), latency, and the missions and task sets (the same
-    tasks, :func:`~uavcb.runs.baseline_like`) of `COMPARED_BASELINES`."""
+    """The whole protocol for a policy, deployed (C5 safety layer on, hover error expected):
+    mission legs, its ``run-eval`` task set (:func:`score`: ``eval/*`` with ``vs_stay`` and the
+    safety layer, latency), and the missions and task sets (the same tasks,
+    :func:`~uavcb.runs.baseline_like`) of `COMPARED_BASELINES`."""
     config = policy.config
-    task_set, task_env = _task_set(policy)
+    scored = score(policy)
     return {
         "algo": config.algo,
         "label": policy_label(policy),
         "mission": mission.name,
         "legs": mission_trace(policy, mission).legs,
-        "task_set": task_set,
-        **decision_latency_ms(policy, task_env),
+        "task_set": {key: value for key, value in scored.items() if key.startswith("eval/")},
+        "task_set_name": scored["task_set"],
+        "protocol": scored["protocol"],
+        "eval_tasks": config.eval_tasks,
+        **{key: value for key, value in scored.items() if key.startswith("latency_")},
         "references": {
             name: evaluate_formation(name, config.scenario, mission) for name in COMPARED_BASELINES
         },
         "reference_task_sets": {
-            name: _task_set(baseline_like(name, config))[0] for name in COMPARED_BASELINES
+            name: {
+                key: value
+                for key, value in score(baseline_like(name, config)).items()
+                if key.startswith("eval/")
+            }
+            for name in COMPARED_BASELINES
         },
     }
 
@@ -217,27 +289,71 @@ def _recorded(
     return report
 
 
-def evaluate_sources(
-    sources: Sequence[Path | str], mission_name: str = PAPER_MISSION.name
-) -> list[dict[str, Any]]:
-    """Evaluate several runs and fixed baselines side by side (``uavcb evaluate``): a named
-    baseline is scored in the scenario and on the task set of the first run among ``sources``
-    (:func:`~uavcb.runs.baseline_like`), so that every row is on the same tasks; with no run,
-    in the paper scenario. Run directories get ``evaluation.json``.
+def mission_with(mission: Mission, overrides: Sequence[str]) -> Mission:
+    """``mission`` with ``field=value`` overrides (a YAML value each), renamed after them: a
+    custom mission without code, e.g. ``bs_positions_m=[[3000,0,0],[0,3000,0]]``.
 
     Raises:
-        InputError: an unknown mission, or a source that is neither a run nor a baseline.
+        InputError: an unknown field, or a value the mission rejects (naming the field).
     """
-    mission = _mission(mission_name)
-    runs = {str(s): load_policy(s) for s in sources if str(s) not in FIXED_POLICIES}
+    fields = [item.name for item in dataclasses.fields(Mission) if item.name != "name"]
+    changes: dict[str, Any] = {}
+    for item in overrides:
+        key, _, text = item.partition("=")
+        if key not in fields:
+            raise InputError(f"mission has no field {key!r}; its fields: {', '.join(fields)}")
+        try:
+            value = yaml.safe_load(text)
+            if key == "bs_positions_m":
+                value = tuple(tuple(float(x) for x in bs) for bs in value)
+            changes[key] = value
+        except (yaml.YAMLError, TypeError, ValueError) as error:
+            raise InputError(f"mission.{key}: cannot read {text!r} ({error})") from error
+    if not changes:
+        return mission
+    try:
+        return replace(mission, name=f"{mission.name} ({', '.join(overrides)})", **changes)
+    except (TypeError, ValueError) as error:
+        raise InputError(f"mission: {error}") from error
+
+
+def evaluate_sources(
+    sources: Sequence[Path | str],
+    mission_name: str = PAPER_MISSION.name,
+    overrides: Sequence[str] = (),
+) -> list[dict[str, Any]]:
+    """Evaluate several runs and fixed baselines side by side (``uavcb evaluate``), one report
+    per source: a named baseline is scored in the scenario and on the task set of the first run
+    among ``sources`` (:func:`~uavcb.runs.baseline_like`), so that every row is on the same
+    tasks; with no run, in the paper scenario. ``overrides`` change the evaluation
+    (:data:`EVALUATION_KEYS` of every policy, ``mission.<field>`` of the mission). Run
+    directories get ``evaluation.json`` when nothing is overridden.
+
+    Raises:
+        InputError: an unknown mission or key, a bad value, or a source that is neither a run
+            nor a baseline.
+    """
+    mission_keys = [
+        item.removeprefix("mission.") for item in overrides if item.startswith("mission.")
+    ]
+    changes = [item for item in overrides if not item.startswith("mission.")]
+    mission = mission_with(_mission(mission_name), mission_keys)
+    runs = {
+        str(s): with_evaluation_overrides(load_policy(s), changes)
+        for s in sources
+        if str(s) not in FIXED_POLICIES
+    }
     first = next(iter(runs.values())).config if runs else None
 
     def policy_of(source: str) -> DeterministicPolicy:
         if source in runs:
             return runs[source]
-        return load_policy(source) if first is None else baseline_like(source, first)
+        if first is None:
+            return with_evaluation_overrides(load_policy(source), changes)
+        return baseline_like(source, first)
 
-    return [_recorded(source, policy_of(str(source)), mission) for source in sources]
+    write = not overrides
+    return [_recorded(source, policy_of(str(source)), mission, write) for source in sources]
 
 
 _LEG_COLUMNS = (
@@ -276,7 +392,6 @@ def format_evaluation(*reports: dict[str, Any]) -> str:
     legs = [{"method": r["label"], **leg} for r in reports for leg in r["legs"]]
     for name in references:
         legs += [{"method": label_of(name), **leg} for leg in first["references"][name]]
-    stay = first["reference_task_sets"]["stay"]["eval/reward"]
     task_sets = [
         {
             "method": r["label"],
@@ -290,14 +405,16 @@ def format_evaluation(*reports: dict[str, Any]) -> str:
         for name in references
     ]
     for row in task_sets:
-        row["vs_stay"] = row["eval/reward"] - stay
+        row["vs_stay"] = row["eval/vs_stay"]
     latency = ", ".join(f"{r['label']} {r['latency_ms_single_task']:.3f} ms" for r in reports)
     return "\n".join(
         (
             f"Mission {first['mission']} (deterministic actions, C5 safety layer on):",
             format_table(legs, _LEG_COLUMNS),
-            f"Fixed task set ({len(reports)} polic{'y' if len(reports) == 1 else 'ies'} and the "
-            "references on the same tasks, safety layer on; mean per task):",
+            f"Task set {first['task_set_name']} ({first['eval_tasks']} tasks; "
+            f"{len(reports)} polic{'y' if len(reports) == 1 else 'ies'} and the baselines on the "
+            f"same tasks), protocol {first['protocol']} ({PROTOCOLS[first['protocol']]}); "
+            "mean per task, vs stay = reward per agent minus stay's on the same tasks:",
             format_table(task_sets, _TASK_SET_COLUMNS),
             f"Decision latency for one task alone: {latency}",
         )

@@ -11,7 +11,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Mapping
 from contextlib import nullcontext
 from dataclasses import replace
 from pathlib import Path
@@ -32,6 +31,8 @@ from uavcb.runs.config import (
     structured,
 )
 from uavcb.runs.lock import RunLock, lock_file, run_lock
+from uavcb.runs.policy import DeterministicPolicy
+from uavcb.runs.scoring import outcome_metrics, score_tasks
 from uavcb.runs.store import (
     CHECKPOINT,
     MetricsWriter,
@@ -45,7 +46,7 @@ from uavcb.runs.store import (
     write_summary,
 )
 
-__all__ = ["RESUMABLE_CHANGES", "evaluate_on_tasks", "outcome_metrics", "train"]
+__all__ = ["RESUMABLE_CHANGES", "SUMMARY_PROTOCOLS", "evaluate_on_tasks", "train"]
 
 logger = logging.getLogger(__name__)
 
@@ -61,25 +62,20 @@ RESUMABLE_CHANGES: tuple[str, ...] = (
 """Config keys a resumed run may change: where it lives (the directory was found through them),
 its budget and its bookkeeping, not what it learns."""
 
-
-def outcome_metrics(
-    prefix: str, reward: torch.Tensor, info: Mapping[str, torch.Tensor]
-) -> dict[str, float]:
-    """Mean physical outcome of a batch of slots under ``prefix/``."""
-    values = {
-        "reward": reward.mean(),
-        "rate_bps": info["rate_bps"].mean(),
-        "energy_j": info["total_energy_j"].mean(),
-        "gain": info["gain"].mean(),
-        "violations": info["violated_pairs"].mean(),
-        "clipped_fraction": info["clipped_fraction"].mean(),
-    }
-    return {f"{prefix}/{name}": float(value) for name, value in values.items()}
+SUMMARY_PROTOCOLS: dict[str, str] = {
+    "initial_eval": "raw",
+    "final_eval": "raw",
+    "deployed_eval": "deployed",
+}
+"""The protocol (:data:`~uavcb.runs.scoring.PROTOCOLS`) of each score in ``summary.json``, all
+on the run's ``run-eval`` task set: the training curve ``eval/*`` is the raw policy's, the
+deployed score is what ``uavcb evaluate`` reports."""
 
 
 @torch.no_grad()
 def evaluate_on_tasks(learner: Learner, env: UVAAEnv, tasks: Task) -> dict[str, float]:
-    """Deterministic actions on a fixed task set: ``eval/reward``, ``eval/rate_bps``, ..."""
+    """Deterministic actions on a fixed task set in ``env`` (the ``raw`` protocol of the training
+    curve): :func:`~uavcb.runs.scoring.outcome_metrics` ``eval/reward``, ``eval/rate_bps``, ..."""
     observation = env.reset(task=tasks)
     output = learner.act(observation.obs, observation.state, deterministic=True)
     result = env.step(output.actions)
@@ -219,6 +215,10 @@ def train(
             metrics.close()
             bar.close()
         summary["final_eval"] = last_eval
+        deployed = DeterministicPolicy(str(run_dir), config, learner)
+        deployed_env = deployed.make_env(config.eval_tasks, seed=config.eval_seed)
+        summary["deployed_eval"] = score_tasks(deployed, deployed_env, eval_tasks)
+        summary["protocols"] = {"task_set": "run-eval", **SUMMARY_PROTOCOLS}
         summary["wall_time_s"] = time.perf_counter() - wall_start
         summary["memory"] = memory_usage(config.device, start_rss_mib, rollout_bytes)
         write_summary(run_dir, summary)
