@@ -4,6 +4,7 @@ Commands::
 
     uavcb train --algo hatrpo-ucb [--preset quick|paper] [--resume] [--force] [key=value ...]
     uavcb evaluate RUN_DIR|laa|raa ... [--mission paper-two-bs] [key=value ...]
+    uavcb reference [RUN_DIR ...] [--preset tiny|quick] [--out DIR] [key=value ...]
     uavcb list                          # algorithms, presets, missions, task sets, protocols
     uavcb reproduce --list                                   # the studies and their presets
     uavcb reproduce STUDY|all [--preset tiny|quick|paper] [--out results] [key=value ...]
@@ -114,6 +115,38 @@ def _evaluate(args: argparse.Namespace) -> None:
     if not sources:
         raise UsageError("name a run directory or a baseline to evaluate")
     print(format_evaluation(*evaluate_sources(sources, args.mission, overrides)))
+
+
+def _reference(args: argparse.Namespace) -> None:
+    """``uavcb reference [RUN ...] [key=value ...]``: stay, the baselines, the runs and the
+    global (and robust) reference side by side on the scenario's study task set."""
+    from uavcb.reference import (
+        check_runs,
+        compute_reference,
+        format_reference,
+        reference_config,
+        write_reference,
+    )
+
+    runs = check_runs(args.runs)
+    config = reference_config(args.preset, list(runs.values()), args.overrides)
+    if args.show_config:
+        from uavcb.fields import format_fields
+
+        print(format_fields(config))
+        return
+    out_dir = args.out
+    result = compute_reference(config, runs, progress=not args.no_progress)
+    print(format_reference(result))
+    for path in write_reference(result, out_dir, force=args.force):
+        logger.info("wrote %s", path)
+
+
+def _reference_command(args: argparse.Namespace) -> None:
+    """``reference``'s positionals hold both run directories and ``key=value`` items."""
+    args.overrides = [*(item for item in args.runs if "=" in item), *args.overrides]
+    args.runs = [item for item in args.runs if "=" not in item]
+    _reference(args)
 
 
 def _list(args: argparse.Namespace) -> None:
@@ -322,6 +355,32 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.set_defaults(overrides=[])
     evaluate.add_argument("--mission", default="paper-two-bs", help="mission (uavcb list)")
     evaluate.set_defaults(handler=_evaluate)
+
+    reference = commands.add_parser(
+        "reference",
+        help="the per-task global (and robust) reference of any scenario beside stay, the "
+        "baselines and runs",
+        description="Should my swarm fly or stay? Scores stay, LAA, RAA, the given runs and the "
+        "global reference (the robust one under a hover error) on the scenario's study task "
+        "set and writes OUT/reference.csv, reference_tasks.csv, reference_config.json (never "
+        "over existing files without --force). The scenario is the first run's, or the "
+        "paper's; key=value changes any field, e.g. scenario.num_uavs=8 "
+        "scenario.channel.carrier_frequency_hz=915e6 'scenario.bs_distance_range_m=[3000,3000]' "
+        "scenario.position_error_std_m=0.02 scenario.position_sync=closed tasks=4.",
+    )
+    reference.add_argument("runs", nargs="*", metavar="RUN_DIR|key=value")
+    reference.add_argument(
+        "--preset", choices=("tiny", "quick"), default="quick", help="budget (default %(default)s)"
+    )
+    reference.add_argument(
+        "--out", type=Path, default=Path("results/reference"), help="output folder"
+    )
+    reference.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    reference.add_argument(
+        "--show-config", action="store_true", help="print every key with its value and doc"
+    )
+    reference.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    reference.set_defaults(handler=_reference_command, overrides=[])
 
     listing = commands.add_parser("list", help="list algorithms, presets and missions")
     listing.set_defaults(handler=_list)
