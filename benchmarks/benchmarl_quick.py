@@ -79,7 +79,9 @@ def main() -> None:
         "iterations": experiment.n_iters_performed,
         "wall_s": round(time.perf_counter() - start, 1),
         "final_train_mean_return": float(experiment.mean_return),
-        **evaluate_torchrl_policy(experiment.policy),
+        "task_set": "run-eval",
+        "protocol": "raw",  # as the committed results: no safety layer
+        **evaluate_torchrl_policy(experiment.policy, protocol="raw"),
     }
     (args.out / f"{args.algo}-seed{args.seed}.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary))

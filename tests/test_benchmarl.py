@@ -19,6 +19,7 @@ from benchmarl.algorithms import IppoConfig, MaddpgConfig, MappoConfig  # noqa: 
 from benchmarl.experiment import Experiment, ExperimentConfig  # noqa: E402
 from benchmarl.models import MlpConfig  # noqa: E402
 
+from uavcb.env.core import EnvConfig  # noqa: E402
 from uavcb.integrations.benchmarl import (  # noqa: E402
     CONF_DIR,
     TASK_NAME,
@@ -136,7 +137,9 @@ def test_benchmarl_learners_train_two_iterations(algorithm, tmp_path):
     assert experiment.n_iters_performed == 2 and experiment.total_frames == 2 * ENVS
     assert math.isfinite(experiment.mean_return)
     scores = evaluate_torchrl_policy(experiment.policy, num_tasks=16, scenario=Scenario(**SMALL))
-    assert set(scores) == {"eval/reward", "eval/rate_bps", "eval/energy_j", "eval/violations"}
+    assert {"eval/reward", "eval/vs_stay", "eval/violations_decided", "eval/violations"} <= set(
+        scores
+    )
     assert all(math.isfinite(value) for value in scores.values())
     assert scores["eval/rate_bps"] > 0
     # deterministic: the same policy scores the same tasks the same
@@ -221,3 +224,16 @@ def test_a_parameter_free_policy_is_scored() -> None:
     )
     scores = evaluate_torchrl_policy(constant, num_tasks=8, scenario=Scenario(**SMALL))
     assert math.isfinite(scores["eval/reward"]) and scores["eval/rate_bps"] > 0
+    # the protocol's safety layer separates the UAVs the constant policy sends to one point
+    assert scores["eval/violations_decided"] > 0 and scores["eval/violations"] == 0
+    raw = evaluate_torchrl_policy(constant, 8, scenario=Scenario(**SMALL), protocol="raw")
+    assert raw["eval/violations"] == raw["eval/violations_decided"] > 0
+    # one protocol: the same numbers as uavcb.evaluate.score of the same callable
+    from uavcb.evaluate import score
+    from uavcb.runs import baseline_config
+
+    config = dataclasses.replace(
+        baseline_config("stay", Scenario(**SMALL)), env=EnvConfig(), eval_tasks=8
+    )
+    expected = score(lambda observation: centre(observation.obs), config)
+    assert scores["eval/reward"] == pytest.approx(expected["eval/reward"], rel=1e-5)

@@ -28,8 +28,8 @@ From the shell, BenchMARL's hydra CLI with this task registered::
 
     python -m uavcb.integrations.benchmarl algorithm=mappo task=uavcb/uvaa task.num_uavs=8
 
-:func:`evaluate_torchrl_policy` scores a trained policy deterministically on a fixed seeded task
-set, the way ``uavcb train`` evaluates its own learners.
+:func:`evaluate_torchrl_policy` scores a trained policy under the scoring protocol
+(:mod:`uavcb.runs.scoring`) on the ``run-eval`` task set, as ``uavcb evaluate`` scores a run.
 """
 
 from __future__ import annotations
@@ -51,9 +51,11 @@ from torchrl.data import Composite
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from uavcb.env.core import EnvConfig, UVAAEnv
+from uavcb.env.core import EnvConfig, Observation, UVAAEnv
 from uavcb.env.torchrl import GROUP, make_torchrl_env
 from uavcb.runs.config import override
+from uavcb.runs.policy import deployed_env
+from uavcb.runs.scoring import PROTOCOLS, score_tasks
 from uavcb.scenario import Scenario
 
 __all__ = [
@@ -229,41 +231,55 @@ def evaluate_torchrl_policy(
     seed: int = 12345,
     scenario: Scenario | None = None,
     config: EnvConfig | None = None,
+    protocol: str = "deployed",
 ) -> dict[str, float]:
-    """Deterministic actions of a BenchMARL (or any TorchRL) policy on a fixed seeded task set.
+    """A BenchMARL (or any TorchRL) policy under the scoring protocol
+    (:func:`~uavcb.runs.scoring.score_tasks`) on the ``run-eval`` task set.
 
     The tasks are the ``num_tasks`` first draws of a core env seeded with ``seed``: with the
     defaults, the evaluation tasks of ``uavcb train`` (``eval_tasks=256``, ``eval_seed=12345``).
 
     Args:
         policy: reads ``("uav", "observation")`` ``[T, N, O]``, writes ``("uav", "action")``
-            ``[T, N, 4]`` in [0, 1] (e.g. ``experiment.policy``).
+            ``[T, N, 4]`` in [0, 1] (e.g. ``experiment.policy``); parameter-free included.
         num_tasks: number T of tasks.
         seed: seed of the task set.
         scenario: physical scenario; ``None`` = the paper's.
         config: the env's observation and global state; ``None`` = HATRPO-UCB's.
+        protocol: ``deployed`` (C5 safety layer on, hover error expected: what ``uavcb
+            evaluate`` reports) or ``raw`` (``config`` as given, as the training curve
+            ``eval/*``), :data:`~uavcb.runs.scoring.PROTOCOLS`.
 
     Returns:
-        ``eval/reward`` (mean over tasks and agents, paper Eq. 14), ``eval/rate_bps``,
-        ``eval/energy_j`` (total per task) and ``eval/violations`` (pairs per task).
+        :func:`~uavcb.runs.scoring.score_tasks`'s ``eval/*`` means: reward (over tasks and
+        agents, paper Eq. 14), ``vs_stay``, rate, energy (total per task), gain, violations
+        decided and flown, the safety layer's energy and displacement.
+
+    Raises:
+        ValueError: an unknown protocol.
     """
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"protocol must be one of {sorted(PROTOCOLS)}, got {protocol!r}")
+    config = EnvConfig() if config is None else config
+    if protocol == "deployed":
+        config = deployed_env(config)
     device = next((parameter.device for parameter in policy.parameters()), torch.device("cpu"))
     env = UVAAEnv(scenario, num_envs=num_tasks, device=device, seed=seed, config=config)
-    observation = env.reset(task=env.sample_tasks())
-    tensordict = TensorDict(
-        {GROUP: TensorDict({"observation": observation.obs}, batch_size=observation.obs.shape[:2])},
-        batch_size=[num_tasks],
-        device=device,
-    )
-    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        actions = policy(tensordict).get((GROUP, "action"))
-    result = env.step(actions)
-    return {
-        "eval/reward": float(result.reward.mean()),
-        "eval/rate_bps": float(result.info["rate_bps"].mean()),
-        "eval/energy_j": float(result.info["total_energy_j"].mean()),
-        "eval/violations": float(result.info["violated_pairs"].mean()),
-    }
+
+    def act(observation: Observation) -> torch.Tensor:
+        tensordict = TensorDict(
+            {
+                GROUP: TensorDict(
+                    {"observation": observation.obs}, batch_size=observation.obs.shape[:2]
+                )
+            },
+            batch_size=[num_tasks],
+            device=device,
+        )
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            return policy(tensordict).get((GROUP, "action"))
+
+    return score_tasks(act, env, env.sample_tasks())
 
 
 def register() -> None:
