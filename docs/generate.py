@@ -18,7 +18,7 @@ import re
 import shutil
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import ModuleType
 
@@ -253,14 +253,115 @@ def configuration_page() -> str:
     return "\n".join(lines) + "\n"
 
 
+def _attribute_docs(cls: type) -> dict[str, str]:
+    """Class attribute (``name = value``) -> the docstring below it, and property -> its doc."""
+    import ast
+    import inspect
+    import textwrap
+
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body if isinstance(tree.body[0], ast.ClassDef) else []
+    docs = {
+        node.targets[0].id: " ".join(after.value.value.split())
+        for node, after in zip(body, body[1:], strict=False)
+        if isinstance(node, ast.Assign)
+        and isinstance(node.targets[0], ast.Name)
+        and isinstance(after, ast.Expr)
+        and isinstance(after.value, ast.Constant)
+    }
+    for name, value in vars(cls).items():
+        if isinstance(value, property) and value.__doc__:
+            docs[name] = " ".join(value.__doc__.split())
+    return docs
+
+
+def _linear(index_at: Callable[[int], int]) -> str:
+    """``a N + b`` of an index that is linear in N, read from N = 2 and N = 3."""
+    low, high = index_at(2), index_at(3)
+    slope, offset = high - low, low - 2 * (high - low)
+    text = {0: "", 1: "N"}.get(slope, f"{slope}N")
+    if offset or not text:
+        text = f"{text} + {offset}" if text else str(offset)
+    return text.replace("+ -", "- ")
+
+
+def _layout_rows(cls: type, names: list[str]) -> list[str]:
+    """Table rows ``| index | name | meaning |`` of the named entries and slices of ``cls``."""
+    docs = _attribute_docs(cls)
+    rows = []
+    for name in names:
+        entry = getattr(cls(2), name)
+        if isinstance(entry, slice):
+            start = _linear(lambda n, name=name: getattr(cls(n), name).start)
+            last = _linear(lambda n, name=name: getattr(cls(n), name).stop - 1)
+            index = f"{start} .. {last}"
+        else:
+            index = str(entry)
+        rows.append(f"| {index} | `{name}` | {docs[name].replace('|', '/')} |")
+    return rows
+
+
+def layouts_page() -> str:
+    """The observation, global state and info layouts index by index, read from the layout
+    classes (``uavcb.env.features``) and the info schema (``uavcb.env.schema``)."""
+    from uavcb.env import features, schema
+
+    header = ["| index | name | meaning |", "|---|---|---|"]
+    enhanced = ["theta", "phi", "to_reference", "to_origin", "weight", "others", "reference"]
+    plain = " ".join(features.observation_dim.__doc__.split("``plain``:")[1].split())
+    lines = [
+        "# Observation, state and info layouts",
+        "",
+        "Generated from the layout classes of `uavcb.env.features` and the info schema of",
+        "`uavcb.env.schema` (N agents; every entry normalised as the module docstring of",
+        "`uavcb.env.features` says; the `Box` bounds are `uavcb.env.schema`'s).",
+        "",
+        "## Enhanced observation (paper Eq. 10), agent i, `EnhancedLayout`",
+        "",
+        *header,
+        *_layout_rows(features.EnhancedLayout, enhanced),
+        "",
+        f"Size O = {_linear(lambda n: features.EnhancedLayout(n).size)}. The plain observation:",
+        f"{plain}",
+        "",
+        "## Global state of agent i, `StateLayout`",
+        "",
+        "EP (`global_state=ep`) is the first rows; agent-specific (`agent_specific`, what",
+        "HATRPO-UCB's critic reads) adds agent i's rows; FP (`fp`) is every agent's observation",
+        "in index order.",
+        "",
+        *header,
+        *_layout_rows(features.StateLayout, ["uavs", "reference", "own", "others"]),
+        "",
+        f"Sizes: EP {_linear(lambda n: features.StateLayout(n).environment_size)}, "
+        f"agent-specific {_linear(lambda n: features.StateLayout(n).agent_specific_size)}.",
+        "",
+        "## Info",
+        "",
+        "The core env's step `info` (`UVAAEnv.step`: `[B]` for the swarm, `[B, N, ...]` per",
+        "agent) and every adapter's per-agent info (PettingZoo, TorchRL) share these keys; an",
+        "adapter repeats the swarm's values for every agent, and gives the start keys at reset",
+        "(the outcome keys are NaN there).",
+        "",
+        "| key | shape per agent | meaning |",
+        "|---|---|---|",
+        *(
+            f"| `{key}` | `{shape}` | {schema.INFO_DOCS[key]} |"
+            for key, shape in schema.INFO_SHAPES.items()
+        ),
+    ]
+    return "\n".join(lines) + "\n"
+
+
 def main(out: Path) -> None:
-    """Write the API pages, the gallery, the leaderboard and the configuration reference into
-    ``out``."""
+    """Write the API pages, the gallery, the leaderboard, the configuration reference and the
+    layouts into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     api_pages(out)
     (out / "gallery.md").write_text(gallery_page(), encoding="utf-8")
     (out / "leaderboard.md").write_text(leaderboard_module().page(), encoding="utf-8")
     (out / "configuration.md").write_text(configuration_page(), encoding="utf-8")
+    (out / "layouts.md").write_text(layouts_page(), encoding="utf-8")
 
 
 if __name__ == "__main__":

@@ -65,3 +65,20 @@ def test_the_configuration_reference_lists_every_key(generate) -> None:
         if spec.trainable:
             for key, _, doc in documented_fields(build_config(name, None, [])):
                 assert f"| `{key}` |" in page and doc, (name, key)
+
+
+def test_the_layouts_page_lists_every_index_and_info_key(generate) -> None:
+    """The observation, state and info layouts index by index (issue 26: documented only as
+    "5 + 2(N-1) + 3"), generated from the code so that they cannot go stale."""
+    from uavcb.env import features, schema
+
+    assert set(schema.INFO_DOCS) == set(schema.INFO_SHAPES)
+    page = generate.layouts_page()
+    for key in schema.INFO_SHAPES:
+        assert f"| `{key}` |" in page, key
+    assert "Size O = 2N + 6." in page
+    for n in (2, 5, 16):
+        assert features.observation_dim("enhanced", n) == 2 * n + 6
+        assert features.state_dim("agent_specific", "enhanced", n) == 5 * n + 6
+    assert "| 5 .. 2N + 2 | `others` |" in page and "| 4N + 7 .. 5N + 5 | `others` |" in page
+    assert "Sizes: EP 4N + 3, agent-specific 5N + 6." in page

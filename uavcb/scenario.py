@@ -160,11 +160,10 @@ class Scenario:
     channel: ChannelParams = field(default_factory=ChannelParams)
     """The radio link."""
     position_error_std_m: float = 0.0
-    """Per-axis standard deviation of each UAV's Gaussian hover error at deployment [m]
-    (beyond the paper; 0 = the paper's exact positions; GNSS ~1-2 m, RTK ~2-5 cm). Deployment
-    scoring (:class:`~uavcb.optimise.BatchObjective`, the ``position-error`` study)
-    replaces the gain by its closed-form expectation (:mod:`uavcb.physics.position`); the
-    env's step samples no error, so training sees the nominal positions."""
+    """Per-axis standard deviation of each UAV's Gaussian hover error [m] (beyond the paper;
+    0 = the paper's exact positions; GNSS ~1-2 m, RTK ~2-5 cm). The training env draws it when
+    the UAVs reach their targets; every deployed score reports the gain's closed-form
+    expectation (:mod:`uavcb.env.hover`, :mod:`uavcb.physics.position`)."""
     position_sync: str = "open"
     """Phase synchronisation under hover errors: 'open' (phases steered from the nominal
     positions) or 'closed' (re-aligned at the BS from the true ones); see

@@ -28,6 +28,7 @@ __all__ = [
     "START_SHAPES",
     "OUTCOME_SHAPES",
     "INFO_SHAPES",
+    "INFO_DOCS",
     "action_box",
     "observation_box",
     "state_box",
@@ -67,6 +68,36 @@ swarm's values repeated per agent)."""
 
 INFO_SHAPES: dict[str, tuple[int, ...]] = {**START_SHAPES, **OUTCOME_SHAPES}
 """Every info key and its trailing shape per agent."""
+
+INFO_DOCS: dict[str, str] = {
+    "start_position_m": "the agent's position at the start of the slot [m]",
+    "start_weight": "the agent's excitation weight at the start",
+    "bs_position_m": "the target BS (x, y, 0) [m]",
+    "rate_bps": "transmission rate of the swarm to the BS [bit/s] (paper Eq. 2)",
+    "gain": "array gain toward the BS, linear (paper Eq. 4; under a hover error env/hover.py)",
+    "total_energy_j": "flight energy of the whole swarm [J]",
+    "bs_distance_m": "distance from the UVAA origin to the BS [m]",
+    "elevation_deg": "elevation angle of the link [deg] (paper Eq. 1)",
+    "min_distance_m": "smallest distance between two UAVs of the flown formation [m]",
+    "violated_pairs": "pairs closer than d_min in the flown formation (C5)",
+    "clipped_fraction": "fraction of action entries clipped to [0, 1]",
+    "reward/transmission": "r_TR = G / N, shared (paper Eq. 13)",
+    "energy_j": "the agent's flight energy [J] (paper Eq. 7-9)",
+    "flight_time_s": "the agent's flight time [s]",
+    "position_m": "the agent's flown (hover) target [m]: decided, projected onto C5 when the "
+    "safety layer is on",
+    "weight": "the agent's excitation weight I",
+    "reward/height": "r_H = z / H_max",
+    "reward/energy": "r_EC = -E / E_ref",
+    "reward/to_bs": "r_U2B = -d_ir / D_U2B",
+    "reward/cohesion": "r_U2U = -(sum_j d_ji + d_io) / kappa",
+    "reward/violations": "number of other UAVs closer than d_min to this agent",
+    "violated_pairs_decided": "pairs closer than d_min in the decided formation, before the "
+    "safety layer",
+    "safety_energy_j": "flight energy the safety layer added to the swarm's [J]",
+    "safety_displacement_m": "largest move of a UAV by the safety layer [m]",
+}
+"""What every info key holds, with its unit (the docs' layouts page, docs/generate.py)."""
 
 
 def _box(low: np.ndarray, high: np.ndarray) -> spaces.Box:
