@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from uavcb.env.core import Observation
-from uavcb.evaluate import score
+from uavcb.evaluate import Replay, score
+from uavcb.experiments.tasks import run_task_set
 from uavcb.runs import baseline_config, load_policy
 from uavcb.runs.scoring import PROTOCOLS, TASK_SETS
 from uavcb.scenario import Scenario
@@ -45,3 +46,15 @@ def test_stay_is_zero_against_stay_and_a_baseline_matches_its_policy():
     assert laa["eval/reward"] == pytest.approx(
         laa["eval/vs_stay"] + score(stay)["eval/reward"], abs=1e-4
     )
+
+
+def test_an_optimisers_decisions_replayed_score_as_the_policy_that_made_them():
+    laa = load_policy("laa", scenario=SCENARIO)
+    tasks = run_task_set(laa.config)
+    decisions = laa.absolute_actions(tasks, deployed=True)
+    replayed = score(Replay(decisions), laa.config, tasks)
+    direct = score(laa)
+    for key in ("eval/reward", "eval/vs_stay", "eval/gain", "eval/energy_j"):
+        assert replayed[key] == pytest.approx(direct[key], rel=1e-4), key
+    with pytest.raises(InputError, match="tasks"):
+        score(Replay(decisions), laa.config)

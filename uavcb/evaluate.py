@@ -89,6 +89,7 @@ __all__ = [
     "mission_trace",
     "mission_report",
     "EVALUATION_KEYS",
+    "Replay",
     "score",
     "with_evaluation_overrides",
     "mission_with",
@@ -146,6 +147,19 @@ def decision_latency_ms(policy: Act, env: UVAAEnv, repeats: int = 50) -> dict[st
     }
 
 
+@dataclass(frozen=True)
+class Replay:
+    """Decisions made elsewhere (an optimiser's, a reference's) as a decision rule: the same
+    absolute actions whatever is observed (:func:`score` flies them in the absolute mode)."""
+
+    actions: Tensor
+    """``[T, N, 4]`` absolute actions in [0, 1] of the T tasks they were decided for."""
+
+    def __call__(self, observation: Observation) -> Tensor:
+        """The actions, in the observation's dtype and device."""
+        return self.actions.to(dtype=observation.obs.dtype, device=observation.obs.device)
+
+
 def score(
     policy: Act,
     config: TrainConfig | None = None,
@@ -155,12 +169,12 @@ def score(
 ) -> dict[str, Any]:
     """The scoring protocol (:mod:`uavcb.runs.scoring`, ``deployed``) for any decision rule:
     a trained run's or a fixed baseline's :class:`~uavcb.runs.policy.DeterministicPolicy`, an
-    optimiser's decisions replayed, or any callable observations -> actions (parameter-free
-    included).
+    optimiser's decisions (:class:`Replay`, on their ``tasks``), or any callable observations
+    -> actions (parameter-free included).
 
     Args:
         policy: the decision rule; a callable that is not a ``DeterministicPolicy`` needs
-            ``config``.
+            ``config``, a :class:`Replay` ``config`` and ``tasks``.
         config: the run config it acts in (scenario, observation, action mode, dtype, device,
             ``eval_tasks`` and ``eval_seed``); default the policy's own.
         tasks: the T tasks; default the config's ``run-eval`` task set (``eval_tasks`` from
@@ -174,13 +188,17 @@ def score(
         safety energy) and :func:`decision_latency_ms`.
 
     Raises:
-        InputError: a callable without ``config``.
+        InputError: a callable without ``config``, a :class:`Replay` without ``tasks``.
     """
     if config is None:
         if not isinstance(policy, DeterministicPolicy):
             raise InputError("a callable policy needs the config it acts in (config=...)")
         config = policy.config
     deployed = replace(config, env=deployed_env(config.env))
+    if isinstance(policy, Replay):
+        if tasks is None:
+            raise InputError("replayed decisions need the tasks they were decided for")
+        deployed = replace(deployed, env=replace(deployed.env, action_mode="absolute"))
     if tasks is None:
         tasks = make_env(config, config.eval_tasks, seed=config.eval_seed).sample_tasks()
     env = make_env(deployed, tasks.start_positions.shape[0], seed=config.eval_seed)
