@@ -3,9 +3,10 @@
 * Mission: from the mission's seeded start, the swarm serves BS 1, then flies from that
   formation to serve BS 2 (:mod:`uavcb.env.missions`); per leg the rate [bit/s], the total
   flight energy [J], the array gain, d_min violations and flight time.
-* Task set: deterministic actions on the run's fixed seeded evaluation tasks (``eval/*``).
+* Task set: deterministic actions on the run's fixed seeded evaluation tasks (``run-eval``).
 * Deployment: every decision is flown through the C5 safety layer (:mod:`uavcb.env.safety`,
-  :meth:`~uavcb.runs.policy.DeterministicPolicy.make_env`); the reports give the violating pairs
+  :meth:`~uavcb.runs.policy.DeterministicPolicy.make_env`), under the hover error's closed-form
+  expectation (:mod:`uavcb.env.hover`); the reports give the violating pairs
   of the decision before it and of the flown formation after it, and the energy it added.
 * Decision latency: wall time of one deterministic forward pass for one task and per task in a
   batch [ms].
@@ -18,8 +19,13 @@ paper's "/"); stay keeps the start positions. The report of a policy's mission a
 printed beside LAA's and stay's (:data:`COMPARED_BASELINES`, on the same task set), and several
 policies' reports side by side (:func:`format_evaluation`).
 
-Scoring on explicit tasks, the one way every study scores a policy:
+Scoring, the one protocol (:mod:`uavcb.runs.scoring`: named task sets and protocols):
 
+* :func:`score` scores any decision rule (a run, a baseline, an optimiser's decisions as
+  :class:`Replay`, any callable observations -> actions) on a task set under the ``deployed``
+  protocol: reward, its difference to stay on the same tasks, rate, energy, gain, violations
+  decided and flown, latency; ``uavcb evaluate``'s task-set table and ``summary.json``'s
+  ``deployed_eval`` are its numbers;
 * :func:`deploy` flies one deterministic slot of every task in the policy's deployed env (the
   C5 safety layer on) and returns the env's step (reward, ``info`` metrics);
 * :func:`policy_decisions` (and :func:`baseline_decisions`, :func:`run_decisions`) gives a
@@ -180,12 +186,12 @@ def score(
         tasks: the T tasks; default the config's ``run-eval`` task set (``eval_tasks`` from
             ``eval_seed``, as ``eval/*``).
         task_set: the name of ``tasks`` (:data:`~uavcb.runs.scoring.TASK_SETS`) in the report.
-        repeats: forward passes timed for the latency.
+        repeats: forward passes timed for the latency (0: not timed).
 
     Returns:
         ``task_set``, ``protocol`` (``"deployed"``), :func:`~uavcb.runs.scoring.score_tasks`'s
         ``eval/*`` means (reward, ``vs_stay``, rate, energy, gain, violations decided and flown,
-        safety energy) and :func:`decision_latency_ms`.
+        safety energy) and :func:`decision_latency_ms` (unless ``repeats`` is 0).
 
     Raises:
         InputError: a callable without ``config``, a :class:`Replay` without ``tasks``.
@@ -195,6 +201,7 @@ def score(
             raise InputError("a callable policy needs the config it acts in (config=...)")
         config = policy.config
     deployed = replace(config, env=deployed_env(config.env))
+    timed = repeats > 0 and not isinstance(policy, Replay)  # a replay's time is its optimiser's
     if isinstance(policy, Replay):
         if tasks is None:
             raise InputError("replayed decisions need the tasks they were decided for")
@@ -206,7 +213,7 @@ def score(
         "task_set": task_set,
         "protocol": "deployed",
         **score_tasks(policy, env, tasks),
-        **decision_latency_ms(policy, env, repeats),
+        **(decision_latency_ms(policy, env, repeats) if timed else {}),
     }
 
 
@@ -272,7 +279,7 @@ def evaluate_policy(
         "reference_task_sets": {
             name: {
                 key: value
-                for key, value in score(baseline_like(name, config)).items()
+                for key, value in score(baseline_like(name, config), repeats=0).items()
                 if key.startswith("eval/")
             }
             for name in COMPARED_BASELINES
