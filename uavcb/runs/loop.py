@@ -215,11 +215,12 @@ def train(
             metrics.close()
             bar.close()
         summary["final_eval"] = last_eval
+        summary["wall_time_s"] = time.perf_counter() - wall_start
+        summary["memory"] = memory_usage(config.device, start_rss_mib, rollout_bytes)
+        # after the training's time and memory are measured
         deployed = DeterministicPolicy(str(run_dir), config, learner)
         deployed_env = deployed.make_env(config.eval_tasks, seed=config.eval_seed)
         summary["deployed_eval"] = score_tasks(deployed, deployed_env, eval_tasks)
         summary["protocols"] = {"task_set": "run-eval", **SUMMARY_PROTOCOLS}
-        summary["wall_time_s"] = time.perf_counter() - wall_start
-        summary["memory"] = memory_usage(config.device, start_rss_mib, rollout_bytes)
         write_summary(run_dir, summary)
         return run_dir
