@@ -29,6 +29,8 @@ CASES = [
     if num_uavs < 16 or global_state == "agent_specific"  # N = 16: the default only (file size)
 ]
 NUM_ENVS = 2
+RENAMED = {"info/positions": "info/position_m", "info/weights": "info/weight"}
+"""Info keys renamed since the reference was saved (one set of names with the adapters)."""
 
 
 def case_key(num_uavs: int, seed: int, observation: str, global_state: str) -> str:
@@ -66,7 +68,8 @@ def outputs(
 
 @pytest.mark.parametrize(("num_uavs", "seed", "observation", "global_state"), CASES)
 def test_outputs_equal_the_reference(num_uavs, seed, observation, global_state):
-    reference = torch.load(REFERENCE)[case_key(num_uavs, seed, observation, global_state)]
+    saved = torch.load(REFERENCE)[case_key(num_uavs, seed, observation, global_state)]
+    reference = {RENAMED.get(name, name): value for name, value in saved.items()}
     now = outputs(num_uavs, seed, observation, global_state)
     # The safety layer's info keys came later: with it off they report no projection.
     added = {"info/violated_pairs_decided", "info/safety_energy_j", "info/safety_displacement_m"}
