@@ -27,7 +27,7 @@ from typing import Any, Literal, NamedTuple, cast, get_args
 import torch
 from torch import Tensor
 
-from uavcb.env import features, safety
+from uavcb.env import features, hover, safety
 from uavcb.env.actions import ACTION_MODES, ActionMap, ActionMode
 from uavcb.env.features import (
     OBSERVATION_FRAMES,
@@ -94,6 +94,10 @@ class EnvConfig:
     the paper's d_min penalty only. Deployment results turn it on."""
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     """The projection's margin, iterations, tie-breaking and box clipping."""
+    hover_error: str = "sampled"
+    """How a step scores the scenario's hover error (``position_error_std_m`` > 0): 'sampled'
+    (one Gaussian draw per UAV from the env's generator, what training sees) or 'expected' (the
+    closed-form expected gain, what deployed evaluation reports), :mod:`uavcb.env.hover`."""
 
     def __post_init__(self) -> None:
         # Plain ``str`` fields checked here, not ``Literal``: OmegaConf < 2.4 (hydra's pin)
@@ -103,6 +107,7 @@ class EnvConfig:
         check_choice(self, "initial_weights", get_args(InitialWeights))
         check_choice(self, "observation_frame", OBSERVATION_FRAMES)
         check_choice(self, "action_mode", ACTION_MODES)
+        check_choice(self, "hover_error", hover.HOVER_ERRORS)
         check_positive(self, "displacement_range_m", "displacement_exponent", "weight_exponent")
         for name in ("displacement_exponent", "weight_exponent"):
             if getattr(self, name) < 1:
@@ -461,14 +466,17 @@ class UVAAEnv:
             :class:`StepResult`; ``info`` holds, per task: ``rate_bps [B]``, ``gain [B]``
             (linear), ``energy_j [B, N]``, ``total_energy_j [B]``, ``flight_time_s [B, N]``,
             ``bs_distance_m [B]``, ``elevation_deg [B]``, ``min_distance_m [B]``,
-            ``violated_pairs [B]``, ``positions [B, N, 3]``, ``weights [B, N]``,
+            ``violated_pairs [B]``, ``position_m [B, N, 3]``, ``weight [B, N]``,
             ``clipped_fraction [B]``, each reward term before weighting under
             ``reward/<term>`` (see :class:`~uavcb.env.features.RewardTerms`), the same terms as
             one vector ``reward_vector [B, N, 6]`` (:func:`~uavcb.env.features.reward_vector`),
             the physical objectives ``objectives [B, 2]`` (rate [bit/s], swarm energy [J]:
             :data:`~uavcb.env.features.OBJECTIVES`) and the safety
-            layer's :data:`~uavcb.env.safety.SAFETY_INFO` (``positions`` are the flown targets:
-            the decided ones, projected onto C5 when ``config.enforce_separation``).
+            layer's :data:`~uavcb.env.safety.SAFETY_INFO` (``position_m`` are the flown targets:
+            the decided ones, projected onto C5 when ``config.enforce_separation``). Under a
+            hover error (``scenario.position_error_std_m > 0``) the gain, rate, reward and
+            ``reward/transmission`` are those of :mod:`uavcb.env.hover` (a draw or the
+            expectation, ``config.hover_error``); the positions stay the nominal targets.
         """
         task = self.task
         if self._stepped:
@@ -522,6 +530,24 @@ class UVAAEnv:
             self.config.reward,
         )
         reward = features.total_reward(terms, self.config.reward)
+        if self.scenario.position_error_std_m > 0:
+            erring = hover.hover_gain(
+                positions,
+                weights,
+                bs_theta,
+                bs_phi,
+                self.scenario,
+                self.config.hover_error,
+                self.generator,
+            )
+            reward, rate, gain = hover.with_gain(
+                hover.Outcome(reward, rate, gain),
+                erring,
+                self.config.reward.weights[0],
+                self.num_agents,
+                self.scenario.channel.bandwidth_hz,
+            )
+            terms = terms._replace(transmission=gain / self.num_agents)
         violated_pairs = terms.violations.sum(dim=-1) / 2
         separation = (
             safety.separation_info(
@@ -547,8 +573,8 @@ class UVAAEnv:
             "min_distance_m": geo.to_others.amin(dim=(-1, -2)),
             "violated_pairs": violated_pairs,
             **separation,
-            "positions": positions,
-            "weights": weights,
+            "position_m": positions,
+            "weight": weights,
             "clipped_fraction": clipped_fraction,
             **{f"reward/{name}": value for name, value in terms._asdict().items()},
             "reward_vector": features.reward_vector(terms),
