@@ -450,3 +450,25 @@ def test_training_sees_the_hover_error(trained: tuple[Path, Outcome], tmp_path: 
     erring = json.loads((tmp_path / "x" / "summary.json").read_text())
     for protocol in ("initial_eval", "deployed_eval"):
         assert erring[protocol]["eval/gain"] < 0.9 * nominal[protocol]["eval/gain"], protocol
+
+
+def test_evaluate_at_an_energy_preference(tmp_path: Path) -> None:
+    """``uavcb evaluate RUN laa preference.energy_scale=S``: a conditioned run is told S and the
+    baselines are scored at S (energy dearer at S < 1: LAA's reward drops, stay's cannot);
+    bad values are one-line errors."""
+    argv = _train_argv(tmp_path, "--no-evaluation", name="pc")
+    argv[argv.index("hatrpo-ucb")] = "hatrpo-ucb-pc"
+    assert _run(argv).code == 0
+    run_dir = str(tmp_path / "pc")
+    rows = {
+        scale: _task_set_rows(
+            _run(["evaluate", run_dir, "laa", f"preference.energy_scale={scale}"]).out
+        )
+        for scale in (0.25, 4.0)
+    }
+    laa = ALGORITHMS["laa"].label
+    assert float(rows[0.25][laa][1]) < float(rows[4.0][laa][1]) - 1.0
+    assert float(rows[0.25]["stay"][1]) == pytest.approx(float(rows[4.0]["stay"][1]), abs=1e-3)
+    for value, named in (("-1", "finite number > 0"), ("abc", "must be a number")):
+        outcome = _run(["evaluate", run_dir, f"preference.energy_scale={value}"])
+        _assert_one_error_line(outcome, "preference.energy_scale", named)

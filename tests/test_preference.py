@@ -100,3 +100,23 @@ def test_the_registered_method_is_conditioned():
     assert config.env.preference.conditioned
     assert tuple(config.env.preference.energy_scale_range) == (0.25, 4.0)
     assert config.env.action_mode == "displacement" and config.env.enforce_separation
+
+
+def test_at_preference_tells_a_conditioned_policy_and_rescores_any_other():
+    from uavcb.evaluate import at_preference, deploy, scored_energy_scale
+    from uavcb.runs.config import build_learner, make_env
+    from uavcb.runs.policy import DeterministicPolicy, load_policy
+
+    config = build_config("hatrpo-ucb-pc", overrides=["scenario.num_uavs=4"])
+    policy = DeterministicPolicy("pc", config, build_learner(config, make_env(config, 1, 0)))
+    told = at_preference(policy, 2.0)
+    assert tuple(told.config.env.preference.energy_scale_range) == (2.0, 2.0)
+    assert scored_energy_scale(policy) == 1.0 and scored_energy_scale(told) == 2.0
+    tasks = _env(EnvConfig(), num_envs=5).sample_tasks()
+    flown = deploy(told, tasks)
+    assert flown.env.task.energy_scale is not None
+    torch.testing.assert_close(flown.env.task.energy_scale, torch.full((5,), 2.0))
+    stay = at_preference(load_policy("stay"), 0.5)
+    assert stay.config.env.reward.energy_scale == 0.5
+    with pytest.raises(ValueError, match="finite number > 0"):
+        at_preference(stay, 0.0)

@@ -243,9 +243,54 @@ def with_evaluation_overrides(
     if unknown:
         raise InputError(
             f"uavcb evaluate cannot change {', '.join(unknown)}; it changes "
-            f"{', '.join(EVALUATION_KEYS)} and mission.<field>"
+            f"{', '.join(EVALUATION_KEYS)}, {PREFERENCE_KEY} and mission.<field>"
         )
     return replace(policy, config=override(policy.config, overrides))
+
+
+PREFERENCE_KEY = "preference.energy_scale"
+"""``uavcb evaluate ... preference.energy_scale=S``: every policy scored at energy preference S."""
+
+
+def at_preference(policy: DeterministicPolicy, energy_scale: float) -> DeterministicPolicy:
+    """``policy`` scored with the energy preference s = ``energy_scale`` (the reward's energy
+    reference is s E_ref): a preference-conditioned policy is told s (its preference range the
+    one point s, relative to its own ``reward.energy_scale``), any other is scored with
+    ``reward.energy_scale = s`` (the scalarisation a specialist of s trains with). What it
+    decides otherwise is unchanged (its learner is kept).
+
+    Raises:
+        InputError: ``energy_scale`` not a finite number > 0.
+    """
+    if not (math.isfinite(energy_scale) and energy_scale > 0):
+        raise InputError(f"{PREFERENCE_KEY} must be a finite number > 0, got {energy_scale!r}")
+    env = policy.config.env
+    if env.preference.conditioned:
+        scale = energy_scale / env.reward.energy_scale
+        env = replace(env, preference=replace(env.preference, energy_scale_range=(scale, scale)))
+    else:
+        env = replace(env, reward=replace(env.reward, energy_scale=energy_scale))
+    return replace(policy, config=replace(policy.config, env=env))
+
+
+def scored_energy_scale(policy: DeterministicPolicy) -> float:
+    """The energy preference s (of E_ref) ``policy`` is scored at: a conditioned policy's
+    range's centre (one point after :func:`at_preference`), else its ``reward.energy_scale``."""
+    env = policy.config.env
+    centre = env.preference.centre if env.preference.conditioned else 1.0
+    return centre * env.reward.energy_scale
+
+
+def _preference(overrides: Sequence[str]) -> tuple[float | None, list[str]]:
+    """The ``preference.energy_scale`` of ``overrides`` (``None`` if absent) and the others."""
+    rest = [item for item in overrides if item.partition("=")[0] != PREFERENCE_KEY]
+    values = [item.partition("=")[2] for item in overrides if item not in rest]
+    if not values:
+        return None, rest
+    try:
+        return float(values[-1]), rest
+    except ValueError:
+        raise InputError(f"{PREFERENCE_KEY} must be a number, got {values[-1]!r}") from None
 
 
 def policy_label(policy: DeterministicPolicy) -> str:
@@ -352,7 +397,8 @@ def evaluate_sources(
     among ``sources`` (:func:`~uavcb.runs.baseline_like`), so that every row is on the same
     tasks; with no run, in the paper scenario. ``overrides`` change the evaluation
     (:data:`EVALUATION_KEYS` of every policy, ``mission.<field>`` of the mission). Run
-    directories get ``evaluation.json`` when nothing is overridden.
+    directories get ``evaluation.json`` when nothing is overridden. ``preference.energy_scale=S``
+    scores every policy at energy preference S (:func:`at_preference`).
 
     Raises:
         InputError: an unknown mission or key, a bad value, or a source that is neither a run
@@ -361,21 +407,30 @@ def evaluate_sources(
     mission_keys = [
         item.removeprefix("mission.") for item in overrides if item.startswith("mission.")
     ]
-    changes = [item for item in overrides if not item.startswith("mission.")]
+    preference, changes = _preference(
+        [item for item in overrides if not item.startswith("mission.")]
+    )
     mission = mission_with(_mission(mission_name), mission_keys)
-    runs = {
-        str(s): with_evaluation_overrides(load_policy(s), changes)
-        for s in sources
-        if str(s) not in FIXED_POLICIES
-    }
-    first = next(iter(runs.values())).config if runs else None
+
+    def scored(policy: DeterministicPolicy) -> DeterministicPolicy:
+        policy = with_evaluation_overrides(policy, changes)
+        env = policy.config.env
+        if preference is not None:
+            return at_preference(policy, preference)
+        if env.preference.conditioned:  # told its range's centre, as its explicit tasks are
+            return at_preference(policy, scored_energy_scale(policy))
+        return policy
+
+    runs = {str(s): scored(load_policy(s)) for s in sources if str(s) not in FIXED_POLICIES}
+    first = next(iter(runs.values())) if runs else None
 
     def policy_of(source: str) -> DeterministicPolicy:
         if source in runs:
             return runs[source]
         if first is None:
-            return with_evaluation_overrides(load_policy(source), changes)
-        return baseline_like(source, first)
+            return scored(load_policy(source))
+        # scored with the reward the first run is scored with (its energy preference)
+        return at_preference(baseline_like(source, first.config), scored_energy_scale(first))
 
     write = not overrides
     return [_recorded(source, policy_of(str(source)), mission, write) for source in sources]

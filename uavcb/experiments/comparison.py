@@ -18,9 +18,9 @@ Every method (one policy per seed) is deployed, deterministic and through the C5
 
 Intervals (:func:`~uavcb.experiments.stats.interval_estimate`) are over seeds and tasks together;
 the share of tasks over seeds; fixed baselines have one "seed". A policy whose env is
-conditioned on a preference (:class:`~uavcb.env.features.PreferenceConfig`) is deployed at the
-reference run's energy scale (:func:`preference_tasks`), so that every method is scored with the
-same reward.
+conditioned on a preference (:class:`~uavcb.env.features.PreferenceConfig`) is told the
+reference run's energy scale, and every other is scored with it
+(:func:`~uavcb.evaluate.at_preference`), so that every method is scored with the same reward.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ import torch
 from numpy.typing import NDArray
 
 from uavcb.env.core import Task
-from uavcb.evaluate import decision_latency_ms, deploy
+from uavcb.evaluate import at_preference, decision_latency_ms, deploy
 from uavcb.experiments.grid import GridConfig
 from uavcb.experiments.stats import interval_estimate
 from uavcb.experiments.tasks import run_task_set, study_task_set
@@ -55,7 +55,6 @@ __all__ = [
     "Methods",
     "compare_deployed",
     "deploy_seeds",
-    "preference_tasks",
 ]
 
 Array = NDArray[np.float64]
@@ -120,25 +119,12 @@ class Deployed:
     """Deterministic decision time per task in a batch [us] (mean over seeds)."""
 
 
-def preference_tasks(policy: DeterministicPolicy, tasks: Task, energy_scale: float) -> Task:
-    """``tasks`` as ``policy`` is scored at the energy scale ``energy_scale`` (of E_ref): with
-    that preference for a conditioned policy (relative to its own ``reward.energy_scale``),
-    unchanged for any other."""
-    if not policy.config.env.preference.conditioned:
-        return tasks
-    scale = energy_scale / policy.config.env.reward.energy_scale
-    return tasks._replace(energy_scale=torch.full(tasks.start_weights.shape[:1], scale))
-
-
-def deploy_seeds(
-    policies: Sequence[DeterministicPolicy], tasks: Task, repeats: int, energy_scale: float
-) -> Deployed:
-    """Every policy (one per seed) on ``tasks`` at ``energy_scale``, deterministic and through
-    the safety layer."""
+def deploy_seeds(policies: Sequence[DeterministicPolicy], tasks: Task, repeats: int) -> Deployed:
+    """Every policy (one per seed) on ``tasks``, deterministic and through the safety layer."""
     outcomes: list[dict[str, Array]] = []
     latencies = []
     for policy in policies:
-        flown = deploy(policy, preference_tasks(policy, tasks, energy_scale))
+        flown = deploy(policy, tasks)
         env, result = flown.env, flown.step
         weights = torch.tensor(policy.config.env.reward.weights, dtype=torch.float64)
         terms = torch.stack(
@@ -244,7 +230,10 @@ def compare_deployed(
         targets: ``row -> {name: met}`` added to each method's row as ``target_<name>``.
     """
     scenario = reference.scenario
-    energy_scale = reference.env.reward.energy_scale
+    methods = {
+        label: (kind, [at_preference(p, reference.env.reward.energy_scale) for p in policies])
+        for label, (kind, policies) in methods.items()
+    }
     eval_tasks = run_task_set(reference)
     gap_tasks = study_task_set(
         Scenario(num_uavs=scenario.num_uavs), config.gap_tasks, config.gap_task_seed
@@ -256,16 +245,12 @@ def compare_deployed(
     objective = BatchObjective(gap_tasks, erring, replace(reference.env, enforce_separation=False))
 
     deployed = {
-        label: deploy_seeds(policies, eval_tasks, config.latency_repeats, energy_scale)
+        label: deploy_seeds(policies, eval_tasks, config.latency_repeats)
         for label, (_, policies) in methods.items()
     }
     decisions = {
         label: [
-            policy.absolute_actions(
-                preference_tasks(policy, gap_tasks, energy_scale), deployed=True
-            )
-            .flatten(start_dim=-2)
-            .numpy()
+            policy.absolute_actions(gap_tasks, deployed=True).flatten(start_dim=-2).numpy()
             for policy in policies
         ]
         for label, (_, policies) in methods.items()

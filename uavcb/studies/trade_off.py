@@ -43,13 +43,12 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-import torch
 from numpy.typing import NDArray
 from pymoo.indicators.hv import HV
 
-from uavcb.env.core import Task, UVAAEnv
+from uavcb.env.core import UVAAEnv
 from uavcb.env.features import PreferenceConfig
-from uavcb.evaluate import decision_latency_ms
+from uavcb.evaluate import at_preference, decision_latency_ms
 from uavcb.experiments.comparison import ROBUST, ComparisonConfig, compare_deployed
 from uavcb.experiments.grid import Grid, Variant
 from uavcb.experiments.learning import CurveFigure, LearningResult, learning_result, write_curves
@@ -228,10 +227,6 @@ def _at_scale(reference: TrainConfig, scale: float) -> TrainConfig:
     return replace(reference, env=env)
 
 
-def _with_preference(tasks: Task, scale: float) -> Task:
-    return tasks._replace(energy_scale=torch.full(tasks.start_weights.shape[:1], scale))
-
-
 def _normalised(rate: Array, energy: Array, stay_rate: Array, energy_ref_j: float) -> Array:
     """``[..., 2]`` (1 - R / R_stay, E / (N E_ref)) of points (module docstring)."""
     return np.stack((1.0 - rate / stay_rate, energy / energy_ref_j), axis=-1)
@@ -271,7 +266,8 @@ def _front_rows(
         decided = np.stack(
             [
                 [
-                    policy.absolute_actions(_with_preference(tasks, float(s)), deployed=True)
+                    at_preference(policy, float(s))
+                    .absolute_actions(tasks, deployed=True)
                     .flatten(-2)
                     .numpy()
                     for s in preferences
