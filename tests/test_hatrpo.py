@@ -95,7 +95,7 @@ def test_each_agent_stays_in_trust_region_or_is_restored(
         kl = _agent_kl(old, learner.actor, rollout)
         for agent in range(NUM_UAVS):
             restored = torch.equal(
-                old.flat_agent_params(agent), learner.actor.flat_agent_params(agent)
+                old.flat_agent_params([agent]), learner.actor.flat_agent_params([agent])
             )
             assert restored or float(kl[agent]) <= max_kl * (1 + KL_TOLERANCE), (agent, kl)
             if restored:
@@ -134,7 +134,7 @@ def test_surrogate_of_each_agent_does_not_decrease(policy: str) -> None:
         ratio = torch.exp(new_lp - old_lp)  # [B, N]
         compound = torch.ones(TASKS, dtype=DTYPE)
         gains = []
-        for agent in learner.last_permutation.tolist():
+        for agent in learner.last_permutation[0].tolist():
             weighted = compound * advantages[:, agent]
             # L(new) - L(old), Eq. 19 (the old policy's ratio is 1).
             gains.append(float((weighted * ratio[:, agent]).mean() - weighted.mean()))
@@ -152,15 +152,15 @@ def test_compound_ratio_is_product_of_earlier_agents_ratios(policy: str) -> None
         old = copy.deepcopy(learner.actor)
         learner.update(rollout)
         ratio = torch.exp(_agent_log_prob(learner.actor, rollout) - _agent_log_prob(old, rollout))
-        permutation = learner.last_permutation.tolist()
+        permutation = learner.last_permutation[0].tolist()
         assert len(learner.last_compound_ratios) == NUM_UAVS
-        first = learner.last_compound_ratios[0]
-        assert first.shape == (TASKS,)
+        first = learner.last_compound_ratios[0][0]
+        assert learner.last_compound_ratios[0].shape == (1, TASKS)
         assert torch.equal(first, torch.ones_like(first))
         for k in range(1, NUM_UAVS):
             expected = ratio[:, permutation[:k]].prod(dim=1)
             torch.testing.assert_close(
-                learner.last_compound_ratios[k], expected, rtol=1e-5, atol=0.0
+                learner.last_compound_ratios[k][0], expected, rtol=1e-5, atol=0.0
             )
             assert not torch.equal(expected, torch.ones_like(expected))
 
@@ -171,7 +171,7 @@ def test_permutation_is_random_permutation_of_agents() -> None:
     orders = []
     for _ in range(5):
         learner.update(rollout)
-        order = learner.last_permutation.tolist()
+        order = learner.last_permutation[0].tolist()
         assert sorted(order) == list(range(NUM_UAVS))
         orders.append(tuple(order))
     assert len(set(orders)) >= 2, orders
@@ -182,7 +182,7 @@ def test_gauss_newton_and_autograd_fvp_give_the_same_update(policy: str) -> None
     env, gauss_newton = _learner(policy, fvp="gauss_newton")
     _, autograd = _learner(policy, fvp="autograd")
     rollout = _rollout(env, gauss_newton)
-    autograd.generator.set_state(gauss_newton.generator.get_state())
+    autograd.generators[0].set_state(gauss_newton.generators[0].get_state())
     for _ in range(2):
         stats_gn, stats_ad = gauss_newton.update(rollout), autograd.update(rollout)
         assert stats_gn["actor_step_fraction"] == stats_ad["actor_step_fraction"]

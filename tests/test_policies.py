@@ -91,15 +91,16 @@ def test_seeded_init_is_reproducible() -> None:
 def test_flat_agent_params_write_one_agent_only() -> None:
     torch.manual_seed(3)
     actor = StackedActor(3, 5, 4, head="gaussian").to(DTYPE)
-    before = [actor.flat_agent_params(agent) for agent in range(3)]
-    assert before[0].shape == (actor.n_agent_params,)
-    new = torch.randn(actor.n_agent_params, dtype=DTYPE)
-    actor.set_flat_agent_params(1, new)
-    assert torch.equal(actor.flat_agent_params(1), new)
-    assert torch.equal(actor.flat_agent_params(0), before[0])
-    assert torch.equal(actor.flat_agent_params(2), before[2])
+    before = actor.flat_agent_params([0, 1, 2])
+    assert before.shape == (3, actor.n_agent_params)
+    assert torch.equal(actor.flat_agent_params([2, 0]), before[[2, 0]])
+    new = torch.randn(1, actor.n_agent_params, dtype=DTYPE)
+    actor.set_flat_agent_params([1], new)
+    assert torch.equal(actor.flat_agent_params([1]), new)
+    assert torch.equal(actor.flat_agent_params([0]), before[:1])
+    assert torch.equal(actor.flat_agent_params([2]), before[2:])
     with pytest.raises(ValueError, match="flat.shape"):
-        actor.set_flat_agent_params(0, new[:-1])
+        actor.set_flat_agent_params([0], new[:, :-1])
 
 
 HEAD_CASES = [(name, {}) for name in sorted(HEADS)] + [("beta", {"init_concentration": 40.0})]
@@ -113,18 +114,23 @@ def test_agent_linearisation_is_the_agents_policy_and_its_jacobian(name: str, op
     ).to(DTYPE)
     obs = torch.randn(16, 3, 5, dtype=DTYPE)
     agent = 1
-    theta = actor.flat_agent_params(agent)
-    policy = AgentLinearisation(actor, obs[:, agent], theta)
-    torch.testing.assert_close(policy.params, actor(obs)[:, agent], rtol=0, atol=1e-12)
+    theta = actor.flat_agent_params([agent])
+    policy = AgentLinearisation(actor, obs[:, agent].unsqueeze(0), theta)
+    torch.testing.assert_close(policy.params[0], actor(obs)[:, agent], rtol=0, atol=1e-12)
 
     def params_of(flat: torch.Tensor) -> torch.Tensor:
-        return AgentLinearisation(actor, obs[:, agent], flat).params
+        return AgentLinearisation(actor, obs[:, agent].unsqueeze(0), flat).params
 
     jacobian = torch.autograd.functional.jacobian(params_of, theta).reshape(-1, theta.numel())
-    vector = torch.randn(theta.numel(), dtype=DTYPE)
+    vector = torch.randn(1, theta.numel(), dtype=DTYPE)
     cotangent = torch.randn_like(policy.params)
-    torch.testing.assert_close(policy.jvp(vector).reshape(-1), jacobian @ vector)
-    torch.testing.assert_close(policy.vjp(cotangent), jacobian.T @ cotangent.reshape(-1))
+    torch.testing.assert_close(policy.jvp(vector).reshape(-1), jacobian @ vector[0])
+    torch.testing.assert_close(policy.vjp(cotangent)[0], jacobian.T @ cotangent.reshape(-1))
+    # two agents at once (rows of two runs) give each agent's own linearisation
+    both = AgentLinearisation(
+        actor, obs[:, [2, 0]].transpose(0, 1), actor.flat_agent_params([2, 0])
+    )
+    torch.testing.assert_close(both.params, actor(obs)[:, [2, 0]].transpose(0, 1))
     # the other agents' rows do not move the agent's policy
     grads = torch.autograd.grad(actor(obs)[:, agent].square().sum(), list(actor.parameters()))
     for other in (0, 2):

@@ -43,20 +43,23 @@ class AlgorithmSpec:
     description: str
     """One line for ``uavcb list``."""
     learner: Callable[..., Learner]
-    """``learner(spec, config, seed=, device=, dtype=)``."""
+    """``learner(spec, config, seed=, device=, dtype=)``; ``seed`` is one int, or one per run
+    for a ``batched`` learner."""
     config_factory: Callable[[], Any]
     """The learner's config with this entry's values."""
     overrides: dict[str, Any] = field(default_factory=dict)
     """Run-config overrides (nested dict), e.g. the env's observation and global state."""
     trainable: bool = True
     """False for fixed policies (formations): evaluated, never trained."""
+    batched: bool = False
+    """True for learners that train R runs (seeds) at once on stacked parameters."""
 
     def build(
         self,
         spec: EnvSpec,
         config: Any,
         *,
-        seed: int,
+        seed: int | tuple[int, ...],
         device: torch.device | str,
         dtype: torch.dtype,
     ) -> Learner:
@@ -74,6 +77,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=HATRPO,
             config_factory=lambda: HATRPOConfig(policy="beta"),
             overrides={"env": {"observation": "enhanced", "global_state": "agent_specific"}},
+            batched=True,
         ),
         AlgorithmSpec(
             name="hatrpo-ucb-d",
@@ -94,6 +98,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
                     "enforce_separation": True,
                 }
             },
+            batched=True,
         ),
         AlgorithmSpec(
             name="hatrpo",
@@ -102,6 +107,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=HATRPO,
             config_factory=lambda: HATRPOConfig(policy="gaussian"),
             overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
+            batched=True,
         ),
         AlgorithmSpec(
             name="mappo",
@@ -111,6 +117,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=PPO,
             config_factory=lambda: PPOConfig(parameter_sharing=True, critic_input="state"),
             overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
+            batched=True,
         ),
         AlgorithmSpec(
             name="ippo",
@@ -120,6 +127,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=PPO,
             config_factory=lambda: PPOConfig(parameter_sharing=False, critic_input="observation"),
             overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
+            batched=True,
         ),
         AlgorithmSpec(
             name="maddpg",

@@ -4,6 +4,12 @@ normalisation, the clipped value loss, per-agent gradient clipping and the criti
 
 With one-slot episodes the return of agent i is its reward ``r_i``, so the value target is the
 reward itself and the advantage is ``A_i = r_i - V_i(s_i)``.
+
+An on-policy learner trains R runs at once (seeds of one config): run ``r``'s ``G`` networks are
+rows ``r G .. r G + G - 1`` of the stacked actor and critic, and inside an update every tensor is
+"per network", ``[M, R G, ...]`` (M samples of each of the R G networks). Each run has its own
+generator and draws from it exactly what it draws alone (actions, agent orders, minibatch
+orders), so a run's numbers do not depend on which runs share its batch.
 """
 
 from __future__ import annotations
@@ -11,7 +17,7 @@ from __future__ import annotations
 import math
 import time
 from abc import abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -43,6 +49,8 @@ __all__ = [
     "one_slot_advantages",
     "make_optimizer",
     "fit_critic",
+    "minibatch_orders",
+    "per_run_means",
 ]
 
 OPTIMIZERS: dict[str, Callable[..., torch.optim.Optimizer]] = {
@@ -250,6 +258,25 @@ def clip_grad_norm_per_agent(module: StackedModule, max_norm: float) -> Tensor:
     return norms
 
 
+def minibatch_orders(
+    generators: Sequence[torch.Generator], samples: int, device: torch.device
+) -> Tensor:
+    """``[samples, R]`` one random order of the ``samples`` per run, each drawn from its run's
+    generator (what ``torch.randperm`` draws for a run alone)."""
+    return torch.stack(
+        [torch.randperm(samples, generator=g, device=g.device).to(device) for g in generators],
+        dim=1,
+    )
+
+
+def per_run_means(values: Tensor, n_runs: int) -> list[float]:
+    """Each run's mean of ``values [M, R G, ...]`` (per network): over its own ``[M, G, ...]``
+    block, which has the strides of a run alone's tensor."""
+    size = values.shape[1] // n_runs
+    blocks = values.detach()
+    return [float(blocks[:, run * size : (run + 1) * size].mean()) for run in range(n_runs)]
+
+
 def fit_critic(
     critic: StackedModule,
     optimizer: torch.optim.Optimizer,
@@ -261,59 +288,75 @@ def fit_critic(
     value_clip: float,
     huber_delta: float | None,
     max_grad_norm: float,
-    generator: torch.Generator,
-) -> dict[str, float]:
-    """Regress the critic on ``targets`` with the clipped value loss, agent by agent.
+    generators: Sequence[torch.Generator],
+) -> list[dict[str, float]]:
+    """Regress the critic on ``targets`` with the clipped value loss, network by network.
 
-    Each agent's loss trains only its own rows of the stacked critic (a shared critic sums
-    them), so one optimiser step updates every agent's critic independently.
+    Each network's loss trains only its own rows of the stacked critic (a shared critic sums
+    its agents'), so one optimiser step updates every network independently; each run shuffles
+    its minibatches with its own generator.
 
     Args:
-        critic: maps ``[B, N, S]`` states to ``[B, N]`` values.
-        state: ``[B, N, S]`` global states.
-        targets: ``[B, N]`` targets in the critic's (normalised) scale.
+        critic: maps ``[M, R G, S]`` states to ``[M, R G]`` values.
+        state: ``[M, R G, S]`` inputs, per network (M samples of each of R runs' G networks).
+        targets: ``[M, R G]`` targets in the critic's (normalised) scale.
         epochs, minibatches: passes over the batch and minibatches per pass.
-        generator: RNG of the minibatch shuffling.
+        generators: each run's RNG of the minibatch shuffling.
 
     Returns:
-        ``value_loss`` (last epoch, mean over agents) and ``critic_grad_norm``.
+        Per run: ``value_loss`` (last epoch, mean over its networks) and ``critic_grad_norm``.
     """
     with torch.no_grad():
         old_values = critic(state)
-    batch = state.shape[0]
+    runs = len(generators)
+    batch, networks = state.shape[0], state.shape[1]
+    columns = torch.arange(networks, device=state.device)
     size = math.ceil(batch / minibatches)
-    losses: list[float] = []
-    norms: list[float] = []
+    losses: list[Tensor] = []
+    norms: list[Tensor] = []
     for _ in range(epochs):
-        order = torch.randperm(batch, generator=generator, device=generator.device)
-        order = order.to(state.device)
+        order = minibatch_orders(generators, batch, state.device).repeat_interleave(
+            networks // runs, dim=1
+        )
         losses.clear()
         for start in range(0, batch, size):
-            index = order[start : start + size]
-            values = critic(state[index])
+            index = order[start : start + size]  # [m, R G]
+            values = critic(state[index, columns])
             per_agent = clipped_value_loss(
-                values, old_values[index], targets[index], value_clip, huber_delta
+                values, old_values[index, columns], targets[index, columns], value_clip, huber_delta
             )
             optimizer.zero_grad(set_to_none=True)
             per_agent.sum().backward()
-            norms.append(float(clip_grad_norm_per_agent(critic, max_grad_norm).mean()))
+            norms.append(clip_grad_norm_per_agent(critic, max_grad_norm).view(runs, -1).mean(1))
             optimizer.step()
-            losses.append(float(per_agent.detach().mean()))
-    return {"value_loss": sum(losses) / len(losses), "critic_grad_norm": sum(norms) / len(norms)}
+            losses.append(per_agent.detach().view(runs, -1).mean(1))
+    return [
+        {
+            "value_loss": sum(float(loss[run]) for loss in losses) / len(losses),
+            "critic_grad_norm": sum(float(norm[run]) for norm in norms) / len(norms),
+        }
+        for run in range(runs)
+    ]
 
 
 class OnPolicyLearner(CheckpointMixin):
-    """The frame of an on-policy update on one-slot episodes, shared by HATRPO and PPO.
+    """The frame of an on-policy update on one-slot episodes, shared by HATRPO and PPO, for R
+    runs at once (R = 1: one run).
 
-    ``update``: the critic's values give the advantages ``A = r - V`` and the normalised targets
-    (:func:`one_slot_advantages`), the subclass's actor step uses the advantages, then the critic
-    regresses the targets (:func:`fit_critic`). A subclass builds its networks with
+    ``update_runs``: the critic's values give the advantages ``A = r - V`` and the normalised
+    targets (:func:`one_slot_advantages`), the subclass's actor step uses the advantages, then the
+    critic regresses the targets (:func:`fit_critic`). A subclass builds its networks with
     ``_build``, says what its critic reads (``_critic_batch``) and steps its actor
     (``_update_actor``).
+
+    Layouts: the env's batches are run-major ``[R T, N, ...]``; the networks read "columns"
+    ``[T, R N, ...]`` (run ``r``'s agents are columns ``r N .. r N + N - 1``,
+    :meth:`columns`), and the update works per network (``[M, R G, ...]``).
     """
 
     config: OnPolicyConfig
-    generator: torch.Generator
+    seeds: tuple[int, ...]
+    """The run seeds, one per run."""
     critic_epochs: int
     """Critic passes over each batch."""
     critic_minibatches: int
@@ -330,71 +373,123 @@ class OnPolicyLearner(CheckpointMixin):
         critic_lr: float,
         critic_epochs: int,
         critic_minibatches: int,
-        seed: int,
+        seed: int | Sequence[int],
         device: torch.device | str,
         dtype: torch.dtype,
     ) -> None:
-        """Stacked actor and critic of ``n_networks`` rows, value statistics, critic optimiser
-        and schedule, and the sampling generator (seeded ``seed + 1``; the weights from
-        ``seed``)."""
+        """Stacked actor and critic of ``n_networks`` rows per run, value statistics, critic
+        optimiser and schedule, and each run's sampling generator (seeded ``seed + 1``; the
+        weights from ``seed``, as a run alone: the runs' networks are built one by one and
+        stacked)."""
         cfg = self.config
+        self.seeds = (seed,) if isinstance(seed, int) else tuple(seed)
+        if not self.seeds:
+            raise ValueError("seed: at least one run seed is needed")
+        runs = len(self.seeds)
+        self.rows_per_run = n_networks
         self.critic_epochs, self.critic_minibatches = critic_epochs, critic_minibatches
         self.device = torch.device(device)
-        init = torch.Generator().manual_seed(seed)
         head_options = (
             {"init_std": cfg.gaussian_init_std}
             if cfg.policy == "gaussian"
             else {"init_concentration": cfg.beta_init_concentration}
         )
-        self.actor = StackedActor(
-            n_networks,
-            actor_inputs,
-            action_dim,
-            cfg.policy,
-            cfg.hidden_sizes,
-            cfg.actor_output_gain,
-            head_options=head_options,
-            generator=init,
-        )
-        self.critic = StackedCritic(n_networks, critic_inputs, cfg.hidden_sizes, generator=init)
+
+        def networks(rows: int, init: torch.Generator) -> tuple[StackedActor, StackedCritic]:
+            actor = StackedActor(
+                rows,
+                actor_inputs,
+                action_dim,
+                cfg.policy,
+                cfg.hidden_sizes,
+                cfg.actor_output_gain,
+                head_options=head_options,
+                generator=init,
+            )
+            return actor, StackedCritic(rows, critic_inputs, cfg.hidden_sizes, generator=init)
+
+        per_run = [networks(n_networks, torch.Generator().manual_seed(s)) for s in self.seeds]
+        if runs == 1:
+            self.actor, self.critic = per_run[0]
+        else:
+            self.actor, self.critic = networks(runs * n_networks, torch.Generator())
+            for stacked, parts in zip(
+                (self.actor, self.critic), zip(*per_run, strict=True), strict=True
+            ):
+                with torch.no_grad():
+                    for name, parameter in stacked.named_parameters():
+                        parameter.copy_(torch.cat([part.get_parameter(name) for part in parts]))
         self.actor.to(device=self.device, dtype=dtype)
         self.critic.to(device=self.device, dtype=dtype)
-        self.value_normalizer = ValueNormalizer(n_networks).to(self.device)
+        self.value_normalizer = ValueNormalizer(runs * n_networks).to(self.device)
         self.critic_optimizer = make_optimizer(
             critic_optimizer, self.critic.parameters(), critic_lr
         )
-        self.generator = torch.Generator(device=self.device).manual_seed(seed + 1)
+        self.generators = [
+            torch.Generator(device=self.device).manual_seed(s + 1) for s in self.seeds
+        ]
+
+    def columns(self, x: Tensor) -> Tensor:
+        """Run-major ``[R T, N, ...]`` -> columns ``[T, R N, ...]`` (a view for R = 1)."""
+        runs = self.n_runs
+        return x.unflatten(0, (runs, -1)).transpose(0, 1).flatten(1, 2)
+
+    def rows(self, x: Tensor) -> Tensor:
+        """Columns ``[T, R N, ...]`` -> run-major ``[R T, N, ...]`` (the inverse of
+        :meth:`columns`)."""
+        runs = self.n_runs
+        return x.unflatten(1, (runs, -1)).transpose(0, 1).flatten(0, 1)
 
     def actor_input(self, obs: Tensor) -> Tensor:
-        """What the actor reads for observations ``obs [B, N, O]`` (the observations)."""
+        """What the actor reads for observation columns ``obs [T, R N, O]`` (the
+        observations)."""
         return obs
 
     @torch.no_grad()
     def act(self, obs: Tensor, state: Tensor, deterministic: bool = False) -> PolicyOutput:
-        """Sample (or take the mean of) each agent's policy at ``obs [B, N, O]``."""
-        inputs = self.actor_input(obs)
+        """Sample (or take the mean of) each agent's policy at ``obs [R T, N, O]``; run ``r``
+        samples its ``T`` tasks with its own generator."""
+        inputs = self.actor_input(self.columns(obs))
         if deterministic:
-            actions = self.actor.deterministic(inputs)
+            actions = self.rows(self.actor.deterministic(inputs))
             return PolicyOutput(
                 actions, torch.zeros(actions.shape[:-1], dtype=actions.dtype, device=actions.device)
             )
-        actions, log_prob = self.actor.sample(inputs, self.generator)
+        params = self.actor(inputs)  # [T, R N, A, 2]
+        head, agents = self.actor.head, obs.shape[1]
+        drawn = []
+        for run, generator in enumerate(self.generators):
+            run_params = params[:, run * agents : (run + 1) * agents]
+            actions = head.sample(run_params, generator)
+            drawn.append((actions, head.log_prob(run_params, actions)))
+        actions, log_prob = (
+            parts[0] if len(parts) == 1 else torch.cat(parts) for parts in zip(*drawn, strict=True)
+        )
         return PolicyOutput(actions, log_prob)
 
     @abstractmethod
     def _critic_batch(self, rollout: Rollout) -> tuple[Tensor, Tensor]:
-        """The critic's inputs ``[M, G, D]`` and the returns ``[M, G]`` it regresses."""
+        """The critic's inputs ``[M, R G, D]`` and the returns ``[M, R G]`` it regresses."""
 
     @abstractmethod
-    def _update_actor(self, rollout: Rollout, advantages: Tensor) -> dict[str, float]:
-        """The actor step on ``advantages [M, G]``; returns named statistics."""
+    def _update_actor(self, rollout: Rollout, advantages: Tensor) -> list[dict[str, float]]:
+        """The actor step on ``advantages [M, R G]``; returns named statistics per run."""
 
     def update(self, rollout: Rollout) -> dict[str, float]:
-        """One iteration: values -> advantages -> actor step -> critic epochs.
+        """One iteration of a learner of one run (:meth:`update_runs`)."""
+        if self.n_runs != 1:
+            raise ValueError(f"update: this learner trains {self.n_runs} runs; use update_runs")
+        return self.update_runs(rollout)[0]
+
+    def update_runs(self, rollout: Rollout) -> list[dict[str, float]]:
+        """One iteration of every run: values -> advantages -> actor step -> critic epochs.
+
+        Args:
+            rollout: run-major ``[R T, N, ...]``.
 
         Returns:
-            the actor's and the critic's statistics and the timers ``timers/actor_update_s``,
-            ``timers/critic_update_s``.
+            Per run, the actor's and the critic's statistics and the timers
+            ``timers/actor_update_s``, ``timers/critic_update_s`` (of the whole batch).
         """
         cfg = self.config
         tick = time.perf_counter()
@@ -418,12 +513,15 @@ class OnPolicyLearner(CheckpointMixin):
             value_clip=cfg.value_clip,
             huber_delta=cfg.huber_delta or None,
             max_grad_norm=cfg.max_grad_norm,
-            generator=self.generator,
+            generators=self.generators,
         )
         done = time.perf_counter()
-        return {
-            **actor_stats,
-            **critic_stats,
-            "timers/actor_update_s": tock - tick,
-            "timers/critic_update_s": done - tock,
-        }
+        return [
+            {
+                **actor,
+                **critic,
+                "timers/actor_update_s": tock - tick,
+                "timers/critic_update_s": done - tock,
+            }
+            for actor, critic in zip(actor_stats, critic_stats, strict=True)
+        ]

@@ -12,6 +12,11 @@ subject to ``KL(pi_old || pi_theta) <= delta``: a natural-gradient step ``sqrt(2
 s^T H s) s`` with ``s = H^-1 g`` by conjugate gradient (Eq. 20,
 ``eq:closed_form_policy_update_of_HATRPO``), then a backtracking line search.
 
+R runs train at once (:class:`~uavcb.algos.common.OnPolicyLearner`): at step ``k`` every run
+updates the ``k``-th agent of its own random order, all R in one batched trust-region step
+(fixed-iteration conjugate gradient and line search, each run accepting or rejecting its own
+step, :mod:`uavcb.algos.trust_region`).
+
 HATRPO-UCB is this learner with a Beta policy, the enhanced observation and the agent-specific
 global state (registry preset ``hatrpo-ucb``); plain HATRPO uses a Gaussian policy and the EP
 state (preset ``hatrpo``). Each agent has its own critic on its own reward; episodes are one
@@ -20,19 +25,21 @@ slot, so the return is the reward and ``A_i = r_i - V_i(s_i)``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
 from uavcb.algos.base import EnvSpec, Rollout
-from uavcb.algos.common import OPTIMIZERS, OnPolicyConfig, OnPolicyLearner
+from uavcb.algos.common import OPTIMIZERS, OnPolicyConfig, OnPolicyLearner, per_run_means
 from uavcb.algos.trust_region import (
     LineSearchResult,
     backtracking_line_search,
     fisher_vector_product,
     gauss_newton_fvp,
     natural_step,
+    row_dot,
 )
 from uavcb.policies.actor import AgentLinearisation
 from uavcb.validation import check_choice, check_int, check_non_negative, check_positive
@@ -90,7 +97,8 @@ class HATRPO(OnPolicyLearner):
     Args:
         spec: sizes of the game.
         config: hyperparameters.
-        seed: seed of the weight initialisation and of all sampling (actions, permutations).
+        seed: seed of the weight initialisation and of all sampling (actions, permutations), or
+            one per run to train R runs at once.
         device, dtype: where and in which precision the networks live.
     """
 
@@ -102,7 +110,7 @@ class HATRPO(OnPolicyLearner):
         self,
         spec: EnvSpec,
         config: HATRPOConfig,
-        seed: int = 0,
+        seed: int | Sequence[int] = 0,
         device: torch.device | str = "cpu",
         dtype: torch.dtype = torch.float32,
     ) -> None:
@@ -121,82 +129,101 @@ class HATRPO(OnPolicyLearner):
             dtype=dtype,
         )
         self.last_permutation: Tensor | None = None
+        """``[R, N]`` each run's agent order in the last update."""
         self.last_compound_ratios: list[Tensor] = []
+        """``[R, T]`` compound ratio ``M`` each step of the last update weighted with."""
 
     # ------------------------------------------------------------------ learning
     def _critic_batch(self, rollout: Rollout) -> tuple[Tensor, Tensor]:
-        """Each agent's critic reads its global state ``[B, N, S]``; returns ``[B, N]``."""
-        return rollout.state, rollout.reward
+        """Each agent's critic reads its global state: columns ``[T, R N, S]`` and ``[T, R N]``."""
+        return self.columns(rollout.state), self.columns(rollout.reward)
 
-    def _update_actor(self, rollout: Rollout, advantages: Tensor) -> dict[str, float]:
-        """Sequential trust-region steps in a random agent order (Algorithm 1, Eq. 19-22)."""
-        head = self.actor.head
+    def _update_actor(self, rollout: Rollout, advantages: Tensor) -> list[dict[str, float]]:
+        """Sequential trust-region steps in each run's random agent order (Algorithm 1,
+        Eq. 19-22); step ``k`` updates every run's ``k``-th agent at once.
+
+        Args:
+            rollout: run-major ``[R T, N, ...]``.
+            advantages: ``[T, R N]`` columns.
+        """
+        head, n, runs = self.actor.head, self.spec.num_agents, self.n_runs
+        obs, actions = self.columns(rollout.obs), self.columns(rollout.actions)
         with torch.no_grad():
-            old_params = self.actor(rollout.obs)  # [B, N, A, 2], the policy that acted
-            old_log_prob = head.log_prob(old_params, rollout.actions)  # [B, N]
-        compound = torch.ones_like(old_log_prob[:, 0])  # M_{i_{1:0}} = 1, [B]
-        permutation = torch.randperm(
-            self.spec.num_agents, generator=self.generator, device=self.generator.device
-        ).tolist()
-        self.last_permutation = torch.tensor(permutation)
+            old_params = self.actor(obs)  # [T, R N, A, 2], the policy that acted
+            old_log_prob = head.log_prob(old_params, actions)  # [T, R N]
+        tasks = old_log_prob.shape[0]
+        compound = old_log_prob.new_ones(runs, tasks)  # M_{i_{1:0}} = 1, [R, T]
+        permutation = torch.stack(
+            [torch.randperm(n, generator=g, device=g.device).cpu() for g in self.generators]
+        )  # [R, N]
+        self.last_permutation = permutation
         self.last_compound_ratios = []
-        kls, fractions, accepted, gains = [], [], [], []
-        for agent in permutation:
-            obs, actions = rollout.obs[:, agent], rollout.actions[:, agent]
-            old, old_lp = old_params[:, agent], old_log_prob[:, agent]
+        results: list[LineSearchResult] = []
+        for k in range(n):
+            rows = [run * n + int(agent) for run, agent in enumerate(permutation[:, k])]
+
+            def of_agents(x: Tensor, rows: list[int] = rows) -> Tensor:
+                return x[:, rows].transpose(0, 1)  # [T, R N, ...] -> [R, T, ...]
+
+            old_lp = of_agents(old_log_prob)
             self.last_compound_ratios.append(compound.clone())
-            weighted_advantage = compound * advantages[:, agent]  # M A, Eq. 21
+            weighted_advantage = compound * of_agents(advantages)  # M A, Eq. 21
             result, new_lp = self._trust_region_step(
-                agent, obs, actions, old, old_lp, weighted_advantage
+                rows,
+                of_agents(obs),
+                of_agents(actions),
+                of_agents(old_params),
+                old_lp,
+                weighted_advantage,
             )
-            self.actor.set_flat_agent_params(agent, result.params)
+            self.actor.set_flat_agent_params(rows, result.params)
             compound = compound * torch.exp(new_lp - old_lp)  # M_{i_{1:k}}, Eq. 22
-            kls.append(result.kl)
-            fractions.append(result.step_fraction)
-            accepted.append(float(result.accepted))
-            gains.append(result.improvement)
-        n = len(permutation)
-        return {
-            "actor_kl": sum(kls) / n,
-            "actor_kl_max": max(kls),
-            "actor_step_fraction": sum(fractions) / n,
-            "actor_accept_rate": sum(accepted) / n,
-            "actor_surrogate_gain": sum(gains) / n,
-            "policy_entropy": float(self.actor.entropy(rollout.obs).detach().mean()),
-        }
+            results.append(result)
+        entropy = self.actor.entropy(obs).detach()  # [T, R N]
+        stats = []
+        for run, run_entropy in enumerate(per_run_means(entropy, runs)):
+            kls = [float(result.kl[run]) for result in results]
+            stats.append(
+                {
+                    "actor_kl": sum(kls) / n,
+                    "actor_kl_max": max(kls),
+                    "actor_step_fraction": sum(float(r.step_fraction[run]) for r in results) / n,
+                    "actor_accept_rate": sum(float(r.accepted[run]) for r in results) / n,
+                    "actor_surrogate_gain": sum(float(r.improvement[run]) for r in results) / n,
+                    "policy_entropy": run_entropy,
+                }
+            )
+        return stats
 
     def _trust_region_step(
         self,
-        agent: int,
+        rows: Sequence[int],
         obs: Tensor,
         actions: Tensor,
         old: Tensor,
         old_log_prob: Tensor,
         weighted_advantage: Tensor,
     ) -> tuple[LineSearchResult, Tensor]:
-        """Agent ``agent``'s natural-gradient step and line search (Eq. 19-20).
+        """The natural-gradient steps and line searches of one agent of each run (Eq. 19-20).
 
         Args:
-            obs: ``[B, O]`` the agent's observations.
-            actions: ``[B, A]`` its actions.
-            old: ``[B, A, 2]`` its old distribution parameters.
-            old_log_prob: ``[B]`` log-probabilities of ``actions`` under ``old``.
-            weighted_advantage: ``[B]`` compound ratio times advantage, ``M A``.
+            rows: the actor row of each run's agent.
+            obs: ``[R, T, O]`` the agents' observations.
+            actions: ``[R, T, A]`` their actions.
+            old: ``[R, T, A, 2]`` their old distribution parameters.
+            old_log_prob: ``[R, T]`` log-probabilities of ``actions`` under ``old``.
+            weighted_advantage: ``[R, T]`` compound ratio times advantage, ``M A``.
 
         Returns:
-            The line-search result (its ``params`` are to be loaded into the agent's rows) and
-            the ``[B]`` log-probabilities of ``actions`` under those parameters.
+            The line-search result (its ``params`` are to be loaded into the agents' rows) and
+            the ``[R, T]`` log-probabilities of ``actions`` under those parameters.
         """
         cfg, head = self.config, self.actor.head
-        theta = self.actor.flat_agent_params(agent)
-        last_log_prob = old_log_prob  # of the latest candidate evaluated
+        theta = self.actor.flat_agent_params(rows)  # [R, P]
 
         def surrogate(new: Tensor) -> Tensor:
-            nonlocal last_log_prob
-            log_prob = head.log_prob(new, actions)
-            last_log_prob = log_prob.detach()
-            ratio = torch.exp(log_prob - old_log_prob)
-            return (ratio * weighted_advantage).mean()  # Eq. 19
+            ratio = torch.exp(head.log_prob(new, actions) - old_log_prob)
+            return (ratio * weighted_advantage).mean(dim=-1)  # Eq. 19, [R]
 
         # H = Hessian of the KL at the old policy (the Fisher information), Eq. 20
         if cfg.fvp == "gauss_newton":
@@ -205,12 +232,13 @@ class HATRPO(OnPolicyLearner):
         else:
             leaf = theta.clone().requires_grad_()
             policy = AgentLinearisation(self.actor, obs, leaf)
-            fvp = fisher_vector_product(head.kl(old, policy.params).mean(), [leaf], cfg.fvp_damping)
+            kl = head.kl(old, policy.params).mean(dim=-1).sum()  # blocks of the R runs
+            fvp = fisher_vector_product(kl, [leaf], cfg.fvp_damping, flatten=lambda g: g[0])
         # g = J^T dL/dp, Eq. 21: the surrogate's gradient in the distribution parameters p,
         # back through the network
         new = policy.params.detach().requires_grad_()
         surrogate_old = surrogate(new)
-        (surrogate_grad,) = torch.autograd.grad(surrogate_old, new)
+        (surrogate_grad,) = torch.autograd.grad(surrogate_old.sum(), new)
         with torch.no_grad():
             gradient = policy.vjp(surrogate_grad).clone()  # vjp reuses its buffer
         step = natural_step(gradient, fvp, cfg.max_kl, cfg.cg_iterations)
@@ -218,19 +246,22 @@ class HATRPO(OnPolicyLearner):
         @torch.no_grad()
         def evaluate(candidate: Tensor) -> tuple[Tensor, Tensor]:
             new = AgentLinearisation(self.actor, obs, candidate).params
-            return surrogate(new), head.kl(old, new).mean()  # Eq. 19 and its constraint
+            return surrogate(new), head.kl(old, new).mean(dim=-1)  # Eq. 19 and its constraint
 
         result = backtracking_line_search(
             evaluate,
             theta,
             step,
-            gradient @ step,
+            row_dot(gradient, step),
             cfg.max_kl,
             steps=cfg.line_search_steps,
             accept_ratio=cfg.accept_ratio,
             decay=cfg.backtrack_decay,
-            surrogate_old=float(surrogate_old.detach()),
+            surrogate_old=surrogate_old.detach(),
         )
-        # The search stops at the accepted candidate, whose log-probabilities it just computed;
-        # a rejected step restores the old policy (ratio 1).
-        return result, last_log_prob if result.accepted else old_log_prob
+        # a rejected step restores the old policy (ratio 1)
+        with torch.no_grad():
+            new_log_prob = head.log_prob(
+                AgentLinearisation(self.actor, obs, result.params).params, actions
+            )
+        return result, torch.where(result.accepted.unsqueeze(-1), new_log_prob, old_log_prob)

@@ -188,6 +188,8 @@ class MADDPG(CheckpointMixin):
             dtypes={"done": torch.bool},
         )
         self.generator = torch.Generator(device=self.device).manual_seed(seed + 1)
+        self.generators = [self.generator]  # one run: MADDPG is not batched over runs yet
+        self.rows_per_run = n
         # eye[i, j] = (i == j): agent i's critic sees its own actor's action in slot i.
         self._own_slot = torch.eye(n, dtype=torch.bool, device=self.device)[:, :, None]
 

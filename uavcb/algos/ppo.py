@@ -16,6 +16,9 @@ loss. Episodes are one slot, so the return is the reward and ``A_i = r_i - V(s_i
   in the StarCraft Multi-Agent Challenge?"): every agent has its own actor and its own critic on
   its local observation (registry preset ``ippo``).
 
+R runs (seeds) train at once on stacked networks (:class:`~uavcb.algos.common.OnPolicyLearner`);
+each run shuffles its own minibatches, so its numbers are those it gets alone.
+
 Statistics follow the networks: a shared network pools all agents' samples (one value
 normaliser, one advantage standardisation, one loss mean over ``B N`` samples, as in Yu et al.'s
 code); per-agent networks keep them per agent, so each agent is an independent PPO learner.
@@ -24,6 +27,7 @@ code); per-agent networks keep them per agent, so each agent is an independent P
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -36,6 +40,8 @@ from uavcb.algos.common import (
     OnPolicyLearner,
     clip_grad_norm_per_agent,
     make_optimizer,
+    minibatch_orders,
+    per_run_means,
 )
 from uavcb.validation import check_choice, check_int, check_non_negative, check_positive
 
@@ -111,7 +117,7 @@ class PPO(OnPolicyLearner):
         spec: sizes of the game.
         config: hyperparameters.
         seed: seed of the weight initialisation (``seed``) and of all sampling (``seed + 1``:
-            actions, minibatch order).
+            actions, minibatch order), or one per run to train R runs at once.
         device, dtype: where and in which precision the networks live.
     """
 
@@ -123,7 +129,7 @@ class PPO(OnPolicyLearner):
         self,
         spec: EnvSpec,
         config: PPOConfig,
-        seed: int = 0,
+        seed: int | Sequence[int] = 0,
         device: torch.device | str = "cpu",
         dtype: torch.dtype = torch.float32,
     ) -> None:
@@ -153,87 +159,106 @@ class PPO(OnPolicyLearner):
 
     # ------------------------------------------------------------------ inputs
     def _with_ids(self, x: Tensor) -> Tensor:
-        """``[B, N, D]`` -> ``[B, N, D + N]`` with agent i's one-hot id (shared networks only)."""
+        """``[B, C, D]`` -> ``[B, C, D + N]`` with each column's one-hot agent id (shared
+        networks only); ``C`` is N (run-major batches) or R N (columns)."""
         if not self.config.parameter_sharing:
             return x
-        return torch.cat((x, self.agent_ids.expand(x.shape[0], -1, -1)), dim=-1)
+        ids = self.agent_ids.repeat(x.shape[1] // self.spec.num_agents, 1)
+        return torch.cat((x, ids.expand(x.shape[0], -1, -1)), dim=-1)
 
     def actor_input(self, obs: Tensor) -> Tensor:
-        """What the actor reads for observations ``obs [B, N, O]``."""
+        """What the actor reads for observations ``obs [B, C, O]``."""
         return self._with_ids(obs)
 
     def critic_input(self, rollout: Rollout) -> Tensor:
-        """What the critic reads: global state ``[B, N, S]`` or observation ``[B, N, O]``."""
+        """What the critic reads: global state ``[R T, N, S]`` or observation ``[R T, N, O]``."""
         source = rollout.state if self.config.critic_input == "state" else rollout.obs
         return self._with_ids(source)
 
     def _per_network(self, x: Tensor) -> Tensor:
-        """``[B, N, ...]`` -> ``[B N / G, G, ...]``: the samples of each of the G networks.
+        """Run-major ``[R T, N, ...]`` -> ``[T N / G, R G, ...]``: the samples of each of the
+        R runs' G networks.
 
-        A shared network (``G = 1``) pools all agents' samples into one column, as Yu et al.'s
-        code does (one value statistic, one advantage standardisation, one loss mean, minibatches
-        mixing agents); per-agent networks (``G = N``) keep one column per agent (the reshape is
-        then the identity).
+        A shared network (``G = 1``) pools all its run's agents' samples into one column, as Yu
+        et al.'s code does (one value statistic, one advantage standardisation, one loss mean,
+        minibatches mixing agents); per-agent networks (``G = N``) keep one column per agent.
         """
-        return x.reshape(-1, self.n_networks, *x.shape[2:])
+        runs = self.n_runs
+        per_run = x.unflatten(0, (runs, -1))  # [R, T, N, ...]
+        per_run = per_run.reshape(runs, -1, self.n_networks, *x.shape[2:])
+        return per_run.transpose(0, 1).flatten(1, 2)
 
     # ------------------------------------------------------------------ learning
     def _critic_batch(self, rollout: Rollout) -> tuple[Tensor, Tensor]:
-        """The critic's inputs and the returns viewed per network, ``[M, G, ...]`` with
-        ``M = B N / G`` samples of each of the ``G`` networks (:meth:`_per_network`)."""
+        """The critic's inputs and the returns viewed per network, ``[M, R G, ...]`` with
+        ``M = T N / G`` samples of each network (:meth:`_per_network`)."""
         return self._per_network(self.critic_input(rollout)), self._per_network(rollout.reward)
 
-    def _update_actor(self, rollout: Rollout, advantages: Tensor) -> dict[str, float]:
+    def _update_actor(self, rollout: Rollout, advantages: Tensor) -> list[dict[str, float]]:
         """``ppo_epochs`` passes of minibatch gradient steps on ``-(L^CLIP + c_H H)``.
 
         Args:
-            rollout: the batch; actor inputs ``[M, G, O (+N)]``, actions ``[M, G, A]`` and their
-                behaviour log-probabilities ``[M, G]`` [nats] are viewed per network.
-            advantages: ``[M, G]`` (standardised) advantages.
+            rollout: the batch; actor inputs ``[M, R G, O (+N)]``, actions ``[M, R G, A]`` and
+                their behaviour log-probabilities ``[M, R G]`` [nats] are viewed per network.
+            advantages: ``[M, R G]`` (standardised) advantages.
 
         Returns:
-            ``policy_loss``, ``entropy``, ``approx_kl``, ``clip_fraction`` and
+            Per run: ``policy_loss``, ``entropy``, ``approx_kl``, ``clip_fraction`` and
             ``actor_grad_norm``.
         """
-        cfg, head = self.config, self.actor.head
+        cfg, head, runs = self.config, self.actor.head, self.n_runs
         obs = self._per_network(self.actor_input(rollout.obs))
         actions = self._per_network(rollout.actions)
         old_log_prob = self._per_network(rollout.log_prob)
-        samples = obs.shape[0]
+        samples, networks = obs.shape[0], obs.shape[1]
+        columns = torch.arange(networks, device=obs.device)
         size = math.ceil(samples / cfg.minibatches)
-        policy_losses: list[float] = []
-        entropies: list[float] = []
-        norms: list[float] = []
+        policy_losses: list[Tensor] = []
+        entropies: list[list[float]] = []
+        norms: list[Tensor] = []
         for _ in range(cfg.ppo_epochs):
-            order = torch.randperm(samples, generator=self.generator, device=self.generator.device)
-            order = order.to(obs.device)
+            order = minibatch_orders(self.generators, samples, obs.device)
+            order = order.repeat_interleave(self.n_networks, dim=1)  # [M, R G]
             policy_losses.clear()
             entropies.clear()
             for start in range(0, samples, size):
                 index = order[start : start + size]
-                params = self.actor(obs[index])
-                log_ratio = head.log_prob(params, actions[index]) - old_log_prob[index]
-                surrogate = clipped_surrogate(log_ratio.exp(), advantages[index], cfg.clip_ratio)
-                entropy = head.entropy(params)  # [m, G] nats
-                # Each network maximises the mean over its own samples; summing the G means keeps
-                # the agents' gradients independent (their rows of the stacked weights).
-                policy_loss = -surrogate.mean(dim=0).sum()
+                params = self.actor(obs[index, columns])
+                log_ratio = (
+                    head.log_prob(params, actions[index, columns]) - old_log_prob[index, columns]
+                )
+                surrogate = clipped_surrogate(
+                    log_ratio.exp(), advantages[index, columns], cfg.clip_ratio
+                )
+                entropy = head.entropy(params)  # [m, R G] nats
+                # Each network maximises the mean over its own samples; summing the means keeps
+                # the networks' gradients independent (their rows of the stacked weights).
+                surrogate_means = surrogate.mean(dim=0)
+                policy_loss = -surrogate_means.sum()
                 loss = policy_loss - cfg.entropy_coef * entropy.mean(dim=0).sum()
                 self.actor_optimizer.zero_grad(set_to_none=True)
                 loss.backward()
-                norms.append(float(clip_grad_norm_per_agent(self.actor, cfg.max_grad_norm).mean()))
+                norms.append(
+                    clip_grad_norm_per_agent(self.actor, cfg.max_grad_norm).view(runs, -1).mean(1)
+                )
                 self.actor_optimizer.step()
-                policy_losses.append(float(policy_loss.detach()) / self.n_networks)
-                entropies.append(float(entropy.detach().mean()))
+                policy_losses.append(-surrogate_means.detach().view(runs, -1).sum(1))
+                entropies.append(per_run_means(entropy, runs))
         with torch.no_grad():  # how far this update moved the policy, on the whole batch
             log_ratio = self.actor.log_prob(obs, actions) - old_log_prob
             ratio = log_ratio.exp()
-            approx_kl = ((ratio - 1.0) - log_ratio).mean()  # k3 estimate of KL(old || new)
-            clip_fraction = ((ratio - 1.0).abs() > cfg.clip_ratio).to(ratio.dtype).mean()
-        return {
-            "policy_loss": sum(policy_losses) / len(policy_losses),
-            "entropy": sum(entropies) / len(entropies),
-            "approx_kl": float(approx_kl),
-            "clip_fraction": float(clip_fraction),
-            "actor_grad_norm": sum(norms) / len(norms),
-        }
+            approx_kl = per_run_means((ratio - 1.0) - log_ratio, runs)  # k3 of KL(old || new)
+            clip_fraction = per_run_means(
+                ((ratio - 1.0).abs() > cfg.clip_ratio).to(ratio.dtype), runs
+            )
+        return [
+            {
+                "policy_loss": sum(float(loss[run]) / self.n_networks for loss in policy_losses)
+                / len(policy_losses),
+                "entropy": sum(entropy[run] for entropy in entropies) / len(entropies),
+                "approx_kl": approx_kl[run],
+                "clip_fraction": clip_fraction[run],
+                "actor_grad_norm": sum(float(norm[run]) for norm in norms) / len(norms),
+            }
+            for run in range(runs)
+        ]

@@ -16,6 +16,12 @@ that is updated, so gradients and Fisher-vector products live in that agent's pa
 HATRPO evaluates agent ``i`` alone on its own flat vector
 (:class:`~uavcb.policies.actor.AgentLinearisation`): each Fisher-vector product then costs one
 agent's network instead of all of them.
+
+R runs trained at once (one agent of each) solve R independent problems in one call: vectors
+are ``[R, n]``, scalars ``[R]``. The conjugate gradient and the line search run a fixed number of
+iterations at most, each run masked once it is done (converged, or its step accepted), and stop
+early only when every run is done; a run's numbers are those it would get alone (its dot
+products are BLAS dots of its own rows, :func:`row_dot`).
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from torch import Tensor
 __all__ = [
     "flat_concat",
     "flat_grad",
+    "row_dot",
     "conjugate_gradient",
     "fisher_vector_product",
     "gauss_newton_fvp",
@@ -78,25 +85,35 @@ CG_RESIDUAL_TOL = 1e-10
 """Default stopping threshold of :func:`conjugate_gradient` on the squared residual norm."""
 
 
+def row_dot(a: Tensor, b: Tensor) -> Tensor:
+    """``[R]`` dot products of the rows of ``a`` and ``b`` ``[R, n]``.
+
+    One BLAS dot per row: a batched reduction sums in another order, and a run's numbers would
+    then depend on whether it trains alone (docs/assumptions.md).
+    """
+    return torch.stack([torch.dot(row_a, row_b) for row_a, row_b in zip(a, b, strict=True)])
+
+
 def conjugate_gradient(
     fvp: Callable[[Tensor], Tensor],
     b: Tensor,
     iterations: int = 10,
     residual_tol: float = CG_RESIDUAL_TOL,
 ) -> Tensor:
-    """Solve ``F x = b`` for symmetric positive-definite ``F`` given only products ``F v``.
+    """Solve ``F_r x_r = b_r`` for R symmetric positive-definite ``F_r`` given only products.
 
-    Hestenes-Stiefel conjugate gradient from ``x = 0``; stops after ``iterations`` products or
-    when the squared residual norm ``||b - F x||^2`` falls to ``residual_tol``.
+    Hestenes-Stiefel conjugate gradient from ``x = 0``, row by row; a row stops after
+    ``iterations`` products or when its squared residual norm ``||b - F x||^2`` falls to
+    ``residual_tol`` (later products leave it unchanged).
 
     Args:
-        fvp: ``v [n] -> F v [n]``.
-        b: ``[n]`` right-hand side.
+        fvp: ``v [R, n] -> F v [R, n]`` (row ``r`` is ``F_r v_r``).
+        b: ``[R, n]`` right-hand sides.
         iterations: maximum number of matrix-vector products.
         residual_tol: stopping threshold on the squared residual norm.
 
     Returns:
-        ``[n]`` approximate solution ``x`` (exact after ``n`` iterations in exact arithmetic).
+        ``[R, n]`` approximate solutions ``x`` (exact after ``n`` iterations in exact arithmetic).
     """
     return _conjugate_gradient(fvp, b, iterations, residual_tol)[0]
 
@@ -104,21 +121,24 @@ def conjugate_gradient(
 def _conjugate_gradient(
     fvp: Callable[[Tensor], Tensor], b: Tensor, iterations: int, residual_tol: float
 ) -> tuple[Tensor, Tensor]:
-    """:func:`conjugate_gradient` returning ``(x, r)`` with the residual ``r = b - F x``."""
+    """:func:`conjugate_gradient` returning ``(x, r)`` with the residuals ``r = b - F x``."""
     x = torch.zeros_like(b)
     residual = b.clone()
     direction = b.clone()
-    residual_sq = torch.dot(residual, residual)
+    residual_sq = row_dot(residual, residual)
     for _ in range(iterations):
-        if float(residual_sq) <= residual_tol:
+        active = (residual_sq.double() > residual_tol).unsqueeze(-1)  # [R, 1]
+        if not bool(active.any()):
             break
         f_direction = fvp(direction)
-        alpha = residual_sq / torch.dot(direction, f_direction)
-        x = x + alpha * direction
-        residual = residual - alpha * f_direction
-        residual_sq_new = torch.dot(residual, residual)
-        direction = residual + (residual_sq_new / residual_sq) * direction
-        residual_sq = residual_sq_new
+        alpha = (residual_sq / row_dot(direction, f_direction)).unsqueeze(-1)
+        x = torch.where(active, x + alpha * direction, x)
+        new_residual = residual - alpha * f_direction
+        residual_sq_new = row_dot(new_residual, new_residual)
+        ratio = (residual_sq_new / residual_sq).unsqueeze(-1)
+        direction = torch.where(active, new_residual + ratio * direction, direction)
+        residual = torch.where(active, new_residual, residual)
+        residual_sq = torch.where(active.squeeze(-1), residual_sq_new, residual_sq)
     return x, residual
 
 
@@ -131,7 +151,8 @@ def fisher_vector_product(
     """Damped Fisher-vector product ``v -> (H + damping I) v`` by double backpropagation.
 
     ``H = d^2 kl / d theta^2`` at the old policy, where ``kl`` is the mean
-    ``KL(pi_old || pi_theta)`` evaluated at ``theta = theta_old``: there its gradient vanishes and
+    ``KL(pi_old || pi_theta)`` evaluated at ``theta = theta_old`` (the sum of R runs' mean KLs,
+    whose Hessian is block diagonal: one block per run): there its gradient vanishes and
     its Hessian is the Fisher information of the policy. The gradient graph of ``kl`` is built
     once here; each product is one more backward pass through it, ``H v = d (grad kl . v) /
     d theta``. Damping (HARL uses 0.1) keeps the conjugate gradient well posed where ``H`` is
@@ -144,7 +165,7 @@ def fisher_vector_product(
         flatten: selection of the optimised flat vector (e.g. one agent's rows).
 
     Returns:
-        ``v [n] -> (H + damping I) v [n]`` in the flat space of ``flatten``.
+        ``v -> (H + damping I) v`` in the flat space of ``flatten`` (any shape it produces).
     """
     if damping < 0.0:
         raise ValueError(f"damping={damping}: must be >= 0")
@@ -152,7 +173,7 @@ def fisher_vector_product(
 
     def fvp(vector: Tensor) -> Tensor:
         hessian_vector = torch.autograd.grad(
-            kl_grad @ vector, params, retain_graph=True, materialize_grads=True
+            (kl_grad * vector).sum(), params, retain_graph=True, materialize_grads=True
         )
         return flatten(hessian_vector) + damping * vector
 
@@ -177,17 +198,17 @@ def gauss_newton_fvp(
     of the cost.
 
     Args:
-        jvp: ``v [n] -> J v [B, ..., 2]``.
-        vjp: ``u [B, ..., 2] -> J^T u [n]``.
-        fisher: ``[B, ..., 2, 2]`` Fisher information at the old distribution parameters.
+        jvp: ``v [R, n] -> J v [R, B, A, 2]``.
+        vjp: ``u [R, B, A, 2] -> J^T u [R, n]``.
+        fisher: ``[R, B, A, 2, 2]`` Fisher information at the old distribution parameters.
         damping: Tikhonov term, ``>= 0``.
 
     Returns:
-        ``v [n] -> (H + damping I) v [n]``.
+        ``v [R, n] -> (H + damping I) v [R, n]``.
     """
     if damping < 0.0:
         raise ValueError(f"damping={damping}: must be >= 0")
-    weight = fisher / fisher.shape[0]  # F / B
+    weight = fisher / fisher.shape[1]  # F / B
     # a 0-dim tensor: a Python float would be wrapped and converted on every product
     damping_scalar = torch.tensor(damping, dtype=fisher.dtype, device=fisher.device)
 
@@ -206,94 +227,115 @@ def natural_step(
     max_kl: float,
     cg_iterations: int = 10,
 ) -> Tensor:
-    """Full natural-gradient step of Eq. 20 (before the line search).
+    """Full natural-gradient steps of Eq. 20 (before the line search), one per row.
 
     ``s = F^-1 g`` by conjugate gradient, scaled to ``sqrt(2 delta / (s^T F s)) s`` so that the
     quadratic KL model ``s^T F s / 2`` of the step equals ``delta``. A zero gradient gives a zero
     step.
 
     Args:
-        gradient: ``[n]`` surrogate gradient ``g`` (ascent direction).
-        fvp: ``v -> F v`` (e.g. from :func:`fisher_vector_product`).
+        gradient: ``[R, n]`` surrogate gradients ``g`` (ascent directions).
+        fvp: ``v -> F v`` (e.g. from :func:`gauss_newton_fvp`), ``[R, n] -> [R, n]``.
         max_kl: trust-region radius ``delta`` [nats].
         cg_iterations: conjugate-gradient iterations.
 
     Returns:
-        ``[n]`` step in parameter space.
+        ``[R, n]`` steps in parameter space.
     """
     direction, residual = _conjugate_gradient(fvp, gradient, cg_iterations, CG_RESIDUAL_TOL)
-    curvature = direction @ (gradient - residual)  # s^T F s, as F s = g - r: no extra product
+    curvature = row_dot(direction, gradient - residual)  # s^T F s, as F s = g - r
     scale = torch.sqrt(2.0 * max_kl / curvature.clamp_min(torch.finfo(curvature.dtype).tiny))
-    return scale * direction
+    return scale.unsqueeze(-1) * direction
 
 
 @dataclass(frozen=True)
 class LineSearchResult:
-    """Outcome of :func:`backtracking_line_search`."""
+    """Outcome of :func:`backtracking_line_search`, one entry per run."""
 
-    accepted: bool
-    """Whether a fraction of the step was accepted."""
+    accepted: Tensor
+    """``[R]`` bool: whether a fraction of the run's step was accepted."""
     params: Tensor
-    """``[n]`` parameters to load: the accepted candidate, or the old vector itself."""
-    step_fraction: float
-    """Accepted fraction ``alpha^j`` of the full step (0 when rejected)."""
-    improvement: float
-    """Surrogate increase of ``params`` over the old parameters (0 when rejected)."""
-    kl: float
-    """Mean KL of ``params`` from the old policy [nats] (0 when rejected)."""
+    """``[R, n]`` parameters to load: the accepted candidate, or the old row itself."""
+    step_fraction: Tensor
+    """``[R]`` float64: accepted fraction ``alpha^j`` of the full step (0 when rejected)."""
+    improvement: Tensor
+    """``[R]`` float64: surrogate increase of ``params`` over the old parameters (0 when
+    rejected)."""
+    kl: Tensor
+    """``[R]`` float64: mean KL of ``params`` from the old policy [nats] (0 when rejected)."""
+    tried: int
+    """Candidates evaluated (the fractions up to the last run's acceptance, or ``steps``)."""
 
 
 def backtracking_line_search(
-    evaluate: Callable[[Tensor], tuple[Tensor | float, Tensor | float]],
+    evaluate: Callable[[Tensor], tuple[Tensor, Tensor]],
     params_flat_old: Tensor,
     full_step: Tensor,
-    expected_improvement: Tensor | float,
+    expected_improvement: Tensor,
     max_kl: float,
     *,
     steps: int = 10,
     accept_ratio: float = 0.5,
     decay: float = 0.5,
-    surrogate_old: float | None = None,
+    surrogate_old: Tensor | None = None,
 ) -> LineSearchResult:
-    """First acceptable fraction ``decay^j``, ``j = 0 .. steps-1``, of ``full_step``.
+    """First acceptable fraction ``decay^j``, ``j = 0 .. steps-1``, of each run's ``full_step``.
 
     A candidate ``params_flat_old + decay^j full_step`` is accepted when its mean KL is at most
     ``max_kl``, its actual surrogate improvement is positive and exceeds ``accept_ratio`` times
     the linearly expected one, ``decay^j expected_improvement`` (for a positive expectation this
-    is TRPO's test ``actual / expected > accept_ratio``; a zero step is never accepted).
+    is TRPO's test ``actual / expected > accept_ratio``; a zero step is never accepted). The
+    tests are made in float64 on the (float32 or float64) surrogates and KLs. Each run keeps its
+    first accepted fraction; the search stops once every run has one.
 
     ``evaluate`` may load its argument into a model; afterwards the caller loads
-    ``result.params``, which on rejection is ``params_flat_old`` itself, so the old parameters
-    come back bit for bit.
+    ``result.params``, whose rejected rows are ``params_flat_old``'s, bit for bit.
 
     Args:
-        evaluate: ``params [n] -> (surrogate, mean KL from the old policy)``, scalars.
-        params_flat_old: ``[n]`` current parameters.
-        full_step: ``[n]`` step from :func:`natural_step`.
-        expected_improvement: ``g . full_step``, first-order surrogate gain of the full step.
+        evaluate: ``params [R, n] -> (surrogate [R], mean KL from the old policy [R])``.
+        params_flat_old: ``[R, n]`` current parameters.
+        full_step: ``[R, n]`` steps from :func:`natural_step`.
+        expected_improvement: ``[R]`` ``g . full_step``, first-order surrogate gain of the full
+            steps.
         max_kl: trust-region radius ``delta`` [nats].
         steps: number of fractions tried.
         accept_ratio: minimum ratio of actual to expected improvement.
         decay: ratio of consecutive fractions, in ``(0, 1)``.
-        surrogate_old: the surrogate at ``params_flat_old`` if known (else one more evaluation).
+        surrogate_old: ``[R]`` the surrogates at ``params_flat_old`` if known (else one more
+            evaluation).
 
     Returns:
-        The accepted candidate, or the old parameters with ``accepted=False``.
+        Each run's accepted candidate, or its old parameters with ``accepted`` False.
     """
     if not 0.0 < decay < 1.0:
         raise ValueError(f"decay={decay}: must lie in (0, 1)")
     if surrogate_old is None:
-        surrogate_old = float(evaluate(params_flat_old)[0])
-    expected = float(expected_improvement)
+        surrogate_old = evaluate(params_flat_old)[0]
+    base = surrogate_old.double()
+    expected = expected_improvement.double()
+    zeros = torch.zeros_like(base)
+    accepted = torch.zeros_like(base, dtype=torch.bool)
+    params = params_flat_old
+    fraction_of, improvement_of, kl_of = zeros, zeros, zeros
+    tried = 0
     for j in range(steps):
         fraction = decay**j
         candidate = params_flat_old + fraction * full_step
         surrogate, kl = evaluate(candidate)
-        improvement = float(surrogate) - surrogate_old
-        if (
-            float(kl) <= max_kl
-            and improvement > 0.0
-            and improvement > accept_ratio * fraction * expected
-        ):
-            return LineSearchResult(True, candidate, fraction, improvement, float(kl))
-    return LineSearchResult(False, params_flat_old, 0.0, 0.0, 0.0)
+        tried += 1
+        improvement = surrogate.double() - base
+        kl = kl.double()
+        new = (
+            ~accepted
+            & (kl <= max_kl)
+            & (improvement > 0.0)
+            & (improvement > accept_ratio * fraction * expected)
+        )
+        params = torch.where(new.unsqueeze(-1), candidate, params)
+        fraction_of = torch.where(new, fraction, fraction_of)
+        improvement_of = torch.where(new, improvement, improvement_of)
+        kl_of = torch.where(new, kl, kl_of)
+        accepted = accepted | new
+        if bool(accepted.all()):
+            break
+    return LineSearchResult(accepted, params, fraction_of, improvement_of, kl_of, tried)

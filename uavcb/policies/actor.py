@@ -71,21 +71,26 @@ class StackedActor(StackedModule):
         return tuple(layout)
 
     def split_agent_params(self, flat: Tensor) -> tuple[list[Tensor], list[tuple[Tensor, Tensor]]]:
-        """Views of one agent's flat parameters (layout of
+        """Views of R rows' flat parameters (layout of
         :meth:`~uavcb.policies.stacked.StackedModule.flat_agent_params`), one ``as_strided`` call
         per parameter (the Fisher-vector products of a trust-region step split every vector).
 
         Args:
-            flat: ``[n_agent_params]`` contiguous (may require gradients).
+            flat: ``[R, n_agent_params]`` contiguous (may require gradients).
 
         Returns:
-            The head's parameter rows and the MLP's ``(weight [in, out], bias [out])`` layers.
+            The head's parameter rows ``[R, ...]`` and the MLP's ``(weight [R, in, out], bias
+            [R, out])`` layers.
         """
-        if flat.dim() != 1 or flat.stride() != (1,):
-            raise ValueError(f"flat must be a contiguous 1-D tensor, got stride {flat.stride()}")
-        base = flat.storage_offset()
+        size = self.n_agent_params
+        if flat.dim() != 2 or flat.stride() != (size, 1):
+            raise ValueError(
+                f"flat must be a contiguous [R, {size}] tensor, got shape {tuple(flat.shape)} "
+                f"and stride {flat.stride()}"
+            )
+        base, runs = flat.storage_offset(), flat.shape[0]
         views = [
-            flat.as_strided(shape, strides, base + offset)
+            flat.as_strided((runs, *shape), (size, *strides), base + offset)
             for shape, strides, offset in self._agent_layout
         ]
         n_own = len(views) - 2 * len(self.body.layers)
@@ -139,16 +144,19 @@ class StackedActor(StackedModule):
 
 
 class AgentLinearisation:
-    """One agent's policy on a fixed batch at flat parameters ``theta``, with its Jacobian.
+    """One agent's policy in each of R runs on a fixed batch at flat parameters ``theta``, with
+    its Jacobian.
 
     The trust-region step of agent ``i`` (HATRPO, paper Eq. 20-21) needs the distribution
-    parameters ``p(theta) [batch, act_dim, 2]`` and products with their Jacobian
+    parameters ``p(theta) [R, batch, act_dim, 2]`` and products with their Jacobian
     ``J = dp / dtheta``: ``J v`` (forward mode) and ``J^T u`` (reverse mode). They are written out
     for the ReLU MLP (``h_k = relu(h_{k-1} W_k + b_k)``, so ``dh_k = m_k (h_{k-1} dW_k + db_k +
     dh_{k-1} W_k)`` with ``m_k`` the ReLU mask) and the head
     (:meth:`~uavcb.policies.heads.DistributionHead.agent_jvp`),
-    on that agent's weights alone: no autograd graph and ~10 small matmuls per product, about
-    half the cost of double back-propagation. What every product of a conjugate gradient reuses
+    on those rows' weights alone: no autograd graph and ~10 small batched matmuls per product,
+    about half the cost of double back-propagation. The R runs (each its own agent, weights and
+    batch) are the batch dimension of every matmul, so a run's numbers do not depend on the
+    others. What every product of a conjugate gradient reuses
     is made once, on first use: the ReLU masks, the head's derivative, the transposed operands of
     the reverse pass and the flat buffer it writes into, so a product is its matmuls and a few
     element-wise calls, without views, transposes or concatenations of its own beyond one view
@@ -157,8 +165,8 @@ class AgentLinearisation:
 
     Args:
         actor: the stacked actor (ReLU hidden layers).
-        obs: ``[batch, obs_dim]`` the agent's observations.
-        theta: ``[n_agent_params]`` the agent's flat parameters
+        obs: ``[R, batch, obs_dim]`` each run's agent's observations.
+        theta: ``[R, n_agent_params]`` those agents' flat parameters
             (:meth:`~uavcb.policies.stacked.StackedModule.flat_agent_params`).
     """
 
@@ -166,21 +174,21 @@ class AgentLinearisation:
         self.actor, self.head = actor, actor.head
         self.own, self.layers = actor.split_agent_params(theta)
         self.inputs: list[Tensor] = []
-        """Input of each layer, ``[batch, in_k]``."""
+        """Input of each layer, ``[R, batch, in_k]``."""
         h = obs
         for weight, bias in self.layers[:-1]:
             self.inputs.append(h)
-            h = torch.relu(torch.addmm(bias, h, weight))
+            h = torch.relu(torch.baddbmm(bias.unsqueeze(1), h, weight))
         self.inputs.append(h)
         weight, bias = self.layers[-1]
-        self.raw = torch.addmm(bias, h, weight)
-        """``[batch, n_inputs]`` MLP output."""
+        self.raw = torch.baddbmm(bias.unsqueeze(1), h, weight)
+        """``[R, batch, n_inputs]`` MLP output."""
         self.params = self.head.agent_forward(self.raw, self.own)
-        """``[batch, act_dim, 2]`` distribution parameters."""
+        """``[R, batch, act_dim, 2]`` distribution parameters."""
 
     @cached_property
     def masks(self) -> list[Tensor]:
-        """ReLU mask of each hidden layer (0 or 1 in the float dtype), ``[batch, out_k]``."""
+        """ReLU mask of each hidden layer (0 or 1 in the float dtype), ``[R, batch, out_k]``."""
         return [(h > 0).to(h.dtype) for h in self.inputs[1:]]
 
     @cached_property
@@ -191,31 +199,38 @@ class AgentLinearisation:
 
     @cached_property
     def transposed(self) -> list[tuple[Tensor, Tensor]]:
-        """``(h_{k-1}^T [in_k, batch], W_k^T [out_k, in_k])`` of each layer: the reverse-mode
-        product's operands, as views made once."""
-        return [(h.T, weight.T) for h, (weight, _) in zip(self.inputs, self.layers, strict=True)]
+        """``(h_{k-1}^T [R, in_k, batch], W_k^T [R, out_k, in_k])`` of each layer: the
+        reverse-mode product's operands, as views made once."""
+        return [
+            (h.transpose(1, 2), weight.transpose(1, 2))
+            for h, (weight, _) in zip(self.inputs, self.layers, strict=True)
+        ]
 
     @cached_property
     def _vjp_buffer(self) -> tuple[Tensor, list[Tensor], list[tuple[Tensor, Tensor]]]:
         """The flat buffer :meth:`vjp` writes into, with its head and layer views."""
         raw = self.raw
-        buffer = torch.empty(self.actor.n_agent_params, dtype=raw.dtype, device=raw.device)
+        buffer = torch.empty(
+            raw.shape[0], self.actor.n_agent_params, dtype=raw.dtype, device=raw.device
+        )
         return (buffer, *self.actor.split_agent_params(buffer))
 
     def jvp(self, vector: Tensor) -> Tensor:
-        """``J v``: ``[n_agent_params] -> [batch, act_dim, 2]`` (``vector`` contiguous)."""
+        """``J v``: ``[R, n_agent_params] -> [R, batch, act_dim, 2]`` (``vector`` contiguous)."""
         own_tangent, tangents = self.actor.split_agent_params(vector)
         (d_weight, d_bias), *deeper = tangents
-        tangent = torch.addmm(d_bias, self.inputs[0], d_weight)
+        tangent = torch.baddbmm(d_bias.unsqueeze(1), self.inputs[0], d_weight)
         for k, ((d_weight, d_bias), (weight, _)) in enumerate(
             zip(deeper, self.layers[1:], strict=True), start=1
         ):
             tangent = tangent * self.masks[k - 1]  # dh_{k-1}
-            tangent = torch.addmm(d_bias, self.inputs[k], d_weight).addmm_(tangent, weight)
+            tangent = torch.baddbmm(d_bias.unsqueeze(1), self.inputs[k], d_weight).baddbmm_(
+                tangent, weight
+            )
         return self.head.agent_jvp(self.derivative, tangent, own_tangent)
 
     def vjp(self, cotangent: Tensor) -> Tensor:
-        """``J^T u``: ``[batch, act_dim, 2] -> [n_agent_params]`` (flat layout).
+        """``J^T u``: ``[R, batch, act_dim, 2] -> [R, n_agent_params]`` (flat layout).
 
         The result is a buffer of this linearisation that the next call overwrites: clone it to
         keep it.
@@ -227,8 +242,8 @@ class AgentLinearisation:
         for k in reversed(range(len(self.layers))):
             inputs_t, weight_t = self.transposed[k]
             weight_out, bias_out = layers_out[k]
-            torch.sum(u, dim=0, out=bias_out)
-            torch.mm(inputs_t, u, out=weight_out)
+            bias_out.copy_(torch.sum(u, dim=1))
+            weight_out.copy_(torch.bmm(inputs_t, u))
             if k:
-                u = torch.mm(u, weight_t).mul_(self.masks[k - 1])
+                u = torch.bmm(u, weight_t).mul_(self.masks[k - 1])
         return buffer

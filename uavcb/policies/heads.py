@@ -96,11 +96,12 @@ class DistributionHead(nn.Module, ABC):
         """:meth:`forward` of one agent from its own parameter rows.
 
         Args:
-            raw: ``[batch, n_inputs]`` that agent's MLP output.
-            own: that agent's rows of the head's parameters, in ``parameters()`` order.
+            raw: ``[R, batch, n_inputs]`` the MLP output of one agent of each of R runs.
+            own: those agents' rows ``[R, ...]`` of the head's parameters, in ``parameters()``
+                order.
 
         Returns:
-            ``[batch, act_dim, 2]`` distribution parameters.
+            ``[R, batch, act_dim, 2]`` distribution parameters.
         """
 
     @abstractmethod
@@ -109,26 +110,27 @@ class DistributionHead(nn.Module, ABC):
         per linearisation (the Fisher-vector products of a trust-region step reuse it).
 
         Args:
-            raw: ``[batch, n_inputs]`` the point; ``params`` its :meth:`agent_forward`.
+            raw: ``[R, batch, n_inputs]`` the point; ``params`` its :meth:`agent_forward`.
         """
 
     @abstractmethod
     def agent_jvp(
         self, derivative: Tensor, raw_tangent: Tensor, own_tangent: Sequence[Tensor]
     ) -> Tensor:
-        """Forward-mode derivative of :meth:`agent_forward`: ``[batch, act_dim, 2]``.
+        """Forward-mode derivative of :meth:`agent_forward`: ``[R, batch, act_dim, 2]``.
 
         Args:
             derivative: :meth:`agent_derivative` at the point.
-            raw_tangent: ``[batch, n_inputs]`` tangent of ``raw``.
-            own_tangent: tangents of the agent's head parameters.
+            raw_tangent: ``[R, batch, n_inputs]`` tangent of ``raw``.
+            own_tangent: tangents ``[R, ...]`` of the agents' head parameters.
         """
 
     @abstractmethod
     def agent_vjp(self, derivative: Tensor, cotangent: Tensor) -> tuple[Tensor, list[Tensor]]:
         """Reverse-mode derivative of :meth:`agent_forward` (``derivative``:
-        :meth:`agent_derivative` at the point): cotangent ``[batch, act_dim, 2]`` ->
-        (``[batch, n_inputs]`` cotangent of ``raw``, gradients of the agent's head parameters).
+        :meth:`agent_derivative` at the point): cotangent ``[R, batch, act_dim, 2]`` ->
+        (``[R, batch, n_inputs]`` cotangent of ``raw``, gradients ``[R, ...]`` of the agents'
+        head parameters).
         """
 
 
@@ -201,7 +203,8 @@ class BetaHead(DistributionHead):
         return self(raw)
 
     def agent_derivative(self, raw: Tensor, params: Tensor) -> Tensor:
-        """``sigmoid(raw + c)`` ``[batch, n_inputs]``: softplus' derivative, element by element."""
+        """``sigmoid(raw + c)`` ``[R, batch, n_inputs]``: softplus' derivative, element by
+        element."""
         return torch.sigmoid(self._shifted(raw))
 
     def agent_jvp(
@@ -301,28 +304,32 @@ class GaussianHead(DistributionHead):
         return self.act_dim
 
     def forward(self, raw: Tensor) -> Tensor:
-        """``(ACTION_CENTRE + raw, exp(log_std))`` stacked to ``[batch, n_agents, act_dim, 2]``."""
+        """``(ACTION_CENTRE + raw, exp(log_std))`` stacked to ``[batch, agents, act_dim, 2]``
+        (row ``k`` of ``log_std`` serves ``agents / n_agents`` consecutive agents, as the rows
+        of :class:`~uavcb.policies.stacked.StackedMLP`)."""
         mean = ACTION_CENTRE + raw
-        return torch.stack((mean, self.log_std.exp().expand_as(mean)), dim=-1)
+        std = self.log_std.exp().repeat_interleave(mean.shape[-2] // self.n_agents, dim=0)
+        return torch.stack((mean, std.expand_as(mean)), dim=-1)
 
     def agent_forward(self, raw: Tensor, own: Sequence[Tensor]) -> Tensor:
-        """``(ACTION_CENTRE + raw, exp(log_std_i))`` for one agent's ``log_std_i = own[0]``."""
+        """``(ACTION_CENTRE + raw, exp(log_std_i))`` for the agents' ``log_std_i = own[0]``
+        ``[R, act_dim]``."""
         mean = ACTION_CENTRE + raw
-        return torch.stack((mean, own[0].exp().expand_as(mean)), dim=-1)
+        return torch.stack((mean, own[0].exp().unsqueeze(1).expand_as(mean)), dim=-1)
 
     def agent_derivative(self, raw: Tensor, params: Tensor) -> Tensor:
-        """The std ``[batch, act_dim]`` (``d std / d log_std``; the mean's derivative is 1)."""
+        """The std ``[R, batch, act_dim]`` (``d std / d log_std``; the mean's derivative is 1)."""
         return params[..., 1]
 
     def agent_jvp(
         self, derivative: Tensor, raw_tangent: Tensor, own_tangent: Sequence[Tensor]
     ) -> Tensor:
         """``(raw_tangent, std * log_std_tangent)``."""
-        return torch.stack((raw_tangent, derivative * own_tangent[0]), dim=-1)
+        return torch.stack((raw_tangent, derivative * own_tangent[0].unsqueeze(1)), dim=-1)
 
     def agent_vjp(self, derivative: Tensor, cotangent: Tensor) -> tuple[Tensor, list[Tensor]]:
         """Mean cotangent to ``raw``; ``sum_batch cotangent_std * std`` to ``log_std_i``."""
-        return cotangent[..., 0], [(cotangent[..., 1] * derivative).sum(dim=0)]
+        return cotangent[..., 0], [(cotangent[..., 1] * derivative).sum(dim=1)]
 
     def log_prob(self, params: Tensor, actions: Tensor) -> Tensor:
         """``sum_d -(x - mu)^2 / (2 sigma^2) - log sigma - log(2 pi) / 2``."""

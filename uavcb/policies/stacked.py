@@ -5,11 +5,15 @@ forward pass over ``[batch, n_agents, features]`` is one ``torch.baddbmm`` per l
 Python loop over agents. With ``n_agents == 1`` the single network is shared by every agent
 (MAPPO-style parameter sharing): the agents are folded into the batch.
 
+R runs trained at once stack their networks too: rows ``r G .. r G + G - 1`` are run ``r``'s
+``G`` networks (``G = n_agents``, or 1 for a shared network), and a row may serve several
+consecutive agent columns of the input (a shared network serves all ``N`` agents of its run).
+
 The trust-region update of agent ``i`` (HATRPO, paper Eq. 20,
 ``eq:closed_form_policy_update_of_HATRPO``) works on agent ``i``'s parameters as one flat vector:
 :func:`agent_rows` slices row ``i`` of every stacked tensor (or of its gradient) out into it, and
 :meth:`StackedModule.flat_agent_params` / :meth:`StackedModule.set_flat_agent_params` read and
-write agent ``i``'s parameters in that layout.
+write the parameters of several rows (one agent of each run) in that layout, ``[R, n]``.
 """
 
 from __future__ import annotations
@@ -52,25 +56,35 @@ class StackedModule(nn.Module):
         """Number of parameters of one agent."""
         return sum(math.prod(parameter.shape[1:]) for parameter in self.parameters())
 
-    def flat_agent_params(self, agent: int) -> Tensor:
-        """Agent ``agent``'s parameters as a detached copy, ``[n_agent_params]``."""
-        return agent_rows(self.parameters(), agent).detach()
+    def flat_agent_params(self, rows: Sequence[int]) -> Tensor:
+        """The parameters of rows ``rows`` as a detached copy, ``[len(rows), n_agent_params]``
+        (row ``k`` of the result in the layout of :func:`agent_rows`)."""
+        index = torch.as_tensor(rows, dtype=torch.long)
+        return torch.cat(
+            [parameter.detach()[index].reshape(len(index), -1) for parameter in self.parameters()],
+            dim=1,
+        )
 
-    def set_flat_agent_params(self, agent: int, flat: Tensor) -> None:
-        """Overwrite agent ``agent``'s parameters in place; the other agents are untouched.
+    def set_flat_agent_params(self, rows: Sequence[int], flat: Tensor) -> None:
+        """Overwrite the parameters of rows ``rows`` in place; the other rows are untouched.
 
         Args:
-            agent: agent index in ``[0, n_agents)``.
-            flat: ``[n_agent_params]`` values in the layout of :meth:`flat_agent_params`.
+            rows: distinct row indices in ``[0, n_agents)``.
+            flat: ``[len(rows), n_agent_params]`` values in the layout of
+                :meth:`flat_agent_params`.
         """
-        if flat.shape != (self.n_agent_params,):
-            raise ValueError(f"flat.shape={tuple(flat.shape)}: expected ({self.n_agent_params},)")
+        if flat.shape != (len(rows), self.n_agent_params):
+            raise ValueError(
+                f"flat.shape={tuple(flat.shape)}: expected ({len(rows)}, {self.n_agent_params})"
+            )
+        index = torch.as_tensor(rows, dtype=torch.long)
         offset = 0
         with torch.no_grad():
             for parameter in self.parameters():
-                row = parameter[agent]
-                row.copy_(flat[offset : offset + row.numel()].view_as(row))
-                offset += row.numel()
+                size = math.prod(parameter.shape[1:])
+                values = flat[:, offset : offset + size].reshape(len(index), *parameter.shape[1:])
+                parameter.index_copy_(0, index.to(parameter.device), values)
+                offset += size
 
 
 class StackedLinear(StackedModule):
@@ -155,19 +169,19 @@ class StackedMLP(StackedModule):
         """Evaluate every agent's network on its own inputs in one batched call per layer.
 
         Args:
-            x: ``[batch, n_agents, in_features]``. With one row of weights (a shared network,
-                ``n_agents == 1``) any number of agents is accepted and all go through the same
-                weights.
+            x: ``[batch, agents, in_features]`` with ``agents`` a multiple of the rows of
+                weights: row ``k`` serves the ``agents / rows`` consecutive columns from
+                ``k agents / rows`` (one row, a shared network, serves every agent).
 
         Returns:
-            ``[batch, n_agents, out_features]``.
+            ``[batch, agents, out_features]``.
         """
         batch, agents, features = x.shape
         rows = cast(StackedLinear, self.layers[0]).weight.shape[0]
-        if features != self.in_features or rows not in (1, agents):
+        if features != self.in_features or agents % rows:
             raise ValueError(
-                f"x.shape={tuple(x.shape)}: expected [batch, {rows}, {self.in_features}]"
-                " (any number of agents for one row of weights)"
+                f"x.shape={tuple(x.shape)}: expected [batch, k * {rows}, {self.in_features}]"
+                " (a multiple of the rows of weights in agents)"
             )
         h = x.transpose(0, 1).reshape(rows, -1, features)
         for layer in self.layers[:-1]:
