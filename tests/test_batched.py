@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import contextlib
+import csv
+import io
+import shutil
+from pathlib import Path
+
 import pytest
 import torch
 
-from uavcb.algos.base import EnvSpec, collect_rollout, update_runs
+from uavcb.algos.base import EnvSpec, Rollout, collect_rollout, update_runs
+from uavcb.algos.ppo import PPO
+from uavcb.cli import main
 from uavcb.env.core import ACTION_DIM, Task, UVAAEnv
 from uavcb.registry import ALGORITHMS, get_algorithm
+from uavcb.runs import load_config, load_policy
 from uavcb.runs.config import build_config
 
 BATCHED = sorted(name for name, spec in ALGORITHMS.items() if spec.batched)
@@ -98,3 +107,129 @@ def test_a_run_state_is_a_solo_learners_state() -> None:
         restored = learner.state_dict(run)
         for key, tensor in states[run]["actor_optimizer"]["state"][0].items():
             assert torch.equal(restored["actor_optimizer"]["state"][0][key], tensor), key
+
+
+# ----------------------------------------------------------------------------- uavcb train --seeds
+CLI_TINY = [
+    "epochs=5",
+    "checkpoint_every=2",
+    "eval_every=2",
+    "tasks_per_epoch=64",
+    "eval_tasks=16",
+    "scenario.num_uavs=3",
+    "learner.hidden_sizes=[8,8]",
+]
+
+
+def _cli(*argv: str) -> tuple[int, str]:
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(list(argv))
+    return code, err.getvalue()
+
+
+def _seeds_argv(runs_dir: Path, seeds: str, *extra: str, algo: str = "ippo") -> list[str]:
+    return [
+        "train",
+        "--algo",
+        algo,
+        "--seeds",
+        seeds,
+        "--no-progress",
+        "--no-evaluation",
+        *extra,
+        f"runs_dir={runs_dir}",
+        *CLI_TINY,
+    ]
+
+
+def _metrics(run_dir: Path) -> list[dict[str, str]]:
+    with (run_dir / "metrics.csv").open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    return [{k: v for k, v in row.items() if not k.startswith(WALL_TIME)} for row in rows]
+
+
+WALL_TIME = ("timers/", "train/episodes_per_s")
+
+
+def test_train_seeds_writes_one_ordinary_run_per_seed(tmp_path: Path) -> None:
+    assert _cli(*_seeds_argv(tmp_path / "b", "0,2", "name=x"))[0] == 0
+    assert _cli(*_seeds_argv(tmp_path / "a", "2", "name=x"))[0] == 0
+    for seed in (0, 2):
+        run_dir = tmp_path / "b" / f"x-s{seed}"
+        config = load_config(run_dir / "config.yaml")
+        assert (config.seed, config.name) == (seed, f"x-s{seed}")
+        assert len(_metrics(run_dir)) == 5
+        load_policy(run_dir)  # an ordinary run directory
+    inside, alone = _metrics(tmp_path / "b" / "x-s2"), _metrics(tmp_path / "a" / "x-s2")
+    for row_inside, row_alone in zip(inside, alone, strict=True):
+        for key, value in row_alone.items():
+            assert _close(float(row_inside[key]), float(value)) or value == row_inside[key], key
+
+
+def test_killed_batch_resumes_every_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A batch interrupted after its epoch-2 checkpoint resumes each run to the metrics of an
+    uninterrupted batch, bit for bit; a run of it may also be resumed alone."""
+    assert _cli(*_seeds_argv(tmp_path / "straight", "0-1"))[0] == 0
+    original = PPO.update_runs
+    calls = {"n": 0}
+
+    def crashing(self: PPO, rollout: Rollout) -> list[dict[str, float]]:
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt  # the update of epoch 3 never finishes
+        return original(self, rollout)
+
+    monkeypatch.setattr(PPO, "update_runs", crashing)
+    with pytest.raises(KeyboardInterrupt):
+        main(_seeds_argv(tmp_path / "killed", "0-1"))
+    monkeypatch.setattr(PPO, "update_runs", original)
+    alone = tmp_path / "alone"
+    shutil.copytree(tmp_path / "killed", alone)
+    assert _cli(*_seeds_argv(tmp_path / "killed", "0-1", "--resume"))[0] == 0
+    for seed in (0, 1):
+        straight = _metrics(tmp_path / "straight" / f"ippo-s{seed}")
+        assert _metrics(tmp_path / "killed" / f"ippo-s{seed}") == straight
+    code, _ = _cli(
+        "train",
+        "--algo",
+        "ippo",
+        "--resume",
+        "--no-progress",
+        "--no-evaluation",
+        f"runs_dir={alone}",
+        "seed=1",
+        *CLI_TINY,
+    )
+    assert code == 0
+    assert len(_metrics(alone / "ippo-s1")) == 5
+
+
+def test_a_run_killed_before_its_first_checkpoint_resumes_from_epoch_0(tmp_path: Path) -> None:
+    assert _cli(*_seeds_argv(tmp_path, "0-1", "checkpoint_every=10"))[0] == 0
+    straight = _metrics(tmp_path / "ippo-s1")
+    shutil.rmtree(tmp_path / "ippo-s1" / "checkpoints")  # killed before its first checkpoint
+    (tmp_path / "ippo-s1" / "checkpoints").mkdir()
+    assert _cli(*_seeds_argv(tmp_path, "1", "checkpoint_every=10", "--resume"))[0] == 0
+    assert len(_metrics(tmp_path / "ippo-s1")) == len(straight)
+
+
+@pytest.mark.parametrize(
+    ("seeds", "extra", "message"),
+    [
+        ("0-x", (), "--seeds '0-x'"),
+        ("3-1", (), "--seeds '3-1'"),
+        ("0-1", ("seed=4",), "either as --seeds or as seed="),
+    ],
+)
+def test_bad_seeds_are_one_line(
+    tmp_path: Path, seeds: str, extra: tuple[str, ...], message: str
+) -> None:
+    code, err = _cli(*_seeds_argv(tmp_path, seeds, *extra))
+    assert code == 2
+    assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_seeds_of_an_unbatched_learner_train_one_after_another(tmp_path: Path) -> None:
+    assert _cli(*_seeds_argv(tmp_path, "0-1", algo="maddpg"))[0] == 0
+    assert [len(_metrics(tmp_path / f"maddpg-s{seed}")) for seed in (0, 1)] == [5, 5]

@@ -70,16 +70,16 @@ def test_interrupted_cell_resumes_and_finished_cells_are_skipped(
     # Checkpoints every 2 epochs of 4; the HATRPO-UCB cell crashes in its third update.
     extra = ("epochs=4", "checkpoint_every=2")
     sweep = Sweep("s", _cells(("ippo", 0), ("hatrpo-ucb", 0), extra=extra))
-    original = HATRPO.update
+    original = HATRPO.update_runs
     calls = {"n": 0}
 
-    def crashing_update(self: HATRPO, rollout: object) -> dict[str, float]:
+    def crashing_update(self: HATRPO, rollout: object) -> list[dict[str, float]]:
         calls["n"] += 1
         if calls["n"] == 3:
             raise _Interrupted("power cut")
         return original(self, rollout)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(HATRPO, "update", crashing_update)
+    monkeypatch.setattr(HATRPO, "update_runs", crashing_update)
     first = run_sweep(sweep, tmp_path, Execution(backend="serial"), progress=False).by_name()
     assert first["ippo-s0"].outcome == "trained"
     assert first["hatrpo-ucb-s0"].outcome == "failed"
@@ -90,7 +90,7 @@ def test_interrupted_cell_resumes_and_finished_cells_are_skipped(
     assert cell_status(sweep.cells[1].config(tmp_path / "s")) == "resume"
     ippo_mtime = _mtimes(tmp_path / "s")["ippo-s0"]
 
-    monkeypatch.setattr(HATRPO, "update", original)
+    monkeypatch.setattr(HATRPO, "update_runs", original)
     second = run_sweep(sweep, tmp_path, Execution(backend="serial"), progress=False).by_name()
     assert second["ippo-s0"].outcome == "skipped"
     assert second["hatrpo-ucb-s0"].outcome == "resumed"

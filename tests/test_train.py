@@ -153,16 +153,16 @@ def test_resume_reproduces_an_uninterrupted_run(
     finished_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, interrupted_at: int
 ) -> None:
     config = _config(tmp_path)
-    original_update = HATRPO.update
+    original_update = HATRPO.update_runs
     calls = {"n": 0}
 
-    def failing_update(self: HATRPO, rollout: Rollout) -> dict[str, float]:
+    def failing_update(self: HATRPO, rollout: Rollout) -> list[dict[str, float]]:
         if calls["n"] == interrupted_at:
             raise _Interrupted  # the update of epoch `interrupted_at` never finishes
         calls["n"] += 1
         return original_update(self, rollout)
 
-    monkeypatch.setattr(HATRPO, "update", failing_update)
+    monkeypatch.setattr(HATRPO, "update_runs", failing_update)
     with pytest.raises(_Interrupted):
         train(config, progress=False)
     # Epochs before the interruption are logged; the checkpoint is every 2 epochs.
@@ -171,7 +171,7 @@ def test_resume_reproduces_an_uninterrupted_run(
         torch.load(config.run_dir / "checkpoints" / "latest.pt", weights_only=False)["epoch"] == 4
     )
     assert not (config.run_dir / "summary.json").exists()
-    monkeypatch.setattr(HATRPO, "update", original_update)
+    monkeypatch.setattr(HATRPO, "update_runs", original_update)
 
     train(config, resume=True, progress=False)
     resumed, straight = _rows(config.run_dir), _rows(finished_run)

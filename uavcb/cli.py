@@ -83,26 +83,70 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def _train(args: argparse.Namespace) -> None:
-    """``uavcb train``: train a learner into ``runs/<name>/`` and print its evaluation."""
+    """``uavcb train``: train a learner into ``runs/<name>/`` (one per seed with ``--seeds``,
+    ``runs/<name>-s<seed>/``) and print its evaluation."""
     from uavcb.evaluate import evaluate_run, format_evaluation
-    from uavcb.runs import build_config, resume_request, train
-    from uavcb.runs.store import check_resumable
+    from uavcb.runs import build_config, resume_request, train_batches
 
+    seeds = None if args.seeds is None else _seed_list(args.seeds)
     config = build_config(args.algo, args.preset, args.overrides)
     if args.show_config:
         from uavcb.fields import format_fields
 
         print(format_fields(config))
         return
-    if args.resume:  # the saved run with only the changes asked for
-        check_resumable(config.run_dir)
-        config = resume_request(config.run_dir, args.preset, args.overrides)
-        if config.algo != args.algo:
-            raise UsageError(f"{config.run_dir} is a run of {config.algo}, not of {args.algo}")
-    run_dir = train(config, resume=args.resume, force=args.force, progress=not args.no_progress)
-    logger.info("run saved in %s", run_dir)
-    if not args.no_evaluation:
-        print(format_evaluation(evaluate_run(run_dir)))
+    if seeds is None:
+        configs = [config]
+    else:
+        if any(override.split("=", 1)[0].strip() == "seed" for override in args.overrides):
+            raise UsageError("give the seeds either as --seeds or as seed=..., not both")
+
+        def per_seed(seed: int) -> list[str]:
+            named = [f"name={config.name}-s{seed}"] if config.name else []
+            return [*args.overrides, f"seed={seed}", *named]
+
+        configs = [build_config(args.algo, args.preset, per_seed(seed)) for seed in seeds]
+    if args.resume:  # the saved runs with only the changes asked for
+        resumed = []
+        for requested in configs:
+            if not (requested.run_dir / "config.yaml").is_file():
+                raise FileNotFoundError(
+                    f"cannot resume: no run in {requested.run_dir} (no config, no checkpoint)"
+                )
+            resumed.append(resume_request(requested.run_dir, args.preset, args.overrides))
+            if resumed[-1].algo != args.algo:
+                raise UsageError(
+                    f"{requested.run_dir} is a run of {resumed[-1].algo}, not of {args.algo}"
+                )
+        configs = resumed
+    run_dirs = train_batches(
+        configs, resume=args.resume, force=args.force, progress=not args.no_progress
+    )
+    for run_dir in run_dirs:
+        logger.info("run saved in %s", run_dir)
+        if not args.no_evaluation:
+            print(format_evaluation(evaluate_run(run_dir)))
+
+
+def _seed_list(text: str) -> list[int]:
+    """``"0-7"``, ``"0,2,5"`` or ``"0-3,8"`` -> the seeds, in order, each once.
+
+    Raises:
+        UsageError: not such a list (one line naming it).
+    """
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            low, _, high = part.strip().partition("-")
+            first, last = int(low), int(high) if high else int(low)
+            if last < first or first < 0:
+                raise ValueError
+            seeds.extend(seed for seed in range(first, last + 1) if seed not in seeds)
+    except ValueError:
+        raise UsageError(
+            f"--seeds {text!r}: expected seeds like 0-7, 0,2,5 or 0-3,8 (non-negative)"
+        ) from None
+    return seeds
 
 
 def _evaluate(args: argparse.Namespace) -> None:
@@ -280,6 +324,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--preset", choices=tuple(RUN_BUDGETS), default=None, help="budget (default: the paper's)"
     )
     train.add_argument("--resume", action="store_true", help="continue an existing run")
+    train.add_argument(
+        "--seeds",
+        default=None,
+        metavar="SEEDS",
+        help="train one run per seed, e.g. 0-7 or 0,2,5 (runs/<name>-s<seed>/; the batched "
+        "learners train them in one process)",
+    )
     train.add_argument(
         "--show-config",
         action="store_true",

@@ -12,7 +12,7 @@ from uavcb.runs.config import (
     make_env,
     resume_request,
 )
-from uavcb.runs.loop import evaluate_on_tasks, train
+from uavcb.runs.loop import evaluate_on_tasks, train, train_batches, train_runs
 from uavcb.runs.policy import (
     FIXED_POLICIES,
     DeterministicPolicy,
@@ -43,4 +43,6 @@ __all__ = [
     "peak_rss_mib",
     "resume_request",
     "train",
+    "train_batches",
+    "train_runs",
 ]

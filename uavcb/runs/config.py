@@ -389,8 +389,11 @@ def make_env(config: TrainConfig, num_envs: int, seed: int) -> UVAAEnv:
     )
 
 
-def build_learner(config: TrainConfig, env: UVAAEnv) -> Learner:
-    """The learner of ``config.algo`` for ``env``'s sizes, seeded by ``config.seed``."""
+def build_learner(
+    config: TrainConfig, env: UVAAEnv, seeds: tuple[int, ...] | None = None
+) -> Learner:
+    """The learner of ``config.algo`` for ``env``'s sizes, seeded by ``config.seed`` (or, for
+    a batched algorithm, a learner of one run per seed of ``seeds``)."""
     spec = EnvSpec(
         num_agents=env.num_agents,
         obs_dim=env.observation_dim,
@@ -400,7 +403,11 @@ def build_learner(config: TrainConfig, env: UVAAEnv) -> Learner:
         action_map=env.action_map,
     )
     return get_algorithm(config.algo).build(
-        spec, config.learner, seed=config.seed, device=env.device, dtype=env.dtype
+        spec,
+        config.learner,
+        seed=config.seed if seeds is None else seeds,
+        device=env.device,
+        dtype=env.dtype,
     )
 
 

@@ -46,7 +46,7 @@ __all__ = [
     "load_checkpoint",
     "memory_usage",
     "peak_rss_mib",
-    "check_resumable",
+    "has_checkpoint",
     "create_run_dir",
     "save_checkpoint",
     "write_config",
@@ -74,14 +74,9 @@ def _git_commit() -> str:
     return out.stdout.strip() or "unknown"
 
 
-def check_resumable(run_dir: Path) -> None:
-    """``run_dir`` holds a checkpoint to resume from.
-
-    Raises:
-        FileNotFoundError: it does not.
-    """
-    if not (run_dir / "checkpoints" / CHECKPOINT).is_file():
-        raise FileNotFoundError(f"cannot resume: no checkpoint in {run_dir}/checkpoints")
+def has_checkpoint(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a checkpoint to resume from."""
+    return (run_dir / "checkpoints" / CHECKPOINT).is_file()
 
 
 def create_run_dir(config: TrainConfig, force: bool) -> Path:
