@@ -15,6 +15,8 @@ from uavcb.algos.base import EnvSpec, Rollout, collect_rollout, update_runs
 from uavcb.algos.ppo import PPO
 from uavcb.cli import main
 from uavcb.env.core import ACTION_DIM, Task, UVAAEnv
+from uavcb.experiments.grid import BUDGETS, Cell
+from uavcb.experiments.sweep import Execution, Sweep, run_sweep
 from uavcb.registry import ALGORITHMS, get_algorithm
 from uavcb.runs import load_config, load_policy
 from uavcb.runs.config import build_config
@@ -233,3 +235,34 @@ def test_bad_seeds_are_one_line(
 def test_seeds_of_an_unbatched_learner_train_one_after_another(tmp_path: Path) -> None:
     assert _cli(*_seeds_argv(tmp_path, "0-1", algo="maddpg"))[0] == 0
     assert [len(_metrics(tmp_path / f"maddpg-s{seed}")) for seed in (0, 1)] == [5, 5]
+
+
+# ----------------------------------------------------------------------------- sweeps
+def _sweep(name: str) -> Sweep:
+    tiny = (*BUDGETS["tiny"].overrides, "tasks_per_epoch=64")
+    cells = [
+        Cell(name=f"{algo}-s{seed}", algo=algo, overrides=tiny, seed=seed)
+        for algo, seed in (("hatrpo-ucb", 0), ("hatrpo-ucb", 1), ("hatrpo-ucb", 2), ("ippo", 0))
+    ]
+    return Sweep(name, tuple(cells))
+
+
+@pytest.mark.parametrize("backend", ["serial", "local"])
+def test_a_sweep_gives_the_same_runs_batched_or_not(tmp_path: Path, backend: str) -> None:
+    """Cells that differ only in seed train as one batch (``batch_runs``): the same finished,
+    ordinary runs as one process per cell, to the batch tolerance, and skipped next time."""
+    alone = run_sweep(_sweep("s"), tmp_path / "alone", Execution(backend="serial"), progress=False)
+    execution = Execution(backend=backend, batch_runs=2, workers=2)
+    batched = run_sweep(_sweep("s"), tmp_path / "batched", execution, progress=False)
+    assert [r.outcome for r in batched.results] == ["trained"] * 4
+    if backend == "local":  # one process per batch of at most 2 cells
+        pids = {r.name: r.pid for r in batched.results}
+        assert pids["hatrpo-ucb-s0"] == pids["hatrpo-ucb-s1"] != pids["hatrpo-ucb-s2"]
+    for own, inside in zip(alone.results, batched.results, strict=True):
+        for row_own, row_inside in zip(
+            _metrics(Path(own.run_dir)), _metrics(Path(inside.run_dir)), strict=True
+        ):
+            for key, value in row_own.items():
+                assert value == row_inside[key] or _close(float(row_inside[key]), float(value))
+    again = run_sweep(_sweep("s"), tmp_path / "batched", execution, progress=False)
+    assert [r.outcome for r in again.results] == ["skipped"] * 4

@@ -10,6 +10,12 @@ is an ordinary training run (:func:`uavcb.runs.build_config` + :func:`uavcb.runs
 * a cell whose directory holds a different config, or no checkpoint, is trained again from
   scratch (``force``), with a log line saying so.
 
+With ``Execution(batch_runs=R)``, cells of a batched learner that differ only in their seed
+train together, up to R in one process (:func:`uavcb.runs.loop.train_runs`), each still into its
+own ordinary run directory, skipped, resumed or restarted as above; the default 1 trains each
+cell alone (bit for bit a run alone's numbers; a batch agrees to float rounding,
+docs/assumptions.md).
+
 So an interrupted sweep resumes where it stopped. A failing cell (bad override, a crash in the
 run) is reported as ``<cell name>: <one-line error>`` and does not stop the other cells. A cell
 runs under its run directory's lock (:func:`uavcb.runs.lock.run_lock`, the one ``uavcb train``
@@ -48,7 +54,9 @@ import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any, Literal
 
@@ -58,14 +66,16 @@ from omegaconf.errors import OmegaConfBaseException
 from tqdm import tqdm
 
 from uavcb.experiments.grid import Cell
+from uavcb.registry import get_algorithm
 from uavcb.runs import (
     ConfigError,
     TrainConfig,
     config_to_yaml,
     load_config,
-    train,
+    train_runs,
 )
-from uavcb.runs.lock import RunBusy, run_lock
+from uavcb.runs.lock import RunBusy, RunLock, run_lock
+from uavcb.runs.store import checkpoint_epoch
 from uavcb.validation import InputError
 
 __all__ = [
@@ -77,6 +87,7 @@ __all__ = [
     "SweepReport",
     "cell_status",
     "run_cell",
+    "run_cells",
     "run_sweep",
 ]
 
@@ -184,45 +195,95 @@ def run_cell(
     config: TrainConfig | None = None,
     wait: bool = False,
 ) -> CellResult:
-    """Bring one cell to finished (train, resume or skip); never raises for a failed run.
+    """Bring one cell to finished (:func:`run_cells` of one cell); never raises for a failed
+    run."""
+    return run_cells([cell], sweep_dir, force, None if config is None else [config], wait)[0]
 
-    Runs on whatever process the backend chose, with one torch thread. ``config`` is the
-    cell's config when the caller has resolved it already (``cell.config(sweep_dir)``). The
-    cell's run directory is locked (:func:`~uavcb.runs.lock.run_lock`) from before its status
-    is read until its training ends, the lock passed on to ``train``: a cell another process
-    is running (another sweep, a ``uavcb train`` by hand) fails as
-    :class:`~uavcb.runs.lock.RunBusy`, or, with ``wait``, is waited for.
+
+def run_cells(
+    cells: Sequence[Cell],
+    sweep_dir: str,
+    force: bool = False,
+    configs: Sequence[TrainConfig] | None = None,
+    wait: bool = False,
+) -> list[CellResult]:
+    """Bring cells to finished (train, resume or skip), those that need the same start epoch as
+    one batch (:func:`~uavcb.runs.loop.train_runs`); never raises for a failed run.
+
+    Runs on whatever process the backend chose, with one torch thread. ``configs`` are the
+    cells' configs when the caller has resolved them already (``cell.config(sweep_dir)``); the
+    cells differ only in seed and name when there are several. Each cell's run directory is
+    locked (:func:`~uavcb.runs.lock.run_lock`) from before its status is read until its
+    training ends, the lock passed on to the training: a cell another process is running
+    (another sweep, a ``uavcb train`` by hand) fails as :class:`~uavcb.runs.lock.RunBusy`, or,
+    with ``wait``, is waited for; the others go on.
     """
     torch.set_num_threads(1)
     start = time.perf_counter()
-    run_dir = str(Path(sweep_dir) / cell.name)
-    try:
-        config = config or cell.config(Path(sweep_dir))
-        with run_lock(config.run_dir, wait=wait) as lock:
-            status = "restart" if force else cell_status(config)
-            if status == "finished":
-                return CellResult(cell.name, "skipped", run_dir)
-            if status == "restart":
-                logger.warning("%s: stale or incomplete run directory; training anew", run_dir)
-            train(
-                config,
-                resume=status == "resume",
-                force=status == "restart",
-                progress=False,
-                lock=lock,
-            )
-    except Exception as error:  # noqa: BLE001 - any failure of a cell is reported, not raised
-        return CellResult(
-            cell.name,
+    results: dict[int, CellResult] = {}
+
+    def failed(index: int, error: BaseException) -> None:
+        results[index] = CellResult(
+            cells[index].name,
             "failed",
-            run_dir,
+            str(Path(sweep_dir) / cells[index].name),
             _one_line(error),
             time.perf_counter() - start,
             os.getpid(),
             busy=isinstance(error, RunBusy),
         )
-    outcome: Outcome = "resumed" if status == "resume" else "trained"
-    return CellResult(cell.name, outcome, run_dir, "", time.perf_counter() - start, os.getpid())
+
+    resolved: dict[int, TrainConfig] = {}
+    for index, cell in enumerate(cells):
+        try:
+            resolved[index] = configs[index] if configs else cell.config(Path(sweep_dir))
+        except Exception as error:  # noqa: BLE001 - any failure of a cell is reported
+            failed(index, error)
+    with ExitStack() as held:
+        locks: dict[int, RunLock] = {}
+        batches: dict[tuple[bool, int], list[int]] = {}  # (resuming, start epoch) -> cells
+        for index, config in resolved.items():
+            try:
+                locks[index] = held.enter_context(run_lock(config.run_dir, wait=wait))
+                status = "restart" if force else cell_status(config)
+                if status == "finished":
+                    results[index] = CellResult(
+                        cells[index].name, "skipped", str(Path(sweep_dir) / cells[index].name)
+                    )
+                    continue
+                if status == "restart":
+                    logger.warning(
+                        "%s: stale or incomplete run directory; training anew", config.run_dir
+                    )
+                resuming = status == "resume"
+                epoch = checkpoint_epoch(config.run_dir) if resuming else 0
+                batches.setdefault((resuming, epoch), []).append(index)
+            except Exception as error:  # noqa: BLE001
+                failed(index, error)
+        for (resuming, _), indices in batches.items():
+            try:
+                train_runs(
+                    [resolved[index] for index in indices],
+                    resume=resuming,
+                    force=not resuming,
+                    progress=False,
+                    locks=[locks[index] for index in indices],
+                )
+            except Exception as error:  # noqa: BLE001 - any failure of a cell is reported
+                for index in indices:
+                    failed(index, error)
+                continue
+            outcome: Outcome = "resumed" if resuming else "trained"
+            for index in indices:
+                results[index] = CellResult(
+                    cells[index].name,
+                    outcome,
+                    str(Path(sweep_dir) / cells[index].name),
+                    "",
+                    time.perf_counter() - start,
+                    os.getpid(),
+                )
+    return [results[index] for index in range(len(cells))]
 
 
 # ----------------------------------------------------------------------------- backends
@@ -252,12 +313,17 @@ class Execution:
     wait_for_busy: bool = False
     """Wait for a cell another process is running instead of failing it as busy
     (:func:`run_sweep` sets it for its second pass over the cells it found busy)."""
+    batch_runs: int = 1
+    """Most cells trained in one process as one batch: cells of a batched learner that differ
+    only in seed (:func:`uavcb.runs.loop.train_runs`); 1 = one cell per process."""
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
             raise InputError(f"backend must be one of {sorted(BACKENDS)}, got {self.backend!r}")
         if self.workers is not None and (not isinstance(self.workers, int) or self.workers < 1):
             raise InputError(f"workers must be an integer >= 1, got {self.workers!r}")
+        if not isinstance(self.batch_runs, int) or self.batch_runs < 1:
+            raise InputError(f"batch_runs must be an integer >= 1, got {self.batch_runs!r}")
         if self.cluster not in (None, "slurm", "local", "debug"):
             raise InputError(
                 f"cluster must be None, 'slurm', 'local' or 'debug', got {self.cluster!r}"
@@ -275,8 +341,9 @@ class Execution:
 
 
 Report = Callable[[CellResult], None]
-Job = tuple[Cell, TrainConfig]
-"""A cell and its resolved config (resolved once, by the sweep)."""
+Job = tuple[tuple[Cell, TrainConfig], ...]
+"""Cells and their resolved configs (resolved once, by the sweep) that one process trains:
+one cell, or a batch of cells that differ only in seed (:attr:`Execution.batch_runs`)."""
 Backend = Callable[[Sequence[Job], Path, Execution, Report], None]
 
 
@@ -285,17 +352,46 @@ def _failed(cell: Cell, sweep_dir: Path, error: BaseException) -> CellResult:
 
 
 def _cell_args(
-    cell: Cell, config: TrainConfig, sweep_dir: Path, execution: Execution
-) -> tuple[Cell, str, bool, TrainConfig, bool]:
-    """:func:`run_cell`'s arguments for one job (plain values: they travel to other processes)."""
-    return cell, str(sweep_dir), execution.force, config, execution.wait_for_busy
+    job: Job, sweep_dir: Path, execution: Execution
+) -> tuple[list[Cell], str, bool, list[TrainConfig], bool]:
+    """:func:`run_cells`' arguments for one job (plain values: they travel to other
+    processes)."""
+    cells = [cell for cell, _ in job]
+    configs = [config for _, config in job]
+    return cells, str(sweep_dir), execution.force, configs, execution.wait_for_busy
+
+
+def _report_all(job: Job, sweep_dir: Path, report: Report, run: Callable[[], list[CellResult]]):
+    """Report each cell's result of ``run()``, or its error for every cell of ``job``."""
+    try:
+        results = run()
+    except Exception as error:  # noqa: BLE001 - a dead worker fails its cells only
+        results = [_failed(cell, sweep_dir, error) for cell, _ in job]
+    for result in results:
+        report(result)
+
+
+def _jobs(todo: Sequence[tuple[Cell, TrainConfig]], batch_runs: int) -> list[Job]:
+    """The cells to train, as jobs of at most ``batch_runs`` cells of a batched learner that
+    differ only in seed (in the sweep's order of their first cell)."""
+    batches: dict[str, list[tuple[Cell, TrainConfig]]] = {}
+    for index, (cell, config) in enumerate(todo):
+        batched = batch_runs > 1 and get_algorithm(config.algo).batched
+        key = _comparable(replace(config, seed=0)) if batched else f"cell {index}"
+        batches.setdefault(key, []).append((cell, config))
+    return [
+        tuple(batch[start : start + batch_runs])
+        for batch in batches.values()
+        for start in range(0, len(batch), batch_runs)
+    ]
 
 
 def _run_serial(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report: Report):
     threads = torch.get_num_threads()
     try:
-        for cell, config in jobs:
-            report(run_cell(*_cell_args(cell, config, sweep_dir, execution)))
+        for job in jobs:
+            for result in run_cells(*_cell_args(job, sweep_dir, execution)):
+                report(result)
     finally:
         torch.set_num_threads(threads)
 
@@ -315,14 +411,10 @@ def _run_local(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, repor
     )
     try:
         futures = {
-            pool.submit(run_cell, *_cell_args(cell, config, sweep_dir, execution)): cell
-            for cell, config in jobs
+            pool.submit(run_cells, *_cell_args(job, sweep_dir, execution)): job for job in jobs
         }
         for future in concurrent.futures.as_completed(futures):
-            try:
-                report(future.result())
-            except Exception as error:  # noqa: BLE001 - a dead worker fails its cell only
-                report(_failed(futures[future], sweep_dir, error))
+            _report_all(futures[future], sweep_dir, report, future.result)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
@@ -340,19 +432,12 @@ def _run_ray(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report:
             logging_level=logging.WARNING,
         )
     try:
-        remote: Any = ray.remote(num_cpus=1, max_retries=0, max_calls=1)(run_cell)
-        pending = {
-            remote.remote(*_cell_args(cell, config, sweep_dir, execution)): cell
-            for cell, config in jobs
-        }
+        remote: Any = ray.remote(num_cpus=1, max_retries=0, max_calls=1)(run_cells)
+        pending = {remote.remote(*_cell_args(job, sweep_dir, execution)): job for job in jobs}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
-                cell = pending.pop(ref)
-                try:
-                    report(ray.get(ref))
-                except Exception as error:  # noqa: BLE001 - a dead worker fails its cell only
-                    report(_failed(cell, sweep_dir, error))
+                _report_all(pending.pop(ref), sweep_dir, report, partial(ray.get, ref))
     finally:
         if started:
             ray.shutdown()
@@ -373,15 +458,11 @@ def _run_slurm(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, repor
     )
     with executor.batch():
         submitted = [
-            executor.submit(run_cell, *_cell_args(cell, config, sweep_dir, execution))
-            for cell, config in jobs
+            executor.submit(run_cells, *_cell_args(job, sweep_dir, execution)) for job in jobs
         ]
-    by_job = {id(job): cell for job, (cell, _) in zip(submitted, jobs, strict=True)}
-    for job in submitit.helpers.as_completed(submitted, poll_frequency=execution.poll_s):
-        try:
-            report(job.result())
-        except Exception as error:  # noqa: BLE001 - a failed job fails its cell only
-            report(_failed(by_job[id(job)], sweep_dir, error))
+    by_job = {id(slurm): job for slurm, job in zip(submitted, jobs, strict=True)}
+    for slurm in submitit.helpers.as_completed(submitted, poll_frequency=execution.poll_s):
+        _report_all(by_job[id(slurm)], sweep_dir, report, slurm.result)
 
 
 BACKENDS: dict[str, Backend] = {
@@ -454,7 +535,7 @@ def run_sweep(
     execution = execution or Execution()
     sweep_dir = Path(runs_dir) / sweep.name
     results: dict[str, CellResult] = {}
-    todo: list[Job] = []
+    todo: list[tuple[Cell, TrainConfig]] = []
     for cell in sweep.cells:
         try:
             config = cell.config(sweep_dir)
@@ -493,12 +574,16 @@ def run_sweep(
     try:
         if todo:
             sweep_dir.mkdir(parents=True, exist_ok=True)
-            BACKENDS[execution.backend](todo, sweep_dir, execution, report)
+            jobs = _jobs(todo, execution.batch_runs)
+            BACKENDS[execution.backend](jobs, sweep_dir, execution, report)
         if busy:
             logger.info("%d cells run by another process; waiting for them", len(busy))
-            waited = [job for job in todo if job[0].name in busy]
+            waited = [(cell, config) for cell, config in todo if cell.name in busy]
             BACKENDS[execution.backend](
-                waited, sweep_dir, replace(execution, wait_for_busy=True), report
+                [(job,) for job in waited],
+                sweep_dir,
+                replace(execution, wait_for_busy=True),
+                report,
             )
     finally:
         bar.close()

@@ -40,6 +40,7 @@ from uavcb.runs.lock import RunLock, lock_file, run_lock
 from uavcb.runs.store import (
     CHECKPOINT,
     MetricsWriter,
+    checkpoint_epoch,
     create_run_dir,
     has_checkpoint,
     load_checkpoint,
@@ -405,17 +406,10 @@ def train_batches(
         return [train(config, resume, force, progress) for config in configs]
     groups: dict[int, list[int]] = {}
     for index, config in enumerate(configs):
-        epoch = _checkpoint_epoch(config.run_dir) if resume else 0
+        epoch = checkpoint_epoch(config.run_dir) if resume else 0
         groups.setdefault(epoch, []).append(index)
     run_dirs: dict[int, Path] = {}
     for indices in groups.values():
         trained = train_runs([configs[i] for i in indices], resume, force, progress)
         run_dirs.update(zip(indices, trained, strict=True))
     return [run_dirs[index] for index in range(len(configs))]
-
-
-def _checkpoint_epoch(run_dir: Path) -> int:
-    """The epoch ``run_dir``'s checkpoint resumes from (0 without one)."""
-    if not has_checkpoint(run_dir):
-        return 0
-    return int(load_checkpoint(run_dir / "checkpoints" / CHECKPOINT)["epoch"])

@@ -47,6 +47,7 @@ __all__ = [
     "memory_usage",
     "peak_rss_mib",
     "has_checkpoint",
+    "checkpoint_epoch",
     "create_run_dir",
     "save_checkpoint",
     "write_config",
@@ -77,6 +78,17 @@ def _git_commit() -> str:
 def has_checkpoint(run_dir: Path) -> bool:
     """Whether ``run_dir`` holds a checkpoint to resume from."""
     return (run_dir / "checkpoints" / CHECKPOINT).is_file()
+
+
+def checkpoint_epoch(run_dir: Path) -> int:
+    """The epoch ``run_dir``'s checkpoint resumes from (0 without one).
+
+    Raises:
+        InputError: a corrupt checkpoint.
+    """
+    if not has_checkpoint(run_dir):
+        return 0
+    return int(load_checkpoint(run_dir / "checkpoints" / CHECKPOINT)["epoch"])
 
 
 def create_run_dir(config: TrainConfig, force: bool) -> Path:
