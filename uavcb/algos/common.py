@@ -51,6 +51,8 @@ __all__ = [
     "fit_critic",
     "minibatch_orders",
     "per_run_means",
+    "run_blocks",
+    "column_mean",
 ]
 
 OPTIMIZERS: dict[str, Callable[..., torch.optim.Optimizer]] = {
@@ -121,6 +123,22 @@ def make_optimizer(name: str, parameters: Any, lr: float) -> torch.optim.Optimiz
     return OPTIMIZERS[name](parameters, lr=lr)
 
 
+def run_blocks(x: Tensor, runs: int) -> Tensor:
+    """``[M, R G, ...]`` -> ``[R, M, G, ...]``: each run's block of columns laid out in memory as
+    a run alone's ``[M, G, ...]`` tensor (copied when the columns are inner to the samples), so
+    that a reduction over a block sums in a run alone's order: over the R G columns at once, a
+    reduction along the samples vectorises across all of them and sums in another order
+    (docs/assumptions.md). R = 1: a view of ``x``."""
+    blocks = x.unflatten(1, (runs, -1)).transpose(0, 1)
+    return blocks.contiguous() if x.stride(0) > x.stride(1) else blocks
+
+
+def column_mean(x: Tensor, runs: int = 1) -> Tensor:
+    """Mean over the samples of ``x [M, R G, ...]``, run by run (:func:`run_blocks`):
+    ``[R G, ...]``, each run's numbers those of the run alone."""
+    return run_blocks(x, runs).mean(dim=1).flatten(0, 1)
+
+
 class ValueNormalizer(nn.Module):
     """Per-agent running mean and variance of value targets (all targets seen so far).
 
@@ -129,17 +147,18 @@ class ValueNormalizer(nn.Module):
     variance), so they do not depend on batch boundaries.
 
     Args:
-        n_agents: number of independent statistics.
+        n_agents: number of independent statistics (R runs' G each).
         epsilon: floor of the standard deviation.
+        runs: R, the runs whose statistics these are (reduced run by run, :func:`run_blocks`).
     """
 
     mean: Tensor
     m2: Tensor
     count: Tensor
 
-    def __init__(self, n_agents: int, epsilon: float = 1e-5) -> None:
+    def __init__(self, n_agents: int, epsilon: float = 1e-5, runs: int = 1) -> None:
         super().__init__()
-        self.epsilon = epsilon
+        self.epsilon, self.runs = epsilon, runs
         self.register_buffer("mean", torch.zeros(n_agents, dtype=torch.float64))
         self.register_buffer("m2", torch.zeros(n_agents, dtype=torch.float64))
         self.register_buffer("count", torch.zeros((), dtype=torch.float64))
@@ -149,8 +168,8 @@ class ValueNormalizer(nn.Module):
         """Merge a batch of targets ``[B, n_agents]`` into the statistics."""
         batch = targets.to(torch.float64)
         n_b = float(batch.shape[0])
-        mean_b = batch.mean(dim=0)
-        m2_b = ((batch - mean_b) ** 2).sum(dim=0)
+        mean_b = column_mean(batch, self.runs)
+        m2_b = run_blocks((batch - mean_b) ** 2, self.runs).sum(dim=1).flatten(0, 1)
         total = self.count + n_b
         delta = mean_b - self.mean
         self.mean += delta * n_b / total
@@ -199,18 +218,30 @@ def one_slot_advantages(
         normalizer.update(returns)
         targets = normalizer.normalize(returns)
     advantages = returns - baseline
-    return (normalize_per_agent(advantages) if normalize_advantages else advantages), targets
+    runs = 1 if normalizer is None else normalizer.runs
+    if normalize_advantages:
+        advantages = normalize_per_agent(advantages, runs=runs)
+    return advantages, targets
 
 
-def normalize_per_agent(advantages: Tensor, epsilon: float = 1e-8) -> Tensor:
-    """Standardise ``[B, N]`` advantages over the batch, agent by agent."""
-    mean = advantages.mean(dim=0, keepdim=True)
-    std = advantages.std(dim=0, keepdim=True) if advantages.shape[0] > 1 else torch.ones_like(mean)
+def normalize_per_agent(advantages: Tensor, epsilon: float = 1e-8, runs: int = 1) -> Tensor:
+    """Standardise ``[B, R N]`` advantages over the batch, agent by agent (run by run,
+    :func:`run_blocks`)."""
+    mean = column_mean(advantages, runs).unsqueeze(0)
+    if advantages.shape[0] > 1:
+        std = run_blocks(advantages, runs).std(dim=1).flatten(0, 1).unsqueeze(0)
+    else:
+        std = torch.ones_like(mean)
     return (advantages - mean) / (std + epsilon)
 
 
 def clipped_value_loss(
-    values: Tensor, old_values: Tensor, targets: Tensor, clip: float, huber_delta: float | None
+    values: Tensor,
+    old_values: Tensor,
+    targets: Tensor,
+    clip: float,
+    huber_delta: float | None,
+    runs: int = 1,
 ) -> Tensor:
     """PPO-style clipped value loss (MAPPO, Yu et al. 2021), per agent.
 
@@ -222,6 +253,7 @@ def clipped_value_loss(
         old_values: ``[B, N]`` predictions of the rollout-time critic.
         targets: ``[B, N]`` targets (same scale as the values).
         clip: value clip ``c`` (paper Table II: 0.2).
+        runs: R when the N columns are R runs' (averaged run by run, :func:`column_mean`).
 
     Returns:
         ``[N]`` loss of each agent's critic.
@@ -235,14 +267,15 @@ def clipped_value_loss(
             error, torch.zeros_like(error), reduction="none", delta=huber_delta
         )
 
-    return torch.maximum(penalty(targets - values), penalty(targets - clipped)).mean(dim=0)
+    return column_mean(torch.maximum(penalty(targets - values), penalty(targets - clipped)), runs)
 
 
 @torch.no_grad()
-def clip_grad_norm_per_agent(module: StackedModule, max_norm: float) -> Tensor:
+def clip_grad_norm_per_agent(module: StackedModule, max_norm: float, runs: int = 1) -> Tensor:
     """Clip each agent's gradient (its rows of every stacked parameter) to ``max_norm``.
 
-    A shared network (``n_agents == 1``) is clipped as a whole.
+    A shared network (``n_agents == 1``) is clipped as a whole; the rows of R runs' networks
+    are summed run by run (:func:`run_blocks`).
 
     Returns:
         ``[n_agents]`` gradient norms before clipping.
@@ -251,7 +284,7 @@ def clip_grad_norm_per_agent(module: StackedModule, max_norm: float) -> Tensor:
     if not grads:
         return torch.zeros(module.n_agents)
     norms = torch.stack([g.reshape(module.n_agents, -1).square().sum(dim=-1) for g in grads])
-    norms = norms.sum(dim=0).sqrt()
+    norms = run_blocks(norms, runs).sum(dim=1).flatten(0, 1).sqrt()
     scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
     for g in grads:
         g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
@@ -271,10 +304,8 @@ def minibatch_orders(
 
 def per_run_means(values: Tensor, n_runs: int) -> list[float]:
     """Each run's mean of ``values [M, R G, ...]`` (per network): over its own ``[M, G, ...]``
-    block, which has the strides of a run alone's tensor."""
-    size = values.shape[1] // n_runs
-    blocks = values.detach()
-    return [float(blocks[:, run * size : (run + 1) * size].mean()) for run in range(n_runs)]
+    block (:func:`run_blocks`)."""
+    return [float(block.mean()) for block in run_blocks(values.detach(), n_runs)]
 
 
 def fit_critic(
@@ -323,11 +354,18 @@ def fit_critic(
             index = order[start : start + size]  # [m, R G]
             values = critic(state[index, columns])
             per_agent = clipped_value_loss(
-                values, old_values[index, columns], targets[index, columns], value_clip, huber_delta
+                values,
+                old_values[index, columns],
+                targets[index, columns],
+                value_clip,
+                huber_delta,
+                runs,
             )
             optimizer.zero_grad(set_to_none=True)
             per_agent.sum().backward()
-            norms.append(clip_grad_norm_per_agent(critic, max_grad_norm).view(runs, -1).mean(1))
+            norms.append(
+                clip_grad_norm_per_agent(critic, max_grad_norm, runs).view(runs, -1).mean(1)
+            )
             optimizer.step()
             losses.append(per_agent.detach().view(runs, -1).mean(1))
     return [
@@ -421,7 +459,7 @@ class OnPolicyLearner(CheckpointMixin):
                         parameter.copy_(torch.cat([part.get_parameter(name) for part in parts]))
         self.actor.to(device=self.device, dtype=dtype)
         self.critic.to(device=self.device, dtype=dtype)
-        self.value_normalizer = ValueNormalizer(runs * n_networks).to(self.device)
+        self.value_normalizer = ValueNormalizer(runs * n_networks, runs=runs).to(self.device)
         self.critic_optimizer = make_optimizer(
             critic_optimizer, self.critic.parameters(), critic_lr
         )

@@ -39,6 +39,7 @@ from uavcb.algos.common import (
     OnPolicyConfig,
     OnPolicyLearner,
     clip_grad_norm_per_agent,
+    column_mean,
     make_optimizer,
     minibatch_orders,
     per_run_means,
@@ -233,13 +234,15 @@ class PPO(OnPolicyLearner):
                 entropy = head.entropy(params)  # [m, R G] nats
                 # Each network maximises the mean over its own samples; summing the means keeps
                 # the networks' gradients independent (their rows of the stacked weights).
-                surrogate_means = surrogate.mean(dim=0)
+                surrogate_means = column_mean(surrogate, runs)
                 policy_loss = -surrogate_means.sum()
-                loss = policy_loss - cfg.entropy_coef * entropy.mean(dim=0).sum()
+                loss = policy_loss - cfg.entropy_coef * column_mean(entropy, runs).sum()
                 self.actor_optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 norms.append(
-                    clip_grad_norm_per_agent(self.actor, cfg.max_grad_norm).view(runs, -1).mean(1)
+                    clip_grad_norm_per_agent(self.actor, cfg.max_grad_norm, runs)
+                    .view(runs, -1)
+                    .mean(1)
                 )
                 self.actor_optimizer.step()
                 policy_losses.append(-surrogate_means.detach().view(runs, -1).sum(1))
