@@ -18,7 +18,7 @@ from uavcb.env.core import ACTION_DIM, Task, UVAAEnv
 from uavcb.experiments.grid import BUDGETS, Cell
 from uavcb.experiments.sweep import Execution, Sweep, run_sweep
 from uavcb.registry import ALGORITHMS, get_algorithm
-from uavcb.runs import load_config, load_policy
+from uavcb.runs import ConfigError, load_config, load_policy, train_runs
 from uavcb.runs.config import build_config
 
 BATCHED = sorted(name for name, spec in ALGORITHMS.items() if spec.batched)
@@ -266,3 +266,17 @@ def test_a_sweep_gives_the_same_runs_batched_or_not(tmp_path: Path, backend: str
                 assert value == row_inside[key] or _close(float(row_inside[key]), float(value))
     again = run_sweep(_sweep("s"), tmp_path / "batched", execution, progress=False)
     assert [r.outcome for r in again.results] == ["skipped"] * 4
+
+
+def test_runs_of_one_batch_differ_only_in_seed(tmp_path: Path) -> None:
+    base = [f"runs_dir={tmp_path}", *CLI_TINY]
+    configs = [
+        build_config("hatrpo-ucb", None, [*base, "seed=0"]),
+        build_config("hatrpo-ucb", None, [*base, "seed=1", "learner.max_kl=0.01"]),
+    ]
+    with pytest.raises(ConfigError, match="learner.max_kl"):
+        train_runs(configs, progress=False)
+    maddpg = [build_config("maddpg", None, [*base, f"seed={s}"]) for s in (0, 1)]
+    with pytest.raises(ConfigError, match="maddpg does not train several runs at once"):
+        train_runs(maddpg, progress=False)
+    assert not any(tmp_path.iterdir())  # nothing written on bad input
