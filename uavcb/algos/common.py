@@ -4,6 +4,12 @@ normalisation, the clipped value loss, per-agent gradient clipping and the criti
 
 With one-slot episodes the return of agent i is its reward ``r_i``, so the value target is the
 reward itself and the advantage is ``A_i = r_i - V_i(s_i)``.
+
+An on-policy learner trains R runs at once (seeds of one config): run ``r``'s ``G`` networks are
+rows ``r G .. r G + G - 1`` of the stacked actor and critic, and inside an update every tensor is
+"per network", ``[M, R G, ...]`` (M samples of each of the R G networks). Each run has its own
+generator and draws from it exactly what it draws alone (actions, agent orders, minibatch
+orders), so a run's numbers do not depend on which runs share its batch.
 """
 
 from __future__ import annotations
@@ -11,7 +17,7 @@ from __future__ import annotations
 import math
 import time
 from abc import abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -43,6 +49,10 @@ __all__ = [
     "one_slot_advantages",
     "make_optimizer",
     "fit_critic",
+    "minibatch_orders",
+    "per_run_means",
+    "run_blocks",
+    "column_mean",
 ]
 
 OPTIMIZERS: dict[str, Callable[..., torch.optim.Optimizer]] = {
@@ -113,6 +123,22 @@ def make_optimizer(name: str, parameters: Any, lr: float) -> torch.optim.Optimiz
     return OPTIMIZERS[name](parameters, lr=lr)
 
 
+def run_blocks(x: Tensor, runs: int) -> Tensor:
+    """``[M, R G, ...]`` -> ``[R, M, G, ...]``: each run's block of columns laid out in memory as
+    a run alone's ``[M, G, ...]`` tensor (copied when the columns are inner to the samples), so
+    that a reduction over a block sums in a run alone's order: over the R G columns at once, a
+    reduction along the samples vectorises across all of them and sums in another order
+    (docs/assumptions.md). R = 1: a view of ``x``."""
+    blocks = x.unflatten(1, (runs, -1)).transpose(0, 1)
+    return blocks.contiguous() if x.stride(0) > x.stride(1) else blocks
+
+
+def column_mean(x: Tensor, runs: int = 1) -> Tensor:
+    """Mean over the samples of ``x [M, R G, ...]``, run by run (:func:`run_blocks`):
+    ``[R G, ...]``, each run's numbers those of the run alone."""
+    return run_blocks(x, runs).mean(dim=1).flatten(0, 1)
+
+
 class ValueNormalizer(nn.Module):
     """Per-agent running mean and variance of value targets (all targets seen so far).
 
@@ -121,17 +147,18 @@ class ValueNormalizer(nn.Module):
     variance), so they do not depend on batch boundaries.
 
     Args:
-        n_agents: number of independent statistics.
+        n_agents: number of independent statistics (R runs' G each).
         epsilon: floor of the standard deviation.
+        runs: R, the runs whose statistics these are (reduced run by run, :func:`run_blocks`).
     """
 
     mean: Tensor
     m2: Tensor
     count: Tensor
 
-    def __init__(self, n_agents: int, epsilon: float = 1e-5) -> None:
+    def __init__(self, n_agents: int, epsilon: float = 1e-5, runs: int = 1) -> None:
         super().__init__()
-        self.epsilon = epsilon
+        self.epsilon, self.runs = epsilon, runs
         self.register_buffer("mean", torch.zeros(n_agents, dtype=torch.float64))
         self.register_buffer("m2", torch.zeros(n_agents, dtype=torch.float64))
         self.register_buffer("count", torch.zeros((), dtype=torch.float64))
@@ -141,8 +168,8 @@ class ValueNormalizer(nn.Module):
         """Merge a batch of targets ``[B, n_agents]`` into the statistics."""
         batch = targets.to(torch.float64)
         n_b = float(batch.shape[0])
-        mean_b = batch.mean(dim=0)
-        m2_b = ((batch - mean_b) ** 2).sum(dim=0)
+        mean_b = column_mean(batch, self.runs)
+        m2_b = run_blocks((batch - mean_b) ** 2, self.runs).sum(dim=1).flatten(0, 1)
         total = self.count + n_b
         delta = mean_b - self.mean
         self.mean += delta * n_b / total
@@ -191,18 +218,30 @@ def one_slot_advantages(
         normalizer.update(returns)
         targets = normalizer.normalize(returns)
     advantages = returns - baseline
-    return (normalize_per_agent(advantages) if normalize_advantages else advantages), targets
+    runs = 1 if normalizer is None else normalizer.runs
+    if normalize_advantages:
+        advantages = normalize_per_agent(advantages, runs=runs)
+    return advantages, targets
 
 
-def normalize_per_agent(advantages: Tensor, epsilon: float = 1e-8) -> Tensor:
-    """Standardise ``[B, N]`` advantages over the batch, agent by agent."""
-    mean = advantages.mean(dim=0, keepdim=True)
-    std = advantages.std(dim=0, keepdim=True) if advantages.shape[0] > 1 else torch.ones_like(mean)
+def normalize_per_agent(advantages: Tensor, epsilon: float = 1e-8, runs: int = 1) -> Tensor:
+    """Standardise ``[B, R N]`` advantages over the batch, agent by agent (run by run,
+    :func:`run_blocks`)."""
+    mean = column_mean(advantages, runs).unsqueeze(0)
+    if advantages.shape[0] > 1:
+        std = run_blocks(advantages, runs).std(dim=1).flatten(0, 1).unsqueeze(0)
+    else:
+        std = torch.ones_like(mean)
     return (advantages - mean) / (std + epsilon)
 
 
 def clipped_value_loss(
-    values: Tensor, old_values: Tensor, targets: Tensor, clip: float, huber_delta: float | None
+    values: Tensor,
+    old_values: Tensor,
+    targets: Tensor,
+    clip: float,
+    huber_delta: float | None,
+    runs: int = 1,
 ) -> Tensor:
     """PPO-style clipped value loss (MAPPO, Yu et al. 2021), per agent.
 
@@ -214,6 +253,7 @@ def clipped_value_loss(
         old_values: ``[B, N]`` predictions of the rollout-time critic.
         targets: ``[B, N]`` targets (same scale as the values).
         clip: value clip ``c`` (paper Table II: 0.2).
+        runs: R when the N columns are R runs' (averaged run by run, :func:`column_mean`).
 
     Returns:
         ``[N]`` loss of each agent's critic.
@@ -227,14 +267,15 @@ def clipped_value_loss(
             error, torch.zeros_like(error), reduction="none", delta=huber_delta
         )
 
-    return torch.maximum(penalty(targets - values), penalty(targets - clipped)).mean(dim=0)
+    return column_mean(torch.maximum(penalty(targets - values), penalty(targets - clipped)), runs)
 
 
 @torch.no_grad()
-def clip_grad_norm_per_agent(module: StackedModule, max_norm: float) -> Tensor:
+def clip_grad_norm_per_agent(module: StackedModule, max_norm: float, runs: int = 1) -> Tensor:
     """Clip each agent's gradient (its rows of every stacked parameter) to ``max_norm``.
 
-    A shared network (``n_agents == 1``) is clipped as a whole.
+    A shared network (``n_agents == 1``) is clipped as a whole; the rows of R runs' networks
+    are summed run by run (:func:`run_blocks`).
 
     Returns:
         ``[n_agents]`` gradient norms before clipping.
@@ -243,11 +284,28 @@ def clip_grad_norm_per_agent(module: StackedModule, max_norm: float) -> Tensor:
     if not grads:
         return torch.zeros(module.n_agents)
     norms = torch.stack([g.reshape(module.n_agents, -1).square().sum(dim=-1) for g in grads])
-    norms = norms.sum(dim=0).sqrt()
+    norms = run_blocks(norms, runs).sum(dim=1).flatten(0, 1).sqrt()
     scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
     for g in grads:
         g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
     return norms
+
+
+def minibatch_orders(
+    generators: Sequence[torch.Generator], samples: int, device: torch.device
+) -> Tensor:
+    """``[samples, R]`` one random order of the ``samples`` per run, each drawn from its run's
+    generator (what ``torch.randperm`` draws for a run alone)."""
+    return torch.stack(
+        [torch.randperm(samples, generator=g, device=g.device).to(device) for g in generators],
+        dim=1,
+    )
+
+
+def per_run_means(values: Tensor, n_runs: int) -> list[float]:
+    """Each run's mean of ``values [M, R G, ...]`` (per network): over its own ``[M, G, ...]``
+    block (:func:`run_blocks`)."""
+    return [float(block.mean()) for block in run_blocks(values.detach(), n_runs)]
 
 
 def fit_critic(
@@ -261,59 +319,82 @@ def fit_critic(
     value_clip: float,
     huber_delta: float | None,
     max_grad_norm: float,
-    generator: torch.Generator,
-) -> dict[str, float]:
-    """Regress the critic on ``targets`` with the clipped value loss, agent by agent.
+    generators: Sequence[torch.Generator],
+) -> list[dict[str, float]]:
+    """Regress the critic on ``targets`` with the clipped value loss, network by network.
 
-    Each agent's loss trains only its own rows of the stacked critic (a shared critic sums
-    them), so one optimiser step updates every agent's critic independently.
+    Each network's loss trains only its own rows of the stacked critic (a shared critic sums
+    its agents'), so one optimiser step updates every network independently; each run shuffles
+    its minibatches with its own generator.
 
     Args:
-        critic: maps ``[B, N, S]`` states to ``[B, N]`` values.
-        state: ``[B, N, S]`` global states.
-        targets: ``[B, N]`` targets in the critic's (normalised) scale.
+        critic: maps ``[M, R G, S]`` states to ``[M, R G]`` values.
+        state: ``[M, R G, S]`` inputs, per network (M samples of each of R runs' G networks).
+        targets: ``[M, R G]`` targets in the critic's (normalised) scale.
         epochs, minibatches: passes over the batch and minibatches per pass.
-        generator: RNG of the minibatch shuffling.
+        generators: each run's RNG of the minibatch shuffling.
 
     Returns:
-        ``value_loss`` (last epoch, mean over agents) and ``critic_grad_norm``.
+        Per run: ``value_loss`` (last epoch, mean over its networks) and ``critic_grad_norm``.
     """
     with torch.no_grad():
         old_values = critic(state)
-    batch = state.shape[0]
+    runs = len(generators)
+    batch, networks = state.shape[0], state.shape[1]
+    columns = torch.arange(networks, device=state.device)
     size = math.ceil(batch / minibatches)
-    losses: list[float] = []
-    norms: list[float] = []
+    losses: list[Tensor] = []
+    norms: list[Tensor] = []
     for _ in range(epochs):
-        order = torch.randperm(batch, generator=generator, device=generator.device)
-        order = order.to(state.device)
+        order = minibatch_orders(generators, batch, state.device).repeat_interleave(
+            networks // runs, dim=1
+        )
         losses.clear()
         for start in range(0, batch, size):
-            index = order[start : start + size]
-            values = critic(state[index])
+            index = order[start : start + size]  # [m, R G]
+            values = critic(state[index, columns])
             per_agent = clipped_value_loss(
-                values, old_values[index], targets[index], value_clip, huber_delta
+                values,
+                old_values[index, columns],
+                targets[index, columns],
+                value_clip,
+                huber_delta,
+                runs,
             )
             optimizer.zero_grad(set_to_none=True)
             per_agent.sum().backward()
-            norms.append(float(clip_grad_norm_per_agent(critic, max_grad_norm).mean()))
+            norms.append(
+                clip_grad_norm_per_agent(critic, max_grad_norm, runs).view(runs, -1).mean(1)
+            )
             optimizer.step()
-            losses.append(float(per_agent.detach().mean()))
-    return {"value_loss": sum(losses) / len(losses), "critic_grad_norm": sum(norms) / len(norms)}
+            losses.append(per_agent.detach().view(runs, -1).mean(1))
+    return [
+        {
+            "value_loss": sum(float(loss[run]) for loss in losses) / len(losses),
+            "critic_grad_norm": sum(float(norm[run]) for norm in norms) / len(norms),
+        }
+        for run in range(runs)
+    ]
 
 
 class OnPolicyLearner(CheckpointMixin):
-    """The frame of an on-policy update on one-slot episodes, shared by HATRPO and PPO.
+    """The frame of an on-policy update on one-slot episodes, shared by HATRPO and PPO, for R
+    runs at once (R = 1: one run).
 
-    ``update``: the critic's values give the advantages ``A = r - V`` and the normalised targets
-    (:func:`one_slot_advantages`), the subclass's actor step uses the advantages, then the critic
-    regresses the targets (:func:`fit_critic`). A subclass builds its networks with
+    ``update_runs``: the critic's values give the advantages ``A = r - V`` and the normalised
+    targets (:func:`one_slot_advantages`), the subclass's actor step uses the advantages, then the
+    critic regresses the targets (:func:`fit_critic`). A subclass builds its networks with
     ``_build``, says what its critic reads (``_critic_batch``) and steps its actor
     (``_update_actor``).
+
+    Layouts: the env's batches are run-major ``[R T, N, ...]``; the networks read "columns"
+    ``[T, R N, ...]`` (run ``r``'s agents are columns ``r N .. r N + N - 1``,
+    :meth:`columns`), and the update works per network (``[M, R G, ...]``).
     """
 
     config: OnPolicyConfig
-    generator: torch.Generator
+    seeds: tuple[int, ...]
+    """The run seeds, one per run."""
     critic_epochs: int
     """Critic passes over each batch."""
     critic_minibatches: int
@@ -330,71 +411,123 @@ class OnPolicyLearner(CheckpointMixin):
         critic_lr: float,
         critic_epochs: int,
         critic_minibatches: int,
-        seed: int,
+        seed: int | Sequence[int],
         device: torch.device | str,
         dtype: torch.dtype,
     ) -> None:
-        """Stacked actor and critic of ``n_networks`` rows, value statistics, critic optimiser
-        and schedule, and the sampling generator (seeded ``seed + 1``; the weights from
-        ``seed``)."""
+        """Stacked actor and critic of ``n_networks`` rows per run, value statistics, critic
+        optimiser and schedule, and each run's sampling generator (seeded ``seed + 1``; the
+        weights from ``seed``, as a run alone: the runs' networks are built one by one and
+        stacked)."""
         cfg = self.config
+        self.seeds = (seed,) if isinstance(seed, int) else tuple(seed)
+        if not self.seeds:
+            raise ValueError("seed: at least one run seed is needed")
+        runs = len(self.seeds)
+        self.rows_per_run = n_networks
         self.critic_epochs, self.critic_minibatches = critic_epochs, critic_minibatches
         self.device = torch.device(device)
-        init = torch.Generator().manual_seed(seed)
         head_options = (
             {"init_std": cfg.gaussian_init_std}
             if cfg.policy == "gaussian"
             else {"init_concentration": cfg.beta_init_concentration}
         )
-        self.actor = StackedActor(
-            n_networks,
-            actor_inputs,
-            action_dim,
-            cfg.policy,
-            cfg.hidden_sizes,
-            cfg.actor_output_gain,
-            head_options=head_options,
-            generator=init,
-        )
-        self.critic = StackedCritic(n_networks, critic_inputs, cfg.hidden_sizes, generator=init)
+
+        def networks(rows: int, init: torch.Generator) -> tuple[StackedActor, StackedCritic]:
+            actor = StackedActor(
+                rows,
+                actor_inputs,
+                action_dim,
+                cfg.policy,
+                cfg.hidden_sizes,
+                cfg.actor_output_gain,
+                head_options=head_options,
+                generator=init,
+            )
+            return actor, StackedCritic(rows, critic_inputs, cfg.hidden_sizes, generator=init)
+
+        per_run = [networks(n_networks, torch.Generator().manual_seed(s)) for s in self.seeds]
+        if runs == 1:
+            self.actor, self.critic = per_run[0]
+        else:
+            self.actor, self.critic = networks(runs * n_networks, torch.Generator())
+            for stacked, parts in zip(
+                (self.actor, self.critic), zip(*per_run, strict=True), strict=True
+            ):
+                with torch.no_grad():
+                    for name, parameter in stacked.named_parameters():
+                        parameter.copy_(torch.cat([part.get_parameter(name) for part in parts]))
         self.actor.to(device=self.device, dtype=dtype)
         self.critic.to(device=self.device, dtype=dtype)
-        self.value_normalizer = ValueNormalizer(n_networks).to(self.device)
+        self.value_normalizer = ValueNormalizer(runs * n_networks, runs=runs).to(self.device)
         self.critic_optimizer = make_optimizer(
             critic_optimizer, self.critic.parameters(), critic_lr
         )
-        self.generator = torch.Generator(device=self.device).manual_seed(seed + 1)
+        self.generators = [
+            torch.Generator(device=self.device).manual_seed(s + 1) for s in self.seeds
+        ]
+
+    def columns(self, x: Tensor) -> Tensor:
+        """Run-major ``[R T, N, ...]`` -> columns ``[T, R N, ...]`` (a view for R = 1)."""
+        runs = self.n_runs
+        return x.unflatten(0, (runs, -1)).transpose(0, 1).flatten(1, 2)
+
+    def rows(self, x: Tensor) -> Tensor:
+        """Columns ``[T, R N, ...]`` -> run-major ``[R T, N, ...]`` (the inverse of
+        :meth:`columns`)."""
+        runs = self.n_runs
+        return x.unflatten(1, (runs, -1)).transpose(0, 1).flatten(0, 1)
 
     def actor_input(self, obs: Tensor) -> Tensor:
-        """What the actor reads for observations ``obs [B, N, O]`` (the observations)."""
+        """What the actor reads for observation columns ``obs [T, R N, O]`` (the
+        observations)."""
         return obs
 
     @torch.no_grad()
     def act(self, obs: Tensor, state: Tensor, deterministic: bool = False) -> PolicyOutput:
-        """Sample (or take the mean of) each agent's policy at ``obs [B, N, O]``."""
-        inputs = self.actor_input(obs)
+        """Sample (or take the mean of) each agent's policy at ``obs [R T, N, O]``; run ``r``
+        samples its ``T`` tasks with its own generator."""
+        inputs = self.actor_input(self.columns(obs))
         if deterministic:
-            actions = self.actor.deterministic(inputs)
+            actions = self.rows(self.actor.deterministic(inputs))
             return PolicyOutput(
                 actions, torch.zeros(actions.shape[:-1], dtype=actions.dtype, device=actions.device)
             )
-        actions, log_prob = self.actor.sample(inputs, self.generator)
+        params = self.actor(inputs)  # [T, R N, A, 2]
+        head, agents = self.actor.head, obs.shape[1]
+        drawn = []
+        for run, generator in enumerate(self.generators):
+            run_params = params[:, run * agents : (run + 1) * agents]
+            actions = head.sample(run_params, generator)
+            drawn.append((actions, head.log_prob(run_params, actions)))
+        actions, log_prob = (
+            parts[0] if len(parts) == 1 else torch.cat(parts) for parts in zip(*drawn, strict=True)
+        )
         return PolicyOutput(actions, log_prob)
 
     @abstractmethod
     def _critic_batch(self, rollout: Rollout) -> tuple[Tensor, Tensor]:
-        """The critic's inputs ``[M, G, D]`` and the returns ``[M, G]`` it regresses."""
+        """The critic's inputs ``[M, R G, D]`` and the returns ``[M, R G]`` it regresses."""
 
     @abstractmethod
-    def _update_actor(self, rollout: Rollout, advantages: Tensor) -> dict[str, float]:
-        """The actor step on ``advantages [M, G]``; returns named statistics."""
+    def _update_actor(self, rollout: Rollout, advantages: Tensor) -> list[dict[str, float]]:
+        """The actor step on ``advantages [M, R G]``; returns named statistics per run."""
 
     def update(self, rollout: Rollout) -> dict[str, float]:
-        """One iteration: values -> advantages -> actor step -> critic epochs.
+        """One iteration of a learner of one run (:meth:`update_runs`)."""
+        if self.n_runs != 1:
+            raise ValueError(f"update: this learner trains {self.n_runs} runs; use update_runs")
+        return self.update_runs(rollout)[0]
+
+    def update_runs(self, rollout: Rollout) -> list[dict[str, float]]:
+        """One iteration of every run: values -> advantages -> actor step -> critic epochs.
+
+        Args:
+            rollout: run-major ``[R T, N, ...]``.
 
         Returns:
-            the actor's and the critic's statistics and the timers ``timers/actor_update_s``,
-            ``timers/critic_update_s``.
+            Per run, the actor's and the critic's statistics and the timers
+            ``timers/actor_update_s``, ``timers/critic_update_s`` (of the whole batch).
         """
         cfg = self.config
         tick = time.perf_counter()
@@ -418,12 +551,15 @@ class OnPolicyLearner(CheckpointMixin):
             value_clip=cfg.value_clip,
             huber_delta=cfg.huber_delta or None,
             max_grad_norm=cfg.max_grad_norm,
-            generator=self.generator,
+            generators=self.generators,
         )
         done = time.perf_counter()
-        return {
-            **actor_stats,
-            **critic_stats,
-            "timers/actor_update_s": tock - tick,
-            "timers/critic_update_s": done - tock,
-        }
+        return [
+            {
+                **actor,
+                **critic,
+                "timers/actor_update_s": tock - tick,
+                "timers/critic_update_s": done - tock,
+            }
+            for actor, critic in zip(actor_stats, critic_stats, strict=True)
+        ]

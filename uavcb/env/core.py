@@ -19,7 +19,7 @@ mapped to ``(x, y, z, I)`` by :class:`~uavcb.env.actions.ActionMap`: affinely on
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import partial
 from typing import Any, Literal, NamedTuple, cast, get_args
@@ -157,6 +157,17 @@ class Task(NamedTuple):
     """``[B]`` (or ``[]``) energy preference s of a conditioned env
     (:class:`~uavcb.env.features.PreferenceConfig`); ``None``: 1 for an unconditioned env,
     the preference range's centre for a conditioned one."""
+
+    @staticmethod
+    def concatenate(parts: Sequence[Task]) -> Task:
+        """The tasks of ``parts`` one after the other (a batch of several runs' tasks)."""
+        scales = [part.energy_scale for part in parts if part.energy_scale is not None]
+        return Task(
+            torch.cat([part.start_positions for part in parts]),
+            torch.cat([part.start_weights for part in parts]),
+            torch.cat([part.bs_position for part in parts]),
+            torch.cat(scales) if len(scales) == len(parts) else None,
+        )
 
     def map(self, function: Callable[[Tensor], Tensor]) -> Task:
         """The tasks with ``function`` applied to every tensor (e.g. a slice, a dtype)."""

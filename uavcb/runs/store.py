@@ -46,7 +46,8 @@ __all__ = [
     "load_checkpoint",
     "memory_usage",
     "peak_rss_mib",
-    "check_resumable",
+    "has_checkpoint",
+    "checkpoint_epoch",
     "create_run_dir",
     "save_checkpoint",
     "write_config",
@@ -74,14 +75,20 @@ def _git_commit() -> str:
     return out.stdout.strip() or "unknown"
 
 
-def check_resumable(run_dir: Path) -> None:
-    """``run_dir`` holds a checkpoint to resume from.
+def has_checkpoint(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a checkpoint to resume from."""
+    return (run_dir / "checkpoints" / CHECKPOINT).is_file()
+
+
+def checkpoint_epoch(run_dir: Path) -> int:
+    """The epoch ``run_dir``'s checkpoint resumes from (0 without one).
 
     Raises:
-        FileNotFoundError: it does not.
+        InputError: a corrupt checkpoint.
     """
-    if not (run_dir / "checkpoints" / CHECKPOINT).is_file():
-        raise FileNotFoundError(f"cannot resume: no checkpoint in {run_dir}/checkpoints")
+    if not has_checkpoint(run_dir):
+        return 0
+    return int(load_checkpoint(run_dir / "checkpoints" / CHECKPOINT)["epoch"])
 
 
 def create_run_dir(config: TrainConfig, force: bool) -> Path:

@@ -1,0 +1,282 @@
+"""R runs trained at once on stacked parameters: each run's numbers are those it gets alone."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+
+from uavcb.algos.base import EnvSpec, Rollout, collect_rollout, update_runs
+from uavcb.algos.ppo import PPO
+from uavcb.cli import main
+from uavcb.env.core import ACTION_DIM, Task, UVAAEnv
+from uavcb.experiments.grid import BUDGETS, Cell
+from uavcb.experiments.sweep import Execution, Sweep, run_sweep
+from uavcb.registry import ALGORITHMS, get_algorithm
+from uavcb.runs import ConfigError, load_config, load_policy, train_runs
+from uavcb.runs.config import build_config
+
+BATCHED = sorted(name for name, spec in ALGORITHMS.items() if spec.batched)
+SEEDS = (3, 0, 7, 1)
+TASKS = 64
+
+
+def _envs(algo: str, seeds: tuple[int, ...]) -> tuple[list[UVAAEnv], UVAAEnv, object]:
+    config = build_config(algo, overrides=["scenario.num_uavs=4"])
+    env_kwargs = {"device": "cpu", "dtype": torch.float32, "config": config.env}
+    tasks = [UVAAEnv(config.scenario, num_envs=TASKS, seed=s, **env_kwargs) for s in seeds]
+    batch = UVAAEnv(config.scenario, num_envs=TASKS * len(seeds), **env_kwargs)
+    return tasks, batch, config
+
+
+def _train(algo: str, seeds: tuple[int, ...], epochs: int) -> list[list[dict[str, float]]]:
+    """Each run's statistics per epoch, and its final actor weights, trained as one batch."""
+    task_envs, env, config = _envs(algo, seeds)
+    spec = EnvSpec(env.num_agents, env.observation_dim, env.state_dim, ACTION_DIM)
+    learner = get_algorithm(algo).build(
+        spec,
+        config.learner,
+        seed=seeds if len(seeds) > 1 else seeds[0],
+        device="cpu",
+        dtype=torch.float32,
+    )
+    history = []
+    for _ in range(epochs):
+        drawn = [e.sample_tasks() for e in task_envs]
+        task = Task.concatenate(drawn)
+        rollout, _ = collect_rollout(env, learner, task)
+        stats = update_runs(learner, rollout)
+        rewards = rollout.reward.unflatten(0, (len(seeds), -1))
+        history.append(
+            [
+                {
+                    **{k: v for k, v in s.items() if not k.startswith("timers/")},
+                    "reward": float(r.mean()),
+                }
+                for s, r in zip(stats, rewards, strict=True)
+            ]
+        )
+    states = [learner.state_dict(run) for run in range(len(seeds))]
+    return history, states
+
+
+RTOL = 1e-3
+"""Tolerance of a run inside a batch against the run alone, relative to each value (1e-6
+absolute for values near 0): the per-column reductions over samples vectorise across all R G
+columns, so they sum in another order than a run alone (docs/assumptions.md); measured
+<= 2e-4 after three epochs."""
+
+
+def _close(a: float, b: float) -> bool:
+    return abs(a - b) <= RTOL * abs(b) + 1e-6
+
+
+@pytest.mark.parametrize("algo", BATCHED)
+def test_a_run_inside_a_batch_of_four_is_the_run_alone(algo: str) -> None:
+    batched, states = _train(algo, SEEDS, epochs=3)
+    for run, seed in enumerate(SEEDS):
+        alone, alone_states = _train(algo, (seed,), epochs=3)
+        for epoch, (inside, own) in enumerate(zip(batched, alone, strict=True)):
+            assert inside[run].keys() == own[0].keys()
+            for key, value in own[0].items():
+                assert _close(inside[run][key], value), (epoch, key, inside[run][key], value)
+        for name, tensor in alone_states[0]["actor"].items():
+            torch.testing.assert_close(states[run]["actor"][name], tensor, rtol=RTOL, atol=1e-5)
+        assert torch.equal(states[run]["generator"], alone_states[0]["generator"])
+
+
+def test_a_run_state_is_a_solo_learners_state() -> None:
+    """A batched run saves what a learner of that run alone saves (keys and shapes), and a
+    learner of R runs loads the R solo states."""
+    _, states = _train("ippo", SEEDS[:2], epochs=1)
+    _, alone = _train("ippo", (SEEDS[1],), epochs=1)
+    assert states[1].keys() == alone[0].keys()
+    for name in ("actor", "critic", "value_normalizer"):
+        for key, tensor in alone[0][name].items():
+            assert states[1][name][key].shape == tensor.shape, (name, key)
+    task_envs, env, config = _envs("ippo", SEEDS[:2])
+    spec = EnvSpec(env.num_agents, env.observation_dim, env.state_dim, ACTION_DIM)
+    learner = get_algorithm("ippo").build(
+        spec, config.learner, seed=SEEDS[:2], device="cpu", dtype=torch.float32
+    )
+    learner.load_run_state_dicts(states)
+    for run in range(2):
+        restored = learner.state_dict(run)
+        for key, tensor in states[run]["actor_optimizer"]["state"][0].items():
+            assert torch.equal(restored["actor_optimizer"]["state"][0][key], tensor), key
+
+
+# ----------------------------------------------------------------------------- uavcb train --seeds
+CLI_TINY = [
+    "epochs=5",
+    "checkpoint_every=2",
+    "eval_every=2",
+    "tasks_per_epoch=64",
+    "eval_tasks=16",
+    "scenario.num_uavs=3",
+    "learner.hidden_sizes=[8,8]",
+]
+
+
+def _cli(*argv: str) -> tuple[int, str]:
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(list(argv))
+    return code, err.getvalue()
+
+
+def _seeds_argv(runs_dir: Path, seeds: str, *extra: str, algo: str = "ippo") -> list[str]:
+    return [
+        "train",
+        "--algo",
+        algo,
+        "--seeds",
+        seeds,
+        "--no-progress",
+        "--no-evaluation",
+        *extra,
+        f"runs_dir={runs_dir}",
+        *CLI_TINY,
+    ]
+
+
+def _metrics(run_dir: Path) -> list[dict[str, str]]:
+    with (run_dir / "metrics.csv").open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    return [{k: v for k, v in row.items() if not k.startswith(WALL_TIME)} for row in rows]
+
+
+WALL_TIME = ("timers/", "train/episodes_per_s")
+
+
+def test_train_seeds_writes_one_ordinary_run_per_seed(tmp_path: Path) -> None:
+    assert _cli(*_seeds_argv(tmp_path / "b", "0,2", "name=x"))[0] == 0
+    assert _cli(*_seeds_argv(tmp_path / "a", "2", "name=x"))[0] == 0
+    for seed in (0, 2):
+        run_dir = tmp_path / "b" / f"x-s{seed}"
+        config = load_config(run_dir / "config.yaml")
+        assert (config.seed, config.name) == (seed, f"x-s{seed}")
+        assert len(_metrics(run_dir)) == 5
+        load_policy(run_dir)  # an ordinary run directory
+    inside, alone = _metrics(tmp_path / "b" / "x-s2"), _metrics(tmp_path / "a" / "x-s2")
+    for row_inside, row_alone in zip(inside, alone, strict=True):
+        for key, value in row_alone.items():
+            assert _close(float(row_inside[key]), float(value)) or value == row_inside[key], key
+
+
+def test_killed_batch_resumes_every_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A batch interrupted after its epoch-2 checkpoint resumes each run to the metrics of an
+    uninterrupted batch, bit for bit; a run of it may also be resumed alone."""
+    assert _cli(*_seeds_argv(tmp_path / "straight", "0-1"))[0] == 0
+    original = PPO.update_runs
+    calls = {"n": 0}
+
+    def crashing(self: PPO, rollout: Rollout) -> list[dict[str, float]]:
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt  # the update of epoch 3 never finishes
+        return original(self, rollout)
+
+    monkeypatch.setattr(PPO, "update_runs", crashing)
+    with pytest.raises(KeyboardInterrupt):
+        main(_seeds_argv(tmp_path / "killed", "0-1"))
+    monkeypatch.setattr(PPO, "update_runs", original)
+    alone = tmp_path / "alone"
+    shutil.copytree(tmp_path / "killed", alone)
+    assert _cli(*_seeds_argv(tmp_path / "killed", "0-1", "--resume"))[0] == 0
+    for seed in (0, 1):
+        straight = _metrics(tmp_path / "straight" / f"ippo-s{seed}")
+        assert _metrics(tmp_path / "killed" / f"ippo-s{seed}") == straight
+    code, _ = _cli(
+        "train",
+        "--algo",
+        "ippo",
+        "--resume",
+        "--no-progress",
+        "--no-evaluation",
+        f"runs_dir={alone}",
+        "seed=1",
+        *CLI_TINY,
+    )
+    assert code == 0
+    assert len(_metrics(alone / "ippo-s1")) == 5
+
+
+def test_a_run_killed_before_its_first_checkpoint_resumes_from_epoch_0(tmp_path: Path) -> None:
+    assert _cli(*_seeds_argv(tmp_path, "0-1", "checkpoint_every=10"))[0] == 0
+    straight = _metrics(tmp_path / "ippo-s1")
+    shutil.rmtree(tmp_path / "ippo-s1" / "checkpoints")  # killed before its first checkpoint
+    (tmp_path / "ippo-s1" / "checkpoints").mkdir()
+    assert _cli(*_seeds_argv(tmp_path, "1", "checkpoint_every=10", "--resume"))[0] == 0
+    assert len(_metrics(tmp_path / "ippo-s1")) == len(straight)
+
+
+@pytest.mark.parametrize(
+    ("seeds", "extra", "message"),
+    [
+        ("0-x", (), "--seeds '0-x'"),
+        ("3-1", (), "--seeds '3-1'"),
+        ("0-1", ("seed=4",), "either as --seeds or as seed="),
+    ],
+)
+def test_bad_seeds_are_one_line(
+    tmp_path: Path, seeds: str, extra: tuple[str, ...], message: str
+) -> None:
+    code, err = _cli(*_seeds_argv(tmp_path, seeds, *extra))
+    assert code == 2
+    assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_seeds_of_an_unbatched_learner_train_one_after_another(tmp_path: Path) -> None:
+    assert _cli(*_seeds_argv(tmp_path, "0-1", algo="maddpg"))[0] == 0
+    assert [len(_metrics(tmp_path / f"maddpg-s{seed}")) for seed in (0, 1)] == [5, 5]
+
+
+# ----------------------------------------------------------------------------- sweeps
+def _sweep(name: str) -> Sweep:
+    tiny = (*BUDGETS["tiny"].overrides, "tasks_per_epoch=64")
+    cells = [
+        Cell(name=f"{algo}-s{seed}", algo=algo, overrides=tiny, seed=seed)
+        for algo, seed in (("hatrpo-ucb", 0), ("hatrpo-ucb", 1), ("hatrpo-ucb", 2), ("ippo", 0))
+    ]
+    return Sweep(name, tuple(cells))
+
+
+@pytest.mark.parametrize("backend", ["serial", "local"])
+def test_a_sweep_gives_the_same_runs_batched_or_not(tmp_path: Path, backend: str) -> None:
+    """Cells that differ only in seed train as one batch (``batch_runs``): the same finished,
+    ordinary runs as one process per cell, to the batch tolerance, and skipped next time."""
+    alone = run_sweep(_sweep("s"), tmp_path / "alone", Execution(backend="serial"), progress=False)
+    execution = Execution(backend=backend, batch_runs=2, workers=2)
+    batched = run_sweep(_sweep("s"), tmp_path / "batched", execution, progress=False)
+    assert [r.outcome for r in batched.results] == ["trained"] * 4
+    if backend == "local":  # one process per batch of at most 2 cells
+        pids = {r.name: r.pid for r in batched.results}
+        assert pids["hatrpo-ucb-s0"] == pids["hatrpo-ucb-s1"] != pids["hatrpo-ucb-s2"]
+    for own, inside in zip(alone.results, batched.results, strict=True):
+        for row_own, row_inside in zip(
+            _metrics(Path(own.run_dir)), _metrics(Path(inside.run_dir)), strict=True
+        ):
+            for key, value in row_own.items():
+                assert value == row_inside[key] or _close(float(row_inside[key]), float(value))
+    again = run_sweep(_sweep("s"), tmp_path / "batched", execution, progress=False)
+    assert [r.outcome for r in again.results] == ["skipped"] * 4
+
+
+def test_runs_of_one_batch_differ_only_in_seed(tmp_path: Path) -> None:
+    base = [f"runs_dir={tmp_path}", *CLI_TINY]
+    configs = [
+        build_config("hatrpo-ucb", None, [*base, "seed=0"]),
+        build_config("hatrpo-ucb", None, [*base, "seed=1", "learner.max_kl=0.01"]),
+    ]
+    with pytest.raises(ConfigError, match="learner.max_kl"):
+        train_runs(configs, progress=False)
+    maddpg = [build_config("maddpg", None, [*base, f"seed={s}"]) for s in (0, 1)]
+    with pytest.raises(ConfigError, match="maddpg does not train several runs at once"):
+        train_runs(maddpg, progress=False)
+    assert not any(tmp_path.iterdir())  # nothing written on bad input
