@@ -96,6 +96,9 @@ INFO_DOCS: dict[str, str] = {
     "reward/to_bs": "r_U2B = -d_ir / D_U2B",
     "reward/cohesion": "r_U2U = -(sum_j d_ji + d_io) / kappa",
     "reward/violations": "number of other UAVs closer than d_min to this agent",
+    "reward_vector": "the agent's reward terms as one vector (r_TR, r_H, r_EC, r_U2B, r_U2U, "
+    "minus the violations; its dot product with RewardConfig.vector_weights is the reward)",
+    "objectives": "the swarm's physical objectives: rate [bit/s] and flight energy [J]",
     "violated_pairs_decided": "pairs closer than d_min in the decided formation, before the "
     "safety layer",
     "safety_energy_j": "flight energy the safety layer added to the swarm's [J]",
