@@ -46,6 +46,13 @@ from uavcb.optimise import (
     global_search,
     start_actions,
 )
+from uavcb.optimise.robust import (
+    ERROR_FREE,
+    ROBUST,
+    decision_array,
+    error_objective,
+    robust_references,
+)
 from uavcb.physics.position import SYNC_LOOPS
 from uavcb.plotting import (
     Rows,
@@ -72,10 +79,6 @@ __all__ = [
 ]
 
 Array = np.ndarray
-NOMINAL = "global (error-free)"
-"""The global reference optimised without error, then exposed to it."""
-ROBUST = "global (robust)"
-"""The global reference re-optimised for the expected reward at each sigma."""
 START = "stay"
 _STATISTICS = ("mean", "ci_low", "ci_high")
 
@@ -174,37 +177,32 @@ def position_error_study(
     fixed |= {label_of(name): _policy_actions(name, scenario, tasks) for name in config.baselines}
     fixed |= {label: _policy_actions(path, scenario, tasks) for label, path in config.runs.items()}
     nominal = global_search(BatchObjective(tasks, scenario), config.global_search, progress)
-    fixed[NOMINAL] = np.stack([result.actions.reshape(-1) for result in nominal])
+    fixed[ERROR_FREE] = decision_array(nominal)
+    points = [(sigma, sync) for sync in config.syncs for sigma in config.sigmas_m]
+    robust = robust_references(
+        tasks, scenario, points, fixed[ERROR_FREE], config.robust_search, progress=progress
+    )
     rows: list[Row] = []
-    for sync in config.syncs:
-        for sigma in config.sigmas_m:
-            erring = scenario.with_(position_error_std_m=sigma, position_sync=sync)
-            objective = BatchObjective(tasks, erring)
-            decided = dict(fixed)
-            if sigma > 0:
-                robust = global_search(
-                    objective, config.robust_search, progress, initial={NOMINAL: fixed[NOMINAL]}
-                )
-                decided[ROBUST] = np.stack([result.actions.reshape(-1) for result in robust])
-            else:
-                decided[ROBUST] = fixed[NOMINAL]
-            stay = objective(decided[START], index).reward
-            for method, actions in decided.items():
-                evaluation = objective(actions, index)
-                reward = summary_row(evaluation.reward)
-                rate = summary_row(evaluation.rate_bps)
-                rows.append(
-                    {
-                        "method": method,
-                        "sync": sync,
-                        "sigma_m": sigma,
-                        **{f"reward_{k}": float(reward[k]) for k in _STATISTICS},
-                        **{f"rate_bps_{k}": float(rate[k]) for k in _STATISTICS},
-                        "gain_mean": float(evaluation.gain.mean()),
-                        "reward_over_stay": float((evaluation.reward - stay).mean()),
-                        "violated_pairs_mean": float(evaluation.violated_pairs.mean()),
-                    }
-                )
+    for (sigma, sync), robust_actions in zip(points, robust, strict=True):
+        objective = error_objective(tasks, scenario, (sigma, sync))
+        decided = fixed | {ROBUST: robust_actions}
+        stay = objective(decided[START], index).reward
+        for method, actions in decided.items():
+            evaluation = objective(actions, index)
+            reward = summary_row(evaluation.reward)
+            rate = summary_row(evaluation.rate_bps)
+            rows.append(
+                {
+                    "method": method,
+                    "sync": sync,
+                    "sigma_m": sigma,
+                    **{f"reward_{k}": float(reward[k]) for k in _STATISTICS},
+                    **{f"rate_bps_{k}": float(rate[k]) for k in _STATISTICS},
+                    "gain_mean": float(evaluation.gain.mean()),
+                    "reward_over_stay": float((evaluation.reward - stay).mean()),
+                    "violated_pairs_mean": float(evaluation.violated_pairs.mean()),
+                }
+            )
     return PositionErrorResult(rows=rows, summary=_summary(rows, config), config=config)
 
 
@@ -218,7 +216,7 @@ def _summary(rows: list[Row], config: PositionErrorConfig) -> list[Row]:
 
     summary: list[Row] = []
     for sync in config.syncs:
-        robust, nominal = over_stay(ROBUST, sync), over_stay(NOMINAL, sync)
+        robust, nominal = over_stay(ROBUST, sync), over_stay(ERROR_FREE, sync)
         summary.append(
             {
                 "sync": sync,
