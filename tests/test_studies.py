@@ -44,6 +44,7 @@ OVERRIDES: dict[str, tuple[str, str, Any]] = {
     "scaling": ("num_uavs=[2,4,8]", "num_uavs", (2, 4, 8)),
     "generalisation": ("num_distances=6", "num_distances", 6),
     "versus-stay": ("position_error_std_m=0.05", "position_error_std_m", 0.05),
+    "geometry-map": ("bands_hz=[433e6]", "bands_hz", (433e6,)),
 }
 """One override per registered study (a new study adds its line here)."""
 

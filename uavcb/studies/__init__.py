@@ -14,6 +14,7 @@ from uavcb.experiments.study import Study
 from uavcb.studies.ablation import ABLATION
 from uavcb.studies.convergence import CONVERGENCE, ENERGY
 from uavcb.studies.generalisation import GENERALISATION
+from uavcb.studies.geometry_map import GEOMETRY_MAP
 from uavcb.studies.hyperparameters import HYPERPARAMETERS
 from uavcb.studies.optimality_gap import OPTIMALITY_GAP
 from uavcb.studies.patterns import PATTERNS
@@ -47,6 +48,7 @@ STUDIES: dict[str, Study[Any, Any]] = {
         SCALING,  # beyond the paper: cost and outcome vs N
         GENERALISATION,  # beyond the paper: unseen BS distances and azimuths
         VERSUS_STAY,  # beyond the paper: learners against doing nothing
+        GEOMETRY_MAP,  # beyond the paper: where geometry pays (band x hover error x N)
     )
 }
 """Every registered study by name, in the paper's order."""
