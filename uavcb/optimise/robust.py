@@ -92,12 +92,13 @@ def robust_references(
 ) -> list[Array]:
     """The robust global reference at every hover-error point of ``scenario``'s ``tasks``.
 
-    Points with sigma = 0 take ``error_free``. Point p (in order) runs
+    Points with sigma = 0 start from ``error_free``; point p with sigma > 0 (in order) runs
     :func:`~uavcb.optimise.global_search.global_search` for its expected reward, whose starts
     include ``error_free``, ``error_free`` spread by each factor of ``spreads``
     (:func:`spread_actions`) and the optima of ``neighbours[p]`` solved before p. Then, pass
     after pass until nothing changes, each point takes per task the best C5-feasible decision
-    among its optimum and its neighbours' optima scored at its own error.
+    among its optimum and its neighbours' optima scored at its own error (a point at sigma = 0
+    too, where a neighbour's optimum can beat a short error-free search).
 
     Args:
         tasks: T tasks (``[T, N, 3]`` starts, ``[T, 3]`` BSs) [m].
@@ -134,8 +135,6 @@ def robust_references(
     for _ in range(len(points)):
         changed = False
         for p, objective in enumerate(objectives):
-            if points[p][0] == 0:
-                continue
             best, score = solved[p], _feasible_reward(objective, solved[p])
             for q in neighbours[p]:
                 other = _feasible_reward(objective, solved[q])

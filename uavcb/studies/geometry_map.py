@@ -69,9 +69,9 @@ from uavcb.optimise.robust import (
     robust_references,
 )
 from uavcb.physics.position import SYNC_LOOPS
-from uavcb.plotting import Rows, gridded, new_figure, save_figure, save_table_csv
+from uavcb.plotting import Rows, new_figure, save_figure, save_table_csv
 from uavcb.plotting.formations import plot_formations_top_view
-from uavcb.registry import get_algorithm, label_of
+from uavcb.registry import ALGORITHMS, label_of
 from uavcb.scenario import Scenario
 from uavcb.tables import Column, Row, format_table
 from uavcb.validation import check_int, check_positive
@@ -188,15 +188,17 @@ class GeometryMapConfig(GridConfig):
         ):
             if any(v not in allowed for v in value):
                 raise ValueError(f"{name} must be values of {allowed}, got {value}")
-        for name, item, allowed in (
+        members: tuple[tuple[str, object, tuple[object, ...]], ...] = (
             ("learn_num_uavs", self.learn_num_uavs, self.num_uavs),
             ("learn_sigma_m", self.learn_sigma_m, sigmas),
             ("learn_sync", self.learn_sync, self.syncs),
-        ):
-            if item not in allowed:
-                raise ValueError(f"{name} must be one of {allowed}, got {item!r}")
-        for algo in self.algos:
-            get_algorithm(algo)
+        )
+        for name, item, choices in members:
+            if item not in choices:
+                raise ValueError(f"{name} must be one of {choices}, got {item!r}")
+        unknown = [algo for algo in self.algos if algo not in ALGORITHMS]
+        if unknown:
+            raise ValueError(f"algos must name registered algorithms, got {unknown}")
 
     @property
     def points(self) -> list[ErrorPoint]:
@@ -438,7 +440,7 @@ class GeometryMap(Study[GeometryMapConfig, GeometryMapResult]):
                     progress=context.progress,
                 )
                 for point, robust_actions in zip(points, robust, strict=True):
-                    robust_at[(band, num_uavs, *point)] = robust_actions
+                    robust_at[(band, num_uavs, point[0], point[1])] = robust_actions
                     objective = error_objective(tasks, scenario, point)
                     stay = objective(fixed[START], index)
                     for method, actions in (fixed | {ROBUST: robust_actions}).items():
@@ -507,10 +509,15 @@ class GeometryMap(Study[GeometryMapConfig, GeometryMapResult]):
             scenario = _scenario(base, band, num_uavs)
             objective = error_objective(tasks, scenario, point)
             stay = objective(start_actions(tasks, scenario).flatten(start_dim=-2).numpy(), index)
-            robust_actions = robust_at[(band, num_uavs, *point)]
+            robust_actions = robust_at[(band, num_uavs, point[0], point[1])]
             robust = objective(robust_actions, index)
             qualifies = bool(_rate_gain_pct(robust, stay).mean() >= config.learn_rate_pct)
-            common = {"band_hz": band, "num_uavs": num_uavs, "sync": point[1], "sigma_m": point[0]}
+            common: Row = {
+                "band_hz": band,
+                "num_uavs": num_uavs,
+                "sync": point[1],
+                "sigma_m": point[0],
+            }
             label = _band_label(band)
             drawn += _formation_rows(f"{ROBUST} ({label})", robust_actions[0], scenario)
             for algo in config.algos:
@@ -662,8 +669,9 @@ def plot_phase_diagram(
 ) -> tuple[Path, Path]:
     """The phase diagram of one loop: per swarm size a panel, hover error sigma (log, > 0) on x,
     band on y, colour = the robust reference's rate gain over stay [%] (value in each cell), and
-    the boundary sigma* of each band joined by a line (a dashed line: sigma* proportional to
-    lambda through the middle band's, i.e. constant k sigma*).
+    the boundary sigma* of each band joined by a line (an arrow at the edge where it lies off the
+    grid; a dashed line: sigma* proportional to lambda through the middle band's, i.e. constant
+    k sigma*).
 
     Args:
         rows: the robust reference's points: ``band_hz``, ``num_uavs``, ``sigma_m`` [m],
@@ -712,6 +720,11 @@ def plot_phase_diagram(
             for b, band in enumerate(bands)
             if band in mine and 0 < float(mine[band]["sigma_star_m"]) < math.inf
         ]
+        for b, band in enumerate(bands):  # off the grid: an arrow at the edge it lies beyond
+            off = float(mine[band]["sigma_star_m"]) if band in mine else math.nan
+            if off == math.inf or off == 0:
+                edge, marker = (edges[-1], ">") if off == math.inf else (edges[0], "<")
+                axes.plot([edge], [b], color="red", marker=marker, markersize=6, clip_on=False)
         if star:
             axes.plot(
                 *zip(*star, strict=True),
@@ -723,11 +736,7 @@ def plot_phase_diagram(
             )
             middle = star[len(star) // 2]
             wavelength = float(mine[bands[middle[1]]]["wavelength_m"])
-            law = [
-                middle[0] * float(mine[band]["wavelength_m"]) / wavelength
-                for band in bands
-                if band in mine
-            ]
+            law = [middle[0] * float(mine[band]["wavelength_m"]) / wavelength for band in bands]
             axes.plot(
                 law,
                 range(len(law)),
@@ -741,7 +750,6 @@ def plot_phase_diagram(
         axes.set_yticks(range(len(bands)), [_band_label(band) for band in bands])
         axes.set_xlabel(r"Hover error per axis $\sigma$ (m)")
         axes.set_title(f"N = {size}", fontsize=10)
-        gridded(axes)
     grid[0].legend(loc="lower left", fontsize=7)
     if mesh is not None:
         figure.colorbar(mesh, ax=list(grid), label="rate gain over stay (%)", shrink=0.9)

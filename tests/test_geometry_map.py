@@ -1,0 +1,136 @@
+"""The geometry map (``uavcb reproduce geometry-map``): its pure functions (the boundary finder,
+the formation shape, the neighbours of a point), the robust-reference engine it shares with the
+position-error study (:mod:`uavcb.optimise.robust`), and its config errors. The tiny preset runs
+end to end in ``tests/test_studies.py``."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from uavcb.cli import main
+from uavcb.experiments.tasks import study_task_set
+from uavcb.optimise import TINY_GLOBAL_SEARCH, BatchObjective, global_search
+from uavcb.optimise.robust import (
+    decision_array,
+    error_objective,
+    robust_references,
+    spread_actions,
+)
+from uavcb.scenario import Scenario
+from uavcb.studies.geometry_map import (
+    GeometryMapConfig,
+    boundary_sigma,
+    formation_shape,
+    point_neighbours,
+)
+
+SIGMAS = (0.0, 0.01, 0.1, 1.0)
+
+
+@pytest.mark.parametrize(
+    ("gains", "expected"),
+    [
+        ((10.0, 3.0, 0.5, 0.0), 0.01 * 10**0.8),  # log-linear between 1 cm and 10 cm
+        ((10.0, 1.0, 0.5, 0.0), 0.01),  # exactly at the threshold: still pays there
+        ((10.0, 0.0, 0.0, 0.0), 0.01 * 0.9),  # from sigma = 0: linear in sigma
+        ((0.5, 0.2, 0.0, 0.0), 0.0),  # never pays
+        ((10.0, 9.0, 8.0, 7.0), math.inf),  # pays on the whole grid
+        ((10.0, 0.5, 5.0, 0.0), 0.01 * 9 / 9.5),  # the first crossing counts
+    ],
+)
+def test_boundary_sigma(gains: tuple[float, ...], expected: float) -> None:
+    assert boundary_sigma(SIGMAS, gains, 1.0) == pytest.approx(expected, rel=1e-12)
+
+
+def test_formation_shape_of_two_stacked_columns() -> None:
+    """Two vertical columns of two UAVs, 1 m apart every way, at lambda = 0.5 m: closest pair and
+    nearest neighbour 2 lambda, extent sqrt(2) m, 2 columns, no pair below lambda / 2; moving one
+    UAV to 0.2 m of another makes one sub-lambda/2 pair."""
+    square = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [1.0, 0.0, 1.0]])
+    shape = formation_shape(square, 0.5, 0.25)
+    assert shape["min_spacing_wl"] == pytest.approx(2.0)
+    assert shape["nearest_spacing_wl"] == pytest.approx(2.0)
+    assert shape["extent_m"] == pytest.approx(math.sqrt(2.0))
+    assert shape["extent_wl"] == pytest.approx(2 * math.sqrt(2.0))
+    assert (shape["columns"], shape["sub_half_wavelength_pairs"]) == (2, 0)
+    close = square.copy()
+    close[3] = [0.2, 0.0, 0.0]
+    shape = formation_shape(close, 0.5, 0.25)
+    assert shape["sub_half_wavelength_pairs"] == 1
+    assert shape["min_spacing_wl"] == pytest.approx(0.4)
+    assert shape["columns"] == 2  # (0.2, 0) joins the column at x = 0, (1, 0) stays alone
+
+
+def test_point_neighbours() -> None:
+    """Loop-major points, sigma increasing: the sigma below and above in the loop, the same
+    sigma in the other loop."""
+    assert point_neighbours(3, 2) == [[1, 3], [0, 2, 4], [1, 5], [4, 0], [3, 5, 1], [4, 2]]
+    assert point_neighbours(2, 1) == [[1], [0]]
+
+
+def test_spread_actions_scales_about_the_centroid() -> None:
+    rng = np.random.default_rng(0)
+    actions = 0.45 + 0.1 * rng.random((2, 12))  # 2 tasks, N = 3, well inside the box
+    spread = spread_actions(actions, (1.0, 2.0))
+    assert spread.shape == (2, 2, 12)
+    np.testing.assert_allclose(spread[:, 0], actions)
+    formation, doubled = actions.reshape(2, 3, 4), spread[:, 1].reshape(2, 3, 4)
+    centre = formation[..., :3].mean(axis=1, keepdims=True)
+    np.testing.assert_allclose(doubled[..., :3] - centre, 2 * (formation[..., :3] - centre))
+    np.testing.assert_allclose(doubled[..., 3], formation[..., 3])  # weights kept
+
+
+def test_robust_references_are_never_worse_than_a_neighbour() -> None:
+    """After the exchange each point's reference scores at least as well as the error-free one and
+    every neighbour's at that point, on every task (sigma = 0 included)."""
+    scenario = Scenario(num_uavs=3)
+    tasks = study_task_set(scenario, 2, 5)
+    error_free = decision_array(global_search(BatchObjective(tasks, scenario), TINY_GLOBAL_SEARCH))
+    points = [(0.0, "open"), (0.01, "open"), (0.05, "open"), (0.01, "closed")]
+    neighbours = [[1], [0, 2, 3], [1], [1]]
+    robust = robust_references(
+        tasks,
+        scenario,
+        points,
+        error_free,
+        TINY_GLOBAL_SEARCH,
+        neighbours=neighbours,
+        spreads=(2.0,),
+    )
+    for p, point in enumerate(points):
+        objective = error_objective(tasks, scenario, point)
+        mine = objective(robust[p], np.arange(2))
+        assert (mine.violated_pairs == 0).all()
+        for other in (error_free, *(robust[q] for q in neighbours[p])):
+            assert (mine.reward >= objective(other, np.arange(2)).reward - 1e-12).all()
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"sigmas_m": (0.0, 0.02, 0.01)}, "sigmas_m must increase"),
+        ({"sigmas_m": (0.0, -0.01)}, "sigmas_m must be >= 2 finite numbers >= 0"),
+        ({"bands_hz": (0.0,)}, "bands_hz must be frequencies > 0"),
+        ({"num_uavs": (1, 16)}, "num_uavs must be integers >= 2"),
+        ({"syncs": ("half",)}, "syncs must name loops of"),
+        ({"spreads": (0.5,)}, "spreads must be factors >= 1"),
+        ({"learn_bands_hz": (1e9,)}, "learn_bands_hz must be values of"),
+        ({"learn_sigma_m": 0.03}, "learn_sigma_m must be one of"),
+        ({"learn_num_uavs": 4}, "learn_num_uavs must be one of"),
+        ({"pays_rate_pct": 0.0}, "pays_rate_pct must be"),
+        ({"algos": ("nope",)}, "algos must name registered algorithms"),
+    ],
+)
+def test_bad_config_names_the_field(changes: dict[str, object], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        GeometryMapConfig(**changes)  # type: ignore[arg-type]
+
+
+def test_cli_bad_value_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["reproduce", "geometry-map", "--preset", "tiny", "sigmas_m=[0.1,0.0]"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("uavcb: error:") and "sigmas_m must increase" in error
+    assert "\n" not in error
