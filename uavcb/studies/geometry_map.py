@@ -214,7 +214,9 @@ GEOMETRY_MAP_PRESETS: dict[str, GeometryMapConfig] = {
         sigmas_m=(0.0, 0.01, 0.1),
         num_uavs=(2, 3),
         tasks=2,
-        global_search=dataclasses.replace(TINY_GLOBAL_SEARCH, budget=300, restarts=1),
+        global_search=dataclasses.replace(
+            TINY_GLOBAL_SEARCH, budget=300, restarts=1, cluster_shapes=("plane", "lattice")
+        ),
         robust_search=GlobalSearchConfig(
             budget=100,
             cluster_shapes=("plane",),
