@@ -260,8 +260,9 @@ class GeometryMapResult:
     """Per band, N, loop, sigma and method: expected gain / N, rate gain over stay [%], reward,
     flight energy [kJ], violated pairs, the references' shape."""
     boundary: list[Row]
-    """Per band, N and loop: sigma*, k sigma*, the robust reference's rate gain at sigma = 0 and
-    at ``learn_sigma_m``, and its sub-lambda/2 pairs anywhere on the band's points."""
+    """Per band, N and loop: sigma* and k sigma* of the robust reference and of the error-free
+    formation, the robust reference's rate gain at sigma = 0 and at ``learn_sigma_m``, and its
+    sub-lambda/2 pairs anywhere on the band's points."""
     learning: list[Row]
     """Per learning point and method: reward as % of the robust reference (interval over runs
     and tasks), rate gain over stay, energy, shape; whether the point qualifies."""
@@ -378,12 +379,18 @@ def _band_label(band_hz: float) -> str:
 
 
 def _formation_rows(label: str, actions: Array, scenario: Scenario) -> Rows:
-    """Rows of one formation ``[4N]`` relative to its centroid."""
+    """Rows of one formation ``[4N]`` relative to its centroid, the panel named ``label`` with its
+    shape (:func:`formation_shape`)."""
     positions = _positions(actions[None], scenario)[0]
+    shape = formation_shape(positions, scenario.channel.wavelength, scenario.d_min_m / 2)
+    panel = (
+        f"{label}\nspacing {shape['min_spacing_wl']:.2f} lambda, extent {shape['extent_m']:.2g} m, "
+        f"{shape['columns']} columns"
+    )
     positions = positions - positions.mean(axis=0)
     weights = actions.reshape(-1, ACTION_DIM)[:, 3]
     return [
-        {"panel": label, "uav": i, "x_m": x, "y_m": y, "z_m": z, "weight": float(w)}
+        {"panel": panel, "uav": i, "x_m": x, "y_m": y, "z_m": z, "weight": float(w)}
         for i, ((x, y, z), w) in enumerate(zip(positions.tolist(), weights, strict=True))
     ]
 
@@ -625,21 +632,31 @@ class GeometryMap(Study[GeometryMapConfig, GeometryMapResult]):
 
 
 def _boundary(rows: list[Row], config: GeometryMapConfig) -> list[Row]:
-    """Per band, N and loop: sigma* and the robust reference's rate gain at a few points."""
+    """Per band, N and loop: sigma* of the robust reference and of the error-free formation
+    (held fixed as the error grows: the physics alone, no re-optimisation, no energy trade), and
+    the robust reference's rate gain at a few points."""
     boundary: list[Row] = []
     for num_uavs in config.num_uavs:
         for band in config.bands_hz:
             for sync in config.syncs:
-                mine = [
-                    r
-                    for r in rows
-                    if r["method"] == ROBUST
-                    and r["band_hz"] == band
-                    and r["num_uavs"] == num_uavs
-                    and r["sync"] == sync
-                ]
+                mine, fixed = (
+                    [
+                        r
+                        for r in rows
+                        if r["method"] == method
+                        and r["band_hz"] == band
+                        and r["num_uavs"] == num_uavs
+                        and r["sync"] == sync
+                    ]
+                    for method in (ROBUST, ERROR_FREE)
+                )
                 gains = [float(r["rate_gain_pct"]) for r in mine]
                 sigma_star = boundary_sigma(config.sigmas_m, gains, config.pays_rate_pct)
+                fixed_star = boundary_sigma(
+                    config.sigmas_m,
+                    [float(r["rate_gain_pct"]) for r in fixed],
+                    config.pays_rate_pct,
+                )
                 wavelength = float(mine[0]["wavelength_m"])
                 at = {float(r["sigma_m"]): r for r in mine}
                 boundary.append(
@@ -651,6 +668,8 @@ def _boundary(rows: list[Row], config: GeometryMapConfig) -> list[Row]:
                         "sigma_star_m": sigma_star,
                         "k_sigma_star": 2 * math.pi * sigma_star / wavelength,
                         "sigma_star_over_wavelength": sigma_star / wavelength,
+                        "error_free_sigma_star_m": fixed_star,
+                        "error_free_k_sigma_star": 2 * math.pi * fixed_star / wavelength,
                         "rate_gain_at_0_pct": gains[0],
                         "rate_gain_at_learn_sigma_pct": float(
                             at[config.learn_sigma_m]["rate_gain_pct"]
@@ -752,7 +771,7 @@ def plot_phase_diagram(
         axes.set_yticks(range(len(bands)), [_band_label(band) for band in bands])
         axes.set_xlabel(r"Hover error per axis $\sigma$ (m)")
         axes.set_title(f"N = {size}", fontsize=10)
-    grid[0].legend(loc="lower left", fontsize=7)
+    grid[-1].legend(loc="upper right", fontsize=7)
     if mesh is not None:
         figure.colorbar(mesh, ax=list(grid), label="rate gain over stay (%)", shrink=0.9)
     if title:
@@ -766,6 +785,8 @@ _BOUNDARY_COLUMNS = (
     Column("loop", "sync"),
     Column("sigma* (m)", "sigma_star_m", 1.0, ".3g"),
     Column("k sigma*", "k_sigma_star", 1.0, ".3f"),
+    Column("error-free: sigma* (m)", "error_free_sigma_star_m", 1.0, ".3g"),
+    Column("k sigma*", "error_free_k_sigma_star", 1.0, ".3f"),
     Column("rate gain at 0 (%)", "rate_gain_at_0_pct", 1.0, ".2f"),
     Column("at learn sigma (%)", "rate_gain_at_learn_sigma_pct", 1.0, ".2f"),
     Column("spacing at 0 (lambda)", "min_spacing_at_0_wl", 1.0, ".2f"),
