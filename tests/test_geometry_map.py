@@ -6,6 +6,7 @@ end to end in ``tests/test_studies.py``."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ from uavcb.studies.geometry_map import (
     GeometryMapConfig,
     boundary_sigma,
     formation_shape,
+    plot_phase_diagram,
     point_neighbours,
 )
 
@@ -134,3 +136,27 @@ def test_cli_bad_value_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
     error = capsys.readouterr().err.strip()
     assert error.startswith("uavcb: error:") and "sigmas_m must increase" in error
     assert "\n" not in error
+
+
+def test_phase_diagram_draws_the_boundary(tmp_path: Path) -> None:
+    """Finite, infinite and zero sigma* on one panel: the figure and its CSV (the rows) are
+    written."""
+    bands = (433e6, 2.4e9, 5.8e9)
+    rows = [
+        {
+            "band_hz": band,
+            "num_uavs": 4,
+            "sigma_m": sigma,
+            "rate_gain_pct": 10.0 / (1 + 100 * sigma * band / 1e9),
+            "wavelength_m": 3e8 / band,
+        }
+        for band in bands
+        for sigma in SIGMAS
+    ]
+    boundary = [
+        {"band_hz": band, "num_uavs": 4, "sigma_star_m": star, "wavelength_m": 3e8 / band}
+        for band, star in zip(bands, (math.inf, 0.02, 0.0), strict=True)
+    ]
+    png, csv = plot_phase_diagram(rows, boundary, tmp_path / "phase.png", title="t")
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert len(csv.read_text().splitlines()) == len(rows) + 1

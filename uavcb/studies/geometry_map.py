@@ -83,6 +83,7 @@ __all__ = [
     "GeometryMapResult",
     "boundary_sigma",
     "formation_shape",
+    "plot_phase_diagram",
     "point_neighbours",
 ]
 
@@ -771,7 +772,13 @@ def plot_phase_diagram(
         axes.set_yticks(range(len(bands)), [_band_label(band) for band in bands])
         axes.set_xlabel(r"Hover error per axis $\sigma$ (m)")
         axes.set_title(f"N = {size}", fontsize=10)
-    grid[-1].legend(loc="upper right", fontsize=7)
+    legend = {
+        label: handle
+        for axes in grid
+        for handle, label in zip(*axes.get_legend_handles_labels(), strict=True)
+    }
+    if legend:  # no sigma* on the grid: nothing to label
+        grid[-1].legend(legend.values(), legend.keys(), loc="upper right", fontsize=7)
     if mesh is not None:
         figure.colorbar(mesh, ax=list(grid), label="rate gain over stay (%)", shrink=0.9)
     if title:
