@@ -16,7 +16,8 @@ becomes :func:`uavcb.physics.position.expected_gain_position`, the reward moves 
 Methods: stay (the start formation), LAA, RAA, the trained runs given as ``runs.LABEL=RUN_DIR``,
 the error-free global reference (:func:`~uavcb.optimise.global_search` at sigma = 0,
 then exposed to the error) and the *robust* global reference (the global search re-run for the
-expected reward at each sigma and loop, the error-free reference among its starts). Over tasks
+expected reward at each sigma and loop, the error-free reference among its starts:
+:func:`~uavcb.optimise.robust.robust_references` without neighbours). Over tasks
 the mean with a 95 % percentile-bootstrap interval. "Structure stops paying" at the smallest
 sigma of the grid where the robust reference gains less than ``pays_threshold`` reward per
 agent over stay (and, for the error-free cluster, where it falls below stay).
