@@ -92,7 +92,7 @@ def test_enhanced_observation_recomputed():
     n = 5
     env = UVAAEnv(Scenario(num_uavs=n), num_envs=3, seed=1, dtype=F64)
     obs = env.reset().obs
-    positions, weights, bs = env.task
+    positions, weights, bs = env.task[:3]
     layout = EnhancedLayout(n)
     diagonal = SCENARIO.box_diagonal_m
     delta = bs.unsqueeze(1) - positions
@@ -125,7 +125,7 @@ def test_global_states_recomputed():
         )
         observation = env.reset()
         states[kind] = observation.state
-    obs, (positions, weights, bs) = observation.obs, env.task
+    obs, (positions, weights, bs) = observation.obs, env.task[:3]
     layout = StateLayout(n)
     normalised = torch.stack(
         (positions[..., 0] / 50, positions[..., 1] / 50, (positions[..., 2] - 100) / 20, weights),
@@ -152,7 +152,7 @@ def test_plain_observation_layout():
         Scenario(num_uavs=n), num_envs=2, seed=3, dtype=F64, config=EnvConfig(observation="plain")
     )
     obs = env.reset().obs
-    positions, weights, bs = env.task
+    positions, weights, bs = env.task[:3]
     own = torch.stack(
         (positions[..., 0] / 50, positions[..., 1] / 50, (positions[..., 2] - 100) / 20, weights),
         dim=-1,

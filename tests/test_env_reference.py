@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from uavcb.env import EnvConfig, UVAAEnv
+from uavcb.env.features import REWARD_VECTOR
 from uavcb.scenario import Scenario
 
 REFERENCE = Path(__file__).parent / "data" / "env_reference.pt"
@@ -71,13 +72,28 @@ def test_outputs_equal_the_reference(num_uavs, seed, observation, global_state):
     saved = torch.load(REFERENCE)[case_key(num_uavs, seed, observation, global_state)]
     reference = {RENAMED.get(name, name): value for name, value in saved.items()}
     now = outputs(num_uavs, seed, observation, global_state)
-    # The safety layer's info keys came later: with it off they report no projection.
-    added = {"info/violated_pairs_decided", "info/safety_energy_j", "info/safety_displacement_m"}
+    # The safety layer's info keys came later (with it off they report no projection), and so
+    # did the reward terms as one vector and the physical objectives (checked below).
+    added = {
+        "info/violated_pairs_decided",
+        "info/safety_energy_j",
+        "info/safety_displacement_m",
+        "info/reward_vector",
+        "info/objectives",
+    }
     assert now.keys() == reference.keys() | added
     for name, expected in reference.items():
         torch.testing.assert_close(now[name], expected, rtol=1e-10, atol=1e-10, msg=name)
     torch.testing.assert_close(now["info/violated_pairs_decided"], now["info/violated_pairs"])
     assert not now["info/safety_energy_j"].any() and not now["info/safety_displacement_m"].any()
+    terms = [reference[f"info/reward/{name}"] for name in REWARD_VECTOR]
+    terms[0] = terms[0].unsqueeze(-1).expand_as(terms[1])
+    terms[-1] = -terms[-1]
+    torch.testing.assert_close(now["info/reward_vector"], torch.stack(terms, dim=-1))
+    torch.testing.assert_close(
+        now["info/objectives"],
+        torch.stack((reference["info/rate_bps"], reference["info/total_energy_j"]), dim=-1),
+    )
 
 
 def test_reference_has_violations_and_clipping():

@@ -45,6 +45,7 @@ OVERRIDES: dict[str, tuple[str, str, Any]] = {
     "generalisation": ("num_distances=6", "num_distances", 6),
     "versus-stay": ("position_error_std_m=0.05", "position_error_std_m", 0.05),
     "trade-off": ("energy_scales=[0.5,2.0]", "energy_scales", (0.5, 2.0)),
+    "geometry-map": ("bands_hz=[433e6]", "bands_hz", (433e6,)),
 }
 """One override per registered study (a new study adds its line here)."""
 
