@@ -221,3 +221,16 @@ def test_unknown_study_or_preset_is_one_line() -> None:
     with pytest.raises(InputError, match="budget"):
         get_study(STUDIES, "energy").config("tiny", ["budget=huge"])
     assert replace(TINY, seeds=3) == get_study(STUDIES, "energy").config("tiny", ["seeds=3"])
+
+
+def test_a_bad_batch_runs_is_one_line_and_writes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--batch-runs R`` is the sweep's ``Execution.batch_runs`` (tests/test_sweep.py trains
+    with it); R < 1 is refused before anything is written."""
+    argv = ["reproduce", "energy", "--preset=tiny", f"--out={tmp_path}", "--backend=serial"]
+    argv += [f"--runs-dir={tmp_path / 'runs'}", "--no-progress"]
+    assert main([*argv, "--batch-runs=0"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "batch_runs must be an integer >= 1" in error[0]
+    assert not (tmp_path / "runs").exists()

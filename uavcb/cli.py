@@ -258,6 +258,7 @@ def _reproduce(args: argparse.Namespace) -> None:
         slurm_parameters=dict(args.slurm_parameters),
         timeout_min=args.timeout_min,
         force=args.force,
+        batch_runs=args.batch_runs,
     )
     context = StudyContext(
         runs_dir=args.runs_dir,
@@ -334,6 +335,12 @@ def _add_reproduce(commands: argparse._SubParsersAction) -> None:
         help="extra submitit parameter, e.g. slurm_partition=gpu (repeatable)",
     )
     sweep.add_argument("--timeout-min", type=int, default=24 * 60, help="Slurm job limit (min)")
+    sweep.add_argument(
+        "--batch-runs",
+        type=int,
+        default=1,
+        help="train up to this many seeds of a batched learner as one process (default: 1)",
+    )
     sweep.add_argument("--force", action="store_true", help="retrain every run from scratch")
     reproduce.add_argument("--no-progress", action="store_true", help="hide progress bars")
     reproduce.set_defaults(handler=_reproduce)
