@@ -62,8 +62,8 @@ myst_enable_extensions = ["colon_fence"]
 nitpicky = True
 OUTSIDE = (
     "torch", "numpy", "np", "scipy", "matplotlib", "omegaconf", "gymnasium", "pettingzoo",
-    "torchrl", "tensordict", "benchmarl", "ray", "submitit", "cma", "pymoo", "tqdm", "hydra",
-    "collections", "typing", "pathlib", "enum", "dataclasses", "logging", "argparse",
+    "torchrl", "tensordict", "benchmarl", "momaland", "ray", "submitit", "cma", "pymoo", "tqdm",
+    "hydra", "collections", "typing", "pathlib", "enum", "dataclasses", "logging", "argparse",
     "concurrent", "contextlib", "os", "subprocess", "types", "abc", "json",
 )  # fmt: skip
 nitpick_ignore_regex = [(r"py:.*", rf"({'|'.join(OUTSIDE)})(\..*)?")]
