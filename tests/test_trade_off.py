@@ -7,9 +7,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from uavcb.experiments.comparison import ROBUST
 from uavcb.experiments.runner import compute_study
 from uavcb.experiments.study import StudyContext
+from uavcb.optimise.robust import ROBUST
 from uavcb.registry import label_of
 from uavcb.studies.trade_off import (
     TARGETS,
@@ -69,12 +69,13 @@ def test_normalised_objectives_and_expected_utility():
         ({"energy_scales": (0.1,)}, "energy_scales must lie in the conditioned method's range"),
         ({"energy_scales": ()}, "energy_scales must lie"),
         ({"pareto_tasks": 3, "gap_tasks": 2}, "pareto_tasks must be <= gap_tasks"),
-        ({"specialists": ("nope",)}, "nope"),
+        ({"specialists": ("nope",)}, "specialists must be trainable algorithms"),
+        ({"specialists": ("stay",)}, "specialists must be trainable algorithms"),
         ({"front_preferences": 1}, "front_preferences"),
     ],
 )
 def test_bad_configs_are_refused(changes, message):
-    with pytest.raises(Exception, match=message):
+    with pytest.raises(ValueError, match=message):
         dataclasses.replace(TINY, **changes)
 
 

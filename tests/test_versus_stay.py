@@ -7,10 +7,10 @@ import torch
 
 from uavcb.experiments.runner import compute_study
 from uavcb.experiments.study import StudyContext
+from uavcb.optimise.robust import ROBUST
 from uavcb.registry import get_algorithm
 from uavcb.runs.config import build_config, build_learner, make_env
 from uavcb.studies.versus_stay import (
-    ROBUST,
     TARGETS,
     VERSUS_STAY,
     VERSUS_STAY_PRESETS,

@@ -10,9 +10,9 @@ closed-form expectation):
   :func:`~uavcb.evaluate.baseline_decisions`, :func:`~uavcb.evaluate.run_decisions`, which
   refuse a run trained on another scenario, the hover error aside);
 * the global reference (:func:`~uavcb.optimise.global_search` with the hover error off, then
-  exposed to it) and, under a hover error, the robust reference (the global search re-run for
-  the expected reward with the error-free reference among its starts, as the position-error
-  study does).
+  exposed to it) and, under a hover error, the robust reference
+  (:func:`~uavcb.optimise.robust.robust_references`: the global search re-run for the expected
+  reward with the error-free reference among its starts, as in the position-error study).
 
 Printed side by side, each with its mean reward, its difference to stay and its reward as a
 percentage of the best reference's (the robust one under a hover error); written as
@@ -22,7 +22,6 @@ percentage of the best reference's (the robust one under a hover error); written
 
 from __future__ import annotations
 
-import csv
 import json
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -33,16 +32,17 @@ import numpy as np
 from uavcb.evaluate import MethodDecisions, baseline_decisions, run_decisions
 from uavcb.experiments.tasks import study_task_set
 from uavcb.optimise import TINY_GLOBAL_SEARCH, BatchObjective, GlobalSearchConfig, global_search
+from uavcb.optimise.robust import ROBUST, decision_array, robust_references
+from uavcb.plotting import save_table_csv
 from uavcb.runs.config import override
 from uavcb.runs.policy import load_policy
 from uavcb.scenario import Scenario
-from uavcb.tables import Column, format_table
+from uavcb.tables import Column, Row, format_table
 from uavcb.validation import InputError, check_int
 
 __all__ = [
     "GLOBAL",
     "REFERENCE_PRESETS",
-    "ROBUST",
     "ReferenceConfig",
     "ReferenceResult",
     "compute_reference",
@@ -53,9 +53,8 @@ __all__ = [
 ]
 
 GLOBAL = "global"
-"""Label of the error-free global reference."""
-ROBUST = "global (robust)"
-"""Label of the reference re-optimised for the expected reward under the hover error."""
+"""Label of the error-free global reference (``ROBUST`` labels the one re-optimised for the
+expected reward under the hover error)."""
 _OUTPUTS = ("reference.csv", "reference_tasks.csv", "reference_config.json")
 
 
@@ -167,14 +166,14 @@ def compute_reference(
     actions = {d.method: d.actions.reshape(config.tasks, -1) for d in decisions}
     nominal = scenario.with_(position_error_std_m=0.0)
     found = global_search(BatchObjective(tasks, nominal), config.global_search, progress)
-    actions[GLOBAL] = np.stack([result.actions.reshape(-1) for result in found])
+    actions[GLOBAL] = decision_array(found)
     objective = BatchObjective(tasks, scenario)
     reference = GLOBAL
     if scenario.position_error_std_m > 0:
-        robust = global_search(
-            objective, config.robust_search, progress, initial={GLOBAL: actions[GLOBAL]}
+        point = (scenario.position_error_std_m, scenario.position_sync)
+        (actions[ROBUST],) = robust_references(
+            tasks, scenario, [point], actions[GLOBAL], config.robust_search, progress=progress
         )
-        actions[ROBUST] = np.stack([result.actions.reshape(-1) for result in robust])
         reference = ROBUST
     index = np.arange(config.tasks)
     per_task = {}
@@ -225,18 +224,13 @@ def write_reference(result: ReferenceResult, out_dir: Path, force: bool = False)
         raise FileExistsError(
             f"{', '.join(existing)} exist; choose another --out or pass --force to overwrite"
         )
-    out_dir.mkdir(parents=True, exist_ok=True)
-    rows = result.rows()
-    with paths[0].open("w", newline="") as handle:
-        means = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        means.writeheader()
-        means.writerows(rows)
-    with paths[1].open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["method", "task", *_OUTCOMES])
-        for method, outcome in result.per_task.items():
-            for task in range(result.config.tasks):
-                writer.writerow([method, task, *(float(outcome[k][task]) for k in _OUTCOMES)])
+    save_table_csv(result.rows(), paths[0])
+    per_task: list[Row] = [
+        {"method": method, "task": task, **{k: float(outcome[k][task]) for k in _OUTCOMES}}
+        for method, outcome in result.per_task.items()
+        for task in range(result.config.tasks)
+    ]
+    save_table_csv(per_task, paths[1])
     paths[2].write_text(json.dumps(asdict(result.config), indent=2, default=str) + "\n")
     return paths
 

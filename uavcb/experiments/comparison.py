@@ -39,6 +39,7 @@ from uavcb.experiments.grid import GridConfig
 from uavcb.experiments.stats import interval_estimate
 from uavcb.experiments.tasks import run_task_set, study_task_set
 from uavcb.optimise import BatchObjective, GlobalSearchConfig, global_search
+from uavcb.optimise.robust import ROBUST, decision_array
 from uavcb.physics.position import SYNC_LOOPS
 from uavcb.runs import DeterministicPolicy
 from uavcb.runs.config import TrainConfig
@@ -47,7 +48,6 @@ from uavcb.tables import Row
 from uavcb.validation import check_choice, check_int, check_non_negative
 
 __all__ = [
-    "ROBUST",
     "TERMS",
     "Comparison",
     "ComparisonConfig",
@@ -61,9 +61,6 @@ Array = NDArray[np.float64]
 
 TERMS: tuple[str, ...] = ("transmission", "height", "energy", "to_bs", "cohesion")
 """The weighted reward terms whose differences to stay's the rows give (``vs_stay_<term>``)."""
-
-ROBUST = "global (robust)"
-"""The robust global reference's label."""
 
 Methods = Mapping[str, tuple[str, Sequence[DeterministicPolicy]]]
 """``label -> (kind, one policy per seed)``; stay first (every difference is to it)."""
@@ -266,7 +263,7 @@ def compare_deployed(
         for seed, actions in enumerate(per_seed)
     }
     robust_results = global_search(objective, config.robust_search, progress, initial)
-    robust_actions = np.stack([result.actions.reshape(-1) for result in robust_results])
+    robust_actions = decision_array(robust_results)
     robust = objective(robust_actions, index).reward[None, :]
 
     stay = deployed[next(iter(methods))]

@@ -81,6 +81,7 @@ from uavcb.optimise import (
     global_search,
     nsga2_front,
 )
+from uavcb.optimise.robust import decision_array
 from uavcb.plotting import (
     Rows,
     colors_for,
@@ -487,7 +488,7 @@ def optimality_gap_study(
     ]
     local_best = _local_reference(results)
     reference = evaluations[-1]
-    local = objective(np.stack([result.actions.reshape(-1) for result in local_best]), index)
+    local = objective(decision_array(local_best), index)
     task_rows = _task_rows(
         decisions, evaluations, before_safety, reference, local, config.energy_floor_j
     )

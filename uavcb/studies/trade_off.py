@@ -49,13 +49,14 @@ from pymoo.indicators.hv import HV
 from uavcb.env.core import UVAAEnv
 from uavcb.env.features import PreferenceConfig
 from uavcb.evaluate import at_preference, decision_latency_ms
-from uavcb.experiments.comparison import ROBUST, ComparisonConfig, compare_deployed
+from uavcb.experiments.comparison import ComparisonConfig, compare_deployed
 from uavcb.experiments.grid import Grid, Variant
 from uavcb.experiments.learning import CurveFigure, LearningResult, learning_result, write_curves
 from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.experiments.tasks import study_task_set
 from uavcb.optimise import TINY_GLOBAL_SEARCH, BatchObjective, GlobalSearchConfig
 from uavcb.optimise.nsga2 import NSGA2Config, ParetoFront, nsga2_front
+from uavcb.optimise.robust import ROBUST
 from uavcb.plotting import (
     FORMATION_GREYS,
     column,
@@ -66,7 +67,7 @@ from uavcb.plotting import (
     save_figure,
     save_table_csv,
 )
-from uavcb.registry import get_algorithm, label_of
+from uavcb.registry import ALGORITHMS, get_algorithm, label_of
 from uavcb.runs import DeterministicPolicy, baseline_like, load_policy
 from uavcb.runs.config import TrainConfig
 from uavcb.scenario import Scenario
@@ -135,8 +136,16 @@ class TradeOffConfig(ComparisonConfig):
                 f"energy_scales must lie in the conditioned method's range [{low:g}, {high:g}], "
                 f"got {tuple(self.energy_scales)}"
             )
-        for name in self.specialists:
-            get_algorithm(name)
+        unknown = [
+            name
+            for name in self.specialists
+            if name not in ALGORITHMS or not ALGORITHMS[name].trainable
+        ]
+        if unknown:
+            raise ValueError(
+                f"specialists must be trainable algorithms, got {unknown}; known: "
+                f"{', '.join(sorted(n for n, spec in ALGORITHMS.items() if spec.trainable))}"
+            )
 
     @property
     def preference_range(self) -> tuple[float, float]:
@@ -240,6 +249,43 @@ def _expected_utility(points: Array, weights: Array) -> float:
     return float(utilities.max(axis=1).mean())
 
 
+def _front_metrics(ours: Array, best: Array, feasible: Array, weights: Array) -> Row:
+    """Hypervolume (reference point (0, 1)) of the policy's C5-feasible normalised points
+    ``ours [P, 2]`` and of NSGA-II's front ``best [K, 2]``, their ratio, and the expected-utility
+    loss over ``weights`` (module docstring)."""
+    indicator = HV(ref_point=np.array([0.0, 1.0]))
+    front_hv = float(indicator(best))
+    ours_hv = float(indicator(ours[feasible])) if feasible.any() else 0.0
+    ours_utility = _expected_utility(ours[feasible], weights) if feasible.any() else -math.inf
+    return {
+        "hypervolume_nsga2": front_hv,
+        "hypervolume_policy": ours_hv,
+        "hypervolume_ratio_pct": 100.0 * ours_hv / front_hv if front_hv > 0 else math.nan,
+        "utility_loss": _expected_utility(best, weights) - ours_utility,
+    }
+
+
+def _point_rows(
+    task: int,
+    sigma: float,
+    source: str,
+    scales: Array | Sequence[float],
+    rate: Array,
+    energy: Array,
+) -> list[Row]:
+    return [
+        {
+            "task": task,
+            "sigma_m": sigma,
+            "source": source,
+            "energy_scale": float(scale),
+            "rate_bps": float(r),
+            "energy_j": float(e),
+        }
+        for scale, r, e in zip(scales, rate, energy, strict=True)
+    ]
+
+
 def _front_rows(
     config: TradeOffConfig,
     reference: TrainConfig,
@@ -254,107 +300,77 @@ def _front_rows(
     env_config = replace(_at_scale(reference, 1.0).env, enforce_separation=False)
     preferences = config.preferences
     weights = np.linspace(0.0, 1.0, config.utility_weights)
-    stay = baseline_like("stay", reference)
+    index = np.arange(config.pareto_tasks)
+    energy_ref_j = scenario.num_uavs * UVAAEnv(scenario, config=env_config).energy_norm_j
+    # what the policies decide and how fast does not depend on the error they are scored under
+    stay_actions = baseline_like("stay", reference).absolute_actions(tasks).flatten(-2).numpy()
+    decided = np.stack(
+        [
+            [
+                at_preference(policy, float(s))
+                .absolute_actions(tasks, deployed=True)
+                .flatten(-2)
+                .numpy()
+                for s in preferences
+            ]
+            for policy in policies
+        ]
+    )  # [seeds, P, T, 4N]
+    latency_us = [
+        1e3
+        * decision_latency_ms(
+            policy, policy.make_env(config.pareto_tasks, seed=0), config.latency_repeats
+        )["latency_ms_per_task_batched"]
+        for policy in policies
+    ]
     rows: list[Row] = []
     points: list[Row] = []
     for sigma in (0.0, config.position_error_std_m):
         erring = scenario.with_(position_error_std_m=sigma, position_sync=config.position_sync)
         objective = BatchObjective(tasks, erring, env_config)
-        index = np.arange(config.pareto_tasks)
-        stay_rate = objective(stay.absolute_actions(tasks).flatten(-2).numpy(), index).rate_bps
-        energy_ref_j = scenario.num_uavs * UVAAEnv(scenario, config=env_config).energy_norm_j
-        decided = np.stack(
-            [
-                [
-                    at_preference(policy, float(s))
-                    .absolute_actions(tasks, deployed=True)
-                    .flatten(-2)
-                    .numpy()
-                    for s in preferences
-                ]
-                for policy in policies
-            ]
-        )  # [seeds, P, T, 4N]
+        stay_rate = objective(stay_actions, index).rate_bps
         initial = decided[0].transpose(1, 0, 2)  # seed 0's decisions per task: [T, P, 4N]
         fronts: list[ParetoFront] = nsga2_front(objective, config.nsga2, progress, initial)
         for seed, per_preference in enumerate(decided):
             flat = per_preference.transpose(1, 0, 2).reshape(-1, objective.dimension)
             scored = objective(flat, np.repeat(index, len(preferences)))
-            policy = policies[seed]
-            latency_us = (
-                1e3
-                * decision_latency_ms(
-                    policy, policy.make_env(config.pareto_tasks, seed=0), config.latency_repeats
-                )["latency_ms_per_task_batched"]
-            )
             for task, front in enumerate(fronts):
                 mine = slice(task * len(preferences), (task + 1) * len(preferences))
-                ours = _normalised(
-                    scored.rate_bps[mine],
-                    scored.total_energy_j[mine],
-                    stay_rate[task],
-                    energy_ref_j,
-                )
+                rate, energy = scored.rate_bps[mine], scored.total_energy_j[mine]
+                feasible = scored.violated_pairs[mine] == 0
                 best = _normalised(
                     front.rate_bps, front.total_energy_j, stay_rate[task], energy_ref_j
                 )
-                indicator = HV(ref_point=np.array([0.0, 1.0]))
-                front_hv = float(indicator(best))
-                feasible = scored.violated_pairs[mine] == 0
-                ours_hv = float(indicator(ours[feasible])) if feasible.any() else 0.0
+                ours = _normalised(rate, energy, stay_rate[task], energy_ref_j)
                 rows.append(
                     {
                         "task": task,
                         "sigma_m": sigma,
                         "seed": seed,
-                        "hypervolume_nsga2": front_hv,
-                        "hypervolume_policy": ours_hv,
-                        "hypervolume_ratio_pct": 100.0 * ours_hv / front_hv
-                        if front_hv > 0
-                        else math.nan,
-                        "utility_loss": _expected_utility(best, weights)
-                        - _expected_utility(ours, weights),
-                        "policy_latency_us_per_task": latency_us,
+                        **_front_metrics(ours, best, feasible, weights),
+                        "policy_latency_us_per_task": latency_us[seed],
                         "nsga2_s_per_task": front.wall_time_s,
                         "nsga2_points": len(front.rate_bps),
                         "policy_violations": int((~feasible).sum()),
                     }
                 )
-                for s, rate, energy in zip(
-                    preferences, scored.rate_bps[mine], scored.total_energy_j[mine], strict=True
-                ):
-                    points.append(
-                        {
-                            "task": task,
-                            "sigma_m": sigma,
-                            "source": f"{label_of(CONDITIONED)} s{seed}",
-                            "energy_scale": float(s),
-                            "rate_bps": float(rate),
-                            "energy_j": float(energy),
-                        }
-                    )
+                source = f"{label_of(CONDITIONED)} s{seed}"
+                points += _point_rows(task, sigma, source, preferences, rate, energy)
                 if seed == 0:
-                    points += [
-                        {
-                            "task": task,
-                            "sigma_m": sigma,
-                            "source": "NSGA-II",
-                            "energy_scale": math.nan,
-                            "rate_bps": float(rate),
-                            "energy_j": float(energy),
-                        }
-                        for rate, energy in zip(front.rate_bps, front.total_energy_j, strict=True)
-                    ]
+                    nan = [math.nan] * len(front.rate_bps)
+                    points += _point_rows(
+                        task, sigma, "NSGA-II", nan, front.rate_bps, front.total_energy_j
+                    )
     return rows, points
 
 
-def _best_of_others(rows: Sequence[Row], conditioned: str) -> float:
-    others = [
+def _best_of_others(rows: Sequence[Row]) -> float:
+    """The best expected reward of stay and the specialists among one scale's ``rows``."""
+    return max(
         float(row["expected_reward"])
         for row in rows
-        if row["method"] not in (conditioned, ROBUST) and row["method"] != label_of("laa")
-    ]
-    return max(others)
+        if row["kind"] == "specialist" or row["method"] == label_of("stay")
+    )
 
 
 def trade_off_result(
@@ -385,7 +401,7 @@ def trade_off_result(
         at_scale = [{"energy_scale": scale, **row} for row in comparison.rows]
         ours = next(row for row in at_scale if row["method"] == label)
         met["robust_pct"] &= float(ours["robust_pct"]) >= 99.0
-        best_other = _best_of_others(at_scale, label) - config.tie_tolerance
+        best_other = _best_of_others(at_scale) - config.tie_tolerance
         met["best_of_others"] &= float(ours["expected_reward"]) >= best_other
         rows += at_scale
         task_rows += [{"energy_scale": scale, **row} for row in comparison.tasks]

@@ -39,11 +39,12 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from uavcb.experiments.comparison import ROBUST, ComparisonConfig, compare_deployed
+from uavcb.experiments.comparison import ComparisonConfig, compare_deployed
 from uavcb.experiments.grid import Grid, Variant
 from uavcb.experiments.learning import CurveFigure, LearningResult, learning_result, write_curves
 from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.optimise import TINY_GLOBAL_SEARCH, GlobalSearchConfig
+from uavcb.optimise.robust import ROBUST
 from uavcb.plotting import FORMATION_GREYS, palette_for, plot_interval_estimates, save_table_csv
 from uavcb.registry import label_of
 from uavcb.runs import DeterministicPolicy, baseline_like, load_policy
