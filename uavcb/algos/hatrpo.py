@@ -157,39 +157,53 @@ class HATRPO(OnPolicyLearner):
             [torch.randperm(n, generator=g, device=g.device).cpu() for g in self.generators]
         )  # [R, N]
         self.last_permutation = permutation
+        # the actor rows in step order: step k updates row r N + permutation[r, k] of each run r
+        order = (permutation.t() + n * torch.arange(runs)).reshape(-1)  # [N R]
+
+        def in_step_order(x: Tensor) -> Tensor:
+            """Columns ``[T, R N, ...]`` -> ``[N, R, T, ...]``: step ``k``'s agents at ``[k]``,
+            each ``[R, T, ...]`` block contiguous (one gather for the whole update)."""
+            return x.transpose(0, 1)[order.to(x.device)].unflatten(0, (n, runs))
+
+        step_obs, step_actions = in_step_order(obs), in_step_order(actions)
+        step_old_params, step_old_lp = in_step_order(old_params), in_step_order(old_log_prob)
+        step_advantages = in_step_order(advantages)
+        thetas = self.actor.flat_agent_params(order.tolist()).unflatten(0, (n, runs))  # [N, R, P]
         self.last_compound_ratios = []
         results: list[LineSearchResult] = []
         for k in range(n):
-            rows = [run * n + int(agent) for run, agent in enumerate(permutation[:, k])]
-
-            def of_agents(x: Tensor, rows: list[int] = rows) -> Tensor:
-                return x[:, rows].transpose(0, 1)  # [T, R N, ...] -> [R, T, ...]
-
-            old_lp = of_agents(old_log_prob)
-            self.last_compound_ratios.append(compound.clone())
-            weighted_advantage = compound * of_agents(advantages)  # M A, Eq. 21
+            old_lp = step_old_lp[k]
+            self.last_compound_ratios.append(compound)
+            weighted_advantage = compound * step_advantages[k]  # M A, Eq. 21
             result, new_lp = self._trust_region_step(
-                rows,
-                of_agents(obs),
-                of_agents(actions),
-                of_agents(old_params),
+                thetas[k],
+                step_obs[k],
+                step_actions[k],
+                step_old_params[k],
                 old_lp,
                 weighted_advantage,
             )
-            self.actor.set_flat_agent_params(rows, result.params)
             compound = compound * torch.exp(new_lp - old_lp)  # M_{i_{1:k}}, Eq. 22
             results.append(result)
+        # no step reads the stacked actor: every agent's new parameters are written at once
+        self.actor.set_flat_agent_params(
+            order.tolist(), torch.cat([result.params for result in results])
+        )
         entropy = self.actor.entropy(obs).detach()  # [T, R N]
+        per_step = {  # [R][N]: each run's value of every step
+            name: torch.stack([getattr(result, name) for result in results]).double().t().tolist()
+            for name in ("kl", "step_fraction", "accepted", "improvement")
+        }
         stats = []
         for run, run_entropy in enumerate(per_run_means(entropy, runs)):
-            kls = [float(result.kl[run]) for result in results]
+            kls = per_step["kl"][run]
             stats.append(
                 {
                     "actor_kl": sum(kls) / n,
                     "actor_kl_max": max(kls),
-                    "actor_step_fraction": sum(float(r.step_fraction[run]) for r in results) / n,
-                    "actor_accept_rate": sum(float(r.accepted[run]) for r in results) / n,
-                    "actor_surrogate_gain": sum(float(r.improvement[run]) for r in results) / n,
+                    "actor_step_fraction": sum(per_step["step_fraction"][run]) / n,
+                    "actor_accept_rate": sum(per_step["accepted"][run]) / n,
+                    "actor_surrogate_gain": sum(per_step["improvement"][run]) / n,
                     "policy_entropy": run_entropy,
                 }
             )
@@ -197,7 +211,7 @@ class HATRPO(OnPolicyLearner):
 
     def _trust_region_step(
         self,
-        rows: Sequence[int],
+        theta: Tensor,
         obs: Tensor,
         actions: Tensor,
         old: Tensor,
@@ -207,7 +221,7 @@ class HATRPO(OnPolicyLearner):
         """The natural-gradient steps and line searches of one agent of each run (Eq. 19-20).
 
         Args:
-            rows: the actor row of each run's agent.
+            theta: ``[R, P]`` the agents' flat parameters (contiguous rows).
             obs: ``[R, T, O]`` the agents' observations.
             actions: ``[R, T, A]`` their actions.
             old: ``[R, T, A, 2]`` their old distribution parameters.
@@ -219,7 +233,6 @@ class HATRPO(OnPolicyLearner):
             the ``[R, T]`` log-probabilities of ``actions`` under those parameters.
         """
         cfg, head = self.config, self.actor.head
-        theta = self.actor.flat_agent_params(rows)  # [R, P]
 
         def surrogate(new: Tensor) -> Tensor:
             ratio = torch.exp(head.log_prob(new, actions) - old_log_prob)

@@ -86,12 +86,21 @@ CG_RESIDUAL_TOL = 1e-10
 
 
 def row_dot(a: Tensor, b: Tensor) -> Tensor:
-    """``[R]`` dot products of the rows of ``a`` and ``b`` ``[R, n]``.
+    """``[R]`` dot products of the rows of ``a`` and ``b`` ``[R, n]`` (:func:`_row_dots`)."""
+    return _row_dots(a, b).view(-1)
+
+
+def _row_dots(a: Tensor, b: Tensor) -> Tensor:
+    """``[R, 1]`` dot products of the rows of ``a`` and ``b`` ``[R, n]`` (contiguous).
 
     One BLAS dot per row: a batched reduction sums in another order, and a run's numbers would
     then depend on whether it trains alone (docs/assumptions.md).
     """
-    return torch.stack([torch.dot(row_a, row_b) for row_a, row_b in zip(a, b, strict=True)])
+    if a.shape[0] == 1:  # one run: no unbind and stack around its dot
+        return torch.dot(a.view(-1), b.view(-1)).view(1, 1)
+    return torch.stack([torch.dot(row_a, row_b) for row_a, row_b in zip(a, b, strict=True)]).view(
+        -1, 1
+    )
 
 
 def conjugate_gradient(
@@ -121,24 +130,38 @@ def conjugate_gradient(
 def _conjugate_gradient(
     fvp: Callable[[Tensor], Tensor], b: Tensor, iterations: int, residual_tol: float
 ) -> tuple[Tensor, Tensor]:
-    """:func:`conjugate_gradient` returning ``(x, r)`` with the residuals ``r = b - F x``."""
+    """:func:`conjugate_gradient` returning ``(x, r)`` with the residuals ``r = b - F x``.
+
+    ``x``, ``r`` and the direction are updated in place while every row is active (the usual
+    case; one run always is): the masked updates, ``torch.where`` on each, are needed only once
+    some rows have converged. Both give the same numbers.
+    """
     x = torch.zeros_like(b)
     residual = b.clone()
     direction = b.clone()
-    residual_sq = row_dot(residual, residual)
+    residual_sq = _row_dots(residual, residual)  # [R, 1]
     for _ in range(iterations):
-        active = (residual_sq.double() > residual_tol).unsqueeze(-1)  # [R, 1]
-        if not bool(active.any()):
+        active = [value > residual_tol for (value,) in residual_sq.tolist()]
+        if not any(active):
             break
         f_direction = fvp(direction)
-        alpha = (residual_sq / row_dot(direction, f_direction)).unsqueeze(-1)
-        x = torch.where(active, x + alpha * direction, x)
+        alpha = residual_sq / _row_dots(direction, f_direction)  # [R, 1]
+        if all(active):
+            x.add_(alpha * direction)
+            residual.sub_(alpha * f_direction)
+            residual_sq_new = _row_dots(residual, residual)
+            direction.mul_(residual_sq_new / residual_sq).add_(residual)
+            residual_sq = residual_sq_new
+            continue
+        mask = torch.tensor(active, device=b.device).unsqueeze(-1)  # [R, 1]
+        x = torch.where(mask, x + alpha * direction, x)
         new_residual = residual - alpha * f_direction
-        residual_sq_new = row_dot(new_residual, new_residual)
-        ratio = (residual_sq_new / residual_sq).unsqueeze(-1)
-        direction = torch.where(active, new_residual + ratio * direction, direction)
-        residual = torch.where(active, new_residual, residual)
-        residual_sq = torch.where(active.squeeze(-1), residual_sq_new, residual_sq)
+        residual_sq_new = _row_dots(new_residual, new_residual)
+        direction.copy_(
+            torch.where(mask, direction * (residual_sq_new / residual_sq) + new_residual, direction)
+        )
+        residual.copy_(torch.where(mask, new_residual, residual))
+        residual_sq = torch.where(mask, residual_sq_new, residual_sq)
     return x, residual
 
 

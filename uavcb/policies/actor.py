@@ -61,10 +61,13 @@ class StackedActor(StackedModule):
     @cached_property
     def _agent_layout(self) -> tuple[tuple[tuple[int, ...], tuple[int, ...], int], ...]:
         """``(shape, strides, offset)`` of each parameter in one agent's flat layout (head
-        first; the shapes never change after construction)."""
+        first; the shapes never change after construction). The MLP's biases are ``[1, out]``
+        rows, which broadcast over a batch in ``baddbmm`` without an ``unsqueeze``."""
         layout, offset = [], 0
-        for parameter in self.parameters():
+        for name, parameter in self.named_parameters():
             shape = tuple(parameter.shape[1:])
+            if name.startswith("body.") and name.endswith(".bias"):
+                shape = (1, *shape)
             strides = tuple(math.prod(shape[k + 1 :]) for k in range(len(shape)))
             layout.append((shape, strides, offset))
             offset += math.prod(shape)
@@ -80,7 +83,7 @@ class StackedActor(StackedModule):
 
         Returns:
             The head's parameter rows ``[R, ...]`` and the MLP's ``(weight [R, in, out], bias
-            [R, out])`` layers.
+            [R, 1, out])`` layers (the bias a row that broadcasts over a batch).
         """
         size = self.n_agent_params
         if flat.dim() != 2 or flat.stride() != (size, 1):
@@ -178,13 +181,15 @@ class AgentLinearisation:
         h = obs
         for weight, bias in self.layers[:-1]:
             self.inputs.append(h)
-            h = torch.relu(torch.baddbmm(bias.unsqueeze(1), h, weight))
+            h = torch.relu(torch.baddbmm(bias, h, weight))
         self.inputs.append(h)
         weight, bias = self.layers[-1]
-        self.raw = torch.baddbmm(bias.unsqueeze(1), h, weight)
+        self.raw = torch.baddbmm(bias, h, weight)
         """``[R, batch, n_inputs]`` MLP output."""
         self.params = self.head.agent_forward(self.raw, self.own)
         """``[R, batch, act_dim, 2]`` distribution parameters."""
+        self._tangent_source: Tensor | None = None
+        self._tangent_views: tuple[list[Tensor], list[tuple[Tensor, Tensor]]] = ([], [])
 
     @cached_property
     def masks(self) -> list[Tensor]:
@@ -216,17 +221,22 @@ class AgentLinearisation:
         return (buffer, *self.actor.split_agent_params(buffer))
 
     def jvp(self, vector: Tensor) -> Tensor:
-        """``J v``: ``[R, n_agent_params] -> [R, batch, act_dim, 2]`` (``vector`` contiguous)."""
-        own_tangent, tangents = self.actor.split_agent_params(vector)
+        """``J v``: ``[R, n_agent_params] -> [R, batch, act_dim, 2]`` (``vector`` contiguous).
+
+        The views of ``vector``'s parameters are kept for the next call: a conjugate gradient
+        passes its direction, a buffer it updates in place, to every product.
+        """
+        if vector is not self._tangent_source:
+            self._tangent_source = vector
+            self._tangent_views = self.actor.split_agent_params(vector)
+        own_tangent, tangents = self._tangent_views
         (d_weight, d_bias), *deeper = tangents
-        tangent = torch.baddbmm(d_bias.unsqueeze(1), self.inputs[0], d_weight)
+        tangent = torch.baddbmm(d_bias, self.inputs[0], d_weight)
         for k, ((d_weight, d_bias), (weight, _)) in enumerate(
             zip(deeper, self.layers[1:], strict=True), start=1
         ):
             tangent = tangent * self.masks[k - 1]  # dh_{k-1}
-            tangent = torch.baddbmm(d_bias.unsqueeze(1), self.inputs[k], d_weight).baddbmm_(
-                tangent, weight
-            )
+            tangent = torch.baddbmm(d_bias, self.inputs[k], d_weight).baddbmm_(tangent, weight)
         return self.head.agent_jvp(self.derivative, tangent, own_tangent)
 
     def vjp(self, cotangent: Tensor) -> Tensor:
@@ -242,8 +252,8 @@ class AgentLinearisation:
         for k in reversed(range(len(self.layers))):
             inputs_t, weight_t = self.transposed[k]
             weight_out, bias_out = layers_out[k]
-            bias_out.copy_(torch.sum(u, dim=1))
-            weight_out.copy_(torch.bmm(inputs_t, u))
+            torch.sum(u, dim=1, keepdim=True, out=bias_out)
+            torch.bmm(inputs_t, u, out=weight_out)
             if k:
                 u = torch.bmm(u, weight_t).mul_(self.masks[k - 1])
         return buffer
