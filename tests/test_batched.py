@@ -16,7 +16,7 @@ from uavcb.algos.ppo import PPO
 from uavcb.cli import main
 from uavcb.env.core import ACTION_DIM, Task, UVAAEnv
 from uavcb.experiments.grid import BUDGETS, Cell
-from uavcb.experiments.sweep import Execution, Sweep, run_sweep
+from uavcb.experiments.sweep import Execution, Sweep, _jobs, run_sweep
 from uavcb.registry import ALGORITHMS, get_algorithm
 from uavcb.runs import ConfigError, load_config, load_policy, train_runs
 from uavcb.runs.config import build_config
@@ -268,6 +268,58 @@ def test_a_sweep_gives_the_same_runs_batched_or_not(tmp_path: Path, backend: str
     assert [r.outcome for r in again.results] == ["skipped"] * 4
 
 
+def _same_metrics(own_dir: Path, inside_dir: Path) -> None:
+    for row_own, row_inside in zip(_metrics(own_dir), _metrics(inside_dir), strict=True):
+        for key, value in row_own.items():
+            assert value == row_inside[key] or _close(float(row_inside[key]), float(value)), key
+
+
+def test_runs_of_different_energy_scales_train_as_one_batch(tmp_path: Path) -> None:
+    """Runs that differ in ``env.reward.energy_scale`` (BATCH_VALUES) train in one batch, each
+    with its own reward: what each run gets alone, to the batch tolerance."""
+    scales = (1.0, 4.0, 0.25)
+
+    def configs(where: str) -> list:
+        return [
+            build_config(
+                "hatrpo-ucb",
+                None,
+                [
+                    f"runs_dir={tmp_path / where}",
+                    *CLI_TINY,
+                    f"seed={seed}",
+                    f"env.reward.energy_scale={scale}",
+                    f"name=e{scale}",
+                ],
+            )
+            for seed, scale in enumerate(scales)
+        ]
+
+    batch = train_runs(configs("batch"), progress=False)
+    for config, inside in zip(configs("alone"), batch, strict=True):
+        (own,) = train_runs([config], progress=False)
+        _same_metrics(own, inside)
+    rewards = [float(_metrics(run_dir)[-1]["train/reward"]) for run_dir in batch]
+    assert len(set(rewards)) == len(scales)  # each run rewarded at its own scale
+
+
+def test_a_sweep_batches_cells_of_different_energy_scales() -> None:
+    tiny = BUDGETS["tiny"].overrides
+    cells = []
+    for algo in ("hatrpo-ucb", "hatrpo-ucb-pc"):
+        for scale in (1.0, 2.0):
+            overrides = (*tiny, f"env.reward.energy_scale={scale}")
+            cell = Cell(name=f"{algo}-{scale}", algo=algo, overrides=overrides)
+            cells.append((cell, build_config(algo, None, list(overrides))))
+    jobs = _jobs(cells, batch_runs=4)
+    # unconditioned: one batch; conditioned (the preference is observed): one job per scale
+    assert [[cell.name for cell, _ in job] for job in jobs] == [
+        ["hatrpo-ucb-1.0", "hatrpo-ucb-2.0"],
+        ["hatrpo-ucb-pc-1.0"],
+        ["hatrpo-ucb-pc-2.0"],
+    ]
+
+
 def test_runs_of_one_batch_differ_only_in_seed(tmp_path: Path) -> None:
     base = [f"runs_dir={tmp_path}", *CLI_TINY]
     configs = [
@@ -276,6 +328,14 @@ def test_runs_of_one_batch_differ_only_in_seed(tmp_path: Path) -> None:
     ]
     with pytest.raises(ConfigError, match="learner.max_kl"):
         train_runs(configs, progress=False)
+    conditioned = [
+        build_config(
+            "hatrpo-ucb-pc", None, [*base, f"seed={s}", f"env.reward.energy_scale={s + 1}"]
+        )
+        for s in (0, 1)
+    ]
+    with pytest.raises(ConfigError, match="env.reward.energy_scale"):
+        train_runs(conditioned, progress=False)
     maddpg = [build_config("maddpg", None, [*base, f"seed={s}"]) for s in (0, 1)]
     with pytest.raises(ConfigError, match="maddpg does not train several runs at once"):
         train_runs(maddpg, progress=False)

@@ -56,6 +56,22 @@ def test_a_preference_rewards_as_the_specialist_of_that_energy_scale(scale):
     )
 
 
+@pytest.mark.parametrize("scale", [0.25, 3.0])
+def test_an_unconditioned_env_scales_a_tasks_reward_without_observing_it(scale):
+    """A plain env's task of energy scale s (R runs of different ``reward.energy_scale`` in one
+    batch) rewards as the env whose E_ref is scaled by s and observes as it."""
+    specialist = _env(EnvConfig(reward=RewardConfig(energy_scale=scale)))
+    plain = _env(EnvConfig())
+    tasks = specialist.sample_tasks()
+    actions = torch.rand(64, 4, 4, generator=torch.Generator().manual_seed(1), dtype=F64)
+    expected = specialist.reset(task=tasks)
+    observed = plain.reset(task=tasks._replace(energy_scale=torch.full((64,), scale, dtype=F64)))
+    assert torch.equal(observed.obs, expected.obs) and torch.equal(observed.state, expected.state)
+    torch.testing.assert_close(
+        plain.step(actions).reward, specialist.step(actions).reward, rtol=1e-12, atol=1e-12
+    )
+
+
 def test_explicit_tasks_take_the_range_centre_and_keep_it_on_the_next_leg():
     fixed = EnvConfig(preference=PreferenceConfig(conditioned=True, energy_scale_range=(2.0, 2.0)))
     env = _env(fixed, num_envs=3)
@@ -87,8 +103,6 @@ def test_bad_preferences_are_refused():
     with pytest.raises(ValueError, match="0 < low <= high"):
         PreferenceConfig(conditioned=True, energy_scale_range=(0.0, 1.0))
     tasks = _env(EnvConfig(), num_envs=2).sample_tasks()
-    with pytest.raises(ValueError, match="needs an env with preference.conditioned"):
-        _env(EnvConfig(), num_envs=2).reset(task=tasks._replace(energy_scale=torch.ones(2)))
     with pytest.raises(ValueError, match="energy_scale must be > 0"):
         _env(CONDITIONED, num_envs=2).reset(task=tasks._replace(energy_scale=-torch.ones(2)))
     with pytest.raises(ConfigError, match="energy_scale_range"):

@@ -154,9 +154,11 @@ class Task(NamedTuple):
     bs_position: Tensor
     """``[B, 3]`` (or ``[3]``) ground BS position [m]."""
     energy_scale: Tensor | None = None
-    """``[B]`` (or ``[]``) energy preference s of a conditioned env
-    (:class:`~uavcb.env.features.PreferenceConfig`); ``None``: 1 for an unconditioned env,
-    the preference range's centre for a conditioned one."""
+    """``[B]`` (or ``[]``) energy preference s: the reward's E_ref is ``s`` times the env's. A
+    conditioned env (:class:`~uavcb.env.features.PreferenceConfig`) also observes it; an
+    unconditioned one does not (R runs of different ``reward.energy_scale`` trained as one
+    batch, :func:`uavcb.runs.loop.train_runs`). ``None``: 1 for an unconditioned env, the
+    preference range's centre for a conditioned one."""
 
     @staticmethod
     def concatenate(parts: Sequence[Task]) -> Task:
@@ -365,8 +367,6 @@ class UVAAEnv:
             "energy_scale": (b,),
         }
         preference = self.config.preference
-        if task.energy_scale is not None and not preference.conditioned:
-            raise ValueError("task energy_scale needs an env with preference.conditioned=true")
         if task.energy_scale is None and preference.conditioned:
             task = task._replace(energy_scale=torch.tensor(preference.centre))
         tensors: dict[str, Tensor] = {}
@@ -414,7 +414,8 @@ class UVAAEnv:
     ) -> Observation:
         """Observations and global states of formations toward their BS (tensors ``[B, ...]``);
         a conditioned env appends the tasks' ``[B]`` preferences ``energy_scale`` as
-        ``log_4(s)`` to both (:meth:`reset` and :meth:`step` pass the current tasks')."""
+        ``log_4(s)`` to both (:meth:`reset` and :meth:`step` pass the current tasks'); an
+        unconditioned one observes no preference (a task's scales only its reward)."""
         if geo is None:
             geo = features.geometry(positions, bs_position, self.scenario, self.config.frame)
         obs, state = features.observation_and_state(
@@ -426,12 +427,10 @@ class UVAAEnv:
             geo,
             self.scenario,
         )
-        if self.config.preference.conditioned != (energy_scale is not None):
-            raise ValueError(
-                "a conditioned env observes with the tasks' energy_scale, others without"
-            )
-        if energy_scale is None:
+        if not self.config.preference.conditioned:
             return Observation(obs, state)
+        if energy_scale is None:
+            raise ValueError("a conditioned env observes with the tasks' energy_scale")
         feature = features.preference_feature(energy_scale)[:, None, None]
         return Observation(
             torch.cat((obs, feature.expand(*obs.shape[:-1], 1)), dim=-1),

@@ -11,6 +11,7 @@ is an ordinary training run (:func:`uavcb.runs.build_config` + :func:`uavcb.runs
   scratch (``force``), with a log line saying so.
 
 With ``Execution(batch_runs=R)``, cells of a batched learner that differ only in their seed
+(and, in an unconditioned env, their reward's E_ref scale: :func:`uavcb.runs.loop.batch_group`)
 train together, up to R in one process (:func:`uavcb.runs.loop.train_runs`), each still into its
 own ordinary run directory, skipped, resumed or restarted as above; the default 1 trains each
 cell alone (bit for bit a run alone's numbers; a batch agrees to float rounding,
@@ -75,6 +76,7 @@ from uavcb.runs import (
     train_runs,
 )
 from uavcb.runs.lock import RunBusy, RunLock, run_lock
+from uavcb.runs.loop import batch_group
 from uavcb.runs.store import checkpoint_epoch
 from uavcb.validation import InputError
 
@@ -212,11 +214,12 @@ def run_cells(
 
     Runs on whatever process the backend chose, with one torch thread. ``configs`` are the
     cells' configs when the caller has resolved them already (``cell.config(sweep_dir)``); the
-    cells differ only in seed and name when there are several. Each cell's run directory is
-    locked (:func:`~uavcb.runs.lock.run_lock`) from before its status is read until its
-    training ends, the lock passed on to the training: a cell another process is running
-    (another sweep, a ``uavcb train`` by hand) fails as :class:`~uavcb.runs.lock.RunBusy`, or,
-    with ``wait``, is waited for; the others go on.
+    cells differ only in what a batch may differ in (:func:`~uavcb.runs.loop.batch_group`) when
+    there are several. Each cell's run directory is locked (:func:`~uavcb.runs.lock.run_lock`)
+    from before its status is read until its training ends, the lock passed on to the
+    training: a cell another process is running (another sweep, a ``uavcb train`` by hand)
+    fails as :class:`~uavcb.runs.lock.RunBusy`, or, with ``wait``, is waited for; the others go
+    on.
     """
     torch.set_num_threads(1)
     start = time.perf_counter()
@@ -315,7 +318,8 @@ class Execution:
     (:func:`run_sweep` sets it for its second pass over the cells it found busy)."""
     batch_runs: int = 1
     """Most cells trained in one process as one batch: cells of a batched learner that differ
-    only in seed (:func:`uavcb.runs.loop.train_runs`); 1 = one cell per process."""
+    only in seed and E_ref scale (:func:`uavcb.runs.loop.batch_group`,
+    :func:`uavcb.runs.loop.train_runs`); 1 = one cell per process."""
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -343,7 +347,8 @@ class Execution:
 Report = Callable[[CellResult], None]
 Job = tuple[tuple[Cell, TrainConfig], ...]
 """Cells and their resolved configs (resolved once, by the sweep) that one process trains:
-one cell, or a batch of cells that differ only in seed (:attr:`Execution.batch_runs`)."""
+one cell, or a batch of cells that differ only in seed and E_ref scale
+(:attr:`Execution.batch_runs`)."""
 Backend = Callable[[Sequence[Job], Path, Execution, Report], None]
 
 
@@ -373,11 +378,12 @@ def _report_all(job: Job, sweep_dir: Path, report: Report, run: Callable[[], lis
 
 def _jobs(todo: Sequence[tuple[Cell, TrainConfig]], batch_runs: int) -> list[Job]:
     """The cells to train, as jobs of at most ``batch_runs`` cells of a batched learner that
-    differ only in seed (in the sweep's order of their first cell)."""
+    differ only in seed and the values a batch may differ in
+    (:func:`~uavcb.runs.loop.batch_group`; in the sweep's order of their first cell)."""
     batches: dict[str, list[tuple[Cell, TrainConfig]]] = {}
     for index, (cell, config) in enumerate(todo):
         batched = batch_runs > 1 and get_algorithm(config.algo).batched
-        key = _comparable(replace(config, seed=0)) if batched else f"cell {index}"
+        key = _comparable(batch_group(config)) if batched else f"cell {index}"
         batches.setdefault(key, []).append((cell, config))
     return [
         tuple(batch[start : start + batch_runs])

@@ -1,8 +1,9 @@
 """The training loop of every learner: collect -> update -> log -> evaluate -> checkpoint.
 
-:func:`train_runs` trains R runs that differ only in their seed (and name) in one process, on a
-batched learner (:class:`~uavcb.algos.base.BatchedLearner`): each run draws its tasks from its
-own env generator, the R batches are stepped as one env of R T tasks, and each run writes its own,
+:func:`train_runs` trains R runs that differ only in their seed, name and E_ref scale
+(:data:`BATCH_VALUES`) in one process, on a batched learner
+(:class:`~uavcb.algos.base.BatchedLearner`): each run draws its tasks from its own env
+generator, the R batches are stepped as one env of R T tasks, and each run writes its own,
 ordinary run directory (config, metrics, checkpoints), resumable alone or batched.
 :func:`train` is one run. Both read top to bottom; the run directory (provenance, checkpoints,
 metrics) is :mod:`uavcb.runs.store`, its one-writer lock :mod:`uavcb.runs.lock` and the config
@@ -121,12 +122,40 @@ def evaluate_on_tasks(learner: Learner, env: UVAAEnv, tasks: Task) -> dict[str, 
 
 BATCH_SHARED_EXCEPT: tuple[str, ...] = ("seed", "name")
 """Config keys in which the runs of one batch may differ (everything else shapes or steers
-what every run of a batched learner computes)."""
+what every run of a batched learner computes), besides :data:`BATCH_VALUES`."""
+
+BATCH_VALUES: tuple[str, ...] = ("env.reward.energy_scale",)
+"""Values in which the runs of one batch of an unconditioned env may differ too: each run's
+tasks carry its E_ref scale (:attr:`~uavcb.env.core.Task.energy_scale`), which the env's reward
+applies task by task (a conditioned env observes its tasks' preferences, so there they must
+agree)."""
+
+
+def batch_group(config: TrainConfig) -> TrainConfig:
+    """``config`` with what the runs of one batch may differ in set to one value: configs of one
+    group can train as one batch (:func:`check_batchable`; name and place aside)."""
+    env = config.env
+    if not env.preference.conditioned:
+        env = replace(env, reward=replace(env.reward, energy_scale=1.0))
+    return replace(config, seed=0, name="", env=env)
+
+
+def _batch_energy_scales(configs: Sequence[TrainConfig], tasks_per_run: int) -> torch.Tensor | None:
+    """``[R tasks_per_run]`` each run's ``reward.energy_scale`` for its tasks, or ``None`` when
+    the runs share it (the env's own then applies, as for a run alone)."""
+    scales = [config.env.reward.energy_scale for config in configs]
+    if len(set(scales)) == 1:
+        return None
+    first = configs[0]
+    return torch.tensor(scales, dtype=first.torch_dtype, device=first.device).repeat_interleave(
+        tasks_per_run
+    )
 
 
 def check_batchable(configs: Sequence[TrainConfig]) -> None:
     """``configs`` can train as one batch: one or more runs of a batched algorithm that differ
-    only in :data:`BATCH_SHARED_EXCEPT`, in distinct run directories.
+    only in :data:`BATCH_SHARED_EXCEPT` (and :data:`BATCH_VALUES` where the env is
+    unconditioned), in distinct run directories.
 
     Raises:
         ConfigError: they cannot (the message names the algorithm or the first differing key).
@@ -136,14 +165,15 @@ def check_batchable(configs: Sequence[TrainConfig]) -> None:
     first = configs[0]
     if len(configs) > 1 and not get_algorithm(first.algo).batched:
         raise ConfigError(f"{first.algo} does not train several runs at once; train each seed")
-    shared = {k: v for k, v in dotted(structured(first)).items() if k not in BATCH_SHARED_EXCEPT}
+    free = BATCH_SHARED_EXCEPT + (() if first.env.preference.conditioned else BATCH_VALUES)
+    shared = {k: v for k, v in dotted(structured(first)).items() if k not in free}
     for config in configs[1:]:
         other = dotted(structured(config))
         for key, value in shared.items():
             if other.get(key) != value:
                 raise ConfigError(
-                    f"runs of one batch differ only in seed and name; {config.run_name} has "
-                    f"{key}={other.get(key)!r}, {first.run_name} {value!r}"
+                    f"runs of one batch differ only in {', '.join(free)}; {config.run_name} "
+                    f"has {key}={other.get(key)!r}, {first.run_name} {value!r}"
                 )
     dirs = [config.run_dir for config in configs]
     if len(set(dirs)) != len(dirs):
@@ -205,8 +235,8 @@ def train_runs(
     progress: bool = True,
     locks: Sequence[RunLock] | None = None,
 ) -> list[Path]:
-    """Train R runs (``configs``, differing only in seed and name) at once, each into its run
-    directory, and return the directories.
+    """Train R runs (``configs``, differing only in seed, name and :data:`BATCH_VALUES`) at
+    once, each into its run directory, and return the directories.
 
     A run directory has one writer (:mod:`uavcb.runs.lock`): once the configs have proved
     buildable (nothing is written on bad input), ``train_runs`` holds every directory's lock
@@ -238,10 +268,18 @@ def train_runs(
     start_rss_mib = peak_rss_mib()
     # Built from the request: a resumed run continues with it (continued_config refuses others).
     runs = [_Run(c, make_env(c, c.tasks_per_epoch, seed=c.seed)) for c in configs]
-    env = make_env(first, n_runs * first.tasks_per_epoch, seed=first.seed)  # steps all runs
-    eval_env = make_env(first, n_runs * first.eval_tasks, seed=first.eval_seed)
+    # One env steps all runs; runs of different E_ref scales (BATCH_VALUES) step in an env of
+    # scale 1 whose tasks carry each run's scale.
+    train_scales = _batch_energy_scales(configs, first.tasks_per_epoch)
+    batch = first if train_scales is None else batch_group(first)
+    env = make_env(batch, n_runs * first.tasks_per_epoch, seed=first.seed)
+    eval_env = make_env(batch, n_runs * first.eval_tasks, seed=first.eval_seed)
     one_set = make_env(first, first.eval_tasks, seed=first.eval_seed).sample_tasks()
     eval_tasks = one_set.map(lambda part: torch.cat([part] * n_runs))  # the same per run
+    if train_scales is not None:
+        eval_tasks = eval_tasks._replace(
+            energy_scale=_batch_energy_scales(configs, first.eval_tasks)
+        )
     seeds = tuple(c.seed for c in configs)
     learner = build_learner(first, env, seeds=seeds if n_runs > 1 else None)
     with ExitStack() as held:
@@ -286,6 +324,8 @@ def train_runs(
                 tick = time.perf_counter()
                 drawn = [run.env.sample_tasks() for run in runs]  # each run's own generator
                 tasks = Task.concatenate(drawn)
+                if train_scales is not None:
+                    tasks = tasks._replace(energy_scale=train_scales)
                 rollout, info = collect_rollout(env, learner, tasks)
                 tock = time.perf_counter()
                 losses = update_runs(learner, rollout)
