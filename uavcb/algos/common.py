@@ -117,15 +117,10 @@ class OnPolicyConfig(NetworkConfig):
 
 
 def make_optimizer(name: str, parameters: Any, lr: float) -> torch.optim.Optimizer:
-    """The optimiser ``name`` (:data:`OPTIMIZERS`) over ``parameters`` with learning rate ``lr``.
-
-    Multi-tensor (``foreach``) steps: a few calls over all parameters instead of a dozen per
-    parameter, the same arithmetic element by element (the same numbers as the per-parameter
-    loop that PyTorch picks by default on a CPU).
-    """
+    """The optimiser ``name`` (:data:`OPTIMIZERS`) over ``parameters`` with learning rate ``lr``."""
     if name not in OPTIMIZERS:
         raise ValueError(f"optimizer must be one of {sorted(OPTIMIZERS)}, got {name!r}")
-    return OPTIMIZERS[name](parameters, lr=lr, foreach=True)
+    return OPTIMIZERS[name](parameters, lr=lr)
 
 
 def run_blocks(x: Tensor, runs: int) -> Tensor:
