@@ -6,6 +6,7 @@ import contextlib
 import csv
 import io
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -274,25 +275,40 @@ def _same_metrics(own_dir: Path, inside_dir: Path) -> None:
             assert value == row_inside[key] or _close(float(row_inside[key]), float(value)), key
 
 
-def test_runs_of_different_energy_scales_train_as_one_batch(tmp_path: Path) -> None:
-    """Runs that differ in ``env.reward.energy_scale`` (BATCH_VALUES) train in one batch, each
-    with its own reward: what each run gets alone, to the batch tolerance."""
-    scales = (1.0, 4.0, 0.25)
+@pytest.mark.parametrize(
+    ("algo", "values"),
+    [
+        ("hatrpo-ucb", [("env.reward.energy_scale", (1.0, 4.0, 0.25))]),
+        (
+            "hatrpo-ucb",
+            [
+                ("learner.max_kl", (0.001, 0.01, 0.0001)),
+                ("learner.critic_lr", (0.005, 0.05, 0.0005)),
+            ],
+        ),
+        (
+            "mappo",
+            [("learner.actor_lr", (5e-4, 5e-3, 5e-5)), ("learner.critic_lr", (5e-4, 5e-5, 5e-3))],
+        ),
+    ],
+)
+def test_runs_of_different_values_train_as_one_batch(
+    tmp_path: Path, algo: str, values: list[tuple[str, tuple[float, ...]]]
+) -> None:
+    """Runs that differ in values a batch may differ in (``runs.loop.batch_values``: the E_ref
+    scale, learning rates, the KL radius) train in one batch, each with its own value: what
+    each run gets alone, to the batch tolerance; a run of the batch saves its own learning
+    rates, and the batch resumes."""
 
     def configs(where: str) -> list:
         return [
             build_config(
-                "hatrpo-ucb",
+                algo,
                 None,
-                [
-                    f"runs_dir={tmp_path / where}",
-                    *CLI_TINY,
-                    f"seed={seed}",
-                    f"env.reward.energy_scale={scale}",
-                    f"name=e{scale}",
-                ],
+                [f"runs_dir={tmp_path / where}", *CLI_TINY, f"seed={run}", f"name=v{run}"]
+                + [f"{key}={per_run[run]}" for key, per_run in values],
             )
-            for seed, scale in enumerate(scales)
+            for run in range(3)
         ]
 
     batch = train_runs(configs("batch"), progress=False)
@@ -300,23 +316,41 @@ def test_runs_of_different_energy_scales_train_as_one_batch(tmp_path: Path) -> N
         (own,) = train_runs([config], progress=False)
         _same_metrics(own, inside)
     rewards = [float(_metrics(run_dir)[-1]["train/reward"]) for run_dir in batch]
-    assert len(set(rewards)) == len(scales)  # each run rewarded at its own scale
+    assert len(set(rewards)) == 3  # each run trained with its own value
+    for run_dir, config in zip(batch, configs("batch"), strict=True):
+        state = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=False)["learner"]
+        for key, _ in values:
+            if key.endswith("_lr"):
+                name = key.removeprefix("learner.")
+                groups = state[name.removesuffix("_lr") + "_optimizer"]["param_groups"]
+                assert [g["lr"] for g in groups] == [getattr(config.learner, name)] * len(groups)
+    longer = [replace(c, epochs=c.epochs + 2) for c in configs("batch")]
+    assert train_runs(longer, resume=True, progress=False) == batch
+    assert [len(_metrics(run_dir)) for run_dir in batch] == [7, 7, 7]
 
 
-def test_a_sweep_batches_cells_of_different_energy_scales() -> None:
+def test_a_sweep_batches_cells_that_differ_in_batch_values() -> None:
     tiny = BUDGETS["tiny"].overrides
     cells = []
-    for algo in ("hatrpo-ucb", "hatrpo-ucb-pc"):
-        for scale in (1.0, 2.0):
-            overrides = (*tiny, f"env.reward.energy_scale={scale}")
-            cell = Cell(name=f"{algo}-{scale}", algo=algo, overrides=overrides)
-            cells.append((cell, build_config(algo, None, list(overrides))))
-    jobs = _jobs(cells, batch_runs=4)
-    # unconditioned: one batch; conditioned (the preference is observed): one job per scale
-    assert [[cell.name for cell, _ in job] for job in jobs] == [
-        ["hatrpo-ucb-1.0", "hatrpo-ucb-2.0"],
-        ["hatrpo-ucb-pc-1.0"],
-        ["hatrpo-ucb-pc-2.0"],
+    for algo, key, value in [
+        ("hatrpo-ucb", "env.reward.energy_scale", 1.0),
+        ("hatrpo-ucb", "env.reward.energy_scale", 2.0),
+        ("hatrpo-ucb", "learner.max_kl", 0.01),
+        ("hatrpo-ucb", "learner.hidden_sizes", "[16,16]"),
+        ("hatrpo-ucb-pc", "env.reward.energy_scale", 1.0),
+        ("hatrpo-ucb-pc", "env.reward.energy_scale", 2.0),
+    ]:
+        overrides = (*tiny, f"{key}={value}")
+        cell = Cell(name=f"{algo}-{key}-{value}", algo=algo, overrides=overrides)
+        cells.append((cell, build_config(algo, None, list(overrides))))
+    names = [[cell.name for cell, _ in job] for job in _jobs(cells, batch_runs=4)]
+    # unconditioned: E_ref scales and the KL radius in one batch, a width (a shape) not;
+    # conditioned (the preference is observed): one job per scale
+    assert names == [
+        [cells[0][0].name, cells[1][0].name, cells[2][0].name],
+        [cells[3][0].name],
+        [cells[4][0].name],
+        [cells[5][0].name],
     ]
 
 
@@ -324,9 +358,9 @@ def test_runs_of_one_batch_differ_only_in_seed(tmp_path: Path) -> None:
     base = [f"runs_dir={tmp_path}", *CLI_TINY]
     configs = [
         build_config("hatrpo-ucb", None, [*base, "seed=0"]),
-        build_config("hatrpo-ucb", None, [*base, "seed=1", "learner.max_kl=0.01"]),
+        build_config("hatrpo-ucb", None, [*base, "seed=1", "learner.cg_iterations=5"]),
     ]
-    with pytest.raises(ConfigError, match="learner.max_kl"):
+    with pytest.raises(ConfigError, match="learner.cg_iterations"):
         train_runs(configs, progress=False)
     conditioned = [
         build_config(

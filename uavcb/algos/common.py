@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import time
 from abc import abstractmethod
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -50,6 +50,7 @@ __all__ = [
     "make_optimizer",
     "fit_critic",
     "minibatch_orders",
+    "scaled_step",
     "per_run_means",
     "run_blocks",
     "column_mean",
@@ -302,6 +303,31 @@ def minibatch_orders(
     )
 
 
+def scaled_step(
+    optimizer: torch.optim.Optimizer, module: StackedModule, row_lr: Tensor | None
+) -> None:
+    """``optimizer.step()`` with learning rate ``row_lr [rows]`` for each row of ``module``'s
+    stacked parameters (runs of different learning rates in one batch); ``None``: the plain
+    step at the optimiser's own.
+
+    Every optimiser of :data:`OPTIMIZERS` moves a parameter by the learning rate times a
+    direction its state gives independently of it: the step is taken at the largest rate and
+    each row's change scaled down by its own over it (no row's rounding is amplified).
+    """
+    if row_lr is None:
+        optimizer.step()
+        return
+    top = float(row_lr.max())
+    for group in optimizer.param_groups:
+        group["lr"] = top
+    before = [parameter.detach().clone() for parameter in module.parameters()]
+    optimizer.step()
+    with torch.no_grad():
+        for parameter, old in zip(module.parameters(), before, strict=True):
+            scale = (row_lr / top).view(-1, *([1] * (parameter.dim() - 1)))
+            parameter.sub_(old).mul_(scale).add_(old)
+
+
 def per_run_means(values: Tensor, n_runs: int) -> list[float]:
     """Each run's mean of ``values [M, R G, ...]`` (per network): over its own ``[M, G, ...]``
     block (:func:`run_blocks`)."""
@@ -320,6 +346,7 @@ def fit_critic(
     huber_delta: float | None,
     max_grad_norm: float,
     generators: Sequence[torch.Generator],
+    row_lr: Tensor | None = None,
 ) -> list[dict[str, float]]:
     """Regress the critic on ``targets`` with the clipped value loss, network by network.
 
@@ -333,6 +360,8 @@ def fit_critic(
         targets: ``[M, R G]`` targets in the critic's (normalised) scale.
         epochs, minibatches: passes over the batch and minibatches per pass.
         generators: each run's RNG of the minibatch shuffling.
+        row_lr: ``[R G]`` each network's learning rate (:func:`scaled_step`), or ``None``
+            for the optimiser's.
 
     Returns:
         Per run: ``value_loss`` (last epoch, mean over its networks) and ``critic_grad_norm``.
@@ -366,7 +395,7 @@ def fit_critic(
             norms.append(
                 clip_grad_norm_per_agent(critic, max_grad_norm, runs).view(runs, -1).mean(1)
             )
-            optimizer.step()
+            scaled_step(optimizer, critic, row_lr)
             losses.append(per_agent.detach().view(runs, -1).mean(1))
     return [
         {
@@ -399,6 +428,10 @@ class OnPolicyLearner(CheckpointMixin):
     """Critic passes over each batch."""
     critic_minibatches: int
     """Critic minibatches per pass."""
+    batch_values: tuple[str, ...] = ()
+    """Config fields whose value may differ between the runs of a batch
+    (:meth:`set_run_values`): learning rates ``<name>_lr`` (of the optimiser
+    ``<name>_optimizer``) and values the update reads by :meth:`run_value`."""
 
     def _build(
         self,
@@ -466,6 +499,49 @@ class OnPolicyLearner(CheckpointMixin):
         self.generators = [
             torch.Generator(device=self.device).manual_seed(s + 1) for s in self.seeds
         ]
+        self.run_values: dict[str, Tensor] = {}
+        """``[R]`` float64 per-run values of :attr:`batch_values` fields (:meth:`run_value`)."""
+        self.row_lrs: dict[str, Tensor] = {}
+        """``[R G]`` each row's learning rate, per ``<name>_lr`` field given per run."""
+
+    def set_run_values(self, values: Mapping[str, Sequence[float]]) -> None:
+        """Run ``r`` takes ``values[name][r]`` for the config field ``name`` (one of
+        :attr:`batch_values`) instead of the config's: a learning rate is its rows' in the
+        optimiser's steps (:func:`scaled_step`), another value is read per run by the update
+        (:meth:`run_value`).
+
+        Raises:
+            ValueError: a field that is not in :attr:`batch_values`, or not one value per run.
+        """
+        unknown = sorted(set(values) - set(self.batch_values))
+        if unknown:
+            raise ValueError(
+                f"{type(self).__name__} takes per-run values of {list(self.batch_values)}, "
+                f"not {unknown}"
+            )
+        for name, per_run in values.items():
+            if len(per_run) != self.n_runs:
+                raise ValueError(f"{name}: {len(per_run)} values for {self.n_runs} runs")
+            run = torch.tensor(per_run, dtype=torch.float64, device=self.device)
+            self.run_values[name] = run
+            if name.endswith("_lr"):
+                rows = run.repeat_interleave(self.rows_per_run)
+                self.row_lrs[name] = rows.to(next(self.actor.parameters()).dtype)
+
+    def run_value(self, name: str) -> float | Tensor:
+        """The config field ``name``: its ``[R]`` float64 per-run values where
+        :meth:`set_run_values` gave them, else the config's value (every run's)."""
+        return self.run_values.get(name, getattr(self.config, name))
+
+    def state_dict(self, run: int = 0) -> dict[str, Any]:
+        """:meth:`CheckpointMixin.state_dict` with the run's own learning rates in its
+        optimisers' state (what a learner of that run alone saves)."""
+        state = super().state_dict(run)
+        for name in self.row_lrs:
+            optimizer = state[name.removesuffix("_lr") + "_optimizer"]
+            lr = float(self.run_values[name][run])
+            optimizer["param_groups"] = [{**group, "lr": lr} for group in optimizer["param_groups"]]
+        return state
 
     def columns(self, x: Tensor) -> Tensor:
         """Run-major ``[R T, N, ...]`` -> columns ``[T, R N, ...]`` (a view for R = 1)."""
@@ -552,6 +628,7 @@ class OnPolicyLearner(CheckpointMixin):
             huber_delta=cfg.huber_delta or None,
             max_grad_norm=cfg.max_grad_norm,
             generators=self.generators,
+            row_lr=self.row_lrs.get("critic_lr"),
         )
         done = time.perf_counter()
         return [

@@ -105,6 +105,8 @@ class HATRPO(OnPolicyLearner):
     config: HATRPOConfig
     checkpointed = ("actor", "critic", "critic_optimizer", "value_normalizer")
     """Attributes saved in checkpoints (with the sampling generator)."""
+    batch_values = ("max_kl", "critic_lr")
+    """The KL radius and the critic's learning rate may differ between the runs of a batch."""
 
     def __init__(
         self,
@@ -254,7 +256,8 @@ class HATRPO(OnPolicyLearner):
         (surrogate_grad,) = torch.autograd.grad(surrogate_old.sum(), new)
         with torch.no_grad():
             gradient = policy.vjp(surrogate_grad).clone()  # vjp reuses its buffer
-        step = natural_step(gradient, fvp, cfg.max_kl, cfg.cg_iterations)
+        max_kl = self.run_value("max_kl")  # delta, or each run's [R]
+        step = natural_step(gradient, fvp, max_kl, cfg.cg_iterations)
 
         @torch.no_grad()
         def evaluate(candidate: Tensor) -> tuple[Tensor, Tensor]:
@@ -266,7 +269,7 @@ class HATRPO(OnPolicyLearner):
             theta,
             step,
             row_dot(gradient, step),
-            cfg.max_kl,
+            max_kl,
             steps=cfg.line_search_steps,
             accept_ratio=cfg.accept_ratio,
             decay=cfg.backtrack_decay,

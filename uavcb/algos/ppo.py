@@ -43,6 +43,7 @@ from uavcb.algos.common import (
     make_optimizer,
     minibatch_orders,
     per_run_means,
+    scaled_step,
 )
 from uavcb.validation import check_choice, check_int, check_non_negative, check_positive
 
@@ -125,6 +126,8 @@ class PPO(OnPolicyLearner):
     config: PPOConfig
     checkpointed = ("actor", "critic", "actor_optimizer", "critic_optimizer", "value_normalizer")
     """Attributes saved in checkpoints (with the sampling generator)."""
+    batch_values = ("actor_lr", "critic_lr")
+    """The learning rates may differ between the runs of a batch."""
 
     def __init__(
         self,
@@ -244,7 +247,7 @@ class PPO(OnPolicyLearner):
                     .view(runs, -1)
                     .mean(1)
                 )
-                self.actor_optimizer.step()
+                scaled_step(self.actor_optimizer, self.actor, self.row_lrs.get("actor_lr"))
                 policy_losses.append(-surrogate_means.detach().view(runs, -1).sum(1))
                 entropies.append(per_run_means(entropy, runs))
         with torch.no_grad():  # how far this update moved the policy, on the whole batch

@@ -247,7 +247,7 @@ def gauss_newton_fvp(
 def natural_step(
     gradient: Tensor,
     fvp: Callable[[Tensor], Tensor],
-    max_kl: float,
+    max_kl: float | Tensor,
     cg_iterations: int = 10,
 ) -> Tensor:
     """Full natural-gradient steps of Eq. 20 (before the line search), one per row.
@@ -259,7 +259,7 @@ def natural_step(
     Args:
         gradient: ``[R, n]`` surrogate gradients ``g`` (ascent directions).
         fvp: ``v -> F v`` (e.g. from :func:`gauss_newton_fvp`), ``[R, n] -> [R, n]``.
-        max_kl: trust-region radius ``delta`` [nats].
+        max_kl: trust-region radius ``delta`` [nats], or each row's ``[R]``.
         cg_iterations: conjugate-gradient iterations.
 
     Returns:
@@ -267,7 +267,8 @@ def natural_step(
     """
     direction, residual = _conjugate_gradient(fvp, gradient, cg_iterations, CG_RESIDUAL_TOL)
     curvature = row_dot(direction, gradient - residual)  # s^T F s, as F s = g - r
-    scale = torch.sqrt(2.0 * max_kl / curvature.clamp_min(torch.finfo(curvature.dtype).tiny))
+    radius = max_kl if isinstance(max_kl, float) else max_kl.to(curvature.dtype)
+    scale = torch.sqrt(2.0 * radius / curvature.clamp_min(torch.finfo(curvature.dtype).tiny))
     return scale.unsqueeze(-1) * direction
 
 
@@ -295,7 +296,7 @@ def backtracking_line_search(
     params_flat_old: Tensor,
     full_step: Tensor,
     expected_improvement: Tensor,
-    max_kl: float,
+    max_kl: float | Tensor,
     *,
     steps: int = 10,
     accept_ratio: float = 0.5,
@@ -320,7 +321,7 @@ def backtracking_line_search(
         full_step: ``[R, n]`` steps from :func:`natural_step`.
         expected_improvement: ``[R]`` ``g . full_step``, first-order surrogate gain of the full
             steps.
-        max_kl: trust-region radius ``delta`` [nats].
+        max_kl: trust-region radius ``delta`` [nats], or each run's ``[R]`` (float64).
         steps: number of fractions tried.
         accept_ratio: minimum ratio of actual to expected improvement.
         decay: ratio of consecutive fractions, in ``(0, 1)``.

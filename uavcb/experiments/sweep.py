@@ -11,11 +11,11 @@ is an ordinary training run (:func:`uavcb.runs.build_config` + :func:`uavcb.runs
   scratch (``force``), with a log line saying so.
 
 With ``Execution(batch_runs=R)``, cells of a batched learner that differ only in their seed
-(and, in an unconditioned env, their reward's E_ref scale: :func:`uavcb.runs.loop.batch_group`)
-train together, up to R in one process (:func:`uavcb.runs.loop.train_runs`), each still into its
-own ordinary run directory, skipped, resumed or restarted as above; the default 1 trains each
-cell alone (bit for bit a run alone's numbers; a batch agrees to float rounding,
-docs/assumptions.md).
+(and values that share every shape, such as E_ref scales, KL radii and learning rates:
+:func:`uavcb.runs.loop.batch_values`) train together, up to R in one process
+(:func:`uavcb.runs.loop.train_runs`), each still into its own ordinary run directory, skipped,
+resumed or restarted as above; the default 1 trains each cell alone (bit for bit a run
+alone's numbers; a batch agrees to float rounding, docs/assumptions.md).
 
 So an interrupted sweep resumes where it stopped. A failing cell (bad override, a crash in the
 run) is reported as ``<cell name>: <one-line error>`` and does not stop the other cells. A cell
@@ -318,8 +318,8 @@ class Execution:
     (:func:`run_sweep` sets it for its second pass over the cells it found busy)."""
     batch_runs: int = 1
     """Most cells trained in one process as one batch: cells of a batched learner that differ
-    only in seed and E_ref scale (:func:`uavcb.runs.loop.batch_group`,
-    :func:`uavcb.runs.loop.train_runs`); 1 = one cell per process."""
+    only in seed and :func:`uavcb.runs.loop.batch_values` (:func:`uavcb.runs.loop.train_runs`);
+    1 = one cell per process."""
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -347,7 +347,7 @@ class Execution:
 Report = Callable[[CellResult], None]
 Job = tuple[tuple[Cell, TrainConfig], ...]
 """Cells and their resolved configs (resolved once, by the sweep) that one process trains:
-one cell, or a batch of cells that differ only in seed and E_ref scale
+one cell, or a batch of cells that differ only in seed and batch values
 (:attr:`Execution.batch_runs`)."""
 Backend = Callable[[Sequence[Job], Path, Execution, Report], None]
 

@@ -1,7 +1,7 @@
 """The training loop of every learner: collect -> update -> log -> evaluate -> checkpoint.
 
-:func:`train_runs` trains R runs that differ only in their seed, name and E_ref scale
-(:data:`BATCH_VALUES`) in one process, on a batched learner
+:func:`train_runs` trains R runs that differ only in their seed, name, E_ref scale and the
+learner's per-run values (:func:`batch_values`) in one process, on a batched learner
 (:class:`~uavcb.algos.base.BatchedLearner`): each run draws its tasks from its own env
 generator, the R batches are stepped as one env of R T tasks, and each run writes its own,
 ordinary run directory (config, metrics, checkpoints), resumable alone or batched.
@@ -25,6 +25,7 @@ import torch
 from tqdm import tqdm
 
 from uavcb.algos.base import BatchedLearner, Learner, collect_rollout, update_runs
+from uavcb.algos.common import OnPolicyLearner
 from uavcb.env.core import Task, UVAAEnv
 from uavcb.registry import get_algorithm
 from uavcb.runs.config import (
@@ -122,22 +123,38 @@ def evaluate_on_tasks(learner: Learner, env: UVAAEnv, tasks: Task) -> dict[str, 
 
 BATCH_SHARED_EXCEPT: tuple[str, ...] = ("seed", "name")
 """Config keys in which the runs of one batch may differ (everything else shapes or steers
-what every run of a batched learner computes), besides :data:`BATCH_VALUES`."""
+what every run of a batched learner computes), besides :func:`batch_values`."""
 
 BATCH_VALUES: tuple[str, ...] = ("env.reward.energy_scale",)
-"""Values in which the runs of one batch of an unconditioned env may differ too: each run's
+"""Env values in which the runs of one batch of an unconditioned env may differ too: each run's
 tasks carry its E_ref scale (:attr:`~uavcb.env.core.Task.energy_scale`), which the env's reward
 applies task by task (a conditioned env observes its tasks' preferences, so there they must
-agree)."""
+agree). The learner's own are its ``batch_values`` (:func:`batch_values`)."""
+
+
+def _learner_batch_values(config: TrainConfig) -> tuple[str, ...]:
+    """The learner config fields that may differ between the runs of a batch (a learner's
+    ``batch_values``, e.g. HATRPO's ``max_kl`` and ``critic_lr``)."""
+    return tuple(getattr(get_algorithm(config.algo).learner, "batch_values", ()))
+
+
+def batch_values(config: TrainConfig) -> tuple[str, ...]:
+    """The config keys, besides :data:`BATCH_SHARED_EXCEPT`, in which the runs of a batch of
+    ``config``'s algorithm and env may differ: :data:`BATCH_VALUES` where the env is
+    unconditioned, and the learner's ``learner.<field>`` values."""
+    env = () if config.env.preference.conditioned else BATCH_VALUES
+    return env + tuple(f"learner.{name}" for name in _learner_batch_values(config))
 
 
 def batch_group(config: TrainConfig) -> TrainConfig:
-    """``config`` with what the runs of one batch may differ in set to one value: configs of one
-    group can train as one batch (:func:`check_batchable`; name and place aside)."""
+    """``config`` with what the runs of one batch may differ in (:func:`batch_values`) set to
+    one value: configs of one group can train as one batch (:func:`check_batchable`; name and
+    place aside)."""
     env = config.env
     if not env.preference.conditioned:
         env = replace(env, reward=replace(env.reward, energy_scale=1.0))
-    return replace(config, seed=0, name="", env=env)
+    learner = replace(config.learner, **dict.fromkeys(_learner_batch_values(config), 1.0))
+    return replace(config, seed=0, name="", env=env, learner=learner)
 
 
 def _batch_energy_scales(configs: Sequence[TrainConfig], tasks_per_run: int) -> torch.Tensor | None:
@@ -154,8 +171,7 @@ def _batch_energy_scales(configs: Sequence[TrainConfig], tasks_per_run: int) -> 
 
 def check_batchable(configs: Sequence[TrainConfig]) -> None:
     """``configs`` can train as one batch: one or more runs of a batched algorithm that differ
-    only in :data:`BATCH_SHARED_EXCEPT` (and :data:`BATCH_VALUES` where the env is
-    unconditioned), in distinct run directories.
+    only in :data:`BATCH_SHARED_EXCEPT` and :func:`batch_values`, in distinct run directories.
 
     Raises:
         ConfigError: they cannot (the message names the algorithm or the first differing key).
@@ -165,7 +181,7 @@ def check_batchable(configs: Sequence[TrainConfig]) -> None:
     first = configs[0]
     if len(configs) > 1 and not get_algorithm(first.algo).batched:
         raise ConfigError(f"{first.algo} does not train several runs at once; train each seed")
-    free = BATCH_SHARED_EXCEPT + (() if first.env.preference.conditioned else BATCH_VALUES)
+    free = BATCH_SHARED_EXCEPT + batch_values(first)
     shared = {k: v for k, v in dotted(structured(first)).items() if k not in free}
     for config in configs[1:]:
         other = dotted(structured(config))
@@ -235,7 +251,7 @@ def train_runs(
     progress: bool = True,
     locks: Sequence[RunLock] | None = None,
 ) -> list[Path]:
-    """Train R runs (``configs``, differing only in seed, name and :data:`BATCH_VALUES`) at
+    """Train R runs (``configs``, differing only in seed, name and :func:`batch_values`) at
     once, each into its run directory, and return the directories.
 
     A run directory has one writer (:mod:`uavcb.runs.lock`): once the configs have proved
@@ -282,6 +298,12 @@ def train_runs(
         )
     seeds = tuple(c.seed for c in configs)
     learner = build_learner(first, env, seeds=seeds if n_runs > 1 else None)
+    per_run = {
+        name: [getattr(c.learner, name) for c in configs] for name in _learner_batch_values(first)
+    }
+    differing = {name: values for name, values in per_run.items() if len(set(values)) > 1}
+    if differing and isinstance(learner, OnPolicyLearner):  # built with the first run's values
+        learner.set_run_values(differing)
     with ExitStack() as held:
         if locks is None:
             for c in configs:
