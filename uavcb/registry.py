@@ -100,6 +100,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=HATRPO,
             config_factory=lambda: HATRPOConfig(policy="beta"),
             overrides={"env": _DISPLACEMENT_ENV},
+            batched=True,
         ),
         AlgorithmSpec(
             name="hatrpo-ucb-pc",
