@@ -46,6 +46,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_gain.py
 	$(BIN)/python benchmarks/bench_env.py
 	$(BIN)/python benchmarks/bench_train.py
+	$(BIN)/python benchmarks/bench_fvp.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check uavcb tests benchmarks docs examples
