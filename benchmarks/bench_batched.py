@@ -5,7 +5,11 @@ Each (learner, R) is measured in a fresh process (so its peak RSS is its own): R
 their tasks, one env steps the R T tasks, the batched learner updates (the epoch of
 :func:`uavcb.runs.loop.train_runs`, evaluation and checkpoints aside). The per-run cost is the
 median epoch time (CPU time of the thread with one thread, :func:`roofline.clock`) over R,
-relative to R = 1; the RSS ratio is the process's peak RSS over that of R = 1.
+relative to R = 1; the RSS ratio is the process's peak RSS over that of R = 1. The first epoch
+is not timed, nor are those that fill an off-policy learner's buffer before its first update
+(MADDPG: ``warmup_transitions`` / ``tasks_per_epoch``, 5 at the paper's budget); MADDPG's peak
+RSS holds its R runs' replay buffers, allocated in full at the start (518 MB a run at N = 16,
+:mod:`uavcb.algos.replay`).
 
     python benchmarks/bench_batched.py [--algos hatrpo-ucb mappo] [--runs 1 2 4 8 16]
         [--epochs 3] [key=value ...]
@@ -15,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import resource
 import statistics
 import subprocess
@@ -27,7 +32,7 @@ from uavcb.algos.base import collect_rollout, update_runs
 from uavcb.env.core import Task
 from uavcb.runs import build_config, build_learner, make_env
 
-LEARNERS = ("hatrpo-ucb", "hatrpo", "hatrpo-ucb-d", "mappo", "ippo")
+LEARNERS = ("hatrpo-ucb", "hatrpo", "hatrpo-ucb-d", "mappo", "ippo", "maddpg")
 """The batched learners."""
 
 
@@ -40,14 +45,16 @@ def measure(algo: str, runs: int, epochs: int, overrides: list[str]) -> dict[str
     env = make_env(first, runs * first.tasks_per_epoch, seed=first.seed)
     learner = build_learner(first, env, seeds=tuple(range(runs)) if runs > 1 else None)
     now = clock(first.device)
+    filling = math.ceil(getattr(first.learner, "warmup_transitions", 0) / first.tasks_per_epoch)
+    untimed = 1 + filling  # the first epoch warms up; a replay buffer fills before updates
     times = []
-    for epoch in range(epochs + 1):  # the first epoch warms up
+    for epoch in range(untimed + epochs):
         tick = now()
         drawn = [task_env.sample_tasks() for task_env in task_envs]
         tasks = Task.concatenate(drawn)
         rollout, _ = collect_rollout(env, learner, tasks)
         update_runs(learner, rollout)
-        if epoch:
+        if epoch >= untimed:
             times.append(now() - tick)
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return {"epoch_s": statistics.median(times), "peak_rss_mib": peak_kib / 1024}

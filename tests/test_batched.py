@@ -6,12 +6,14 @@ import contextlib
 import csv
 import io
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 import torch
 
 from uavcb.algos.base import EnvSpec, Rollout, collect_rollout, update_runs
+from uavcb.algos.maddpg import MADDPG
 from uavcb.algos.ppo import PPO
 from uavcb.cli import main
 from uavcb.env.core import ACTION_DIM, Task, UVAAEnv
@@ -24,10 +26,12 @@ from uavcb.runs.config import build_config
 BATCHED = sorted(name for name, spec in ALGORITHMS.items() if spec.batched)
 SEEDS = (3, 0, 7, 1)
 TASKS = 64
+WARM = {"maddpg": ["learner.warmup_transitions=64"]}
+"""Per algorithm, what makes it learn from the first epoch (MADDPG: a buffer warm after one)."""
 
 
 def _envs(algo: str, seeds: tuple[int, ...]) -> tuple[list[UVAAEnv], UVAAEnv, object]:
-    config = build_config(algo, overrides=["scenario.num_uavs=4"])
+    config = build_config(algo, overrides=["scenario.num_uavs=4", *WARM.get(algo, [])])
     env_kwargs = {"device": "cpu", "dtype": torch.float32, "config": config.env}
     tasks = [UVAAEnv(config.scenario, num_envs=TASKS, seed=s, **env_kwargs) for s in seeds]
     batch = UVAAEnv(config.scenario, num_envs=TASKS * len(seeds), **env_kwargs)
@@ -142,6 +146,7 @@ def _seeds_argv(runs_dir: Path, seeds: str, *extra: str, algo: str = "ippo") -> 
         *extra,
         f"runs_dir={runs_dir}",
         *CLI_TINY,
+        *WARM.get(algo, []),
     ]
 
 
@@ -154,9 +159,10 @@ def _metrics(run_dir: Path) -> list[dict[str, str]]:
 WALL_TIME = ("timers/", "train/episodes_per_s")
 
 
-def test_train_seeds_writes_one_ordinary_run_per_seed(tmp_path: Path) -> None:
-    assert _cli(*_seeds_argv(tmp_path / "b", "0,2", "name=x"))[0] == 0
-    assert _cli(*_seeds_argv(tmp_path / "a", "2", "name=x"))[0] == 0
+@pytest.mark.parametrize("algo", ["ippo", "maddpg"])
+def test_train_seeds_writes_one_ordinary_run_per_seed(tmp_path: Path, algo: str) -> None:
+    assert _cli(*_seeds_argv(tmp_path / "b", "0,2", "name=x", algo=algo))[0] == 0
+    assert _cli(*_seeds_argv(tmp_path / "a", "2", "name=x", algo=algo))[0] == 0
     for seed in (0, 2):
         run_dir = tmp_path / "b" / f"x-s{seed}"
         config = load_config(run_dir / "config.yaml")
@@ -169,42 +175,46 @@ def test_train_seeds_writes_one_ordinary_run_per_seed(tmp_path: Path) -> None:
             assert _close(float(row_inside[key]), float(value)) or value == row_inside[key], key
 
 
-def test_killed_batch_resumes_every_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize(("algo", "learner"), [("ippo", PPO), ("maddpg", MADDPG)])
+def test_killed_batch_resumes_every_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, algo: str, learner: type
+) -> None:
     """A batch interrupted after its epoch-2 checkpoint resumes each run to the metrics of an
     uninterrupted batch, bit for bit; a run of it may also be resumed alone."""
-    assert _cli(*_seeds_argv(tmp_path / "straight", "0-1"))[0] == 0
-    original = PPO.update_runs
+    assert _cli(*_seeds_argv(tmp_path / "straight", "0-1", algo=algo))[0] == 0
+    original = learner.update_runs
     calls = {"n": 0}
 
-    def crashing(self: PPO, rollout: Rollout) -> list[dict[str, float]]:
+    def crashing(self: object, rollout: Rollout) -> list[dict[str, float]]:
         calls["n"] += 1
         if calls["n"] == 4:
             raise KeyboardInterrupt  # the update of epoch 3 never finishes
         return original(self, rollout)
 
-    monkeypatch.setattr(PPO, "update_runs", crashing)
+    monkeypatch.setattr(learner, "update_runs", crashing)
     with pytest.raises(KeyboardInterrupt):
-        main(_seeds_argv(tmp_path / "killed", "0-1"))
-    monkeypatch.setattr(PPO, "update_runs", original)
+        main(_seeds_argv(tmp_path / "killed", "0-1", algo=algo))
+    monkeypatch.setattr(learner, "update_runs", original)
     alone = tmp_path / "alone"
     shutil.copytree(tmp_path / "killed", alone)
-    assert _cli(*_seeds_argv(tmp_path / "killed", "0-1", "--resume"))[0] == 0
+    assert _cli(*_seeds_argv(tmp_path / "killed", "0-1", "--resume", algo=algo))[0] == 0
     for seed in (0, 1):
-        straight = _metrics(tmp_path / "straight" / f"ippo-s{seed}")
-        assert _metrics(tmp_path / "killed" / f"ippo-s{seed}") == straight
+        straight = _metrics(tmp_path / "straight" / f"{algo}-s{seed}")
+        assert _metrics(tmp_path / "killed" / f"{algo}-s{seed}") == straight
     code, _ = _cli(
         "train",
         "--algo",
-        "ippo",
+        algo,
         "--resume",
         "--no-progress",
         "--no-evaluation",
         f"runs_dir={alone}",
         "seed=1",
         *CLI_TINY,
+        *WARM.get(algo, []),
     )
     assert code == 0
-    assert len(_metrics(alone / "ippo-s1")) == 5
+    assert len(_metrics(alone / f"{algo}-s1")) == 5
 
 
 def test_a_run_killed_before_its_first_checkpoint_resumes_from_epoch_0(tmp_path: Path) -> None:
@@ -230,11 +240,6 @@ def test_bad_seeds_are_one_line(
     code, err = _cli(*_seeds_argv(tmp_path, seeds, *extra))
     assert code == 2
     assert message in err and len(err.strip().splitlines()) == 1
-
-
-def test_seeds_of_an_unbatched_learner_train_one_after_another(tmp_path: Path) -> None:
-    assert _cli(*_seeds_argv(tmp_path, "0-1", algo="maddpg"))[0] == 0
-    assert [len(_metrics(tmp_path / f"maddpg-s{seed}")) for seed in (0, 1)] == [5, 5]
 
 
 # ----------------------------------------------------------------------------- sweeps
@@ -268,7 +273,9 @@ def test_a_sweep_gives_the_same_runs_batched_or_not(tmp_path: Path, backend: str
     assert [r.outcome for r in again.results] == ["skipped"] * 4
 
 
-def test_runs_of_one_batch_differ_only_in_seed(tmp_path: Path) -> None:
+def test_runs_of_one_batch_differ_only_in_seed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     base = [f"runs_dir={tmp_path}", *CLI_TINY]
     configs = [
         build_config("hatrpo-ucb", None, [*base, "seed=0"]),
@@ -276,7 +283,8 @@ def test_runs_of_one_batch_differ_only_in_seed(tmp_path: Path) -> None:
     ]
     with pytest.raises(ConfigError, match="learner.max_kl"):
         train_runs(configs, progress=False)
-    maddpg = [build_config("maddpg", None, [*base, f"seed={s}"]) for s in (0, 1)]
-    with pytest.raises(ConfigError, match="maddpg does not train several runs at once"):
-        train_runs(maddpg, progress=False)
+    monkeypatch.setitem(ALGORITHMS, "ippo", replace(ALGORITHMS["ippo"], batched=False))
+    unbatched = [build_config("ippo", None, [*base, f"seed={s}"]) for s in (0, 1)]
+    with pytest.raises(ConfigError, match="ippo does not train several runs at once"):
+        train_runs(unbatched, progress=False)
     assert not any(tmp_path.iterdir())  # nothing written on bad input

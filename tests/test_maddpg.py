@@ -89,8 +89,10 @@ def test_soft_update_is_polyak_average() -> None:
 def test_critic_loss_uses_the_td_target_of_the_target_networks() -> None:
     env, learner = _learner(gamma=0.9)
     learner.buffer.add(learner._transitions(_rollout(env, learner)))
-    batch = learner.buffer.sample(16, torch.Generator().manual_seed(0))
-    batch["done"] = torch.tensor([True, False] * 8)  # exercise the bootstrap
+    batch = learner._sample()
+    batch = {name: value[:16] for name, value in batch.items()}
+    done = torch.tensor([True, False] * 8)
+    batch["done"] = done[:, None].expand(16, NUM_UAVS)  # exercise the bootstrap
     with torch.no_grad():  # perturb the targets so they differ from the online networks
         for parameter in (*learner.target_actor.parameters(), *learner.target_critic.parameters()):
             parameter.add_(0.1 * torch.randn_like(parameter))
@@ -100,20 +102,20 @@ def test_critic_loss_uses_the_td_target_of_the_target_networks() -> None:
         next_actions = torch.sigmoid(learner.target_actor(batch["next_obs"])).reshape(16, -1)
         next_x = torch.cat((batch["next_obs"].reshape(16, -1), next_actions), dim=-1)
         next_q = learner.target_critic(next_x[:, None].expand(16, n, -1)).squeeze(-1)
-        bootstrap = (~batch["done"]).to(DTYPE)[:, None]
+        bootstrap = (~done).to(DTYPE)[:, None]
         y = learner.config.reward_scale * batch["reward"] + 0.9 * bootstrap * next_q
         x = torch.cat((batch["obs"].reshape(16, -1), batch["actions"].reshape(16, -1)), dim=-1)
         q = critic(x[:, None].expand(16, n, -1)).squeeze(-1)
         expected_loss = (q - y).square().mean()
     loss, q_mean = learner._update_critic(batch)
-    torch.testing.assert_close(loss, expected_loss)
-    torch.testing.assert_close(q_mean, q.mean())
+    torch.testing.assert_close(loss, expected_loss[None])
+    torch.testing.assert_close(q_mean, q.mean()[None])
 
 
 # ----------------------------------------------------------------------------- replay buffer
-def _buffer(capacity: int = 5) -> ReplayBuffer:
+def _buffer(capacity: int = 5, runs: int = 1) -> ReplayBuffer:
     return ReplayBuffer(
-        capacity, {"obs": (2, 3), "done": ()}, dtype=DTYPE, dtypes={"done": torch.bool}
+        capacity, {"obs": (2, 3), "done": ()}, runs=runs, dtype=DTYPE, dtypes={"done": torch.bool}
     )
 
 
@@ -130,6 +132,7 @@ def test_replay_buffer_wraps_around_in_order() -> None:
     buffer.add(_rows(3, 4))  # 7 rows into capacity 5: rows 2..6 remain
     assert len(buffer) == 5
     ordered = buffer.ordered()
+    assert ordered["obs"].shape == (5, 2, 3)
     torch.testing.assert_close(ordered["obs"][:, 0, 0], torch.arange(2.0, 7.0, dtype=DTYPE))
     assert ordered["done"].tolist() == [True, False, True, False, True]
     buffer.add(_rows(7, 12))  # more rows than capacity: the last 5 are kept
@@ -140,9 +143,11 @@ def test_replay_buffer_samples_stored_rows_reproducibly() -> None:
     buffer = _buffer()
     buffer.add(_rows(0, 3))
     buffer.add(_rows(3, 4))
-    first = buffer.sample(200, torch.Generator().manual_seed(3))
-    second = buffer.sample(200, torch.Generator().manual_seed(3))
+    first = buffer.sample(200, [torch.Generator().manual_seed(3)])
+    second = buffer.sample(200, [torch.Generator().manual_seed(3)])
     assert torch.equal(first["obs"], second["obs"]) and torch.equal(first["done"], second["done"])
+    assert first["obs"].shape == (200, 1, 2, 3) and first["done"].shape == (200, 1)
+    first = {name: value[:, 0] for name, value in first.items()}
     values = first["obs"][:, 0, 0]
     assert set(values.tolist()) == {2.0, 3.0, 4.0, 5.0, 6.0}  # every stored row, nothing else
     assert torch.equal(first["obs"], values[:, None, None].expand(200, 2, 3))  # rows kept whole
@@ -155,8 +160,8 @@ def test_replay_buffer_round_trip_samples_identically() -> None:
     restored = _buffer()
     restored.load_state_dict(buffer.state_dict())
     assert len(restored) == len(buffer)
-    a = buffer.sample(50, torch.Generator().manual_seed(1))
-    b = restored.sample(50, torch.Generator().manual_seed(1))
+    a = buffer.sample(50, [torch.Generator().manual_seed(1)])
+    b = restored.sample(50, [torch.Generator().manual_seed(1)])
     assert torch.equal(a["obs"], b["obs"])
     buffer.add(_rows(7, 2))
     restored.add(_rows(7, 2))
@@ -170,7 +175,38 @@ def test_replay_buffer_rejects_bad_batches() -> None:
     with pytest.raises(ValueError, match="obs"):
         buffer.add({"obs": torch.zeros(2, 3, 3), "done": torch.zeros(2, dtype=torch.bool)})
     with pytest.raises(ValueError, match="empty"):
-        buffer.sample(1, torch.Generator())
+        buffer.sample(1, [torch.Generator()])
+    with pytest.raises(ValueError, match="2 runs"):
+        _buffer(runs=2).add(_rows(0, 3))
+
+
+def test_replay_buffer_of_runs_keeps_each_runs_rows_and_draws() -> None:
+    """R = 2 runs side by side: each run's rows, draws and saved state are those of a buffer of
+    that run alone."""
+    alone = [_buffer(), _buffer()]
+    both = _buffer(runs=2)
+    for start in (0, 3):  # 3 + 4 rows into capacity 5: both wrap around
+        count = 3 + start // 3
+        parts = [_rows(start, count), _rows(100 + start, count)]
+        for buffer, part in zip(alone, parts, strict=True):
+            buffer.add(part)
+        both.add({name: torch.cat([part[name] for part in parts]) for name in parts[0]})
+    generators = [torch.Generator().manual_seed(s) for s in (4, 9)]
+    drawn = both.sample(30, [torch.Generator().manual_seed(s) for s in (4, 9)])
+    for run, (buffer, generator) in enumerate(zip(alone, generators, strict=True)):
+        own = buffer.sample(30, [generator])
+        for name, value in own.items():
+            assert torch.equal(drawn[name][:, run], value[:, 0]), (run, name)
+        saved = both.state_dict(run)
+        for name, value in buffer.state_dict()["fields"].items():
+            assert torch.equal(saved["fields"][name], value), (run, name)
+    restored = _buffer(runs=2)
+    restored.load_run_state_dicts([both.state_dict(0), both.state_dict(1)])
+    for run in range(2):
+        assert all(
+            torch.equal(value, both.ordered(run)[name])
+            for name, value in restored.ordered(run).items()
+        )
 
 
 # ----------------------------------------------------------------------------- acting
@@ -340,17 +376,17 @@ def test_training_loop_resume_reproduces_an_uninterrupted_run(
     ]
     straight = train(build_config("maddpg", None, [*overrides, "name=straight"]), progress=False)
     config = build_config("maddpg", None, [*overrides, "name=resumed"])
-    original_update = MADDPG.update
+    original_update = MADDPG.update_runs
 
-    def failing_update(self: MADDPG, rollout: Rollout) -> dict[str, float]:
+    def failing_update(self: MADDPG, rollout: Rollout) -> list[dict[str, float]]:
         if len(self.buffer) == 4 * 32:
             raise _Interrupted  # the update of epoch 4 never finishes
         return original_update(self, rollout)
 
-    monkeypatch.setattr(MADDPG, "update", failing_update)
+    monkeypatch.setattr(MADDPG, "update_runs", failing_update)
     with pytest.raises(_Interrupted):
         train(config, progress=False)
-    monkeypatch.setattr(MADDPG, "update", original_update)
+    monkeypatch.setattr(MADDPG, "update_runs", original_update)
     train(config, resume=True, progress=False)
     rows = _metrics(config.run_dir)
     assert rows == _metrics(straight)

@@ -100,6 +100,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=HATRPO,
             config_factory=lambda: HATRPOConfig(policy="beta"),
             overrides={"env": _DISPLACEMENT_ENV},
+            batched=True,
         ),
         AlgorithmSpec(
             name="hatrpo-ucb-pc",
@@ -154,6 +155,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=MADDPG,
             config_factory=MADDPGConfig,
             overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
+            batched=True,
         ),
         *(
             AlgorithmSpec(

@@ -163,7 +163,8 @@ def _stacked_rows(values: Sequence[Any]) -> Any:
 
 class CheckpointMixin:
     """``state_dict`` / ``load_state_dict`` for learners: the state of every attribute named in
-    ``checkpointed`` (modules, optimisers, buffers, normalisers) and of the sampling generators.
+    ``checkpointed`` (modules, optimisers, normalisers) or ``run_checkpointed`` (a replay
+    buffer) and of the sampling generators.
 
     A learner of R > 1 runs saves each run on its own (``state_dict(run)``: its rows of every
     stacked tensor, its generator), exactly as a learner of that run alone would, and loads all
@@ -171,7 +172,11 @@ class CheckpointMixin:
     """
 
     checkpointed: ClassVar[tuple[str, ...]]
-    """Names of the attributes that have a ``state_dict``."""
+    """Names of the attributes that have a ``state_dict`` (stacked: a run's rows are cut out)."""
+    run_checkpointed: ClassVar[tuple[str, ...]] = ()
+    """Names of the attributes that save and load each run's state themselves
+    (``state_dict(run)``, ``load_run_state_dicts``; MADDPG's replay buffer), saved after
+    :attr:`checkpointed`."""
     generators: list[torch.Generator]
     """The sampling generator of each run."""
     rows_per_run: int
@@ -189,6 +194,7 @@ class CheckpointMixin:
         state = {name: getattr(self, name).state_dict() for name in self.checkpointed}
         if self.n_runs > 1:
             state = _run_rows(state, run, self.rows_per_run)
+        state |= {name: getattr(self, name).state_dict(run) for name in self.run_checkpointed}
         state["generator"] = self.generators[run].get_state()
         return state
 
@@ -205,6 +211,8 @@ class CheckpointMixin:
             getattr(self, name).load_state_dict(
                 parts[0] if len(parts) == 1 else _stacked_rows(parts)
             )
+        for name in self.run_checkpointed:
+            getattr(self, name).load_run_state_dicts([state[name] for state in states])
         for generator, state in zip(self.generators, states, strict=True):
             generator.set_state(state["generator"])
 

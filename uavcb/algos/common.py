@@ -19,7 +19,7 @@ import time
 from abc import abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import torch
 from torch import Tensor, nn
@@ -50,9 +50,14 @@ __all__ = [
     "make_optimizer",
     "fit_critic",
     "minibatch_orders",
+    "run_means",
     "per_run_means",
     "run_blocks",
     "column_mean",
+    "to_columns",
+    "to_run_major",
+    "run_seeds",
+    "stack_runs",
 ]
 
 OPTIMIZERS: dict[str, Callable[..., torch.optim.Optimizer]] = {
@@ -131,6 +136,51 @@ def run_blocks(x: Tensor, runs: int) -> Tensor:
     (docs/assumptions.md). R = 1: a view of ``x``."""
     blocks = x.unflatten(1, (runs, -1)).transpose(0, 1)
     return blocks.contiguous() if x.stride(0) > x.stride(1) else blocks
+
+
+def to_columns(x: Tensor, runs: int) -> Tensor:
+    """Run-major ``[R T, N, ...]`` -> columns ``[T, R N, ...]`` (run ``r``'s agents are columns
+    ``r N .. r N + N - 1``; a view for R = 1)."""
+    return x.unflatten(0, (runs, -1)).transpose(0, 1).flatten(1, 2)
+
+
+def to_run_major(x: Tensor, runs: int) -> Tensor:
+    """Columns ``[T, R N, ...]`` -> run-major ``[R T, N, ...]`` (the inverse of
+    :func:`to_columns`)."""
+    return x.unflatten(1, (runs, -1)).transpose(0, 1).flatten(0, 1)
+
+
+Networks = TypeVar("Networks", bound=tuple[StackedModule, ...])
+
+
+def run_seeds(seed: int | Sequence[int]) -> tuple[int, ...]:
+    """The run seeds of a learner's ``seed`` argument: one int (one run) or one per run.
+
+    Raises:
+        ValueError: no seed.
+    """
+    seeds = (seed,) if isinstance(seed, int) else tuple(seed)
+    if not seeds:
+        raise ValueError("seed: at least one run seed is needed")
+    return seeds
+
+
+def stack_runs(
+    build: Callable[[int, torch.Generator], Networks], rows: int, seeds: Sequence[int]
+) -> Networks:
+    """Networks of R runs stacked: ``build(rows, generator)`` makes one run's networks (``rows``
+    rows each) from the generator seeded by that run's seed, as a run alone; the R runs' are
+    built one by one and concatenated row-wise into networks of ``R rows`` rows (run ``r``'s rows
+    ``r rows .. r rows + rows - 1``). R = 1: the run's networks themselves."""
+    per_run = [build(rows, torch.Generator().manual_seed(seed)) for seed in seeds]
+    if len(per_run) == 1:
+        return per_run[0]
+    stacked = build(len(per_run) * rows, torch.Generator())
+    with torch.no_grad():
+        for module, parts in zip(stacked, zip(*per_run, strict=True), strict=True):
+            for name, parameter in module.named_parameters():
+                parameter.copy_(torch.cat([part.get_parameter(name) for part in parts]))
+    return stacked
 
 
 def column_mean(x: Tensor, runs: int = 1) -> Tensor:
@@ -302,10 +352,15 @@ def minibatch_orders(
     )
 
 
+def run_means(values: Tensor, n_runs: int) -> Tensor:
+    """``[R]`` each run's mean of ``values [M, R G, ...]`` (per network): over its own
+    ``[M, G, ...]`` block (:func:`run_blocks`), detached."""
+    return torch.stack([block.mean() for block in run_blocks(values.detach(), n_runs)])
+
+
 def per_run_means(values: Tensor, n_runs: int) -> list[float]:
-    """Each run's mean of ``values [M, R G, ...]`` (per network): over its own ``[M, G, ...]``
-    block (:func:`run_blocks`)."""
-    return [float(block.mean()) for block in run_blocks(values.detach(), n_runs)]
+    """Each run's mean of ``values [M, R G, ...]`` (:func:`run_means`), as floats."""
+    return [float(mean) for mean in run_means(values, n_runs)]
 
 
 def fit_critic(
@@ -420,9 +475,7 @@ class OnPolicyLearner(CheckpointMixin):
         weights from ``seed``, as a run alone: the runs' networks are built one by one and
         stacked)."""
         cfg = self.config
-        self.seeds = (seed,) if isinstance(seed, int) else tuple(seed)
-        if not self.seeds:
-            raise ValueError("seed: at least one run seed is needed")
+        self.seeds = run_seeds(seed)
         runs = len(self.seeds)
         self.rows_per_run = n_networks
         self.critic_epochs, self.critic_minibatches = critic_epochs, critic_minibatches
@@ -446,17 +499,7 @@ class OnPolicyLearner(CheckpointMixin):
             )
             return actor, StackedCritic(rows, critic_inputs, cfg.hidden_sizes, generator=init)
 
-        per_run = [networks(n_networks, torch.Generator().manual_seed(s)) for s in self.seeds]
-        if runs == 1:
-            self.actor, self.critic = per_run[0]
-        else:
-            self.actor, self.critic = networks(runs * n_networks, torch.Generator())
-            for stacked, parts in zip(
-                (self.actor, self.critic), zip(*per_run, strict=True), strict=True
-            ):
-                with torch.no_grad():
-                    for name, parameter in stacked.named_parameters():
-                        parameter.copy_(torch.cat([part.get_parameter(name) for part in parts]))
+        self.actor, self.critic = stack_runs(networks, n_networks, self.seeds)
         self.actor.to(device=self.device, dtype=dtype)
         self.critic.to(device=self.device, dtype=dtype)
         self.value_normalizer = ValueNormalizer(runs * n_networks, runs=runs).to(self.device)
@@ -468,15 +511,12 @@ class OnPolicyLearner(CheckpointMixin):
         ]
 
     def columns(self, x: Tensor) -> Tensor:
-        """Run-major ``[R T, N, ...]`` -> columns ``[T, R N, ...]`` (a view for R = 1)."""
-        runs = self.n_runs
-        return x.unflatten(0, (runs, -1)).transpose(0, 1).flatten(1, 2)
+        """Run-major ``[R T, N, ...]`` -> columns ``[T, R N, ...]`` (:func:`to_columns`)."""
+        return to_columns(x, self.n_runs)
 
     def rows(self, x: Tensor) -> Tensor:
-        """Columns ``[T, R N, ...]`` -> run-major ``[R T, N, ...]`` (the inverse of
-        :meth:`columns`)."""
-        runs = self.n_runs
-        return x.unflatten(1, (runs, -1)).transpose(0, 1).flatten(0, 1)
+        """Columns ``[T, R N, ...]`` -> run-major ``[R T, N, ...]`` (:func:`to_run_major`)."""
+        return to_run_major(x, self.n_runs)
 
     def actor_input(self, obs: Tensor) -> Tensor:
         """What the actor reads for observation columns ``obs [T, R N, O]`` (the

@@ -17,7 +17,10 @@ gradient step on a minibatch of joint transitions from the buffer: ::
 with ``c`` = ``reward_scale``. Episodes here are one slot (``d = 1``), so ``y_i = c r_i`` and the
 critic regresses the immediate reward; the general target is kept so the code stays correct for
 longer episodes. All agents are updated at once through stacked per-agent weights: agent ``i``'s
-loss reaches only its own rows.
+loss reaches only its own rows. R runs (seeds) train at once the same way: run ``r``'s agents are
+rows ``r N .. r N + N - 1`` of every network, its critics see its own agents only, and each run
+samples its exploration noise and minibatches from its own generator, so its numbers are those
+it gets alone (to float rounding, docs/assumptions.md).
 """
 
 from __future__ import annotations
@@ -25,13 +28,23 @@ from __future__ import annotations
 import copy
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
 from torch import Tensor
 
 from uavcb.algos.base import CheckpointMixin, EnvSpec, PolicyOutput, Rollout
-from uavcb.algos.common import NetworkConfig, clip_grad_norm_per_agent
+from uavcb.algos.common import (
+    NetworkConfig,
+    clip_grad_norm_per_agent,
+    column_mean,
+    run_means,
+    run_seeds,
+    stack_runs,
+    to_columns,
+    to_run_major,
+)
 from uavcb.algos.replay import ReplayBuffer
 from uavcb.policies.stacked import StackedMLP, StackedModule
 from uavcb.validation import (
@@ -124,12 +137,26 @@ def soft_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) ->
 
 
 class MADDPG(CheckpointMixin):
-    """Per-agent deterministic actors and centralised critics (stacked weights), off-policy.
+    """Per-agent deterministic actors and centralised critics (stacked weights), off-policy, for
+    R runs at once (R = 1: one run).
+
+    Run ``r``'s agents are rows ``r N .. r N + N - 1`` of the stacked actors, critics and
+    targets; critic ``r N + i`` reads run ``r``'s observations (or agent ``i``'s state) and
+    run ``r``'s joint action only. One replay buffer holds every run's transitions side by side
+    (:class:`~uavcb.algos.replay.ReplayBuffer` with ``runs=R``); each run draws its exploration
+    noise and its minibatch indices from its own generator, exactly what it draws alone, and its
+    losses, gradient norms and statistics reduce over its own block
+    (:func:`~uavcb.algos.common.run_blocks`).
+
+    Layouts: the env's batches are run-major ``[R T, N, ...]``; the networks read "columns"
+    ``[B, R N, ...]`` (:func:`~uavcb.algos.common.to_columns`), and a minibatch from the buffer
+    is ``[B, R, N, ...]``, i.e. columns once the run and agent axes are merged.
 
     Args:
         spec: sizes of the game.
         config: hyperparameters.
-        seed: seed of the weight initialisation and of all sampling (exploration, minibatches).
+        seed: seed of the weight initialisation (``seed``) and of all sampling (``seed + 1``:
+            exploration, minibatches), or one per run to train R runs at once.
         device, dtype: where and in which precision networks and buffer live.
     """
 
@@ -140,31 +167,39 @@ class MADDPG(CheckpointMixin):
         "target_critic",
         "actor_optimizer",
         "critic_optimizer",
-        "buffer",
     )
-    """Attributes saved in checkpoints (with the sampling generator)."""
+    """Stacked attributes saved in checkpoints (a run's rows; with the buffer and the sampling
+    generator)."""
+    run_checkpointed = ("buffer",)
+    """The replay buffer saves each run's transitions itself."""
 
     def __init__(
         self,
         spec: EnvSpec,
         config: MADDPGConfig,
-        seed: int = 0,
+        seed: int | Sequence[int] = 0,
         device: torch.device | str = "cpu",
         dtype: torch.dtype = torch.float32,
     ) -> None:
         self.spec, self.config = spec, config
         self.device = torch.device(device)
+        self.seeds = run_seeds(seed)
+        """The run seeds, one per run."""
         n, obs_dim, act_dim = spec.num_agents, spec.obs_dim, spec.action_dim
-        init = torch.Generator().manual_seed(seed)
-        self.actor = StackedMLP(
-            n,
-            obs_dim,
-            config.hidden_sizes,
-            act_dim,
-            output_gain=config.actor_output_gain,
-            generator=init,
-        )
-        self.critic = StackedMLP(n, self.critic_input_dim, config.hidden_sizes, 1, generator=init)
+
+        def networks(rows: int, init: torch.Generator) -> tuple[StackedMLP, StackedMLP]:
+            actor = StackedMLP(
+                rows,
+                obs_dim,
+                config.hidden_sizes,
+                act_dim,
+                output_gain=config.actor_output_gain,
+                generator=init,
+            )
+            critic = StackedMLP(rows, self.critic_input_dim, config.hidden_sizes, 1, generator=init)
+            return actor, critic
+
+        self.actor, self.critic = stack_runs(networks, n, self.seeds)
         self.actor.to(device=self.device, dtype=dtype)
         self.critic.to(device=self.device, dtype=dtype)
         self.target_actor = copy.deepcopy(self.actor).requires_grad_(False)
@@ -183,12 +218,14 @@ class MADDPG(CheckpointMixin):
         self.buffer = ReplayBuffer(
             config.buffer_capacity,
             fields,
+            runs=len(self.seeds),
             device=self.device,
             dtype=dtype,
             dtypes={"done": torch.bool},
         )
-        self.generator = torch.Generator(device=self.device).manual_seed(seed + 1)
-        self.generators = [self.generator]  # one run: MADDPG is not batched over runs yet
+        self.generators = [
+            torch.Generator(device=self.device).manual_seed(s + 1) for s in self.seeds
+        ]
         self.rows_per_run = n
         # eye[i, j] = (i == j): agent i's critic sees its own actor's action in slot i.
         self._own_slot = torch.eye(n, dtype=torch.bool, device=self.device)[:, :, None]
@@ -202,21 +239,30 @@ class MADDPG(CheckpointMixin):
             return spec.num_agents * spec.obs_dim + joint_actions
         return spec.state_dim + joint_actions
 
+    def _per_run(self, x: Tensor) -> Tensor:
+        """Columns ``[B, R N, ...]`` -> ``[B, R, N, ...]``."""
+        return x.unflatten(1, (self.n_runs, self.spec.num_agents))
+
+    def _broadcast(self, x: Tensor) -> Tensor:
+        """Each run's ``[B, R N, F]`` columns joined, ``(x_{r1}, ..., x_{rN})``, for every agent
+        of that run: ``[B, R N, N F]`` (run ``r``'s agents see run ``r``'s columns only)."""
+        per_run = self._per_run(x).flatten(2)  # [B, R, N F]
+        return per_run[:, :, None].expand(-1, -1, self.spec.num_agents, -1).flatten(1, 2)
+
     def critic_input(self, obs: Tensor, state: Tensor | None, joint_actions: Tensor) -> Tensor:
-        """Each critic's input ``(x_i, a_1, ..., a_N)``.
+        """Each critic's input ``(x_i, a_1, ..., a_N)``, of its own run.
 
         Args:
-            obs: ``[B, N, O]`` observations.
-            state: ``[B, N, S]`` global states (read only with ``critic_input="state"``).
-            joint_actions: ``[B, N, N A]`` the joint action each agent's critic evaluates
-                (row ``i``: ``a_1, ..., a_N`` as critic ``i`` sees them).
+            obs: ``[B, R N, O]`` observation columns.
+            state: ``[B, R N, S]`` global states (read only with ``critic_input="state"``).
+            joint_actions: ``[B, R N, N A]`` the joint action each agent's critic evaluates
+                (column ``r N + i``: ``a_1, ..., a_N`` of run ``r`` as critic ``i`` sees them).
 
         Returns:
-            ``[B, N, critic_input_dim]``.
+            ``[B, R N, critic_input_dim]``.
         """
-        batch, n, _ = obs.shape
         if self.config.critic_input == "observations":
-            x = obs.reshape(batch, 1, -1).expand(batch, n, -1)  # (o_1, ..., o_N) for every i
+            x = self._broadcast(obs)  # (o_1, ..., o_N) of its run for every agent
         else:
             if state is None:
                 raise ValueError("critic_input='state' needs the global state")
@@ -226,7 +272,7 @@ class MADDPG(CheckpointMixin):
     def q_values(
         self, critic: StackedModule, obs: Tensor, state: Tensor | None, joint_actions: Tensor
     ) -> Tensor:
-        """``[B, N]`` values ``Q_i(x_i, a_1, ..., a_N)`` of ``critic`` (arguments as in
+        """``[B, R N]`` values ``Q_i(x_i, a_1, ..., a_N)`` of ``critic`` (arguments as in
         :meth:`critic_input`), in the learner's dtype. With ``critic_dtype="bfloat16"`` the input
         is built in bfloat16 (its concatenation and agent-major copies, most of a critic step's
         time, move half the bytes) and the matmuls run under bfloat16 autocast (float32 learners
@@ -241,43 +287,55 @@ class MADDPG(CheckpointMixin):
             return critic(x).squeeze(-1).to(obs.dtype)
 
     def policy(self, obs: Tensor, actor: StackedModule | None = None) -> Tensor:
-        """Deterministic actions ``mu_i(o_i) = sigmoid(MLP_i(o_i))``: ``[B, N, O] -> [B, N, A]``."""
+        """Deterministic actions ``mu_i(o_i) = sigmoid(MLP_i(o_i))``:
+        ``[B, R N, O] -> [B, R N, A]`` (columns)."""
         return torch.sigmoid((self.actor if actor is None else actor)(obs))
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
     def act(self, obs: Tensor, state: Tensor, deterministic: bool = False) -> PolicyOutput:
-        """Actions for ``obs [B, N, O]`` in ``[0, 1]``.
+        """Actions for run-major ``obs [R T, N, O]`` in ``[0, 1]``.
 
         ``deterministic``: ``mu(o)``. Otherwise uniform random actions while the buffer holds
         fewer than ``warmup_transitions``, then ``clip(mu(o) + sigma z, 0, 1)`` with
-        ``z ~ N(0, 1)`` from the learner's generator. ``log_prob`` is zero (deterministic policy).
+        ``z ~ N(0, 1)``; run ``r`` draws its ``[T, N, A]`` from its own generator. ``log_prob``
+        is zero (deterministic policy).
         """
         cfg = self.config
-        mean = self.policy(obs)
+        mean = to_run_major(self.policy(to_columns(obs, self.n_runs)), self.n_runs)
         zeros = torch.zeros(mean.shape[:-1], dtype=mean.dtype, device=mean.device)
         if deterministic:
             return PolicyOutput(mean, zeros)
-        if len(self.buffer) < cfg.warmup_transitions:
-            uniform = torch.rand(
-                mean.shape, generator=self.generator, dtype=mean.dtype, device=mean.device
-            )
-            return PolicyOutput(uniform, zeros)
-        noise = torch.randn(
-            mean.shape, generator=self.generator, dtype=mean.dtype, device=mean.device
+        draw = torch.rand if len(self.buffer) < cfg.warmup_transitions else torch.randn
+        shape = (mean.shape[0] // self.n_runs, *mean.shape[1:])
+        drawn = torch.cat(
+            [
+                draw(shape, generator=g, dtype=mean.dtype, device=mean.device)
+                for g in self.generators
+            ]
         )
-        return PolicyOutput((mean + cfg.exploration_std * noise).clamp(0.0, 1.0), zeros)
+        if draw is torch.rand:
+            return PolicyOutput(drawn, zeros)
+        return PolicyOutput((mean + cfg.exploration_std * drawn).clamp(0.0, 1.0), zeros)
 
     # ------------------------------------------------------------------ learning
     def update(self, rollout: Rollout) -> dict[str, float]:
-        """Store the rollout, then ``updates_per_epoch`` gradient steps once warm.
+        """One iteration of a learner of one run (:meth:`update_runs`)."""
+        if self.n_runs != 1:
+            raise ValueError(f"update: this learner trains {self.n_runs} runs; use update_runs")
+        return self.update_runs(rollout)[0]
+
+    def update_runs(self, rollout: Rollout) -> list[dict[str, float]]:
+        """Store the rollout (run-major ``[R T, ...]``), then ``updates_per_epoch`` gradient
+        steps of every run once warm.
 
         Every rollout row is a finished one-slot episode (``done = 1``).
 
         Returns:
-            ``critic_loss`` and ``actor_loss`` (means over steps and agents; NaN while warming
-            up), ``q_mean`` (mean ``Q_i(x, a)`` in reward units), ``buffer_size`` and the
-            timers ``timers/critic_update_s`` (sampling and critic steps) and
+            Per run: ``critic_loss`` and ``actor_loss`` (means over steps and agents; NaN while
+            warming up), ``q_mean`` (mean ``Q_i(x, a)`` in reward units), ``buffer_size``
+            (transitions of the run) and the timers (of the whole batch)
+            ``timers/critic_update_s`` (sampling and critic steps) and
             ``timers/actor_update_s`` (actor steps and target updates).
         """
         cfg = self.config
@@ -291,12 +349,12 @@ class MADDPG(CheckpointMixin):
             "timers/actor_update_s": 0.0,
         }
         if len(self.buffer) < cfg.warmup_transitions:
-            return stats
-        critic_losses, actor_losses, q_means = [], [], []
+            return [dict(stats) for _ in range(self.n_runs)]
+        critic_losses, actor_losses, q_means = [], [], []  # [R] each
         critic_time = actor_time = 0.0
         for _ in range(cfg.updates_per_epoch):
             tick = self._clock()
-            batch = self.buffer.sample(cfg.batch_size, self.generator)
+            batch = self._sample()
             critic_loss, q_mean = self._update_critic(batch)
             tock = self._clock()
             actor_losses.append(self._update_actor(batch))
@@ -307,19 +365,20 @@ class MADDPG(CheckpointMixin):
             q_means.append(q_mean)
             critic_time += tock - tick
             actor_time += done - tock
-        stats.update(
-            {
-                "critic_loss": float(torch.stack(critic_losses).mean()),
-                "actor_loss": float(torch.stack(actor_losses).mean()),
-                "q_mean": float(torch.stack(q_means).mean()) / cfg.reward_scale,
-                "timers/critic_update_s": critic_time,
-                "timers/actor_update_s": actor_time,
+        critic, actor, q = (torch.stack(v) for v in (critic_losses, actor_losses, q_means))
+        stats |= {"timers/critic_update_s": critic_time, "timers/actor_update_s": actor_time}
+        return [
+            stats
+            | {
+                "critic_loss": float(critic[:, run].mean()),
+                "actor_loss": float(actor[:, run].mean()),
+                "q_mean": float(q[:, run].mean()) / cfg.reward_scale,
             }
-        )
-        return stats
+            for run in range(self.n_runs)
+        ]
 
     def _transitions(self, rollout: Rollout) -> dict[str, Tensor]:
-        """The buffer's fields of a batch of one-slot episodes."""
+        """The buffer's fields of a batch of one-slot episodes (run-major ``[R T, ...]``)."""
         batch = {
             "obs": rollout.obs,
             "actions": rollout.actions,
@@ -331,50 +390,77 @@ class MADDPG(CheckpointMixin):
             batch |= {"state": rollout.state, "next_state": rollout.next_state}
         return batch
 
+    def _sample(self) -> dict[str, Tensor]:
+        """A minibatch of ``batch_size`` transitions of every run, each run's drawn from its own
+        generator, as columns: ``obs [B, R N, O]``, ``reward [B, R N]``, ``done [B, R N]``,
+        ..."""
+        batch = self.buffer.sample(self.config.batch_size, self.generators)  # [B, R, ...]
+        done = batch.pop("done")[:, :, None].expand(-1, -1, self.spec.num_agents)
+        return {name: value.flatten(1, 2) for name, value in batch.items()} | {
+            "done": done.flatten(1, 2)
+        }
+
     def _joint(self, actions: Tensor) -> Tensor:
-        """``[B, N, A]`` joint action, the same for every critic: ``[B, N, N A]``."""
-        batch, n, _ = actions.shape
-        return actions.reshape(batch, 1, -1).expand(batch, n, -1)
+        """``[B, R N, A]`` actions -> each run's joint action, the same for every critic of the
+        run: ``[B, R N, N A]``."""
+        return self._broadcast(actions)
 
     def _update_critic(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
-        """One Adam step of every critic on ``(Q_i(x, a) - y_i)^2`` (Lowe et al. Eq. 6)."""
+        """One Adam step of every critic on ``(Q_i(x, a) - y_i)^2`` (Lowe et al. Eq. 6).
+
+        Args:
+            batch: the minibatch as columns (:meth:`_sample`).
+
+        Returns:
+            ``[R]`` each run's critic loss (mean over its agents) and mean ``Q``.
+        """
         cfg = self.config
+        runs = self.n_runs
         with torch.no_grad():
             reward = cfg.reward_scale * batch["reward"]
             if bool(batch["done"].all()):  # one-slot episodes: y = c r, no bootstrap to compute
                 target = reward
             else:
                 next_actions = self.policy(batch["next_obs"], self.target_actor)  # mu'(o')
-                next_q = self.q_values(  # Q'_i(x', mu'(o')), [B, N]
+                next_q = self.q_values(  # Q'_i(x', mu'(o')), [B, R N]
                     self.target_critic,
                     batch["next_obs"],
                     batch.get("next_state"),
                     self._joint(next_actions),
                 )
-                target = td_target(reward, batch["done"][:, None], next_q, cfg.gamma)
-        q = self.q_values(  # Q_i(x, a), [B, N]
+                target = td_target(reward, batch["done"], next_q, cfg.gamma)
+        q = self.q_values(  # Q_i(x, a), [B, R N]
             self.critic, batch["obs"], batch.get("state"), self._joint(batch["actions"])
         )
-        per_agent = (q - target).square().mean(dim=0)  # [N]
+        per_agent = column_mean((q - target).square(), runs)  # [R N]
         self.critic_optimizer.zero_grad(set_to_none=True)
         per_agent.sum().backward()  # agent i's loss reaches only critic i's rows
-        clip_grad_norm_per_agent(self.critic, cfg.max_grad_norm)
+        clip_grad_norm_per_agent(self.critic, cfg.max_grad_norm, runs)
         self.critic_optimizer.step()
-        return per_agent.detach().mean(), q.detach().mean()
+        return run_means(per_agent[None], runs), run_means(q, runs)
 
     def _update_actor(self, batch: dict[str, Tensor]) -> Tensor:
-        """One Adam step of every actor on ``-Q_i(x, a_1, ..., mu_i(o_i), ..., a_N)`` (Eq. 5)."""
+        """One Adam step of every actor on ``-Q_i(x, a_1, ..., mu_i(o_i), ..., a_N)`` (Eq. 5).
+
+        Args:
+            batch: the minibatch as columns (:meth:`_sample`): ``obs [B, R N, O]``,
+                ``actions [B, R N, A]``.
+
+        Returns:
+            ``[R]`` each run's actor loss (mean over its agents).
+        """
         obs, actions = batch["obs"], batch["actions"]
-        own = self.policy(obs)  # mu_i(o_i), [B, N, A]
-        # Row i (critic i): the buffer's a_j for j != i, the current mu_i(o_i) in slot i.
-        joint = torch.where(self._own_slot, own[:, None], actions[:, None])  # [B, N, N, A]
-        q = self.q_values(self.critic, obs, batch.get("state"), joint.flatten(2))
-        per_agent = -q.mean(dim=0)  # [N]; d(-Q_i)/d theta_j = 0 for j != i
+        runs = self.n_runs
+        own = self._per_run(self.policy(obs))[:, :, None]  # mu_i(o_i), [B, R, 1, N, A]
+        # Row i (critic i of run r): run r's buffer a_j for j != i, the current mu_i(o_i) in slot i.
+        joint = torch.where(self._own_slot, own, self._per_run(actions)[:, :, None])
+        q = self.q_values(self.critic, obs, batch.get("state"), joint.flatten(3).flatten(1, 2))
+        per_agent = -column_mean(q, runs)  # [R N]; d(-Q_i)/d theta_j = 0 for j != i
         self.actor_optimizer.zero_grad(set_to_none=True)
         per_agent.sum().backward(inputs=list(self.actor.parameters()))
-        clip_grad_norm_per_agent(self.actor, self.config.max_grad_norm)
+        clip_grad_norm_per_agent(self.actor, self.config.max_grad_norm, runs)
         self.actor_optimizer.step()
-        return per_agent.detach().mean()
+        return run_means(per_agent[None], runs)
 
     def _clock(self) -> float:
         """Wall time after the device's queued work (timers measure work, not launches)."""

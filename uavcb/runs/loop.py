@@ -409,17 +409,12 @@ def _start_epoch(runs: Sequence[_Run]) -> int:
 def train_batches(
     configs: Sequence[TrainConfig], resume: bool = False, force: bool = False, progress: bool = True
 ) -> list[Path]:
-    """Train ``configs`` (runs of one config at several seeds) in as few processes' worth of
-    batches as they allow and return their directories in order: one :func:`train_runs` batch
-    per resume epoch for a batched algorithm, one run at a time for the others.
+    """Train ``configs`` (runs of one config at several seeds) in as few batches as they allow
+    and return their directories in order: one :func:`train_runs` batch per resume epoch.
 
     Raises:
         What :func:`train_runs` raises.
     """
-    check_batchable(configs[:1])
-    if not get_algorithm(configs[0].algo).batched:
-        logger.info("%s trains one run at a time", configs[0].algo)
-        return [train(config, resume, force, progress) for config in configs]
     groups: dict[int, list[int]] = {}
     for index, config in enumerate(configs):
         epoch = checkpoint_epoch(config.run_dir) if resume else 0
