@@ -249,21 +249,37 @@ def test_warmup_acts_uniformly_and_does_not_update() -> None:
 
 
 # ----------------------------------------------------------------------------- networks
+@pytest.mark.parametrize("runs", [1, 2])
 @pytest.mark.parametrize(("critic_input", "size"), [("observations", "joint"), ("state", "own")])
-def test_critic_input_is_centralised(critic_input: str, size: str) -> None:
+def test_critic_input_is_centralised_within_its_run(
+    critic_input: str, size: str, runs: int
+) -> None:
+    """Critic ``i`` of run ``r`` reads run ``r``'s observations (or agent ``i``'s state) and
+    run ``r``'s joint action, nothing of another run's."""
     env, learner = _learner(critic_input=critic_input)
+    if runs > 1:
+        learner = MADDPG(learner.spec, learner.config, seed=tuple(range(runs)), dtype=DTYPE)
     n, o, s, a = NUM_UAVS, env.observation_dim, env.state_dim, ACTION_DIM
     expected = n * o + n * a if size == "joint" else s + n * a
     assert learner.critic_input_dim == expected
     assert learner.critic.in_features == expected
-    observation = env.reset()
-    actions = torch.rand(TASKS, n, a, dtype=DTYPE)
-    joint = actions.reshape(TASKS, 1, -1).expand(TASKS, n, -1)
-    x = learner.critic_input(observation.obs, observation.state, joint)
-    assert x.shape == (TASKS, n, expected)
-    for agent in range(n):
-        own = observation.obs.reshape(TASKS, -1) if size == "joint" else observation.state[:, agent]
-        torch.testing.assert_close(x[:, agent], torch.cat((own, actions.reshape(TASKS, -1)), -1))
+    observations = [env.reset() for _ in range(runs)]  # each run's own tasks
+    actions = [torch.rand(TASKS, n, a, dtype=DTYPE) for _ in range(runs)]
+    columns = [
+        torch.cat(parts, dim=1)  # [TASKS, R N, ...]: run r's agents are columns r N .. r N + N - 1
+        for parts in ([x.obs for x in observations], [x.state for x in observations], actions)
+    ]
+    x = learner.critic_input(columns[0], columns[1], learner._joint(columns[2]))
+    assert x.shape == (TASKS, runs * n, expected)
+    for run, observation in enumerate(observations):
+        joint = actions[run].reshape(TASKS, -1)
+        for agent in range(n):
+            own = (
+                observation.obs.reshape(TASKS, -1)
+                if size == "joint"
+                else observation.state[:, agent]
+            )
+            assert torch.equal(x[:, run * n + agent], torch.cat((own, joint), -1))
 
 
 def test_actor_gradient_of_agent_is_dq_da_through_own_slot_only() -> None:
