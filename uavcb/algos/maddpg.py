@@ -245,9 +245,10 @@ class MADDPG(CheckpointMixin):
 
     def _broadcast(self, x: Tensor) -> Tensor:
         """Each run's ``[B, R N, F]`` columns joined, ``(x_{r1}, ..., x_{rN})``, for every agent
-        of that run: ``[B, R N, N F]`` (run ``r``'s agents see run ``r``'s columns only)."""
+        of that run: ``[B, R, N, N F]``, an expanded view (run ``r``'s agents see run ``r``'s
+        columns only; nothing is copied until the critic input is concatenated)."""
         per_run = self._per_run(x).flatten(2)  # [B, R, N F]
-        return per_run[:, :, None].expand(-1, -1, self.spec.num_agents, -1).flatten(1, 2)
+        return per_run[:, :, None].expand(-1, -1, self.spec.num_agents, -1)
 
     def critic_input(self, obs: Tensor, state: Tensor | None, joint_actions: Tensor) -> Tensor:
         """Each critic's input ``(x_i, a_1, ..., a_N)``, of its own run.
@@ -255,19 +256,19 @@ class MADDPG(CheckpointMixin):
         Args:
             obs: ``[B, R N, O]`` observation columns.
             state: ``[B, R N, S]`` global states (read only with ``critic_input="state"``).
-            joint_actions: ``[B, R N, N A]`` the joint action each agent's critic evaluates
-                (column ``r N + i``: ``a_1, ..., a_N`` of run ``r`` as critic ``i`` sees them).
+            joint_actions: ``[B, R, N, N A]`` the joint action each agent's critic evaluates
+                (``[:, r, i]``: ``a_1, ..., a_N`` of run ``r`` as its critic ``i`` sees them).
 
         Returns:
-            ``[B, R N, critic_input_dim]``.
+            ``[B, R N, critic_input_dim]`` (one concatenation, the only copy).
         """
         if self.config.critic_input == "observations":
             x = self._broadcast(obs)  # (o_1, ..., o_N) of its run for every agent
         else:
             if state is None:
                 raise ValueError("critic_input='state' needs the global state")
-            x = state
-        return torch.cat((x, joint_actions), dim=-1)
+            x = self._per_run(state)
+        return torch.cat((x, joint_actions), dim=-1).flatten(1, 2)
 
     def q_values(
         self, critic: StackedModule, obs: Tensor, state: Tensor | None, joint_actions: Tensor
@@ -402,7 +403,7 @@ class MADDPG(CheckpointMixin):
 
     def _joint(self, actions: Tensor) -> Tensor:
         """``[B, R N, A]`` actions -> each run's joint action, the same for every critic of the
-        run: ``[B, R N, N A]``."""
+        run: ``[B, R, N, N A]`` (an expanded view)."""
         return self._broadcast(actions)
 
     def _update_critic(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
@@ -454,7 +455,7 @@ class MADDPG(CheckpointMixin):
         own = self._per_run(self.policy(obs))[:, :, None]  # mu_i(o_i), [B, R, 1, N, A]
         # Row i (critic i of run r): run r's buffer a_j for j != i, the current mu_i(o_i) in slot i.
         joint = torch.where(self._own_slot, own, self._per_run(actions)[:, :, None])
-        q = self.q_values(self.critic, obs, batch.get("state"), joint.flatten(3).flatten(1, 2))
+        q = self.q_values(self.critic, obs, batch.get("state"), joint.flatten(3))
         per_agent = -column_mean(q, runs)  # [R N]; d(-Q_i)/d theta_j = 0 for j != i
         self.actor_optimizer.zero_grad(set_to_none=True)
         per_agent.sum().backward(inputs=list(self.actor.parameters()))
