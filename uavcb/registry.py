@@ -155,6 +155,7 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=MADDPG,
             config_factory=MADDPGConfig,
             overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
+            batched=True,
         ),
         *(
             AlgorithmSpec(
