@@ -380,8 +380,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--seeds",
         default=None,
         metavar="SEEDS",
-        help="train one run per seed, e.g. 0-7 or 0,2,5 (runs/<name>-s<seed>/; the batched "
-        "learners train them in one process)",
+        help="train one run per seed, e.g. 0-7 or 0,2,5 (runs/<name>-s<seed>/, trained in one "
+        "process on stacked parameters)",
     )
     train.add_argument(
         "--show-config",
