@@ -1,17 +1,24 @@
 """The geometry map (``uavcb reproduce geometry-map``): its pure functions (the boundary finder,
 the formation shape, the neighbours of a point), the robust-reference engine it shares with the
-position-error study (:mod:`uavcb.optimise.robust`), and its config errors. The tiny preset runs
-end to end in ``tests/test_studies.py``."""
+position-error study (:mod:`uavcb.optimise.robust`), its config errors, its grid over the learning
+budgets and a cut of the tiny preset's learning part (a budget column; a preference-conditioned
+run deployed at its preference). The tiny preset runs end to end in ``tests/test_studies.py``."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+import torch
 
+from uavcb import evaluate
 from uavcb.cli import main
+from uavcb.experiments.runner import compute_study
+from uavcb.experiments.study import StudyContext
 from uavcb.experiments.tasks import study_task_set
 from uavcb.optimise import TINY_GLOBAL_SEARCH, BatchObjective, global_search
 from uavcb.optimise.robust import (
@@ -21,7 +28,9 @@ from uavcb.optimise.robust import (
     spread_actions,
 )
 from uavcb.scenario import Scenario
+from uavcb.studies import geometry_map
 from uavcb.studies.geometry_map import (
+    GEOMETRY_MAP,
     GeometryMapConfig,
     boundary_sigma,
     formation_shape,
@@ -124,6 +133,11 @@ def test_robust_references_are_never_worse_than_a_neighbour() -> None:
         ({"learn_num_uavs": 4}, "learn_num_uavs must be one of"),
         ({"pays_rate_pct": 0.0}, "pays_rate_pct must be"),
         ({"algos": ("nope",)}, "algos must name registered algorithms"),
+        ({"learn_budgets": ("huge",)}, "learn_budgets must be distinct training budgets"),
+        ({"learn_budgets": ("quick", "quick")}, "learn_budgets must be distinct"),
+        ({"learn_budgets": ()}, "learn_budgets must be distinct"),
+        ({"learn_budgets": ("tiny", "quick")}, r"\['quick'\] do not set every key"),
+        ({"learn_energy_scale": 0.0}, "learn_energy_scale must be"),
     ],
 )
 def test_bad_config_names_the_field(changes: dict[str, object], message: str) -> None:
@@ -160,3 +174,84 @@ def test_phase_diagram_draws_the_boundary(tmp_path: Path) -> None:
     png, csv = plot_phase_diagram(rows, boundary, tmp_path / "phase.png", title="t")
     assert png.read_bytes()[:4] == b"\x89PNG"
     assert len(csv.read_text().splitlines()) == len(rows) + 1
+
+
+def test_grid_learns_at_every_budget_in_the_first_budgets_sweep() -> None:
+    """The quick preset: the quick cells keep their names (the runs shared with earlier
+    outputs), the paper cells carry the paper budget's overrides, all in ``reproduce-quick``."""
+    config = GEOMETRY_MAP.config("quick")
+    assert config.learn_budgets == ("quick", "paper") and "hatrpo-ucb-pc" in config.algos
+    assert GEOMETRY_MAP.config("tiny").learn_budgets == ("tiny",)
+    grid = GEOMETRY_MAP.grid(config)
+    assert grid.sweep == "reproduce-quick"
+    assert len(grid.all_cells) == 2 * len(config.algos) * config.seeds
+    quick = grid.cells["hatrpo-ucb@9.15e+08@quick"]
+    paper = grid.cells["hatrpo-ucb@9.15e+08@paper"]
+    assert quick[0].name == "hatrpo-ucb+scenario.channel.carrier_frequency_hz=9.15e+08-s0"
+    assert paper[2].name == (
+        "hatrpo-ucb+epochs=2000+eval_every=20+checkpoint_every=100"
+        "+scenario.channel.carrier_frequency_hz=9.15e+08-s2"
+    )
+    resolved = paper[0].config(Path("runs"))
+    assert (resolved.epochs, resolved.eval_every, resolved.scenario.num_uavs) == (2000, 20, 16)
+
+
+def test_conditioned_run_is_deployed_at_the_preference_it_is_told(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``run_decisions(..., energy_scale=s)`` decides as the run told s
+    (:func:`uavcb.evaluate.at_preference`), not at its range's other points."""
+    from uavcb.runs import build_config
+    from uavcb.runs.config import build_learner, make_env
+    from uavcb.runs.policy import DeterministicPolicy
+
+    config = build_config("hatrpo-ucb-pc", overrides=["scenario.num_uavs=3"])
+    torch.manual_seed(0)
+    policy = DeterministicPolicy("pc", config, build_learner(config, make_env(config, 1, 0)))
+    monkeypatch.setattr(evaluate, "load_policy", lambda run_dir: policy)
+    tasks = study_task_set(config.scenario, 3, 7)
+
+    def decided(scale: float) -> np.ndarray:
+        return evaluate.run_decisions(
+            "pc", Path("pc"), config.scenario, tasks, 1, energy_scale=scale
+        ).decided
+
+    told = evaluate.at_preference(policy, 0.25).absolute_actions(tasks).numpy()
+    np.testing.assert_array_equal(decided(0.25), told)
+    assert not np.array_equal(decided(0.25), decided(4.0))
+
+
+def test_tiny_learning_has_a_budget_column_and_tells_the_preference(
+    tiny_context: StudyContext, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A cut of the tiny preset (its learning point only): one row per learner and budget with
+    the budget named (none for the reference), every run deployed at ``learn_energy_scale``."""
+    told: list[Any] = []
+    real = geometry_map.run_decisions
+
+    def spy(*args: Any, **kwargs: Any) -> evaluate.MethodDecisions:
+        told.append(kwargs.get("energy_scale"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(geometry_map, "run_decisions", spy)
+    config = dataclasses.replace(
+        GEOMETRY_MAP.config("tiny"),
+        bands_hz=(433e6,),
+        num_uavs=(3,),
+        sigmas_m=(0.0, 0.01),
+        learn_energy_scale=2.0,
+    )
+    result = compute_study(GEOMETRY_MAP, config, tiny_context)
+    methods = [(row["method"], row["budget"]) for row in result.learning]
+    assert methods == [
+        ("HATRPO-UCB", "tiny"),
+        ("HATRPO-UCB-D", "tiny"),
+        ("HATRPO-UCB-PC", "tiny"),
+        ("global (robust)", ""),
+    ]
+    assert told == [2.0] * len(config.algos) * config.seeds
+    assert all(
+        "tiny budget" in str(row["panel"])
+        for row in result.learned_formations
+        if "HATRPO" in str(row["panel"])
+    )

@@ -702,14 +702,24 @@ def baseline_decisions(
 
 
 def run_decisions(
-    label: str, run_dir: Path, scenario: Scenario, tasks: Task, repeats: int
+    label: str,
+    run_dir: Path,
+    scenario: Scenario,
+    tasks: Task,
+    repeats: int,
+    *,
+    energy_scale: float | None = None,
 ) -> MethodDecisions:
-    """A trained run's decisions on ``tasks`` of ``scenario``.
+    """A trained run's decisions on ``tasks`` of ``scenario``; with ``energy_scale`` those at
+    that energy preference (:func:`at_preference`: a preference-conditioned run is told it).
 
     Raises:
-        InputError: the run was trained on another scenario (:func:`check_run_scenario`).
+        InputError: the run was trained on another scenario (:func:`check_run_scenario`), or a
+            bad ``energy_scale``.
     """
     policy = load_policy(run_dir)
+    if energy_scale is not None:
+        policy = at_preference(policy, energy_scale)
     check_run_scenario(label, run_dir, policy.config.scenario, scenario)
     return policy_decisions(label, "learned", policy, tasks, repeats)
 

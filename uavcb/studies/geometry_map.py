@@ -19,11 +19,13 @@ The boundary (:func:`boundary_sigma`): per band, loop and N the hover error sigm
 the robust reference gains less than ``pays_rate_pct`` rate over stay, with ``k sigma*``.
 
 Learning where structure pays: at the bands ``learn_bands_hz`` with ``learn_num_uavs`` UAVs the
-grid trains ``algos`` (``seeds`` seeds at ``budget``; the env trains at the nominal positions);
-each run's deterministic decisions are deployed through the C5 safety layer, scored under the
-hover error ``(learn_sigma_m, learn_sync)`` and reported as % of the robust reference's reward
-there (95 % bootstrap over runs and tasks), next to whether the map says the point qualifies
-(robust reference >= ``learn_rate_pct`` rate over stay).
+grid trains ``algos`` (``seeds`` seeds at each budget of ``learn_budgets``; the env trains at the
+nominal positions); each run's deterministic decisions (a preference-conditioned run told the
+default preference, energy scale 1, :func:`uavcb.evaluate.at_preference`) are deployed through
+the C5 safety layer, scored under the hover error ``(learn_sigma_m, learn_sync)`` and reported
+as % of the robust reference's reward there (95 % bootstrap over the runs x tasks scores of a
+method and budget, :func:`uavcb.experiments.stats.interval_estimate`), next to whether the map
+says the point qualifies (robust reference >= ``learn_rate_pct`` rate over stay).
 
 Outputs (``OUT/``): ``geometry_map.csv`` (every point and method), ``geometry_map_<loop>.png/.csv``
 (the phase diagram of each loop: sigma on x, band on y, colour = the robust reference's rate gain
@@ -36,6 +38,7 @@ reference's).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -48,7 +51,7 @@ from scipy.sparse.csgraph import connected_components
 from uavcb.env.actions import ActionMap
 from uavcb.env.core import ACTION_DIM, Task
 from uavcb.evaluate import baseline_decisions, run_decisions
-from uavcb.experiments.grid import Grid, GridConfig, Variant
+from uavcb.experiments.grid import BUDGETS, Grid, Variant, grid_cells
 from uavcb.experiments.stats import interval_estimate
 from uavcb.experiments.study import Study, StudyContext, TrainedRuns
 from uavcb.experiments.tasks import study_task_set
@@ -101,8 +104,15 @@ _SHAPE_KEYS = (
 
 
 @dataclass(frozen=True, kw_only=True)
-class GeometryMapConfig(GridConfig):
+class GeometryMapConfig:
     """Grid of the map, its tasks and searches, and the learning points."""
+
+    learn_budgets: tuple[str, ...] = ("quick", "paper")
+    """Training budgets of the learners (keys of :data:`uavcb.experiments.grid.BUDGETS`), every
+    run in the sweep folder of the first (:attr:`sweep_name`); a later budget's runs carry its
+    overrides on top of the first's (so it must set every key the first sets)."""
+    seeds: int = 3
+    """Seeds 0 .. seeds - 1 of every learner and budget."""
 
     scenario: Scenario = field(default_factory=Scenario)
     """The scenario of every point but its band (``channel.carrier_frequency_hz``), swarm size
@@ -157,8 +167,11 @@ class GeometryMapConfig(GridConfig):
     """Loop of the learning points (one of ``syncs``)."""
     learn_rate_pct: float = 5.0
     """Rate gain of the robust reference over stay [%] that qualifies a learning point."""
-    algos: tuple[str, ...] = ("hatrpo-ucb", "hatrpo-ucb-d")
-    """Learners trained at each learning point."""
+    algos: tuple[str, ...] = ("hatrpo-ucb", "hatrpo-ucb-d", "hatrpo-ucb-pc")
+    """Learners trained at each learning point (a preference-conditioned one deployed at
+    ``learn_energy_scale``)."""
+    learn_energy_scale: float = 1.0
+    """Energy preference s (of E_ref) a preference-conditioned learner is told when deployed."""
     target_pct: float = 95.0
     """Target: a learner's reward as % of the robust reference's."""
     formation_sigmas_m: tuple[float, ...] = (0.0, 0.02)
@@ -166,10 +179,28 @@ class GeometryMapConfig(GridConfig):
     UAVs, every band, task 0)."""
 
     def __post_init__(self) -> None:
-        super().__post_init__()
-        check_int(self, "tasks", "learn_num_uavs")
+        check_int(self, "seeds", "tasks", "learn_num_uavs")
         check_int(self, "task_seed", minimum=0)
-        check_positive(self, "pays_rate_pct", "learn_rate_pct", "target_pct")
+        check_positive(self, "pays_rate_pct", "learn_rate_pct", "target_pct", "learn_energy_scale")
+        budgets = self.learn_budgets
+        if (
+            not budgets
+            or len(set(budgets)) != len(budgets)
+            or any(b not in BUDGETS for b in budgets)
+        ):
+            raise ValueError(
+                f"learn_budgets must be distinct training budgets of {tuple(BUDGETS)}, "
+                f"got {budgets}"
+            )
+        first = {item.partition("=")[0] for item in BUDGETS[budgets[0]].overrides}
+        partial = [
+            b for b in budgets if not first <= {i.partition("=")[0] for i in BUDGETS[b].overrides}
+        ]
+        if partial:
+            raise ValueError(
+                f"learn_budgets: {partial} do not set every key of the first budget "
+                f"{budgets[0]!r} (its runs' sweep), got {budgets}"
+            )
         sigmas = self.sigmas_m
         if len(sigmas) < 2 or not all(math.isfinite(s) and s >= 0 for s in sigmas):
             raise ValueError(f"sigmas_m must be >= 2 finite numbers >= 0, got {sigmas}")
@@ -202,6 +233,12 @@ class GeometryMapConfig(GridConfig):
             raise ValueError(f"algos must name registered algorithms, got {unknown}")
 
     @property
+    def sweep_name(self) -> str:
+        """The runs folder of every learner: ``reproduce-<first learning budget>``, shared with
+        the other studies of that budget."""
+        return f"reproduce-{self.learn_budgets[0]}"
+
+    @property
     def points(self) -> list[ErrorPoint]:
         """The hover-error points of one band and N: loop by loop, sigma increasing."""
         return [(sigma, sync) for sync in self.syncs for sigma in self.sigmas_m]
@@ -209,7 +246,7 @@ class GeometryMapConfig(GridConfig):
 
 GEOMETRY_MAP_PRESETS: dict[str, GeometryMapConfig] = {
     "tiny": GeometryMapConfig(
-        budget="tiny",
+        learn_budgets=("tiny",),
         seeds=1,
         bands_hz=(433e6, 2.4e9),
         sigmas_m=(0.0, 0.01, 0.1),
@@ -236,7 +273,6 @@ GEOMETRY_MAP_PRESETS: dict[str, GeometryMapConfig] = {
     ),
     "quick": GeometryMapConfig(),
     "paper": GeometryMapConfig(
-        budget="paper",
         sigmas_m=(0.0, 0.001, 0.002, 0.003, 0.005, 0.007, 0.01, 0.015, 0.02, 0.03, 0.05)
         + (0.07, 0.1, 0.15, 0.2, 0.3, 0.5),
         tasks=12,
@@ -249,8 +285,8 @@ GEOMETRY_MAP_PRESETS: dict[str, GeometryMapConfig] = {
 }
 """Presets: ``tiny`` (tests: 2 bands, N = 2, 3, 3 sigmas, 2 tasks), ``quick`` (the full grid:
 4 bands x 10 sigmas x 2 loops x N = 8, 16, 32 on 4 tasks; 5e3 evaluations per error-free and
-1e3 per robust search; learning at 915 MHz, N = 16, 3 seeds at the quick budget) and
-``paper`` (17 sigmas, 12 tasks, 3e4 / 8e3 evaluations, the paper budget, 3 seeds)."""
+1e3 per robust search; learning at 915 MHz, N = 16, 3 seeds at the quick and the paper budget)
+and ``paper`` (17 sigmas, 12 tasks, 3e4 / 8e3 evaluations, the same learning)."""
 
 
 @dataclass(frozen=True)
@@ -371,8 +407,13 @@ def _rate_gain_pct(evaluation: Evaluation, stay: Evaluation) -> Array:
     return 100.0 * (evaluation.rate_bps / stay.rate_bps - 1.0)
 
 
-def _variant_key(algo: str, band_hz: float) -> str:
-    return f"{algo}@{band_hz:g}"
+def _variant_key(algo: str, band_hz: float, budget: str) -> str:
+    return f"{algo}@{band_hz:g}@{budget}"
+
+
+def _budget_overrides(algo: str, budget: str) -> tuple[str, ...]:
+    """The run-config overrides of ``budget`` for ``algo`` (on top of the first budget's)."""
+    return (*BUDGETS[budget].overrides, *BUDGETS[budget].algo_overrides.get(algo, ()))
 
 
 def _band_label(band_hz: float) -> str:
@@ -400,20 +441,26 @@ class GeometryMap(Study[GeometryMapConfig, GeometryMapResult]):
     """The geometry map (module docstring)."""
 
     def grid(self, config: GeometryMapConfig) -> Grid:
+        first = BUDGETS[config.learn_budgets[0]]
         variants = [
             Variant(
-                key=_variant_key(algo, band),
-                label=f"{label_of(algo)} ({_band_label(band)})",
+                key=_variant_key(algo, band, budget),
+                label=f"{label_of(algo)} ({_band_label(band)}, {budget})",
                 algo=algo,
                 overrides=(
+                    *(() if budget == first.name else _budget_overrides(algo, budget)),
                     f"scenario.num_uavs={config.learn_num_uavs}",
                     f"scenario.channel.carrier_frequency_hz={band:g}",
                 ),
             )
             for band in config.learn_bands_hz
+            for budget in config.learn_budgets
             for algo in config.algos
         ]
-        return Grid.of(variants, config) if variants else Grid.empty()
+        if not variants:
+            return Grid.empty()
+        cells = grid_cells(variants, first, config.seeds)
+        return Grid(config.sweep_name, tuple(variants), cells)
 
     def compute(
         self, config: GeometryMapConfig, runs: TrainedRuns, context: StudyContext
@@ -530,12 +577,19 @@ class GeometryMap(Study[GeometryMapConfig, GeometryMapResult]):
             }
             label = _band_label(band)
             drawn += _formation_rows(f"{ROBUST} ({label})", robust_actions[0], scenario)
-            for algo in config.algos:
-                run_dirs = finished.get(_variant_key(algo, band), [])
+            for budget, algo in itertools.product(config.learn_budgets, config.algos):
+                run_dirs = finished.get(_variant_key(algo, band, budget), [])
                 if not run_dirs:
                     continue
                 decided = [
-                    run_decisions(label_of(algo), Path(run_dir), scenario, tasks, 1).actions
+                    run_decisions(
+                        label_of(algo),
+                        Path(run_dir),
+                        scenario,
+                        tasks,
+                        1,
+                        energy_scale=config.learn_energy_scale,
+                    ).actions
                     for run_dir in run_dirs
                 ]
                 scored = [objective(a.reshape(config.tasks, -1), index) for a in decided]
@@ -547,6 +601,7 @@ class GeometryMap(Study[GeometryMapConfig, GeometryMapResult]):
                     {
                         **common,
                         "method": label_of(algo),
+                        "budget": budget,
                         **interval.columns("pct_of_robust"),
                         "n_runs": len(run_dirs),
                         "meets_target": bool(interval.estimate >= config.target_pct),
@@ -562,12 +617,13 @@ class GeometryMap(Study[GeometryMapConfig, GeometryMapResult]):
                     }
                 )
                 drawn += _formation_rows(
-                    f"{label_of(algo)} seed {best} ({label})", flat[0], scenario
+                    f"{label_of(algo)}, {budget} budget, seed {best} ({label})", flat[0], scenario
                 )
             learning.append(
                 {
                     **common,
                     "method": ROBUST,
+                    "budget": "",
                     **dict.fromkeys(
                         ("pct_of_robust", "pct_of_robust_ci_low", "pct_of_robust_ci_high"), 100.0
                     ),
@@ -801,6 +857,7 @@ _BOUNDARY_COLUMNS = (
 _LEARNING_COLUMNS = (
     Column("band (Hz)", "band_hz", 1.0, ".3g"),
     Column("method", "method"),
+    Column("budget", "budget"),
     Column("% of robust", "pct_of_robust", 1.0, ".2f"),
     Column("low", "pct_of_robust_ci_low", 1.0, ".2f"),
     Column("high", "pct_of_robust_ci_high", 1.0, ".2f"),
