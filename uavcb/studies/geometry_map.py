@@ -301,12 +301,13 @@ class GeometryMapResult:
     formation, the robust reference's rate gain at sigma = 0 and at ``learn_sigma_m``, and its
     sub-lambda/2 pairs anywhere on the band's points."""
     learning: list[Row]
-    """Per learning point and method: reward as % of the robust reference (interval over runs
-    and tasks), rate gain over stay, energy, shape; whether the point qualifies."""
+    """Per learning point, method and budget: reward as % of the robust reference (interval over
+    the runs x tasks scores), rate gain over stay, energy, shape; whether the point qualifies."""
     formations: list[Row]
     """The reference formations drawn (positions relative to the centroid)."""
     learned_formations: list[Row]
-    """The learning points' formations: the robust reference and each learner's best run."""
+    """The learning points' formations: the robust reference and each learner's best run at
+    each budget."""
     config: GeometryMapConfig
     """The study's configuration."""
 
