@@ -152,6 +152,7 @@ def to_run_major(x: Tensor, runs: int) -> Tensor:
 
 
 Networks = TypeVar("Networks", bound=tuple[StackedModule, ...])
+"""The stacked networks one run builds (a tuple of modules, e.g. its actor and critic)."""
 
 
 def run_seeds(seed: int | Sequence[int]) -> tuple[int, ...]:

@@ -86,7 +86,8 @@ CG_RESIDUAL_TOL = 1e-10
 
 
 def row_dot(a: Tensor, b: Tensor) -> Tensor:
-    """``[R]`` dot products of the rows of ``a`` and ``b`` ``[R, n]`` (:func:`_row_dots`)."""
+    """``[R]`` dot products of the rows of ``a`` and ``b`` ``[R, n]`` (contiguous): one BLAS
+    dot per row, so that a run's numbers do not depend on whether it trains alone."""
     return _row_dots(a, b).view(-1)
 
 
