@@ -373,7 +373,8 @@ def test_runs_of_one_batch_differ_only_in_seed(
     ]
     with pytest.raises(ConfigError, match="env.reward.energy_scale"):
         train_runs(conditioned, progress=False)
-    monkeypatch.setitem(ALGORITHMS, "ippo", replace(ALGORITHMS["ippo"], batched=False))
+    unbatched_ppo = type("UnbatchedPPO", (PPO,), {"batched": False})
+    monkeypatch.setitem(ALGORITHMS, "ippo", replace(ALGORITHMS["ippo"], learner=unbatched_ppo))
     unbatched = [build_config("ippo", None, [*base, f"seed={s}"]) for s in (0, 1)]
     with pytest.raises(ConfigError, match="ippo does not train several runs at once"):
         train_runs(unbatched, progress=False)

@@ -51,8 +51,12 @@ class AlgorithmSpec:
     """Run-config overrides (nested dict), e.g. the env's observation and global state."""
     trainable: bool = True
     """False for fixed policies (formations): evaluated, never trained."""
-    batched: bool = False
-    """True for learners that train R runs (seeds) at once on stacked parameters."""
+
+    @property
+    def batched(self) -> bool:
+        """True for learners that train R runs (seeds) at once on stacked parameters: what the
+        learner class says (``batched``), so no entry can lose it."""
+        return bool(getattr(self.learner, "batched", False))
 
     def build(
         self,
@@ -89,7 +93,6 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=HATRPO,
             config_factory=lambda: HATRPOConfig(policy="beta"),
             overrides={"env": {"observation": "enhanced", "global_state": "agent_specific"}},
-            batched=True,
         ),
         AlgorithmSpec(
             name="hatrpo-ucb-d",
@@ -100,7 +103,6 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=HATRPO,
             config_factory=lambda: HATRPOConfig(policy="beta"),
             overrides={"env": _DISPLACEMENT_ENV},
-            batched=True,
         ),
         AlgorithmSpec(
             name="hatrpo-ucb-pc",
@@ -116,7 +118,6 @@ def _entries() -> dict[str, AlgorithmSpec]:
                     "preference": {"conditioned": True, "energy_scale_range": [0.25, 4.0]},
                 }
             },
-            batched=True,
         ),
         AlgorithmSpec(
             name="hatrpo",
@@ -125,7 +126,6 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=HATRPO,
             config_factory=lambda: HATRPOConfig(policy="gaussian"),
             overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
-            batched=True,
         ),
         AlgorithmSpec(
             name="mappo",
@@ -135,7 +135,6 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=PPO,
             config_factory=lambda: PPOConfig(parameter_sharing=True, critic_input="state"),
             overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
-            batched=True,
         ),
         AlgorithmSpec(
             name="ippo",
@@ -145,7 +144,6 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=PPO,
             config_factory=lambda: PPOConfig(parameter_sharing=False, critic_input="observation"),
             overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
-            batched=True,
         ),
         AlgorithmSpec(
             name="maddpg",
@@ -155,7 +153,6 @@ def _entries() -> dict[str, AlgorithmSpec]:
             learner=MADDPG,
             config_factory=MADDPGConfig,
             overrides={"env": {"observation": "enhanced", "global_state": "ep"}},
-            batched=True,
         ),
         *(
             AlgorithmSpec(

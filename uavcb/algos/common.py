@@ -484,6 +484,8 @@ class OnPolicyLearner(CheckpointMixin):
     """Critic passes over each batch."""
     critic_minibatches: int
     """Critic minibatches per pass."""
+    batched = True
+    """Trains R runs at once on stacked parameters (:class:`~uavcb.algos.base.BatchedLearner`)."""
     batch_values: tuple[str, ...] = ()
     """Config fields whose value may differ between the runs of a batch
     (:meth:`set_run_values`): learning rates ``<name>_lr`` (of the optimiser

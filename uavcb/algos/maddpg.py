@@ -172,6 +172,8 @@ class MADDPG(CheckpointMixin):
     generator)."""
     run_checkpointed = ("buffer",)
     """The replay buffer saves each run's transitions itself."""
+    batched = True
+    """Trains R runs at once on stacked parameters (:class:`~uavcb.algos.base.BatchedLearner`)."""
 
     def __init__(
         self,
