@@ -186,6 +186,7 @@ def test_line_search_accepts_each_run_on_its_own() -> None:
     )
     assert result.accepted.tolist() == [True, False]
     assert result.step_fraction.tolist() == [0.5, 0.0]
+    assert result.accepted_at.tolist() == [1, -1]  # the second candidate, decay^1
     assert result.tried == 10
     torch.testing.assert_close(result.params[0], x0_a[0] + 0.5 * step_a[0], rtol=0, atol=1e-12)
     assert torch.equal(result.params[1], x0_b[0])

@@ -236,8 +236,8 @@ class HATRPO(OnPolicyLearner):
         """
         cfg, head = self.config, self.actor.head
 
-        def surrogate(new: Tensor) -> Tensor:
-            ratio = torch.exp(head.log_prob(new, actions) - old_log_prob)
+        def surrogate(log_prob: Tensor) -> Tensor:
+            ratio = torch.exp(log_prob - old_log_prob)
             return (ratio * weighted_advantage).mean(dim=-1)  # Eq. 19, [R]
 
         # H = Hessian of the KL at the old policy (the Fisher information), Eq. 20
@@ -252,17 +252,21 @@ class HATRPO(OnPolicyLearner):
         # g = J^T dL/dp, Eq. 21: the surrogate's gradient in the distribution parameters p,
         # back through the network
         new = policy.params.detach().requires_grad_()
-        surrogate_old = surrogate(new)
+        surrogate_old = surrogate(head.log_prob(new, actions))
         (surrogate_grad,) = torch.autograd.grad(surrogate_old.sum(), new)
         with torch.no_grad():
             gradient = policy.vjp(surrogate_grad).clone()  # vjp reuses its buffer
         max_kl = self.run_value("max_kl")  # delta, or each run's [R]
         step = natural_step(gradient, fvp, max_kl, cfg.cg_iterations)
 
+        candidate_log_probs: list[Tensor] = []  # [R, T] of each candidate, in search order
+
         @torch.no_grad()
         def evaluate(candidate: Tensor) -> tuple[Tensor, Tensor]:
             new = AgentLinearisation(self.actor, obs, candidate).params
-            return surrogate(new), head.kl(old, new).mean(dim=-1)  # Eq. 19 and its constraint
+            candidate_log_probs.append(head.log_prob(new, actions))
+            # Eq. 19 and its constraint
+            return surrogate(candidate_log_probs[-1]), head.kl(old, new).mean(dim=-1)
 
         result = backtracking_line_search(
             evaluate,
@@ -275,9 +279,9 @@ class HATRPO(OnPolicyLearner):
             decay=cfg.backtrack_decay,
             surrogate_old=surrogate_old.detach(),
         )
-        # a rejected step restores the old policy (ratio 1)
-        with torch.no_grad():
-            new_log_prob = head.log_prob(
-                AgentLinearisation(self.actor, obs, result.params).params, actions
-            )
+        # each run's accepted candidate's log-probabilities, computed by the search; a rejected
+        # step restores the old policy (ratio 1)
+        new_log_prob = torch.stack(candidate_log_probs)[
+            result.accepted_at.clamp_min(0), torch.arange(len(theta), device=theta.device)
+        ]
         return result, torch.where(result.accepted.unsqueeze(-1), new_log_prob, old_log_prob)

@@ -290,6 +290,10 @@ class LineSearchResult:
     """``[R]`` float64: mean KL of ``params`` from the old policy [nats] (0 when rejected)."""
     tried: int
     """Candidates evaluated (the fractions up to the last run's acceptance, or ``steps``)."""
+    accepted_at: Tensor
+    """``[R]`` long: the index ``j`` of the run's accepted candidate among the ``tried`` ones
+    (fraction ``decay^j``), -1 when rejected; what ``evaluate`` computed for it need not be
+    computed again."""
 
 
 def backtracking_line_search(
@@ -342,6 +346,7 @@ def backtracking_line_search(
     accepted = torch.zeros_like(base, dtype=torch.bool)
     params = params_flat_old
     fraction_of, improvement_of, kl_of = zeros, zeros, zeros
+    accepted_at = torch.full_like(base, -1, dtype=torch.long)
     tried = 0
     for j in range(steps):
         fraction = decay**j
@@ -360,7 +365,10 @@ def backtracking_line_search(
         fraction_of = torch.where(new, fraction, fraction_of)
         improvement_of = torch.where(new, improvement, improvement_of)
         kl_of = torch.where(new, kl, kl_of)
+        accepted_at = torch.where(new, j, accepted_at)
         accepted = accepted | new
         if bool(accepted.all()):
             break
-    return LineSearchResult(accepted, params, fraction_of, improvement_of, kl_of, tried)
+    return LineSearchResult(
+        accepted, params, fraction_of, improvement_of, kl_of, tried, accepted_at
+    )
