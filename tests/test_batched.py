@@ -306,7 +306,8 @@ def test_runs_of_different_values_train_as_one_batch(
             build_config(
                 algo,
                 None,
-                [f"runs_dir={tmp_path / where}", *CLI_TINY, f"seed={run}", f"name=v{run}"]
+                # one seed: the runs differ in their values only
+                [f"runs_dir={tmp_path / where}", *CLI_TINY, "seed=0", f"name=v{run}"]
                 + [f"{key}={per_run[run]}" for key, per_run in values],
             )
             for run in range(3)
@@ -317,7 +318,7 @@ def test_runs_of_different_values_train_as_one_batch(
         (own,) = train_runs([config], progress=False)
         _same_metrics(own, inside)
     rewards = [float(_metrics(run_dir)[-1]["train/reward"]) for run_dir in batch]
-    assert len(set(rewards)) == 3  # each run trained with its own value
+    assert len(set(rewards)) == 3  # same seed, same tasks: each run trained with its own value
     for run_dir, config in zip(batch, configs("batch"), strict=True):
         state = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=False)["learner"]
         for key, _ in values:

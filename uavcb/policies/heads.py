@@ -308,7 +308,9 @@ class GaussianHead(DistributionHead):
         (row ``k`` of ``log_std`` serves ``agents / n_agents`` consecutive agents, as the rows
         of :class:`~uavcb.policies.stacked.StackedMLP`)."""
         mean = ACTION_CENTRE + raw
-        std = self.log_std.exp().repeat_interleave(mean.shape[-2] // self.n_agents, dim=0)
+        std, per_row = self.log_std.exp(), mean.shape[-2] // self.n_agents
+        if per_row > 1:  # a shared row's std for each of its agents (no copy when one each)
+            std = std.repeat_interleave(per_row, dim=0)
         return torch.stack((mean, std.expand_as(mean)), dim=-1)
 
     def agent_forward(self, raw: Tensor, own: Sequence[Tensor]) -> Tensor:
