@@ -526,7 +526,7 @@ class GeometryMap(Study[GeometryMapConfig, GeometryMapResult]):
                                 ),
                             }
                         )
-        learning, learned = self._learning(config, runs, base, all_tasks, robust_at, rows)
+        learning, learned = self._learning(config, runs, base, all_tasks, robust_at)
         formations = [
             row
             for band in config.bands_hz
@@ -553,10 +553,11 @@ class GeometryMap(Study[GeometryMapConfig, GeometryMapResult]):
         base: Scenario,
         all_tasks: Task,
         robust_at: dict[tuple[float, int, float, str], Array],
-        rows: list[Row],
     ) -> tuple[list[Row], list[Row]]:
-        """Each learning point: the runs deployed under its error, as % of the robust reference,
-        and the formations of task 0 (the reference and each learner's best run)."""
+        """Each learning point: the runs deployed under its error, as % of the robust reference
+        (reward, rate and energy over every run; the formation's shape, :func:`_shapes`, of the
+        best run, the one drawn), and the formations of task 0 (the reference and each
+        learner's best run)."""
         num_uavs, point = config.learn_num_uavs, (config.learn_sigma_m, config.learn_sync)
         tasks = _subset(all_tasks, num_uavs)
         index = np.arange(config.tasks)
