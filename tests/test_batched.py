@@ -279,7 +279,21 @@ def test_a_sweep_gives_the_same_runs_batched_or_not(tmp_path: Path, backend: str
 @pytest.mark.parametrize(
     ("algo", "values"),
     [
-        ("hatrpo-ucb", [("env.reward.energy_scale", (1.0, 4.0, 0.25))]),
+        (
+            "hatrpo-ucb",
+            [
+                ("env.reward.energy_scale", (1.0, 4.0, 0.25)),
+                ("env.reward.to_bs_scale", (0.25, 1.0, 4.0)),
+                ("env.reward.cohesion_scale", (4.0, 0.25, 1.0)),
+            ],
+        ),
+        (
+            "hatrpo-ucb-pc",
+            [
+                ("env.reward.energy_scale", (1.0, 2.0, 0.5)),
+                ("scenario.bs_azimuth_range_rad", ("[-3.14,3.14]", "[0,1.5]", "[-1,1]")),
+            ],
+        ),
         (
             "hatrpo-ucb",
             [
@@ -296,10 +310,11 @@ def test_a_sweep_gives_the_same_runs_batched_or_not(tmp_path: Path, backend: str
 def test_runs_of_different_values_train_as_one_batch(
     tmp_path: Path, algo: str, values: list[tuple[str, tuple[float, ...]]]
 ) -> None:
-    """Runs that differ in values a batch may differ in (``runs.loop.batch_values``: the E_ref
-    scale, learning rates, the KL radius) train in one batch, each with its own value: what
-    each run gets alone, to the batch tolerance; a run of the batch saves its own learning
-    rates, and the batch resumes."""
+    """Runs that differ in values a batch may differ in (``runs.loop.batch_values``: the
+    reward's scales, in an unconditioned or a conditioned env, the BS azimuths a run draws,
+    learning rates, the KL radius) train in one batch, each with its own value: what each run
+    gets alone, to the batch tolerance; a run of the batch saves its own learning rates, and
+    the batch resumes."""
 
     def configs(where: str) -> list:
         return [
@@ -318,7 +333,7 @@ def test_runs_of_different_values_train_as_one_batch(
         (own,) = train_runs([config], progress=False)
         _same_metrics(own, inside)
     rewards = [float(_metrics(run_dir)[-1]["train/reward"]) for run_dir in batch]
-    assert len(set(rewards)) == 3  # same seed, same tasks: each run trained with its own value
+    assert len(set(rewards)) == 3  # same seed: each run trained with its own value
     for run_dir, config in zip(batch, configs("batch"), strict=True):
         state = torch.load(run_dir / "checkpoints" / "latest.pt", weights_only=False)["learner"]
         for key, _ in values:
@@ -346,13 +361,12 @@ def test_a_sweep_batches_cells_that_differ_in_batch_values() -> None:
         cell = Cell(name=f"{algo}-{key}-{value}", algo=algo, overrides=overrides)
         cells.append((cell, build_config(algo, None, list(overrides))))
     names = [[cell.name for cell, _ in job] for job in _jobs(cells, batch_runs=4)]
-    # unconditioned: E_ref scales and the KL radius in one batch, a width (a shape) not;
-    # conditioned (the preference is observed): one job per scale
+    # E_ref scales and the KL radius in one batch, a width (a shape) not; a conditioned env's
+    # E_ref scales in one batch too (its runs observe their tasks' preferences, not the scale)
     assert names == [
         [cells[0][0].name, cells[1][0].name, cells[2][0].name],
         [cells[3][0].name],
-        [cells[4][0].name],
-        [cells[5][0].name],
+        [cells[4][0].name, cells[5][0].name],
     ]
 
 
@@ -366,14 +380,21 @@ def test_runs_of_one_batch_differ_only_in_seed(
     ]
     with pytest.raises(ConfigError, match="learner.cg_iterations"):
         train_runs(configs, progress=False)
-    conditioned = [
+    observed = [  # the largest BS distance normalises the plain observation
         build_config(
-            "hatrpo-ucb-pc", None, [*base, f"seed={s}", f"env.reward.energy_scale={s + 1}"]
+            "hatrpo-ucb",
+            None,
+            [
+                *base,
+                f"seed={s}",
+                "env.observation=plain",
+                f"scenario.bs_distance_range_m=[1000,{d}]",
+            ],
         )
-        for s in (0, 1)
+        for s, d in ((0, 5000), (1, 8000))
     ]
-    with pytest.raises(ConfigError, match="env.reward.energy_scale"):
-        train_runs(conditioned, progress=False)
+    with pytest.raises(ConfigError, match="scenario.bs_distance_range_m"):
+        train_runs(observed, progress=False)
     unbatched_ppo = type("UnbatchedPPO", (PPO,), {"batched": False})
     monkeypatch.setitem(ALGORITHMS, "ippo", replace(ALGORITHMS["ippo"], learner=unbatched_ppo))
     unbatched = [build_config("ippo", None, [*base, f"seed={s}"]) for s in (0, 1)]

@@ -339,8 +339,8 @@ def _add_reproduce(commands: argparse._SubParsersAction) -> None:
         "--batch-runs",
         type=int,
         default=1,
-        help="train up to this many runs of a batched learner as one process: seeds, E_ref"
-        " scales (unconditioned env), KL radii and learning rates (default: 1)",
+        help="train up to this many runs of a batched learner as one process: seeds, reward"
+        " scales, BS azimuth ranges, KL radii and learning rates (default: 1)",
     )
     sweep.add_argument("--force", action="store_true", help="retrain every run from scratch")
     reproduce.add_argument("--no-progress", action="store_true", help="hide progress bars")

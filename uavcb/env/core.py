@@ -156,9 +156,8 @@ class Task(NamedTuple):
     energy_scale: Tensor | None = None
     """``[B]`` (or ``[]``) energy preference s: the reward's E_ref is ``s`` times the env's. A
     conditioned env (:class:`~uavcb.env.features.PreferenceConfig`) also observes it; an
-    unconditioned one does not (R runs of different ``reward.energy_scale`` trained as one
-    batch, :func:`uavcb.runs.loop.train_runs`). ``None``: 1 for an unconditioned env, the
-    preference range's centre for a conditioned one."""
+    unconditioned one applies it to the reward unobserved. ``None``: 1 for an unconditioned
+    env, the preference range's centre for a conditioned one."""
 
     @staticmethod
     def concatenate(parts: Sequence[Task]) -> Task:
@@ -290,11 +289,37 @@ class UVAAEnv:
         high = self._tensor(self.scenario.box_high)
         self._box_low, self._box_span = low, high - low
         self.action_map = self.config.action_map(self.scenario)
-        self.energy_norm_j = self.config.reward.energy_scale * float(
-            flight_energy(low, high, **self._flight).energy_j
+        self.energy_base_j = float(flight_energy(low, high, **self._flight).energy_j)
+        """The energy of flying the box's horizontal diagonal and climb [J]: ``E_ref`` at
+        ``reward.energy_scale = 1``."""
+        self.reward_norms = features.reward_norms(
+            self.config.reward, self.scenario, self.energy_base_j
         )
+        """The reward's scales: every task's, or ``[B, 1]`` per task
+        (:meth:`~uavcb.env.core.UVAAEnv.set_run_rewards`)."""
         self._task: Task | None = None
         self._stepped = True
+
+    def set_run_rewards(self, rewards: Sequence[features.RewardConfig]) -> None:
+        """Score the tasks of R runs (``num_envs / R`` consecutive tasks each, run-major) each
+        with its own run's reward scales (:data:`~uavcb.env.features.REWARD_SCALES` of
+        ``rewards[r]``): the runs of one batch (:func:`uavcb.runs.loop.train_runs`).
+
+        Raises:
+            ValueError: R does not divide ``num_envs``, or a reward differs from the env's in
+                more than its scales.
+        """
+        runs = len(rewards)
+        if runs < 1 or self.num_envs % runs:
+            raise ValueError(f"{runs} runs cannot share {self.num_envs} tasks equally")
+        for reward in rewards:
+            if reward.unit_scales() != self.config.reward.unit_scales():
+                raise ValueError(
+                    f"the runs' rewards may differ from the env's in {features.REWARD_SCALES} "
+                    f"only, got {reward} against {self.config.reward}"
+                )
+        norms = [features.reward_norms(r, self.scenario, self.energy_base_j) for r in rewards]
+        self.reward_norms = features.run_reward_norms(norms, self.num_envs // runs, self._box_low)
 
     # ------------------------------------------------------------------ tasks
     def _tensor(self, value: object) -> Tensor:
@@ -527,18 +552,10 @@ class UVAAEnv:
             **self.scenario.channel.rate_kwargs(),
         )
         flight = flight_energy(task.start_positions, positions, **self._flight)
-        energy_norm_j: float | Tensor = self.energy_norm_j
+        norms = self.reward_norms
         if task.energy_scale is not None:
-            energy_norm_j = self.energy_norm_j * task.energy_scale.unsqueeze(-1)
-        terms = features.reward_terms(
-            gain,
-            positions,
-            flight.energy_j,
-            geo,
-            self.scenario,
-            energy_norm_j,
-            self.config.reward,
-        )
+            norms = norms._replace(energy_j=norms.energy_j * task.energy_scale.unsqueeze(-1))
+        terms = features.reward_terms(gain, positions, flight.energy_j, geo, self.scenario, norms)
         reward = features.total_reward(terms, self.config.reward)
         if self.scenario.position_error_std_m > 0:
             erring = hover.hover_gain(

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from typing import Literal, NamedTuple
 
 import torch
@@ -44,6 +45,10 @@ __all__ = [
     "observe",
     "global_state",
     "observation_and_state",
+    "REWARD_SCALES",
+    "RewardNorms",
+    "reward_norms",
+    "run_reward_norms",
     "RewardTerms",
     "reward_terms",
     "total_reward",
@@ -58,6 +63,12 @@ GlobalStateKind = Literal["agent_specific", "ep", "fp"]
 ObservationFrame = Literal["bs", "reference"]
 """What the enhanced observation's angles look at: the BS or the reference point."""
 OBSERVATION_FRAMES: tuple[ObservationFrame, ...] = ("bs", "reference")
+
+
+REWARD_SCALES: tuple[str, ...] = ("energy_scale", "to_bs_scale", "cohesion_scale")
+"""The :class:`RewardConfig` factors of the reward's normalisation scales
+(:class:`RewardNorms`): the runs of one batch may differ in them
+(:meth:`uavcb.env.core.UVAAEnv.set_run_rewards`)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -86,6 +97,11 @@ class RewardConfig:
     cohesion_scale: float = 1.0
     """Factor of the U2U scale kappa (1 = N D_box) [-]."""
 
+    def unit_scales(self) -> RewardConfig:
+        """This reward with every :data:`REWARD_SCALES` factor 1 (what the runs of one batch
+        share)."""
+        return replace(self, energy_scale=1.0, to_bs_scale=1.0, cohesion_scale=1.0)
+
     @property
     def vector_weights(self) -> tuple[float, ...]:
         """The weights of :func:`reward_vector` whose dot product is the scalar reward:
@@ -93,7 +109,7 @@ class RewardConfig:
         return (*self.weights, self.violation_penalty)
 
     def __post_init__(self) -> None:
-        for name in ("energy_scale", "to_bs_scale", "cohesion_scale"):
+        for name in REWARD_SCALES:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
@@ -561,14 +577,52 @@ class RewardTerms(NamedTuple):
     """``[B, N]`` number of other UAVs closer than d_min to UAV i."""
 
 
+class RewardNorms(NamedTuple):
+    """The reward's normalisation scales (:class:`RewardConfig`): floats, every task alike, or
+    ``[B, 1]`` tensors, each task its own (R runs of one batch with their own scale factors,
+    :func:`run_reward_norms`)."""
+
+    energy_j: float | Tensor
+    """``E_ref`` [J] of r_EC."""
+    to_bs_m: float | Tensor
+    """``D_U2B`` [m] of r_U2B."""
+    cohesion_m: float | Tensor
+    """``kappa`` [m] of r_U2U."""
+
+
+def reward_norms(config: RewardConfig, scenario: Scenario, energy_base_j: float) -> RewardNorms:
+    """The scales of ``config`` in ``scenario``: ``E_ref = energy_scale x energy_base_j`` (the
+    energy of flying the box's diagonal and climb [J]), ``D_U2B = to_bs_scale x D_box``,
+    ``kappa = cohesion_scale x N D_box``."""
+    diagonal = scenario.box_diagonal_m
+    return RewardNorms(
+        energy_j=config.energy_scale * energy_base_j,
+        to_bs_m=config.to_bs_scale * diagonal,
+        cohesion_m=config.cohesion_scale * scenario.num_uavs * diagonal,
+    )
+
+
+def run_reward_norms(norms: Sequence[RewardNorms], tasks_per_run: int, like: Tensor) -> RewardNorms:
+    """The reward scales of R runs whose tasks lie run-major in one batch, ``tasks_per_run``
+    consecutive tasks each: a scale the runs share stays a float (the arithmetic of a run
+    alone), one they do not is ``[R tasks_per_run, 1]`` in ``like``'s dtype and device."""
+
+    def per_task(values: tuple[float, ...]) -> float | Tensor:
+        if len(set(values)) == 1:
+            return values[0]
+        per_run = torch.tensor(values, dtype=like.dtype, device=like.device)
+        return per_run.repeat_interleave(tasks_per_run).unsqueeze(-1)
+
+    return RewardNorms(*(per_task(values) for values in zip(*norms, strict=True)))
+
+
 def reward_terms(
     gain: Tensor,
     positions: Tensor,
     energy_j: Tensor,
     geo: Geometry,
     scenario: Scenario,
-    energy_norm_j: float | Tensor,
-    config: RewardConfig,
+    norms: RewardNorms,
 ) -> RewardTerms:
     """Normalised reward terms of every agent.
 
@@ -577,12 +631,10 @@ def reward_terms(
         positions: ``[B, N, 3]`` positions flown to [m].
         energy_j: ``[B, N]`` flight energy of each UAV [J].
         geo: :func:`geometry` of the new formation.
-        energy_norm_j: ``E_ref`` [J] (``config.energy_scale`` already applied), or ``[B, 1]``
-            per task (a conditioned preference, :class:`PreferenceConfig`).
-        config: the distance scales' factors.
+        norms: the terms' scales (:func:`reward_norms`; ``energy_j`` with a conditioned
+            preference applied, :class:`PreferenceConfig`), floats or ``[B, 1]`` per task.
     """
     n = positions.shape[-2]
-    diagonal = scenario.box_diagonal_m
     threshold = scenario.d_min_m - SEPARATION_TOLERANCE_M
     # Compared straight into the float dtype (a bool tensor's sum converts it to int64 first,
     # ~3x slower); the diagonal (d_ii = 0) counts whenever 0 < threshold: taken back out.
@@ -591,10 +643,9 @@ def reward_terms(
     return RewardTerms(
         transmission=gain / n,
         height=positions[..., 2] / scenario.h_max_m,
-        energy=-energy_j / energy_norm_j,
-        to_bs=-geo.to_reference / (config.to_bs_scale * diagonal),
-        cohesion=-(geo.pairwise.sum(dim=-1) + geo.to_origin)
-        / (config.cohesion_scale * n * diagonal),
+        energy=-energy_j / norms.energy_j,
+        to_bs=-geo.to_reference / norms.to_bs_m,
+        cohesion=-(geo.pairwise.sum(dim=-1) + geo.to_origin) / norms.cohesion_m,
         violations=violations,
     )
 

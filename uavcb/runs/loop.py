@@ -27,6 +27,7 @@ from tqdm import tqdm
 from uavcb.algos.base import BatchedLearner, Learner, collect_rollout, update_runs
 from uavcb.algos.common import OnPolicyLearner
 from uavcb.env.core import Task, UVAAEnv
+from uavcb.env.features import REWARD_SCALES
 from uavcb.registry import get_algorithm
 from uavcb.runs.config import (
     ConfigError,
@@ -54,6 +55,7 @@ from uavcb.runs.store import (
     write_config,
     write_summary,
 )
+from uavcb.scenario import Scenario
 
 __all__ = [
     "RESUMABLE_CHANGES",
@@ -125,11 +127,15 @@ BATCH_SHARED_EXCEPT: tuple[str, ...] = ("seed", "name")
 """Config keys in which the runs of one batch may differ (everything else shapes or steers
 what every run of a batched learner computes), besides :func:`batch_values`."""
 
-BATCH_VALUES: tuple[str, ...] = ("env.reward.energy_scale",)
-"""Env values in which the runs of one batch of an unconditioned env may differ too: each run's
-tasks carry its E_ref scale (:attr:`~uavcb.env.core.Task.energy_scale`), which the env's reward
-applies task by task (a conditioned env observes its tasks' preferences, so there they must
-agree). The learner's own are its ``batch_values`` (:func:`batch_values`)."""
+BATCH_VALUES: tuple[str, ...] = (
+    *(f"env.reward.{name}" for name in REWARD_SCALES),
+    "scenario.bs_azimuth_range_rad",
+)
+"""Env and scenario values in which the runs of one batch may differ too: the reward's scale
+factors, which the batch env applies task by task
+(:meth:`~uavcb.env.core.UVAAEnv.set_run_rewards`), and what only steers the tasks a run draws
+(each run draws its training and evaluation tasks from its own scenario). The learner's own are
+its ``batch_values`` (:func:`batch_values`)."""
 
 
 def _learner_batch_values(config: TrainConfig) -> tuple[str, ...]:
@@ -140,33 +146,19 @@ def _learner_batch_values(config: TrainConfig) -> tuple[str, ...]:
 
 def batch_values(config: TrainConfig) -> tuple[str, ...]:
     """The config keys, besides :data:`BATCH_SHARED_EXCEPT`, in which the runs of a batch of
-    ``config``'s algorithm and env may differ: :data:`BATCH_VALUES` where the env is
-    unconditioned, and the learner's ``learner.<field>`` values."""
-    env = () if config.env.preference.conditioned else BATCH_VALUES
-    return env + tuple(f"learner.{name}" for name in _learner_batch_values(config))
+    ``config``'s algorithm may differ: :data:`BATCH_VALUES` and the learner's
+    ``learner.<field>`` values."""
+    return BATCH_VALUES + tuple(f"learner.{name}" for name in _learner_batch_values(config))
 
 
 def batch_group(config: TrainConfig) -> TrainConfig:
     """``config`` with what the runs of one batch may differ in (:func:`batch_values`) set to
     one value: configs of one group can train as one batch (:func:`check_batchable`; name and
     place aside)."""
-    env = config.env
-    if not env.preference.conditioned:
-        env = replace(env, reward=replace(env.reward, energy_scale=1.0))
+    env = replace(config.env, reward=config.env.reward.unit_scales())
+    scenario = replace(config.scenario, bs_azimuth_range_rad=Scenario().bs_azimuth_range_rad)
     learner = replace(config.learner, **dict.fromkeys(_learner_batch_values(config), 1.0))
-    return replace(config, seed=0, name="", env=env, learner=learner)
-
-
-def _batch_energy_scales(configs: Sequence[TrainConfig], tasks_per_run: int) -> torch.Tensor | None:
-    """``[R tasks_per_run]`` each run's ``reward.energy_scale`` for its tasks, or ``None`` when
-    the runs share it (the env's own then applies, as for a run alone)."""
-    scales = [config.env.reward.energy_scale for config in configs]
-    if len(set(scales)) == 1:
-        return None
-    first = configs[0]
-    return torch.tensor(scales, dtype=first.torch_dtype, device=first.device).repeat_interleave(
-        tasks_per_run
-    )
+    return replace(config, seed=0, name="", env=env, scenario=scenario, learner=learner)
 
 
 def check_batchable(configs: Sequence[TrainConfig]) -> None:
@@ -284,18 +276,14 @@ def train_runs(
     start_rss_mib = peak_rss_mib()
     # Built from the request: a resumed run continues with it (continued_config refuses others).
     runs = [_Run(c, make_env(c, c.tasks_per_epoch, seed=c.seed)) for c in configs]
-    # One env steps all runs; runs of different E_ref scales (BATCH_VALUES) step in an env of
-    # scale 1 whose tasks carry each run's scale.
-    train_scales = _batch_energy_scales(configs, first.tasks_per_epoch)
-    batch = first if train_scales is None else batch_group(first)
-    env = make_env(batch, n_runs * first.tasks_per_epoch, seed=first.seed)
-    eval_env = make_env(batch, n_runs * first.eval_tasks, seed=first.eval_seed)
-    one_set = make_env(first, first.eval_tasks, seed=first.eval_seed).sample_tasks()
-    eval_tasks = one_set.map(lambda part: torch.cat([part] * n_runs))  # the same per run
-    if train_scales is not None:
-        eval_tasks = eval_tasks._replace(
-            energy_scale=_batch_energy_scales(configs, first.eval_tasks)
-        )
+    # One env steps all runs' tasks, each run's scored with its own reward scales (BATCH_VALUES).
+    env = make_env(first, n_runs * first.tasks_per_epoch, seed=first.seed)
+    eval_env = make_env(first, n_runs * first.eval_tasks, seed=first.eval_seed)
+    rewards = [c.env.reward for c in configs]
+    env.set_run_rewards(rewards)
+    eval_env.set_run_rewards(rewards)
+    eval_sets = [make_env(c, c.eval_tasks, seed=c.eval_seed).sample_tasks() for c in configs]
+    eval_tasks = Task.concatenate(eval_sets)
     seeds = tuple(c.seed for c in configs)
     learner = build_learner(first, env, seeds=seeds if n_runs > 1 else None)
     per_run = {
@@ -346,8 +334,6 @@ def train_runs(
                 tick = time.perf_counter()
                 drawn = [run.env.sample_tasks() for run in runs]  # each run's own generator
                 tasks = Task.concatenate(drawn)
-                if train_scales is not None:
-                    tasks = tasks._replace(energy_scale=train_scales)
                 rollout, info = collect_rollout(env, learner, tasks)
                 tock = time.perf_counter()
                 losses = update_runs(learner, rollout)
@@ -408,7 +394,9 @@ def train_runs(
             run.summary["wall_time_s"] = wall_time_s
             run.summary["memory"] = memory
             # after the training's time and memory are measured
-            run.summary["deployed_eval"] = _deployed_eval(run.config, learner, index, one_set)
+            run.summary["deployed_eval"] = _deployed_eval(
+                run.config, learner, index, eval_sets[index]
+            )
             run.summary["protocols"] = {"task_set": "run-eval", **SUMMARY_PROTOCOLS}
             write_summary(run.config.run_dir, run.summary)
         return [run.config.run_dir for run in runs]

@@ -301,7 +301,9 @@ def _front_rows(
     preferences = config.preferences
     weights = np.linspace(0.0, 1.0, config.utility_weights)
     index = np.arange(config.pareto_tasks)
-    energy_ref_j = scenario.num_uavs * UVAAEnv(scenario, config=env_config).energy_norm_j
+    energy_ref_j = scenario.num_uavs * float(
+        UVAAEnv(scenario, config=env_config).reward_norms.energy_j
+    )
     # what the policies decide and how fast does not depend on the error they are scored under
     stay_actions = baseline_like("stay", reference).absolute_actions(tasks).flatten(-2).numpy()
     decided = np.stack(
