@@ -16,12 +16,14 @@ from pathlib import Path
 import pytest
 
 from uavcb.algos.hatrpo import HATRPO
+from uavcb.cli import main
 from uavcb.experiments.grid import BUDGETS, Cell, Variant, grid_cells
 from uavcb.experiments.sweep import (
     Execution,
     Sweep,
     SweepFailed,
     cell_status,
+    plan_sweep,
     run_cell,
     run_sweep,
 )
@@ -215,3 +217,41 @@ def test_sweep_rejects_two_different_cells_of_one_name() -> None:
         Sweep("s", (Cell(name="x", algo="ippo"), Cell(name="x", algo="mappo")))
     with pytest.raises(ValueError, match="backend must be one of"):
         Execution(backend="mpi")
+
+
+def test_a_plan_names_the_finished_cells_and_the_processes_without_training(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``plan_sweep`` / ``uavcb reproduce --plan``: the finished cells, the batches of the others
+    and the epoch each starts from (its checkpoint's), and nothing written."""
+    sweep = Sweep("s", _cells(("hatrpo-ucb", 0), ("hatrpo-ucb", 1), ("hatrpo-ucb", 2), ("ippo", 0)))
+    execution = Execution(backend="serial", batch_runs=2)
+    fresh = plan_sweep(sweep, tmp_path, execution)
+    assert fresh.finished == () and fresh.failed == ()
+    assert [job.cells for job in fresh.jobs] == [
+        ("hatrpo-ucb-s0", "hatrpo-ucb-s1"),
+        ("hatrpo-ucb-s2",),
+        ("ippo-s0",),
+    ]
+    assert [job.start_epochs for job in fresh.jobs] == [(0, 0), (0,), (0,)]
+    assert [job.run_epochs for job in fresh.jobs] == [6, 3, 3]  # the tiny budget: 3 epochs
+    assert not tmp_path.joinpath("s").exists()
+    run_sweep(Sweep("s", sweep.cells[:2]), tmp_path, execution, progress=False)
+    (tmp_path / "s" / "hatrpo-ucb-s1" / "summary.json").unlink()  # killed after its checkpoint
+    later = plan_sweep(sweep, tmp_path, execution)
+    assert later.finished == ("hatrpo-ucb-s0",)
+    assert [(job.cells, job.start_epochs) for job in later.jobs] == [
+        (("hatrpo-ucb-s1", "hatrpo-ucb-s2"), (3, 0)),
+        (("ippo-s0",), (0,)),
+    ]
+    listing = sorted(path.name for path in (tmp_path / "s").iterdir())
+    runs = tmp_path / "runs"
+    assert (
+        main(["reproduce", "convergence", "--preset", "tiny", "--plan", "--runs-dir", str(runs)])
+        == 0
+    )
+    printed = capsys.readouterr().out
+    assert "0 cells finished, 0 failing, 12 to train in 12 processes (--batch-runs 1)" in printed
+    assert "run-epochs left: " in printed
+    assert not runs.exists()
+    assert sorted(path.name for path in (tmp_path / "s").iterdir()) == listing

@@ -266,6 +266,11 @@ def _reproduce(args: argparse.Namespace) -> None:
         progress=not args.no_progress,
     )
     chosen = select(STUDIES, args.study, args.preset, args.overrides, args.seeds)
+    if args.plan:
+        from uavcb.experiments.runner import format_plan, plan
+
+        print(format_plan(plan(chosen, context), args.batch_runs))
+        return
     if args.show_config:
         from uavcb.fields import format_fields
 
@@ -343,6 +348,12 @@ def _add_reproduce(commands: argparse._SubParsersAction) -> None:
         " scales, BS azimuth ranges, KL radii and learning rates (default: 1)",
     )
     sweep.add_argument("--force", action="store_true", help="retrain every run from scratch")
+    sweep.add_argument(
+        "--plan",
+        action="store_true",
+        help="print which runs are finished and the processes that would train the others "
+        "(with --batch-runs), then exit without training",
+    )
     reproduce.add_argument("--no-progress", action="store_true", help="hide progress bars")
     reproduce.set_defaults(handler=_reproduce)
 

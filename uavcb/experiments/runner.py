@@ -21,7 +21,7 @@ from typing import Any, TypeVar
 
 from uavcb.experiments.grid import Cell, Grid
 from uavcb.experiments.study import Study, StudyContext, TrainedRuns
-from uavcb.experiments.sweep import Sweep, SweepReport, run_sweep
+from uavcb.experiments.sweep import Sweep, SweepPlan, SweepReport, plan_sweep, run_sweep
 from uavcb.plotting import save_table_csv
 from uavcb.validation import InputError
 
@@ -29,7 +29,9 @@ __all__ = [
     "ALL",
     "StudyOutput",
     "compute_study",
+    "format_plan",
     "get_study",
+    "plan",
     "reproduce",
     "select",
     "train_grids",
@@ -108,22 +110,67 @@ class StudyOutput:
     """One line naming the training runs that failed; empty when none did."""
 
 
-def train_grids(grids: Sequence[Grid], context: StudyContext) -> dict[str, SweepReport]:
-    """Bring every cell of ``grids`` to finished, each sweep folder once (cells that several
-    grids share are trained once); return the report of every sweep by name."""
+def _sweeps(grids: Sequence[Grid]) -> list[Sweep]:
+    """The cells of ``grids``, one sweep per sweep folder (a cell several grids share, once)."""
     merged: dict[str, dict[str, Cell]] = {}
     for grid in grids:
         if grid.cells:
             merged.setdefault(grid.sweep, {}).update({cell.name: cell for cell in grid.all_cells})
+    return [Sweep(name, tuple(cells.values())) for name, cells in merged.items()]
+
+
+def train_grids(grids: Sequence[Grid], context: StudyContext) -> dict[str, SweepReport]:
+    """Bring every cell of ``grids`` to finished, each sweep folder once (cells that several
+    grids share are trained once); return the report of every sweep by name."""
     return {
-        name: run_sweep(
-            Sweep(name, tuple(cells.values())),
-            context.runs_dir,
-            context.execution,
-            progress=context.progress,
-        )
-        for name, cells in merged.items()
+        sweep.name: run_sweep(sweep, context.runs_dir, context.execution, progress=context.progress)
+        for sweep in _sweeps(grids)
     }
+
+
+def plan(chosen: Sequence[Chosen], context: StudyContext) -> dict[str, SweepPlan]:
+    """What :func:`reproduce` would train for ``chosen``, per sweep (:func:`plan_sweep`): the
+    finished cells, and the processes of the others; nothing is trained or written."""
+    grids = [study.grid(config) for study, config in chosen]
+    return {
+        sweep.name: plan_sweep(sweep, context.runs_dir, context.execution)
+        for sweep in _sweeps(grids)
+    }
+
+
+def format_plan(plans: Mapping[str, SweepPlan], batch_runs: int) -> str:
+    """``plans`` as text: per sweep, what is finished and one line per process (algorithm, N,
+    epochs, cells and the epochs they start from), then the epochs left per algorithm and N."""
+    lines = []
+    for name, sweep_plan in plans.items():
+        cells = sum(len(job.cells) for job in sweep_plan.jobs)
+        lines.append(
+            f"sweep {name} ({sweep_plan.sweep_dir}): {len(sweep_plan.finished)} cells finished, "
+            f"{len(sweep_plan.failed)} failing, {cells} to train in {len(sweep_plan.jobs)} "
+            f"processes (--batch-runs {batch_runs})"
+        )
+        lines.extend(f"  failing {result.name}: {result.error}" for result in sweep_plan.failed)
+        lines.append(f"  {'process':>7}  {'algorithm':<14}{'N':>4}{'epochs':>8}{'runs':>6}  start")
+        left: dict[tuple[str, int], int] = {}
+        for index, job in enumerate(sweep_plan.jobs, 1):
+            starts = ", ".join(
+                f"{job.start_epochs.count(epoch)} at {epoch}"
+                for epoch in sorted(set(job.start_epochs))
+            )
+            lines.append(
+                f"  {index:>7}  {job.algo:<14}{job.num_uavs:>4}{job.epochs:>8}"
+                f"{len(job.cells):>6}  {starts}"
+            )
+            key = (job.algo, job.num_uavs)
+            left[key] = left.get(key, 0) + job.run_epochs
+        lines.append(
+            "  run-epochs left: "
+            + (
+                ", ".join(f"{algo} N={n}: {epochs:,}" for (algo, n), epochs in left.items())
+                or "none"
+            )
+        )
+    return "\n".join(lines) if lines else "no training runs"
 
 
 def _grid_report(

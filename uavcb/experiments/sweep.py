@@ -11,7 +11,7 @@ is an ordinary training run (:func:`uavcb.runs.build_config` + :func:`uavcb.runs
   scratch (``force``), with a log line saying so.
 
 With ``Execution(batch_runs=R)``, cells of a batched learner that differ only in their seed
-(and values that share every shape, such as E_ref scales, KL radii and learning rates:
+(and values that share every shape, such as the reward's scales, KL radii and learning rates:
 :func:`uavcb.runs.loop.batch_values`) train together, up to R in one process
 (:func:`uavcb.runs.loop.train_runs`), each still into its own ordinary run directory, skipped,
 resumed or restarted as above; the default 1 trains each cell alone (bit for bit a run
@@ -85,9 +85,12 @@ __all__ = [
     "CellResult",
     "Execution",
     "Sweep",
+    "PlannedJob",
     "SweepFailed",
+    "SweepPlan",
     "SweepReport",
     "cell_status",
+    "plan_sweep",
     "run_cell",
     "run_cells",
     "run_sweep",
@@ -525,6 +528,95 @@ class SweepReport:
             raise SweepFailed(self.failure_message)
 
 
+def _todo(
+    sweep: Sweep, sweep_dir: Path, execution: Execution
+) -> tuple[dict[str, CellResult], list[tuple[Cell, TrainConfig]]]:
+    """The cells that need nothing (skipped: finished) or cannot train (failed: a bad config),
+    by name, and the cells to train with their resolved configs, in the sweep's order."""
+    results: dict[str, CellResult] = {}
+    todo: list[tuple[Cell, TrainConfig]] = []
+    for cell in sweep.cells:
+        try:
+            config = cell.config(sweep_dir)
+        except ConfigError as error:
+            results[cell.name] = _failed(cell, sweep_dir, error)
+            continue
+        if not execution.force and cell_status(config) == "finished":
+            results[cell.name] = CellResult(cell.name, "skipped", str(sweep_dir / cell.name))
+        else:
+            todo.append((cell, config))
+    return results, todo
+
+
+@dataclass(frozen=True)
+class PlannedJob:
+    """One process of a sweep's plan (:func:`plan_sweep`): the cells it trains as one batch."""
+
+    algo: str
+    """Their algorithm."""
+    num_uavs: int
+    """Their swarm size N."""
+    epochs: int
+    """Their budget [epochs]."""
+    cells: tuple[str, ...]
+    """The cells' names."""
+    start_epochs: tuple[int, ...]
+    """The epoch each cell starts from: its checkpoint's, 0 for a fresh or stale one."""
+
+    @property
+    def run_epochs(self) -> int:
+        """Epochs left to train, summed over the cells."""
+        return sum(self.epochs - start for start in self.start_epochs)
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """What :func:`run_sweep` would do with a sweep, before it does anything."""
+
+    sweep_dir: Path
+    """The sweep's folder."""
+    finished: tuple[str, ...]
+    """Cells that are finished (skipped)."""
+    failed: tuple[CellResult, ...]
+    """Cells that cannot train (a bad config)."""
+    jobs: tuple[PlannedJob, ...]
+    """The processes that train the other cells (:attr:`Execution.batch_runs`)."""
+
+
+def plan_sweep(sweep: Sweep, runs_dir: str | Path, execution: Execution | None = None) -> SweepPlan:
+    """The plan of :func:`run_sweep` for ``sweep``: which cells are finished, and how the others
+    group into processes (batches) and from which epoch each starts. Reads the run folders,
+    writes nothing.
+
+    Raises:
+        InputError: a corrupt checkpoint of a cell to resume.
+    """
+    execution = execution or Execution()
+    sweep_dir = Path(runs_dir) / sweep.name
+    results, todo = _todo(sweep, sweep_dir, execution)
+
+    def start(config: TrainConfig) -> int:
+        resumes = not execution.force and cell_status(config) == "resume"
+        return checkpoint_epoch(config.run_dir) if resumes else 0
+
+    jobs = tuple(
+        PlannedJob(
+            algo=job[0][1].algo,
+            num_uavs=job[0][1].scenario.num_uavs,
+            epochs=job[0][1].epochs,
+            cells=tuple(cell.name for cell, _ in job),
+            start_epochs=tuple(start(config) for _, config in job),
+        )
+        for job in _jobs(todo, execution.batch_runs)
+    )
+    return SweepPlan(
+        sweep_dir,
+        tuple(name for name, result in results.items() if result.ok),
+        tuple(result for result in results.values() if not result.ok),
+        jobs,
+    )
+
+
 def run_sweep(
     sweep: Sweep,
     runs_dir: str | Path,
@@ -540,18 +632,7 @@ def run_sweep(
     """
     execution = execution or Execution()
     sweep_dir = Path(runs_dir) / sweep.name
-    results: dict[str, CellResult] = {}
-    todo: list[tuple[Cell, TrainConfig]] = []
-    for cell in sweep.cells:
-        try:
-            config = cell.config(sweep_dir)
-        except ConfigError as error:
-            results[cell.name] = _failed(cell, sweep_dir, error)
-            continue
-        if not execution.force and cell_status(config) == "finished":
-            results[cell.name] = CellResult(cell.name, "skipped", str(sweep_dir / cell.name))
-        else:
-            todo.append((cell, config))
+    results, todo = _todo(sweep, sweep_dir, execution)
     bar = tqdm(
         total=len(sweep.cells),
         initial=len(results),
