@@ -97,11 +97,12 @@ class MADDPGConfig(NetworkConfig):
     """Max norm of each agent's actor and critic gradient (openai/maddpg: 0.5)."""
     critic_input: str = "observations"
     """Critic input besides all actions: 'observations' (all o_j, Lowe et al.) or 'state' (s_i)."""
-    critic_dtype: str = "bfloat16"
+    critic_dtype: str = "float32"
     """Critic inputs and matmuls (online, target, and the actor step through them): 'float32'
-    or 'bfloat16' (bf16 inputs and autocast products; fp32 weights, Adam and losses; AMX on
-    recent CPUs: ~0.65x the fp32 epoch time, final reward inside fp32's 3-seed range, see
-    docs/assumptions.md). A float64 learner (exactness checks) keeps float64 critics."""
+    or 'bfloat16' (bf16 inputs and autocast products; fp32 weights, Adam and losses): on a CPU
+    with native bf16 (AVX-512 BF16 / AMX) ~0.65x the fp32 epoch time, on one without (AVX2)
+    ~7x it, the final reward inside fp32's 3-seed range either way (docs/assumptions.md). A
+    float64 learner (exactness checks) keeps float64 critics."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
