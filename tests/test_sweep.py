@@ -251,7 +251,11 @@ def test_a_plan_names_the_finished_cells_and_the_processes_without_training(
         == 0
     )
     printed = capsys.readouterr().out
-    assert "0 cells finished, 0 failing, 12 to train in 12 processes (--batch-runs 1)" in printed
+    assert "0 cells finished, 0 failing, 12 to train in 12 processes, up to 1 run each" in printed
     assert "run-epochs left: " in printed
+    # the scaling study reads a run's time and memory: its cells train alone, batched or not
+    argv = ["reproduce", "scaling", "--preset", "tiny", "--plan", "--runs-dir", str(runs)]
+    assert main([*argv, "--batch-runs", "4"]) == 0
+    assert "4 to train in 4 processes, up to 1 run each" in capsys.readouterr().out
     assert not runs.exists()
     assert sorted(path.name for path in (tmp_path / "s").iterdir()) == listing

@@ -269,7 +269,7 @@ def _reproduce(args: argparse.Namespace) -> None:
     if args.plan:
         from uavcb.experiments.runner import format_plan, plan
 
-        print(format_plan(plan(chosen, context), args.batch_runs))
+        print(format_plan(plan(chosen, context)))
         return
     if args.show_config:
         from uavcb.fields import format_fields

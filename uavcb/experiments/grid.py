@@ -244,13 +244,23 @@ class Grid:
     """The variants, in legend order."""
     cells: Mapping[str, Sequence[Cell]]
     """Variant key -> its cells, one per seed (seed order)."""
+    alone: bool = False
+    """Each cell trains in a process of its own, whatever ``--batch-runs`` says: a study that
+    reads a run's time or memory (a batch's are the batch's, not its runs')."""
 
     @classmethod
-    def of(cls, variants: Sequence[Variant], config: GridConfig, sweep: str | None = None) -> Grid:
+    def of(
+        cls,
+        variants: Sequence[Variant],
+        config: GridConfig,
+        sweep: str | None = None,
+        *,
+        alone: bool = False,
+    ) -> Grid:
         """``variants`` x ``config.seeds`` seeds at ``config.budget``, in ``sweep`` (default:
-        :attr:`GridConfig.sweep_name`)."""
+        :attr:`GridConfig.sweep_name`); ``alone``: :attr:`alone`."""
         cells = grid_cells(variants, BUDGETS[config.budget], config.seeds)
-        return cls(sweep or config.sweep_name, tuple(variants), cells)
+        return cls(sweep or config.sweep_name, tuple(variants), cells, alone)
 
     @classmethod
     def empty(cls) -> Grid:

@@ -15,13 +15,20 @@ import dataclasses
 import json
 import logging
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, TypeVar
 
 from uavcb.experiments.grid import Cell, Grid
 from uavcb.experiments.study import Study, StudyContext, TrainedRuns
-from uavcb.experiments.sweep import Sweep, SweepPlan, SweepReport, plan_sweep, run_sweep
+from uavcb.experiments.sweep import (
+    Execution,
+    Sweep,
+    SweepPlan,
+    SweepReport,
+    plan_sweep,
+    run_sweep,
+)
 from uavcb.plotting import save_table_csv
 from uavcb.validation import InputError
 
@@ -110,21 +117,32 @@ class StudyOutput:
     """One line naming the training runs that failed; empty when none did."""
 
 
-def _sweeps(grids: Sequence[Grid]) -> list[Sweep]:
-    """The cells of ``grids``, one sweep per sweep folder (a cell several grids share, once)."""
+def _sweeps(grids: Sequence[Grid], execution: Execution) -> list[tuple[Sweep, Execution]]:
+    """The cells of ``grids``, one sweep per sweep folder (a cell several grids share, once),
+    each with how it runs: ``execution``, one cell per process where a grid says
+    :attr:`~uavcb.experiments.grid.Grid.alone`."""
     merged: dict[str, dict[str, Cell]] = {}
+    alone: set[str] = set()
     for grid in grids:
         if grid.cells:
             merged.setdefault(grid.sweep, {}).update({cell.name: cell for cell in grid.all_cells})
-    return [Sweep(name, tuple(cells.values())) for name, cells in merged.items()]
+            if grid.alone:
+                alone.add(grid.sweep)
+    return [
+        (
+            Sweep(name, tuple(cells.values())),
+            replace(execution, batch_runs=1) if name in alone else execution,
+        )
+        for name, cells in merged.items()
+    ]
 
 
 def train_grids(grids: Sequence[Grid], context: StudyContext) -> dict[str, SweepReport]:
     """Bring every cell of ``grids`` to finished, each sweep folder once (cells that several
     grids share are trained once); return the report of every sweep by name."""
     return {
-        sweep.name: run_sweep(sweep, context.runs_dir, context.execution, progress=context.progress)
-        for sweep in _sweeps(grids)
+        sweep.name: run_sweep(sweep, context.runs_dir, execution, progress=context.progress)
+        for sweep, execution in _sweeps(grids, context.execution)
     }
 
 
@@ -133,21 +151,22 @@ def plan(chosen: Sequence[Chosen], context: StudyContext) -> dict[str, SweepPlan
     finished cells, and the processes of the others; nothing is trained or written."""
     grids = [study.grid(config) for study, config in chosen]
     return {
-        sweep.name: plan_sweep(sweep, context.runs_dir, context.execution)
-        for sweep in _sweeps(grids)
+        sweep.name: plan_sweep(sweep, context.runs_dir, execution)
+        for sweep, execution in _sweeps(grids, context.execution)
     }
 
 
-def format_plan(plans: Mapping[str, SweepPlan], batch_runs: int) -> str:
+def format_plan(plans: Mapping[str, SweepPlan]) -> str:
     """``plans`` as text: per sweep, what is finished and one line per process (algorithm, N,
     epochs, cells and the epochs they start from), then the epochs left per algorithm and N."""
     lines = []
     for name, sweep_plan in plans.items():
         cells = sum(len(job.cells) for job in sweep_plan.jobs)
+        size = sweep_plan.batch_runs
         lines.append(
             f"sweep {name} ({sweep_plan.sweep_dir}): {len(sweep_plan.finished)} cells finished, "
             f"{len(sweep_plan.failed)} failing, {cells} to train in {len(sweep_plan.jobs)} "
-            f"processes (--batch-runs {batch_runs})"
+            f"processes, up to {size} run{'s' if size > 1 else ''} each"
         )
         lines.extend(f"  failing {result.name}: {result.error}" for result in sweep_plan.failed)
         lines.append(f"  {'process':>7}  {'algorithm':<14}{'N':>4}{'epochs':>8}{'runs':>6}  start")

@@ -580,7 +580,9 @@ class SweepPlan:
     failed: tuple[CellResult, ...]
     """Cells that cannot train (a bad config)."""
     jobs: tuple[PlannedJob, ...]
-    """The processes that train the other cells (:attr:`Execution.batch_runs`)."""
+    """The processes that train the other cells."""
+    batch_runs: int
+    """The most cells a process trains (:attr:`Execution.batch_runs`)."""
 
 
 def plan_sweep(sweep: Sweep, runs_dir: str | Path, execution: Execution | None = None) -> SweepPlan:
@@ -614,6 +616,7 @@ def plan_sweep(sweep: Sweep, runs_dir: str | Path, execution: Execution | None =
         tuple(name for name, result in results.items() if result.ok),
         tuple(result for result in results.values() if not result.ok),
         jobs,
+        execution.batch_runs,
     )
 
 

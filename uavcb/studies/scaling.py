@@ -568,7 +568,8 @@ class Scaling(Study[ScalingConfig, ScalingResult]):
     """The scaling study (module docstring)."""
 
     def grid(self, config: ScalingConfig) -> Grid:
-        return Grid.of(scaling_variants(config.num_uavs), config)
+        # timers and memory are a run's own only when it trains alone
+        return Grid.of(scaling_variants(config.num_uavs), config, alone=True)
 
     def compute(
         self, config: ScalingConfig, runs: TrainedRuns, context: StudyContext
