@@ -305,6 +305,10 @@ def test_a_sweep_gives_the_same_runs_batched_or_not(tmp_path: Path, backend: str
             "mappo",
             [("learner.actor_lr", (5e-4, 5e-3, 5e-5)), ("learner.critic_lr", (5e-4, 5e-5, 5e-3))],
         ),
+        (
+            "ippo",
+            [("learner.clip_ratio", (0.2, 0.05, 0.5)), ("learner.entropy_coef", (0.01, 0.0, 0.1))],
+        ),
     ],
 )
 def test_runs_of_different_values_train_as_one_batch(
@@ -312,9 +316,9 @@ def test_runs_of_different_values_train_as_one_batch(
 ) -> None:
     """Runs that differ in values a batch may differ in (``runs.loop.batch_values``: the
     reward's scales, in an unconditioned or a conditioned env, the BS azimuths a run draws,
-    learning rates, the KL radius) train in one batch, each with its own value: what each run
-    gets alone, to the batch tolerance; a run of the batch saves its own learning rates, and
-    the batch resumes."""
+    learning rates, the KL radius, PPO's clip and entropy weight) train in one batch, each with
+    its own value: what each run gets alone, to the batch tolerance; a run of the batch saves
+    its own learning rates, and the batch resumes."""
 
     def configs(where: str) -> list:
         return [

@@ -568,16 +568,25 @@ class OnPolicyLearner(CheckpointMixin):
         for name, per_run in values.items():
             if len(per_run) != self.n_runs:
                 raise ValueError(f"{name}: {len(per_run)} values for {self.n_runs} runs")
-            run = torch.tensor(per_run, dtype=torch.float64, device=self.device)
-            self.run_values[name] = run
+            self.run_values[name] = torch.tensor(per_run, dtype=torch.float64, device=self.device)
             if name.endswith("_lr"):
-                rows = run.repeat_interleave(self.rows_per_run)
-                self.row_lrs[name] = rows.to(next(self.actor.parameters()).dtype)
+                self.row_lrs[name] = self._per_row(self.run_values[name])
 
     def run_value(self, name: str) -> float | Tensor:
         """The config field ``name``: its ``[R]`` float64 per-run values where
         :meth:`set_run_values` gave them, else the config's value (every run's)."""
         return self.run_values.get(name, getattr(self.config, name))
+
+    def row_value(self, name: str) -> float | Tensor:
+        """The config field ``name`` per row of the stacked networks: ``[R G]`` (each run's value
+        on its G rows, in the networks' dtype) where :meth:`set_run_values` gave it per run,
+        else the config's value (every row's)."""
+        run = self.run_values.get(name)
+        return getattr(self.config, name) if run is None else self._per_row(run)
+
+    def _per_row(self, run: Tensor) -> Tensor:
+        """``[R]`` per-run values -> ``[R G]`` per row, in the networks' dtype."""
+        return run.repeat_interleave(self.rows_per_run).to(next(self.actor.parameters()).dtype)
 
     def state_dict(self, run: int = 0) -> dict[str, Any]:
         """:meth:`CheckpointMixin.state_dict` with the run's own learning rates in its

@@ -98,18 +98,23 @@ class PPOConfig(OnPolicyConfig):
         check_non_negative(self, "entropy_coef")
 
 
-def clipped_surrogate(ratio: Tensor, advantages: Tensor, clip: float) -> Tensor:
+def clipped_surrogate(ratio: Tensor, advantages: Tensor, clip: float | Tensor) -> Tensor:
     """PPO's clipped surrogate ``min(rho A, clip(rho, 1 - eps, 1 + eps) A)``, element by element.
 
     Args:
         ratio: ``[...]`` probability ratios ``rho = pi_theta(a | o) / pi_old(a | o)``.
         advantages: ``[...]`` advantages ``A`` (same shape).
-        clip: ``eps``.
+        clip: ``eps``, or a tensor that broadcasts against ``ratio`` (e.g. ``[R G]``, one per
+            column of ``[M, R G]``: the runs of one batch).
 
     Returns:
         ``[...]`` per-sample objective (to be maximised; its mean is ``L^CLIP``).
     """
-    return torch.minimum(ratio * advantages, ratio.clamp(1.0 - clip, 1.0 + clip) * advantages)
+    if isinstance(clip, Tensor):
+        clipped = torch.clamp(ratio, 1.0 - clip, 1.0 + clip)
+    else:
+        clipped = ratio.clamp(1.0 - clip, 1.0 + clip)
+    return torch.minimum(ratio * advantages, clipped * advantages)
 
 
 class PPO(OnPolicyLearner):
@@ -126,8 +131,9 @@ class PPO(OnPolicyLearner):
     config: PPOConfig
     checkpointed = ("actor", "critic", "actor_optimizer", "critic_optimizer", "value_normalizer")
     """Attributes saved in checkpoints (with the sampling generator)."""
-    batch_values = ("actor_lr", "critic_lr")
-    """The learning rates may differ between the runs of a batch."""
+    batch_values = ("actor_lr", "critic_lr", "clip_ratio", "entropy_coef")
+    """The learning rates, the clip and the entropy weight may differ between the runs of a
+    batch."""
 
     def __init__(
         self,
@@ -217,6 +223,8 @@ class PPO(OnPolicyLearner):
         samples, networks = obs.shape[0], obs.shape[1]
         columns = torch.arange(networks, device=obs.device)
         size = math.ceil(samples / cfg.minibatches)
+        clip = self.row_value("clip_ratio")  # eps, or each column's [R G]
+        entropy_coef = self.row_value("entropy_coef")  # c_H, or each column's [R G]
         policy_losses: list[Tensor] = []
         entropies: list[list[float]] = []
         norms: list[Tensor] = []
@@ -231,15 +239,14 @@ class PPO(OnPolicyLearner):
                 log_ratio = (
                     head.log_prob(params, actions[index, columns]) - old_log_prob[index, columns]
                 )
-                surrogate = clipped_surrogate(
-                    log_ratio.exp(), advantages[index, columns], cfg.clip_ratio
-                )
+                surrogate = clipped_surrogate(log_ratio.exp(), advantages[index, columns], clip)
                 entropy = head.entropy(params)  # [m, R G] nats
                 # Each network maximises the mean over its own samples; summing the means keeps
                 # the networks' gradients independent (their rows of the stacked weights).
                 surrogate_means = column_mean(surrogate, runs)
                 policy_loss = -surrogate_means.sum()
-                loss = policy_loss - cfg.entropy_coef * column_mean(entropy, runs).sum()
+                # each column's weight: the same gradient as c_H times the sum of the means
+                loss = policy_loss - (entropy_coef * column_mean(entropy, runs)).sum()
                 self.actor_optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 norms.append(
@@ -254,9 +261,7 @@ class PPO(OnPolicyLearner):
             log_ratio = self.actor.log_prob(obs, actions) - old_log_prob
             ratio = log_ratio.exp()
             approx_kl = per_run_means((ratio - 1.0) - log_ratio, runs)  # k3 of KL(old || new)
-            clip_fraction = per_run_means(
-                ((ratio - 1.0).abs() > cfg.clip_ratio).to(ratio.dtype), runs
-            )
+            clip_fraction = per_run_means(((ratio - 1.0).abs() > clip).to(ratio.dtype), runs)
         return [
             {
                 "policy_loss": sum(float(loss[run]) / self.n_networks for loss in policy_losses)
