@@ -134,20 +134,29 @@ def separate(positions: Tensor, scenario: Scenario, config: SafetyConfig | None 
     target = scenario.d_min_m + config.margin_m
     ties = _tie_directions(n, config.tie_break, positions)
     eye = torch.eye(n, dtype=torch.bool, device=positions.device)
+    # Only the tasks with a violating pair move: a task without one gets no push (and clipping
+    # is idempotent), so each round works on the tasks that still violate (the same numbers
+    # as rounds over every task, at the cost of the few that need them).
     x = positions
+    active = torch.arange(x.shape[0], device=x.device)
+    moving = x
     for _ in range(config.max_iterations):
-        difference = x.unsqueeze(-2) - x.unsqueeze(-3)  # [B, N, N, 3]: x_i - x_j
+        difference = moving.unsqueeze(-2) - moving.unsqueeze(-3)  # [A, N, N, 3]: x_i - x_j
         distance = torch.linalg.vector_norm(difference, dim=-1)
         close = (distance < trigger) & ~eye
-        if not bool(close.any()):
+        violating = close.flatten(1).any(dim=-1)
+        if not bool(violating.any()):
             break
+        active, moving = active[violating], moving[violating]
+        difference, distance, close = difference[violating], distance[violating], close[violating]
         line = difference / distance.clamp_min(config.coincident_m).unsqueeze(-1)
         direction = torch.where((distance < config.coincident_m).unsqueeze(-1), ties, line)
-        push = torch.where(close, (target - distance) / 2, 0.0)  # [B, N, N] each UAV's half
-        count = close.sum(dim=-1, keepdim=True).clamp_min(1).to(x.dtype)  # [B, N, 1]
-        x = x + (push.unsqueeze(-1) * direction).sum(dim=-2) / count.sqrt()
+        push = torch.where(close, (target - distance) / 2, 0.0)  # [A, N, N] each UAV's half
+        count = close.sum(dim=-1, keepdim=True).clamp_min(1).to(x.dtype)  # [A, N, 1]
+        moving = moving + (push.unsqueeze(-1) * direction).sum(dim=-2) / count.sqrt()
         if config.box_clipping == "every_iteration":
-            x = torch.maximum(torch.minimum(x, high), low)
+            moving = torch.maximum(torch.minimum(moving, high), low)
+        x = x.index_copy(0, active, moving)
     return torch.maximum(torch.minimum(x, high), low)
 
 
