@@ -18,7 +18,7 @@ from uavcb.algos.ppo import PPO
 from uavcb.cli import main
 from uavcb.env.core import ACTION_DIM, Task, UVAAEnv
 from uavcb.experiments.grid import BUDGETS, Cell
-from uavcb.experiments.sweep import Execution, Sweep, _jobs, run_sweep
+from uavcb.experiments.sweep import Execution, Sweep, _batches, run_sweep
 from uavcb.registry import ALGORITHMS, get_algorithm
 from uavcb.runs import ConfigError, load_config, load_policy, train_runs
 from uavcb.runs.config import build_config
@@ -364,7 +364,7 @@ def test_a_sweep_batches_cells_that_differ_in_batch_values() -> None:
         overrides = (*tiny, f"{key}={value}")
         cell = Cell(name=f"{algo}-{key}-{value}", algo=algo, overrides=overrides)
         cells.append((cell, build_config(algo, None, list(overrides))))
-    names = [[cell.name for cell, _ in job] for job in _jobs(cells, batch_runs=4)]
+    names = [[cell.name for cell, _ in job] for job in _batches(cells, batch_runs=4)]
     # E_ref scales and the KL radius in one batch, a width (a shape) not; a conditioned env's
     # E_ref scales in one batch too (its runs observe their tasks' preferences, not the scale)
     assert names == [

@@ -11,6 +11,7 @@ import json
 import os
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -19,6 +20,7 @@ from uavcb.algos.hatrpo import HATRPO
 from uavcb.cli import main
 from uavcb.experiments.grid import BUDGETS, Cell, Variant, grid_cells
 from uavcb.experiments.sweep import (
+    BACKENDS,
     Execution,
     Sweep,
     SweepFailed,
@@ -26,6 +28,7 @@ from uavcb.experiments.sweep import (
     plan_sweep,
     run_cell,
     run_sweep,
+    run_sweeps,
 )
 from uavcb.runs.lock import run_lock
 from uavcb.studies.hyperparameters import VARIANTS as HYPERPARAMETER_VARIANTS
@@ -193,7 +196,7 @@ def test_slurm_backend_with_the_submitit_local_executor(tmp_path: Path) -> None:
     report = run_sweep(sweep, tmp_path, execution, progress=False)
     assert [r.outcome for r in report.results] == ["trained"] * 2
     assert all(_finished(r.run_dir) and r.pid != os.getpid() for r in report.results)
-    assert any((tmp_path / "s" / ".submitit").rglob("*_log.out"))
+    assert any((tmp_path / ".submitit").rglob("*_log.out"))  # beside the sweeps
 
 
 def test_grid_shares_runs_whose_overrides_change_nothing() -> None:
@@ -259,3 +262,33 @@ def test_a_plan_names_the_finished_cells_and_the_processes_without_training(
     assert "4 to train in 4 processes, up to 1 run each" in capsys.readouterr().out
     assert not runs.exists()
     assert sorted(path.name for path in (tmp_path / "s").iterdir()) == listing
+
+
+def test_the_sweeps_of_one_command_share_one_pool(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``run_sweeps``: every sweep's jobs go to the backend at once (a worker never idles
+    while another sweep has work), each sweep batched by its own ``batch_runs``."""
+    calls: list[list[tuple[str, int]]] = []
+    serial = BACKENDS["serial"]
+
+    def recorded(jobs, execution, report) -> None:
+        calls.append([(job.sweep_dir.name, len(job.cells)) for job in jobs])
+        serial(jobs, execution, report)
+
+    monkeypatch.setitem(BACKENDS, "serial", recorded)
+    alone = Sweep("a", _cells(("hatrpo-ucb", 0), ("hatrpo-ucb", 1)))
+    batched = Sweep("b", _cells(("hatrpo-ucb", 0), ("hatrpo-ucb", 1)))
+    serial_execution = Execution(backend="serial")
+    reports = run_sweeps(
+        [(alone, serial_execution), (batched, replace(serial_execution, batch_runs=2))],
+        tmp_path,
+        progress=False,
+    )
+    assert calls == [[("a", 1), ("a", 1), ("b", 2)]]
+    for name, report in reports.items():
+        assert report.sweep_dir == tmp_path / name
+        assert [r.outcome for r in report.results] == ["trained", "trained"]
+        assert all(_finished(r.run_dir) for r in report.results)
+    with pytest.raises(ValueError, match="differ in batch_runs only"):
+        run_sweeps([(alone, serial_execution), (batched, Execution(backend="local"))], tmp_path)

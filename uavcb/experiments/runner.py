@@ -27,7 +27,7 @@ from uavcb.experiments.sweep import (
     SweepPlan,
     SweepReport,
     plan_sweep,
-    run_sweep,
+    run_sweeps,
 )
 from uavcb.plotting import save_table_csv
 from uavcb.validation import InputError
@@ -139,11 +139,11 @@ def _sweeps(grids: Sequence[Grid], execution: Execution) -> list[tuple[Sweep, Ex
 
 def train_grids(grids: Sequence[Grid], context: StudyContext) -> dict[str, SweepReport]:
     """Bring every cell of ``grids`` to finished, each sweep folder once (cells that several
-    grids share are trained once); return the report of every sweep by name."""
-    return {
-        sweep.name: run_sweep(sweep, context.runs_dir, execution, progress=context.progress)
-        for sweep, execution in _sweeps(grids, context.execution)
-    }
+    grids share are trained once), the jobs of every sweep in one pool of workers; return the
+    report of every sweep by name."""
+    return run_sweeps(
+        _sweeps(grids, context.execution), context.runs_dir, progress=context.progress
+    )
 
 
 def plan(chosen: Sequence[Chosen], context: StudyContext) -> dict[str, SweepPlan]:

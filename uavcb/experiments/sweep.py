@@ -33,7 +33,8 @@ Backends (:data:`BACKENDS`):
 * ``ray`` — one Ray task per cell (``num_cpus=1``, a fresh worker process each) on
   ``ray.init(address=...)``, a local instance of ``workers`` CPUs when no address is given
   (extra ``uavcb[ray]``);
-* ``slurm`` — one submitit job per cell, submitted as a job array (extra ``uavcb[slurm]``);
+* ``slurm`` — one submitit job per cell, submitted as a job array (extra ``uavcb[slurm]``;
+  its logs in ``<runs_dir>/.submitit/``);
   ``cluster="local"`` runs the jobs as local processes, ``"debug"`` in this process.
 
 The ``local`` backend spawns its workers: a script that calls :func:`run_sweep` needs the usual
@@ -42,7 +43,9 @@ one intra-op thread (docs/design.md: small networks lose much under contention w
 sweep parallelises across processes. A fresh process per cell makes the peak memory a run
 records (``summary.json``, :func:`uavcb.runs.memory_usage`) its own.
 
-The cells come from a study's grid (:mod:`uavcb.experiments.grid`).
+The cells come from a study's grid (:mod:`uavcb.experiments.grid`). :func:`run_sweeps` runs
+several sweeps on one backend at once (``uavcb reproduce all``: every study's sweep in one
+pool, so that no worker waits for another sweep's last job).
 """
 
 from __future__ import annotations
@@ -94,6 +97,7 @@ __all__ = [
     "run_cell",
     "run_cells",
     "run_sweep",
+    "run_sweeps",
 ]
 
 logger = logging.getLogger(__name__)
@@ -347,12 +351,25 @@ class Execution:
         return self.workers or os.cpu_count() or 1
 
 
-Report = Callable[[CellResult], None]
-Job = tuple[tuple[Cell, TrainConfig], ...]
+Batch = tuple[tuple[Cell, TrainConfig], ...]
 """Cells and their resolved configs (resolved once, by the sweep) that one process trains:
 one cell, or a batch of cells that differ only in seed and batch values
 (:attr:`Execution.batch_runs`)."""
-Backend = Callable[[Sequence[Job], Path, Execution, Report], None]
+
+
+@dataclass(frozen=True)
+class Job:
+    """What one process trains: a batch of cells of one sweep."""
+
+    sweep_dir: Path
+    """The sweep's folder."""
+    cells: Batch
+    """The cells with their resolved configs."""
+
+
+Report = Callable[[Job, CellResult], None]
+"""Called with each cell's result and the job it belonged to."""
+Backend = Callable[[Sequence[Job], Execution, Report], None]
 
 
 def _failed(cell: Cell, sweep_dir: Path, error: BaseException) -> CellResult:
@@ -360,27 +377,27 @@ def _failed(cell: Cell, sweep_dir: Path, error: BaseException) -> CellResult:
 
 
 def _cell_args(
-    job: Job, sweep_dir: Path, execution: Execution
+    job: Job, execution: Execution
 ) -> tuple[list[Cell], str, bool, list[TrainConfig], bool]:
     """:func:`run_cells`' arguments for one job (plain values: they travel to other
     processes)."""
-    cells = [cell for cell, _ in job]
-    configs = [config for _, config in job]
-    return cells, str(sweep_dir), execution.force, configs, execution.wait_for_busy
+    cells = [cell for cell, _ in job.cells]
+    configs = [config for _, config in job.cells]
+    return cells, str(job.sweep_dir), execution.force, configs, execution.wait_for_busy
 
 
-def _report_all(job: Job, sweep_dir: Path, report: Report, run: Callable[[], list[CellResult]]):
+def _report_all(job: Job, report: Report, run: Callable[[], list[CellResult]]) -> None:
     """Report each cell's result of ``run()``, or its error for every cell of ``job``."""
     try:
         results = run()
     except Exception as error:  # noqa: BLE001 - a dead worker fails its cells only
-        results = [_failed(cell, sweep_dir, error) for cell, _ in job]
+        results = [_failed(cell, job.sweep_dir, error) for cell, _ in job.cells]
     for result in results:
-        report(result)
+        report(job, result)
 
 
-def _jobs(todo: Sequence[tuple[Cell, TrainConfig]], batch_runs: int) -> list[Job]:
-    """The cells to train, as jobs of at most ``batch_runs`` cells of a batched learner that
+def _batches(todo: Sequence[tuple[Cell, TrainConfig]], batch_runs: int) -> list[Batch]:
+    """The cells to train, as batches of at most ``batch_runs`` cells of a batched learner that
     differ only in seed and the values a batch may differ in
     (:func:`~uavcb.runs.loop.batch_group`; in the sweep's order of their first cell)."""
     batches: dict[str, list[tuple[Cell, TrainConfig]]] = {}
@@ -395,12 +412,12 @@ def _jobs(todo: Sequence[tuple[Cell, TrainConfig]], batch_runs: int) -> list[Job
     ]
 
 
-def _run_serial(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report: Report):
+def _run_serial(jobs: Sequence[Job], execution: Execution, report: Report) -> None:
     threads = torch.get_num_threads()
     try:
         for job in jobs:
-            for result in run_cells(*_cell_args(job, sweep_dir, execution)):
-                report(result)
+            for result in run_cells(*_cell_args(job, execution)):
+                report(job, result)
     finally:
         torch.set_num_threads(threads)
 
@@ -410,7 +427,7 @@ def _init_worker() -> None:
     torch.set_num_threads(1)
 
 
-def _run_local(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report: Report):
+def _run_local(jobs: Sequence[Job], execution: Execution, report: Report) -> None:
     workers = min(execution.num_workers, len(jobs))
     context = multiprocessing.get_context("spawn")
     # One cell per process (3.11+). Exactly 1: a larger limit can deadlock (CPython gh-115634).
@@ -419,16 +436,14 @@ def _run_local(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, repor
         max_workers=workers, mp_context=context, initializer=_init_worker, **fresh
     )
     try:
-        futures = {
-            pool.submit(run_cells, *_cell_args(job, sweep_dir, execution)): job for job in jobs
-        }
+        futures = {pool.submit(run_cells, *_cell_args(job, execution)): job for job in jobs}
         for future in concurrent.futures.as_completed(futures):
-            _report_all(futures[future], sweep_dir, report, future.result)
+            _report_all(futures[future], report, future.result)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _run_ray(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report: Report):
+def _run_ray(jobs: Sequence[Job], execution: Execution, report: Report) -> None:
     import ray
 
     started = not ray.is_initialized()
@@ -442,36 +457,36 @@ def _run_ray(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report:
         )
     try:
         remote: Any = ray.remote(num_cpus=1, max_retries=0, max_calls=1)(run_cells)
-        pending = {remote.remote(*_cell_args(job, sweep_dir, execution)): job for job in jobs}
+        pending = {remote.remote(*_cell_args(job, execution)): job for job in jobs}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
-                _report_all(pending.pop(ref), sweep_dir, report, partial(ray.get, ref))
+                _report_all(pending.pop(ref), report, partial(ray.get, ref))
     finally:
         if started:
             ray.shutdown()
 
 
-def _run_slurm(jobs: Sequence[Job], sweep_dir: Path, execution: Execution, report: Report):
+def _run_slurm(jobs: Sequence[Job], execution: Execution, report: Report) -> None:
     import submitit
 
+    sweeps = sorted({job.sweep_dir.name for job in jobs})
+    # one array for every sweep's jobs: its logs beside the sweeps (the runs folder)
     executor = submitit.AutoExecutor(
-        folder=sweep_dir / ".submitit" / "%j", cluster=execution.cluster
+        folder=jobs[0].sweep_dir.parent / ".submitit" / "%j", cluster=execution.cluster
     )
     executor.update_parameters(
-        name=sweep_dir.name,
+        name="+".join(sweeps),
         timeout_min=execution.timeout_min,
         cpus_per_task=1,
         slurm_array_parallelism=execution.num_workers,
         **dict(execution.slurm_parameters),
     )
     with executor.batch():
-        submitted = [
-            executor.submit(run_cells, *_cell_args(job, sweep_dir, execution)) for job in jobs
-        ]
+        submitted = [executor.submit(run_cells, *_cell_args(job, execution)) for job in jobs]
     by_job = {id(slurm): job for slurm, job in zip(submitted, jobs, strict=True)}
     for slurm in submitit.helpers.as_completed(submitted, poll_frequency=execution.poll_s):
-        _report_all(by_job[id(slurm)], sweep_dir, report, slurm.result)
+        _report_all(by_job[id(slurm)], report, slurm.result)
 
 
 BACKENDS: dict[str, Backend] = {
@@ -609,7 +624,7 @@ def plan_sweep(sweep: Sweep, runs_dir: str | Path, execution: Execution | None =
             cells=tuple(cell.name for cell, _ in job),
             start_epochs=tuple(start(config) for _, config in job),
         )
-        for job in _jobs(todo, execution.batch_runs)
+        for job in _batches(todo, execution.batch_runs)
     )
     return SweepPlan(
         sweep_dir,
@@ -620,6 +635,90 @@ def plan_sweep(sweep: Sweep, runs_dir: str | Path, execution: Execution | None =
     )
 
 
+def run_sweeps(
+    sweeps: Sequence[tuple[Sweep, Execution]], runs_dir: str | Path, *, progress: bool = True
+) -> dict[str, SweepReport]:
+    """Bring every cell of ``sweeps`` to finished, the jobs of all of them on one backend at
+    once (a worker that finishes one sweep's job takes the next job of any sweep); return each
+    sweep's report by name.
+
+    Each sweep batches its cells by its own :attr:`Execution.batch_runs`; backend, workers and
+    the rest come from the first sweep's execution (the others may differ in ``batch_runs``
+    only). Finished cells are skipped here, before any worker starts; cells with a bad config
+    fail here too. Failures are logged (``<cell>: <error>``) and returned, never raised: call
+    :meth:`SweepReport.raise_for_failures` for that.
+
+    Raises:
+        ValueError: two sweeps of one name, or executions that differ in more than
+            ``batch_runs``.
+    """
+    if not sweeps:
+        return {}
+    execution = sweeps[0][1]
+    names = [sweep.name for sweep, _ in sweeps]
+    if len(set(names)) != len(names):
+        raise ValueError(f"sweeps must have distinct names, got {names}")
+    for _, other in sweeps:
+        if replace(other, batch_runs=1) != replace(execution, batch_runs=1):
+            raise ValueError("the sweeps of one call may differ in batch_runs only")
+    results: dict[str, dict[str, CellResult]] = {}
+    todo: dict[str, list[tuple[Cell, TrainConfig]]] = {}
+    jobs: list[Job] = []
+    for sweep, own in sweeps:
+        sweep_dir = Path(runs_dir) / sweep.name
+        results[sweep.name], todo[sweep.name] = _todo(sweep, sweep_dir, own)
+        if todo[sweep.name]:
+            sweep_dir.mkdir(parents=True, exist_ok=True)
+        jobs.extend(Job(sweep_dir, batch) for batch in _batches(todo[sweep.name], own.batch_runs))
+    for done in results.values():
+        for result in done.values():
+            if not result.ok:
+                logger.error("%s: %s", result.name, result.error)
+    bar = tqdm(
+        total=sum(len(sweep.cells) for sweep, _ in sweeps),
+        initial=sum(len(done) for done in results.values()),
+        desc=" + ".join(names),
+        unit="run",
+        disable=not progress,
+        dynamic_ncols=True,
+    )
+    busy: dict[str, set[str]] = {name: set() for name in names}
+
+    def report(job: Job, result: CellResult) -> None:
+        sweep = job.sweep_dir.name
+        if result.busy:  # run by another process: waited for in a second pass
+            logger.info("%s: %s", result.name, result.error)
+            busy[sweep].add(result.name)
+            return
+        results[sweep][result.name] = result
+        if not result.ok:
+            logger.error("%s: %s", result.name, result.error)
+        bar.update(1)
+        bar.set_postfix(failed=sum(not r.ok for done in results.values() for r in done.values()))
+
+    try:
+        if jobs:
+            BACKENDS[execution.backend](jobs, execution, report)
+        waited = [
+            Job(Path(runs_dir) / name, ((cell, config),))
+            for name in names
+            for cell, config in todo[name]
+            if cell.name in busy[name]
+        ]
+        if waited:
+            logger.info("%d cells run by another process; waiting for them", len(waited))
+            BACKENDS[execution.backend](waited, replace(execution, wait_for_busy=True), report)
+    finally:
+        bar.close()
+    return {
+        sweep.name: SweepReport(
+            Path(runs_dir) / sweep.name,
+            tuple(results[sweep.name][cell.name] for cell in sweep.cells),
+        )
+        for sweep, _ in sweeps
+    }
+
+
 def run_sweep(
     sweep: Sweep,
     runs_dir: str | Path,
@@ -627,54 +726,6 @@ def run_sweep(
     *,
     progress: bool = True,
 ) -> SweepReport:
-    """Bring every cell of ``sweep`` to finished; return what became of each.
-
-    Finished cells are skipped here, before any worker starts; cells with a bad config fail
-    here too. Failures are logged (``<cell>: <error>``) and returned, never raised: call
-    :meth:`SweepReport.raise_for_failures` for that.
-    """
-    execution = execution or Execution()
-    sweep_dir = Path(runs_dir) / sweep.name
-    results, todo = _todo(sweep, sweep_dir, execution)
-    bar = tqdm(
-        total=len(sweep.cells),
-        initial=len(results),
-        desc=sweep.name,
-        unit="run",
-        disable=not progress,
-        dynamic_ncols=True,
-    )
-
-    busy: set[str] = set()
-
-    def report(result: CellResult) -> None:
-        if result.busy:  # run by another process: waited for in a second pass
-            logger.info("%s: %s", result.name, result.error)
-            busy.add(result.name)
-            return
-        results[result.name] = result
-        if not result.ok:
-            logger.error("%s: %s", result.name, result.error)
-        bar.update(1)
-        bar.set_postfix(failed=sum(not r.ok for r in results.values()))
-
-    for result in list(results.values()):
-        if not result.ok:
-            logger.error("%s: %s", result.name, result.error)
-    try:
-        if todo:
-            sweep_dir.mkdir(parents=True, exist_ok=True)
-            jobs = _jobs(todo, execution.batch_runs)
-            BACKENDS[execution.backend](jobs, sweep_dir, execution, report)
-        if busy:
-            logger.info("%d cells run by another process; waiting for them", len(busy))
-            waited = [(cell, config) for cell, config in todo if cell.name in busy]
-            BACKENDS[execution.backend](
-                [(job,) for job in waited],
-                sweep_dir,
-                replace(execution, wait_for_busy=True),
-                report,
-            )
-    finally:
-        bar.close()
-    return SweepReport(sweep_dir, tuple(results[cell.name] for cell in sweep.cells))
+    """Bring every cell of ``sweep`` to finished; return what became of each
+    (:func:`run_sweeps` of one sweep)."""
+    return run_sweeps([(sweep, execution or Execution())], runs_dir, progress=progress)[sweep.name]
