@@ -104,3 +104,21 @@ def test_stay_keeps_the_start_and_the_weights_one():
     torch.testing.assert_close(info["position_m"], env.task.start_positions)
     assert float(info["total_energy_j"].abs().max()) < 1e-6
     assert torch.equal(info["weight"], torch.ones(3, 5, dtype=F64))
+
+
+def test_only_violating_tasks_move_and_the_result_keeps_the_input_layout():
+    """Each round works on the tasks that still violate; the others come back bit for bit, and
+    the result has the input's memory layout (so that later sums round as they did)."""
+    scenario = Scenario(num_uavs=6)
+    low, high = torch.tensor(scenario.box_low), torch.tensor(scenario.box_high)
+    generator = torch.Generator().manual_seed(3)
+    positions = low + (high - low) * torch.rand(9, 6, 3, generator=generator)
+    positions[4, 1] = positions[4, 0] + 0.5  # one task with a pair 0.87 m apart
+    positions = positions.transpose(0, 1).contiguous().transpose(0, 1)  # agent-major storage
+    feasible = torch.ones(9, dtype=torch.bool)
+    feasible[4] = False
+    assert bool((violated_pairs(positions[feasible], scenario.d_min_m) == 0).all())
+    out = separate(positions, scenario)
+    assert out.stride() == positions.stride()
+    assert torch.equal(out[feasible], positions[feasible])
+    assert int(violated_pairs(out, scenario.d_min_m)[4]) == 0

@@ -137,9 +137,9 @@ def separate(positions: Tensor, scenario: Scenario, config: SafetyConfig | None 
     # Only the tasks with a violating pair move: a task without one gets no push (and clipping
     # is idempotent), so each round works on the tasks that still violate (the same numbers
     # as rounds over every task, at the cost of the few that need them).
-    x = positions
+    x = positions.clone()  # in the input's memory layout, as the result (later sums round alike)
     active = torch.arange(x.shape[0], device=x.device)
-    moving = x
+    moving = positions
     for _ in range(config.max_iterations):
         difference = moving.unsqueeze(-2) - moving.unsqueeze(-3)  # [A, N, N, 3]: x_i - x_j
         distance = torch.linalg.vector_norm(difference, dim=-1)
@@ -156,7 +156,7 @@ def separate(positions: Tensor, scenario: Scenario, config: SafetyConfig | None 
         moving = moving + (push.unsqueeze(-1) * direction).sum(dim=-2) / count.sqrt()
         if config.box_clipping == "every_iteration":
             moving = torch.maximum(torch.minimum(moving, high), low)
-        x = x.index_copy(0, active, moving)
+        x.index_copy_(0, active, moving)
     return torch.maximum(torch.minimum(x, high), low)
 
 
