@@ -285,6 +285,8 @@ def test_a_sweep_gives_the_same_runs_batched_or_not(tmp_path: Path, backend: str
                 ("env.reward.energy_scale", (1.0, 4.0, 0.25)),
                 ("env.reward.to_bs_scale", (0.25, 1.0, 4.0)),
                 ("env.reward.cohesion_scale", (4.0, 0.25, 1.0)),
+                ("env.reward.weights", ("[100,4,30,12,5]", "[50,4,60,12,5]", "[100,8,30,6,5]")),
+                ("env.reward.violation_penalty", (10.0, 5.0, 20.0)),
             ],
         ),
         (
@@ -315,10 +317,10 @@ def test_runs_of_different_values_train_as_one_batch(
     tmp_path: Path, algo: str, values: list[tuple[str, tuple[float, ...]]]
 ) -> None:
     """Runs that differ in values a batch may differ in (``runs.loop.batch_values``: the
-    reward's scales, in an unconditioned or a conditioned env, the BS azimuths a run draws,
-    learning rates, the KL radius, PPO's clip and entropy weight) train in one batch, each with
-    its own value: what each run gets alone, to the batch tolerance; a run of the batch saves
-    its own learning rates, and the batch resumes."""
+    reward's scales, weights and penalty, in an unconditioned or a conditioned env, the BS
+    azimuths a run draws, learning rates, the KL radius, PPO's clip and entropy weight) train in
+    one batch, each with its own value: what each run gets alone, to the batch tolerance; a run
+    of the batch saves its own learning rates, and the batch resumes."""
 
     def configs(where: str) -> list:
         return [

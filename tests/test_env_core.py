@@ -285,18 +285,25 @@ def test_rewards_match_independent_physics(reward):
     assert env.reward_norms.energy_j == pytest.approx(expected["energy_norm_j"], rel=1e-12)
 
 
-def test_runs_of_one_batch_are_scored_with_their_own_reward_scales():
-    """``set_run_rewards``: each run's tasks score what an env of the run's own reward scales
-    gives them; a float where the runs agree (a run alone's arithmetic)."""
-    scenario = Scenario(num_uavs=5)
+def test_runs_of_one_batch_are_scored_with_their_own_rewards():
+    """``set_run_rewards``: each run's tasks score what an env of the run's own reward (scales,
+    weights, penalty) gives them, bit for bit; a float where the runs agree (a run alone's
+    arithmetic)."""
+    scenario = Scenario(num_uavs=5, d_min_m=40.0)  # some violations to weigh
     scales = [
         RewardConfig(energy_scale=1.0, to_bs_scale=0.25, cohesion_scale=3.0),
-        RewardConfig(energy_scale=0.3, to_bs_scale=0.25, cohesion_scale=1.0),
+        RewardConfig(
+            energy_scale=0.3,
+            to_bs_scale=0.25,
+            weights=(50.0, 4.0, 60.0, 12.0, 2.5),
+            violation_penalty=3.0,
+        ),
     ]
     batch = UVAAEnv(scenario, num_envs=6, seed=1, dtype=F64)
     batch.set_run_rewards(scales)
     assert isinstance(batch.reward_norms.to_bs_m, float)  # the runs share it
-    assert batch.reward_norms.energy_j.shape == (6, 1)
+    assert isinstance(batch.reward_weights.height, float)
+    assert batch.reward_norms.energy_j.shape == batch.reward_weights.transmission.shape == (6, 1)
     tasks = batch.sample_tasks()
     actions = torch.rand(6, 5, 4, generator=torch.Generator().manual_seed(2), dtype=F64)
     batch.reset(task=tasks)
@@ -305,11 +312,9 @@ def test_runs_of_one_batch_are_scored_with_their_own_reward_scales():
         alone = UVAAEnv(scenario, num_envs=3, dtype=F64, config=EnvConfig(reward=reward))
         rows = slice(3 * run, 3 * run + 3)
         alone.reset(task=tasks.map(lambda tensor, rows=rows: tensor[rows]))
-        torch.testing.assert_close(together[rows], alone.step(actions[rows]).reward)
+        assert torch.equal(together[rows], alone.step(actions[rows]).reward)
     with pytest.raises(ValueError, match="4 runs cannot share 6 tasks"):
         batch.set_run_rewards(scales * 2)
-    with pytest.raises(ValueError, match="may differ from the env's in"):
-        batch.set_run_rewards([RewardConfig(violation_penalty=1.0)] * 2)
 
 
 def test_flight_time_follows_the_flight_rule():

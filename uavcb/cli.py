@@ -345,8 +345,8 @@ def _add_reproduce(commands: argparse._SubParsersAction) -> None:
         type=int,
         default=1,
         help="train up to this many runs of a batched learner as one process: seeds, reward"
-        " scales, BS azimuth ranges, KL radii, learning rates, PPO clips and entropy weights"
-        " (default: 1)",
+        " weights and scales, BS azimuth ranges, KL radii, learning rates, PPO clips and"
+        " entropy weights (default: 1)",
     )
     sweep.add_argument("--force", action="store_true", help="retrain every run from scratch")
     sweep.add_argument(

@@ -238,6 +238,11 @@ class StepResult:
         return iter((self.obs, self.state, self.reward, self.done, self.info))
 
 
+def _per_task_row(weight: features.Scale) -> features.Scale:
+    """A reward coefficient for ``[B]`` tensors: ``[B, 1]`` -> ``[B]``, a float as it is."""
+    return weight if isinstance(weight, float | int) else weight.squeeze(-1)
+
+
 class UVAAEnv:
     """Vectorised UVAA collaborative-beamforming game on one device.
 
@@ -297,29 +302,33 @@ class UVAAEnv:
         )
         """The reward's scales: every task's, or ``[B, 1]`` per task
         (:meth:`~uavcb.env.core.UVAAEnv.set_run_rewards`)."""
+        self.reward_weights = features.reward_weights(self.config.reward)
+        """The reward's weights and d_min penalty, alike (every task's, or ``[B, 1]``)."""
         self._task: Task | None = None
         self._stepped = True
 
     def set_run_rewards(self, rewards: Sequence[features.RewardConfig]) -> None:
         """Score the tasks of R runs (``num_envs / R`` consecutive tasks each, run-major) each
-        with its own run's reward scales (:data:`~uavcb.env.features.REWARD_SCALES` of
-        ``rewards[r]``): the runs of one batch (:func:`uavcb.runs.loop.train_runs`).
+        with its own run's reward, ``rewards[r]`` (weights, penalty and scales; the env's
+        ``config.reward`` no longer applies): the runs of one batch
+        (:func:`uavcb.runs.loop.train_runs`). A run's reward is what an env of its own reward
+        gives it, bit for bit.
 
         Raises:
-            ValueError: R does not divide ``num_envs``, or a reward differs from the env's in
-                more than its scales.
+            ValueError: R does not divide ``num_envs``.
         """
         runs = len(rewards)
         if runs < 1 or self.num_envs % runs:
             raise ValueError(f"{runs} runs cannot share {self.num_envs} tasks equally")
-        for reward in rewards:
-            if reward.unit_scales() != self.config.reward.unit_scales():
-                raise ValueError(
-                    f"the runs' rewards may differ from the env's in {features.REWARD_SCALES} "
-                    f"only, got {reward} against {self.config.reward}"
-                )
-        norms = [features.reward_norms(r, self.scenario, self.energy_base_j) for r in rewards]
-        self.reward_norms = features.run_reward_norms(norms, self.num_envs // runs, self._box_low)
+        tasks = self.num_envs // runs
+        self.reward_norms = features.per_task(
+            [features.reward_norms(r, self.scenario, self.energy_base_j) for r in rewards],
+            tasks,
+            self._box_low,
+        )
+        self.reward_weights = features.per_task(
+            [features.reward_weights(r) for r in rewards], tasks, self._box_low
+        )
 
     # ------------------------------------------------------------------ tasks
     def _tensor(self, value: object) -> Tensor:
@@ -556,7 +565,7 @@ class UVAAEnv:
         if task.energy_scale is not None:
             norms = norms._replace(energy_j=norms.energy_j * task.energy_scale.unsqueeze(-1))
         terms = features.reward_terms(gain, positions, flight.energy_j, geo, self.scenario, norms)
-        reward = features.total_reward(terms, self.config.reward)
+        reward = features.total_reward(terms, self.reward_weights)
         if self.scenario.position_error_std_m > 0:
             erring = hover.hover_gain(
                 positions,
@@ -570,7 +579,7 @@ class UVAAEnv:
             reward, rate, gain = hover.with_gain(
                 hover.Outcome(reward, rate, gain),
                 erring,
-                self.config.reward.weights[0],
+                _per_task_row(self.reward_weights.transmission),
                 self.num_agents,
                 self.scenario.channel.bandwidth_hz,
             )

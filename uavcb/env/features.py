@@ -18,8 +18,8 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
-from typing import Literal, NamedTuple
+from dataclasses import dataclass
+from typing import Literal, NamedTuple, TypeVar
 
 import torch
 from torch import Tensor
@@ -48,7 +48,9 @@ __all__ = [
     "REWARD_SCALES",
     "RewardNorms",
     "reward_norms",
-    "run_reward_norms",
+    "RewardWeights",
+    "reward_weights",
+    "per_task",
     "RewardTerms",
     "reward_terms",
     "total_reward",
@@ -67,8 +69,7 @@ OBSERVATION_FRAMES: tuple[ObservationFrame, ...] = ("bs", "reference")
 
 REWARD_SCALES: tuple[str, ...] = ("energy_scale", "to_bs_scale", "cohesion_scale")
 """The :class:`RewardConfig` factors of the reward's normalisation scales
-(:class:`RewardNorms`): the runs of one batch may differ in them
-(:meth:`uavcb.env.core.UVAAEnv.set_run_rewards`)."""
+(:class:`RewardNorms`)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -96,11 +97,6 @@ class RewardConfig:
     """Factor of the U2B distance scale (1 = D_box) [-]."""
     cohesion_scale: float = 1.0
     """Factor of the U2U scale kappa (1 = N D_box) [-]."""
-
-    def unit_scales(self) -> RewardConfig:
-        """This reward with every :data:`REWARD_SCALES` factor 1 (what the runs of one batch
-        share)."""
-        return replace(self, energy_scale=1.0, to_bs_scale=1.0, cohesion_scale=1.0)
 
     @property
     def vector_weights(self) -> tuple[float, ...]:
@@ -577,16 +573,19 @@ class RewardTerms(NamedTuple):
     """``[B, N]`` number of other UAVs closer than d_min to UAV i."""
 
 
-class RewardNorms(NamedTuple):
-    """The reward's normalisation scales (:class:`RewardConfig`): floats, every task alike, or
-    ``[B, 1]`` tensors, each task its own (R runs of one batch with their own scale factors,
-    :func:`run_reward_norms`)."""
+Scale = float | Tensor
+"""A reward coefficient: a float, every task alike, or ``[B, 1]``, each task its own (R runs
+of one batch with their own :class:`RewardConfig`, :func:`per_task`)."""
 
-    energy_j: float | Tensor
+
+class RewardNorms(NamedTuple):
+    """The reward's normalisation scales (:class:`RewardConfig`'s factors applied)."""
+
+    energy_j: Scale
     """``E_ref`` [J] of r_EC."""
-    to_bs_m: float | Tensor
+    to_bs_m: Scale
     """``D_U2B`` [m] of r_U2B."""
-    cohesion_m: float | Tensor
+    cohesion_m: Scale
     """``kappa`` [m] of r_U2U."""
 
 
@@ -602,18 +601,45 @@ def reward_norms(config: RewardConfig, scenario: Scenario, energy_base_j: float)
     )
 
 
-def run_reward_norms(norms: Sequence[RewardNorms], tasks_per_run: int, like: Tensor) -> RewardNorms:
-    """The reward scales of R runs whose tasks lie run-major in one batch, ``tasks_per_run``
-    consecutive tasks each: a scale the runs share stays a float (the arithmetic of a run
-    alone), one they do not is ``[R tasks_per_run, 1]`` in ``like``'s dtype and device."""
+class RewardWeights(NamedTuple):
+    """The weights of Eq. 14 and the d_min penalty (:class:`RewardConfig`)."""
 
-    def per_task(values: tuple[float, ...]) -> float | Tensor:
+    transmission: Scale
+    """w1 of r_TR."""
+    height: Scale
+    """w2 of r_H."""
+    energy: Scale
+    """w3 of r_EC."""
+    to_bs: Scale
+    """w4 of r_U2B."""
+    cohesion: Scale
+    """w5 of r_U2U."""
+    violation: Scale
+    """The penalty per UAV closer than d_min."""
+
+
+def reward_weights(config: RewardConfig) -> RewardWeights:
+    """``config``'s weights and penalty."""
+    return RewardWeights(*config.weights, config.violation_penalty)
+
+
+CoefficientsT = TypeVar("CoefficientsT", RewardNorms, RewardWeights)
+""":class:`RewardNorms` or :class:`RewardWeights`."""
+
+
+def per_task(runs: Sequence[CoefficientsT], tasks_per_run: int, like: Tensor) -> CoefficientsT:
+    """The coefficients of R runs whose tasks lie run-major in one batch, ``tasks_per_run``
+    consecutive tasks each: one the runs share stays a float (the arithmetic of a run alone),
+    one they do not is ``[R tasks_per_run, 1]`` in ``like``'s dtype and device (each task's
+    product then rounds as its run's alone does)."""
+
+    def column(values: tuple[Scale, ...]) -> Scale:
         if len(set(values)) == 1:
             return values[0]
         per_run = torch.tensor(values, dtype=like.dtype, device=like.device)
         return per_run.repeat_interleave(tasks_per_run).unsqueeze(-1)
 
-    return RewardNorms(*(per_task(values) for values in zip(*norms, strict=True)))
+    return type(runs[0])(*(column(values) for values in zip(*runs, strict=True)))
 
 
 def reward_terms(
@@ -677,14 +703,14 @@ def reward_vector(terms: RewardTerms) -> Tensor:
     )
 
 
-def total_reward(terms: RewardTerms, config: RewardConfig) -> Tensor:
-    """``[B, N]`` per-agent reward (paper Eq. 14) minus the d_min penalty."""
-    w_tr, w_h, w_ec, w_u2b, w_u2u = config.weights
+def total_reward(terms: RewardTerms, weights: RewardWeights) -> Tensor:
+    """``[B, N]`` per-agent reward (paper Eq. 14) minus the d_min penalty (``weights``:
+    :func:`reward_weights`, floats or ``[B, 1]`` per task)."""
     return (
-        w_tr * terms.transmission.unsqueeze(-1)
-        + w_h * terms.height
-        + w_ec * terms.energy
-        + w_u2b * terms.to_bs
-        + w_u2u * terms.cohesion
-        - config.violation_penalty * terms.violations
+        weights.transmission * terms.transmission.unsqueeze(-1)
+        + weights.height * terms.height
+        + weights.energy * terms.energy
+        + weights.to_bs * terms.to_bs
+        + weights.cohesion * terms.cohesion
+        - weights.violation * terms.violations
     )

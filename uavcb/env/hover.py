@@ -89,7 +89,7 @@ def hover_gain(
 def with_gain(
     outcome: Outcome,
     gain: Tensor,
-    transmission_weight: float,
+    transmission_weight: float | Tensor,
     num_agents: int,
     bandwidth_hz: float,
 ) -> Outcome:
@@ -99,7 +99,7 @@ def with_gain(
         outcome: nominal reward ``[B]`` (the mean over agents) or ``[B, N]`` (per agent), rate
             ``[B]`` [bit/s], gain ``[B]``.
         gain: ``[B]`` the other gain ``G'``.
-        transmission_weight: ``w_1`` of the reward.
+        transmission_weight: ``w_1`` of the reward, or ``[B]`` each task's.
         num_agents: N.
         bandwidth_hz: the channel's bandwidth B [Hz].
     """

@@ -11,7 +11,8 @@ is an ordinary training run (:func:`uavcb.runs.build_config` + :func:`uavcb.runs
   scratch (``force``), with a log line saying so.
 
 With ``Execution(batch_runs=R)``, cells of a batched learner that differ only in their seed
-(and values that share every shape, such as the reward's scales, KL radii and learning rates:
+(and values that share every shape, such as the reward's weights and scales, KL radii and
+learning rates:
 :func:`uavcb.runs.loop.batch_values`) train together, up to R in one process
 (:func:`uavcb.runs.loop.train_runs`), each still into its own ordinary run directory, skipped,
 resumed or restarted as above; the default 1 trains each cell alone (bit for bit a run

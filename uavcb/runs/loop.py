@@ -18,7 +18,7 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from contextlib import ExitStack
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import torch
@@ -27,7 +27,7 @@ from tqdm import tqdm
 from uavcb.algos.base import BatchedLearner, Learner, collect_rollout, update_runs
 from uavcb.algos.common import OnPolicyLearner
 from uavcb.env.core import Task, UVAAEnv
-from uavcb.env.features import REWARD_SCALES
+from uavcb.env.features import RewardConfig
 from uavcb.registry import get_algorithm
 from uavcb.runs.config import (
     ConfigError,
@@ -128,11 +128,11 @@ BATCH_SHARED_EXCEPT: tuple[str, ...] = ("seed", "name")
 what every run of a batched learner computes), besides :func:`batch_values`."""
 
 BATCH_VALUES: tuple[str, ...] = (
-    *(f"env.reward.{name}" for name in REWARD_SCALES),
+    *(f"env.reward.{item.name}" for item in fields(RewardConfig)),
     "scenario.bs_azimuth_range_rad",
 )
-"""Env and scenario values in which the runs of one batch may differ too: the reward's scale
-factors, which the batch env applies task by task
+"""Env and scenario values in which the runs of one batch may differ too: the reward's
+weights, penalty and scale factors, which the batch env applies task by task
 (:meth:`~uavcb.env.core.UVAAEnv.set_run_rewards`), and what only steers the tasks a run draws
 (each run draws its training and evaluation tasks from its own scenario). The learner's own are
 its ``batch_values`` (:func:`batch_values`)."""
@@ -155,7 +155,7 @@ def batch_group(config: TrainConfig) -> TrainConfig:
     """``config`` with what the runs of one batch may differ in (:func:`batch_values`) set to
     one value: configs of one group can train as one batch (:func:`check_batchable`; name and
     place aside)."""
-    env = replace(config.env, reward=config.env.reward.unit_scales())
+    env = replace(config.env, reward=RewardConfig())
     scenario = replace(config.scenario, bs_azimuth_range_rad=Scenario().bs_azimuth_range_rad)
     learner = replace(config.learner, **dict.fromkeys(_learner_batch_values(config), 1.0))
     return replace(config, seed=0, name="", env=env, scenario=scenario, learner=learner)
@@ -276,7 +276,7 @@ def train_runs(
     start_rss_mib = peak_rss_mib()
     # Built from the request: a resumed run continues with it (continued_config refuses others).
     runs = [_Run(c, make_env(c, c.tasks_per_epoch, seed=c.seed)) for c in configs]
-    # One env steps all runs' tasks, each run's scored with its own reward scales (BATCH_VALUES).
+    # One env steps all runs' tasks, each run's scored with its own reward (BATCH_VALUES).
     env = make_env(first, n_runs * first.tasks_per_epoch, seed=first.seed)
     eval_env = make_env(first, n_runs * first.eval_tasks, seed=first.eval_seed)
     rewards = [c.env.reward for c in configs]
