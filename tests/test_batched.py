@@ -311,6 +311,14 @@ def test_a_sweep_gives_the_same_runs_batched_or_not(tmp_path: Path, backend: str
             "ippo",
             [("learner.clip_ratio", (0.2, 0.05, 0.5)), ("learner.entropy_coef", (0.01, 0.0, 0.1))],
         ),
+        (
+            "hatrpo",
+            [
+                ("learner.fvp_damping", (0.1, 0.01, 0.5)),
+                ("learner.accept_ratio", (0.5, 0.1, 0.0)),
+                ("learner.backtrack_decay", (0.5, 0.8, 0.3)),
+            ],
+        ),
     ],
 )
 def test_runs_of_different_values_train_as_one_batch(
@@ -318,9 +326,10 @@ def test_runs_of_different_values_train_as_one_batch(
 ) -> None:
     """Runs that differ in values a batch may differ in (``runs.loop.batch_values``: the
     reward's scales, weights and penalty, in an unconditioned or a conditioned env, the BS
-    azimuths a run draws, learning rates, the KL radius, PPO's clip and entropy weight) train in
-    one batch, each with its own value: what each run gets alone, to the batch tolerance; a run
-    of the batch saves its own learning rates, and the batch resumes."""
+    azimuths a run draws, learning rates, the KL radius, HATRPO's damping and line search, PPO's
+    clip and entropy weight) train in one batch, each with its own value: what each run gets
+    alone, to the batch tolerance; a run of the batch saves its own learning rates, and the
+    batch resumes."""
 
     def configs(where: str) -> list:
         return [

@@ -105,8 +105,9 @@ class HATRPO(OnPolicyLearner):
     config: HATRPOConfig
     checkpointed = ("actor", "critic", "critic_optimizer", "value_normalizer")
     """Attributes saved in checkpoints (with the sampling generator)."""
-    batch_values = ("max_kl", "critic_lr")
-    """The KL radius and the critic's learning rate may differ between the runs of a batch."""
+    batch_values = ("max_kl", "critic_lr", "fvp_damping", "accept_ratio", "backtrack_decay")
+    """The KL radius, the critic's learning rate, the damping and the line search's acceptance
+    ratio and decay may differ between the runs of a batch."""
 
     def __init__(
         self,
@@ -240,15 +241,16 @@ class HATRPO(OnPolicyLearner):
             ratio = torch.exp(log_prob - old_log_prob)
             return (ratio * weighted_advantage).mean(dim=-1)  # Eq. 19, [R]
 
+        damping = self.run_value("fvp_damping")  # or each run's [R], as the radius below
         # H = Hessian of the KL at the old policy (the Fisher information), Eq. 20
         if cfg.fvp == "gauss_newton":
             policy = AgentLinearisation(self.actor, obs, theta)
-            fvp = gauss_newton_fvp(policy.jvp, policy.vjp, head.fisher(old), cfg.fvp_damping)
+            fvp = gauss_newton_fvp(policy.jvp, policy.vjp, head.fisher(old), damping)
         else:
             leaf = theta.clone().requires_grad_()
             policy = AgentLinearisation(self.actor, obs, leaf)
             kl = head.kl(old, policy.params).mean(dim=-1).sum()  # blocks of the R runs
-            fvp = fisher_vector_product(kl, [leaf], cfg.fvp_damping, flatten=lambda g: g[0])
+            fvp = fisher_vector_product(kl, [leaf], damping, flatten=lambda g: g[0])
         # g = J^T dL/dp, Eq. 21: the surrogate's gradient in the distribution parameters p,
         # back through the network
         new = policy.params.detach().requires_grad_()
@@ -275,8 +277,8 @@ class HATRPO(OnPolicyLearner):
             row_dot(gradient, step),
             max_kl,
             steps=cfg.line_search_steps,
-            accept_ratio=cfg.accept_ratio,
-            decay=cfg.backtrack_decay,
+            accept_ratio=self.run_value("accept_ratio"),
+            decay=self.run_value("backtrack_decay"),
             surrogate_old=surrogate_old.detach(),
         )
         # each run's accepted candidate's log-probabilities, computed by the search; a rejected

@@ -36,6 +36,7 @@ __all__ = [
     "flat_concat",
     "flat_grad",
     "row_dot",
+    "per_row",
     "conjugate_gradient",
     "fisher_vector_product",
     "gauss_newton_fvp",
@@ -166,10 +167,23 @@ def _conjugate_gradient(
     return x, residual
 
 
+def per_row(value: float | Tensor, like: Tensor) -> float | Tensor:
+    """A coefficient of the rows ``[R, ...]``: a float as it is, each run's ``[R]`` as ``[R, 1]``
+    in ``like``'s dtype and device."""
+    if isinstance(value, Tensor):
+        return value.to(dtype=like.dtype, device=like.device).unsqueeze(-1)
+    return value
+
+
+def _check_damping(damping: float | Tensor) -> None:
+    if bool((torch.as_tensor(damping) < 0.0).any()):
+        raise ValueError(f"damping={damping}: must be >= 0")
+
+
 def fisher_vector_product(
     kl: Tensor,
     params: Sequence[Tensor],
-    damping: float,
+    damping: float | Tensor,
     flatten: Flatten = flat_concat,
 ) -> Callable[[Tensor], Tensor]:
     """Damped Fisher-vector product ``v -> (H + damping I) v`` by double backpropagation.
@@ -185,15 +199,15 @@ def fisher_vector_product(
     Args:
         kl: scalar mean KL with its autograd graph to ``params``.
         params: leaf tensors the policy depends on.
-        damping: Tikhonov term added to ``H``, ``>= 0``.
+        damping: Tikhonov term added to ``H``, ``>= 0``, or each run's ``[R]`` (rows ``[R, n]``).
         flatten: selection of the optimised flat vector (e.g. one agent's rows).
 
     Returns:
         ``v -> (H + damping I) v`` in the flat space of ``flatten`` (any shape it produces).
     """
-    if damping < 0.0:
-        raise ValueError(f"damping={damping}: must be >= 0")
+    _check_damping(damping)
     kl_grad = flat_grad(kl, params, flatten, create_graph=True)
+    damping = per_row(damping, kl_grad)
 
     def fvp(vector: Tensor) -> Tensor:
         hessian_vector = torch.autograd.grad(
@@ -208,7 +222,7 @@ def gauss_newton_fvp(
     jvp: Callable[[Tensor], Tensor],
     vjp: Callable[[Tensor], Tensor],
     fisher: Tensor,
-    damping: float,
+    damping: float | Tensor,
 ) -> Callable[[Tensor], Tensor]:
     """Damped Fisher-vector product in Gauss-Newton form, ``v -> (J^T F J / B + damping I) v``.
 
@@ -225,16 +239,19 @@ def gauss_newton_fvp(
         jvp: ``v [R, n] -> J v [R, B, A, 2]``.
         vjp: ``u [R, B, A, 2] -> J^T u [R, n]``.
         fisher: ``[R, B, A, 2, 2]`` Fisher information at the old distribution parameters.
-        damping: Tikhonov term, ``>= 0``.
+        damping: Tikhonov term, ``>= 0``, or each run's ``[R]``.
 
     Returns:
         ``v [R, n] -> (H + damping I) v [R, n]``.
     """
-    if damping < 0.0:
-        raise ValueError(f"damping={damping}: must be >= 0")
+    _check_damping(damping)
     weight = fisher / fisher.shape[1]  # F / B
-    # a 0-dim tensor: a Python float would be wrapped and converted on every product
-    damping_scalar = torch.tensor(damping, dtype=fisher.dtype, device=fisher.device)
+    # a tensor: a Python float would be wrapped and converted on every product
+    damping_scalar = (
+        per_row(damping, fisher)
+        if isinstance(damping, Tensor)
+        else torch.tensor(damping, dtype=fisher.dtype, device=fisher.device)
+    )
 
     def fvp(vector: Tensor) -> Tensor:
         jacobian_vector = jvp(vector)  # J v
@@ -304,8 +321,8 @@ def backtracking_line_search(
     max_kl: float | Tensor,
     *,
     steps: int = 10,
-    accept_ratio: float = 0.5,
-    decay: float = 0.5,
+    accept_ratio: float | Tensor = 0.5,
+    decay: float | Tensor = 0.5,
     surrogate_old: Tensor | None = None,
 ) -> LineSearchResult:
     """First acceptable fraction ``decay^j``, ``j = 0 .. steps-1``, of each run's ``full_step``.
@@ -328,15 +345,16 @@ def backtracking_line_search(
             steps.
         max_kl: trust-region radius ``delta`` [nats], or each run's ``[R]`` (float64).
         steps: number of fractions tried.
-        accept_ratio: minimum ratio of actual to expected improvement.
-        decay: ratio of consecutive fractions, in ``(0, 1)``.
+        accept_ratio: minimum ratio of actual to expected improvement, or each run's ``[R]``.
+        decay: ratio of consecutive fractions, in ``(0, 1)``, or each run's ``[R]``.
         surrogate_old: ``[R]`` the surrogates at ``params_flat_old`` if known (else one more
             evaluation).
 
     Returns:
         Each run's accepted candidate, or its old parameters with ``accepted`` False.
     """
-    if not 0.0 < decay < 1.0:
+    decays = torch.as_tensor(decay)
+    if not bool(((decays > 0.0) & (decays < 1.0)).all()):
         raise ValueError(f"decay={decay}: must lie in (0, 1)")
     if surrogate_old is None:
         surrogate_old = evaluate(params_flat_old)[0]
@@ -349,8 +367,8 @@ def backtracking_line_search(
     accepted_at = torch.full_like(base, -1, dtype=torch.long)
     tried = 0
     for j in range(steps):
-        fraction = decay**j
-        candidate = params_flat_old + fraction * full_step
+        fraction = decay**j  # or each run's [R]
+        candidate = params_flat_old + per_row(fraction, full_step) * full_step
         surrogate, kl = evaluate(candidate)
         tried += 1
         improvement = surrogate.double() - base

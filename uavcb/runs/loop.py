@@ -157,7 +157,9 @@ def batch_group(config: TrainConfig) -> TrainConfig:
     place aside)."""
     env = replace(config.env, reward=RewardConfig())
     scenario = replace(config.scenario, bs_azimuth_range_rad=Scenario().bs_azimuth_range_rad)
-    learner = replace(config.learner, **dict.fromkeys(_learner_batch_values(config), 1.0))
+    defaults = {item.name: item.default for item in fields(config.learner)}  # valid values
+    free = {name: defaults[name] for name in _learner_batch_values(config)}
+    learner = replace(config.learner, **free)
     return replace(config, seed=0, name="", env=env, scenario=scenario, learner=learner)
 
 
