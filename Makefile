@@ -47,6 +47,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_env.py
 	$(BIN)/python benchmarks/bench_train.py
 	$(BIN)/python benchmarks/bench_fvp.py
+	$(BIN)/python benchmarks/bench_safety.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check uavcb tests benchmarks docs examples
