@@ -17,19 +17,25 @@ gradient step on a minibatch of joint transitions from the buffer: ::
 with ``c`` = ``reward_scale``. Episodes here are one slot (``d = 1``), so ``y_i = c r_i`` and the
 critic regresses the immediate reward; the general target is kept so the code stays correct for
 longer episodes. All agents are updated at once through stacked per-agent weights: agent ``i``'s
-loss reaches only its own rows. R runs (seeds) train at once the same way: run ``r``'s agents are
-rows ``r N .. r N + N - 1`` of every network, its critics see its own agents only, and each run
-samples its exploration noise and minibatches from its own generator, so its numbers are those
-it gets alone (to float rounding, docs/assumptions.md).
+loss reaches only its own rows. In the actor step critic ``i``'s input differs from the
+buffer's joint transition only in agent ``i``'s action, so its first layer is the buffer input's
+product (no gradient) plus the product of that one slot's rows with ``mu_i(o_i) - a_i``:
+``W_i x_i = W_i x + W_i[slot i] (mu_i(o_i) - a_i)``, the same values in real arithmetic as
+building ``x_i`` (docs/assumptions.md). R runs (seeds) train at once the same way: run ``r``'s
+agents are rows ``r N .. r N + N - 1`` of every network, its critics see its own agents only,
+and each run samples its exploration noise and minibatches from its own generator, so its
+numbers are those it gets alone (to float rounding, docs/assumptions.md).
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import torch
 from torch import Tensor
@@ -46,7 +52,7 @@ from uavcb.algos.common import (
     to_run_major,
 )
 from uavcb.algos.replay import ReplayBuffer
-from uavcb.policies.stacked import StackedMLP, StackedModule
+from uavcb.policies.stacked import StackedLinear, StackedMLP, StackedModule
 from uavcb.validation import (
     check_choice,
     check_int,
@@ -230,8 +236,12 @@ class MADDPG(CheckpointMixin):
             torch.Generator(device=self.device).manual_seed(s + 1) for s in self.seeds
         ]
         self.rows_per_run = n
-        # eye[i, j] = (i == j): agent i's critic sees its own actor's action in slot i.
-        self._own_slot = torch.eye(n, dtype=torch.bool, device=self.device)[:, :, None]
+        # Critic row r N + i's input columns of agent i's action (its own slot of the joint
+        # action, the last N A inputs): [R N, A], with the rows [R N, 1] that index them.
+        slot = self.critic_input_dim - n * act_dim + torch.arange(n, device=self.device) * act_dim
+        own = slot[:, None] + torch.arange(act_dim, device=self.device)
+        self._own_columns = own.repeat(self.n_runs, 1)
+        self._critic_rows = torch.arange(self.n_runs * n, device=self.device)[:, None]
 
     @property
     def critic_input_dim(self) -> int:
@@ -273,21 +283,35 @@ class MADDPG(CheckpointMixin):
             x = self._per_run(state)
         return torch.cat((x, joint_actions), dim=-1).flatten(1, 2)
 
+    def _bf16(self, obs: Tensor) -> bool:
+        """Whether the critics run in bfloat16 (``critic_dtype``; float32 learners only)."""
+        return self.config.critic_dtype == "bfloat16" and obs.dtype == torch.float32
+
+    def _precision(self, obs: Tensor) -> contextlib.AbstractContextManager:
+        """bfloat16 autocast for the critics' matmuls where :meth:`_bf16`, else nothing."""
+        if self._bf16(obs):
+            return torch.autocast(self.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def _critic_x(self, obs: Tensor, state: Tensor | None, joint_actions: Tensor) -> Tensor:
+        """:meth:`critic_input`, built in bfloat16 where :meth:`_bf16` (its concatenation and
+        agent-major copies, most of a critic step's time, then move half the bytes)."""
+        if not self._bf16(obs):
+            return self.critic_input(obs, state, joint_actions)
+        half = torch.bfloat16
+        return self.critic_input(
+            obs.to(half), None if state is None else state.to(half), joint_actions.to(half)
+        )
+
     def q_values(
         self, critic: StackedModule, obs: Tensor, state: Tensor | None, joint_actions: Tensor
     ) -> Tensor:
         """``[B, R N]`` values ``Q_i(x_i, a_1, ..., a_N)`` of ``critic`` (arguments as in
         :meth:`critic_input`), in the learner's dtype. With ``critic_dtype="bfloat16"`` the input
-        is built in bfloat16 (its concatenation and agent-major copies, most of a critic step's
-        time, move half the bytes) and the matmuls run under bfloat16 autocast (float32 learners
+        is built in bfloat16 and the matmuls run under bfloat16 autocast (float32 learners
         only)."""
-        if self.config.critic_dtype == "float32" or obs.dtype != torch.float32:
-            return critic(self.critic_input(obs, state, joint_actions)).squeeze(-1)
-        half = torch.bfloat16
-        x = self.critic_input(
-            obs.to(half), None if state is None else state.to(half), joint_actions.to(half)
-        )
-        with torch.autocast(self.device.type, dtype=half):
+        x = self._critic_x(obs, state, joint_actions)
+        with self._precision(obs):
             return critic(x).squeeze(-1).to(obs.dtype)
 
     def policy(self, obs: Tensor, actor: StackedModule | None = None) -> Tensor:
@@ -454,11 +478,19 @@ class MADDPG(CheckpointMixin):
             ``[R]`` each run's actor loss (mean over its agents).
         """
         obs, actions = batch["obs"], batch["actions"]
-        runs = self.n_runs
-        own = self._per_run(self.policy(obs))[:, :, None]  # mu_i(o_i), [B, R, 1, N, A]
-        # Row i (critic i of run r): run r's buffer a_j for j != i, the current mu_i(o_i) in slot i.
-        joint = torch.where(self._own_slot, own, self._per_run(actions)[:, :, None])
-        q = self.q_values(self.critic, obs, batch.get("state"), joint.flatten(3))
+        runs, critic = self.n_runs, self.critic
+        first = cast(StackedLinear, critic.layers[0])
+        with torch.no_grad():  # W_i x + b_i at the buffer's joint action a: [R N, B, H]
+            x = self._critic_x(obs, batch.get("state"), self._joint(actions))
+            with self._precision(obs):
+                base = critic.first_affine(x)
+            # W_i[slot i]: critic i's rows of agent i's action inputs, [R N, A, H]
+            own_weight = first.weight[self._critic_rows, self._own_columns]
+        change = (self.policy(obs) - actions).transpose(0, 1)  # mu_i(o_i) - a_i, [R N, B, A]
+        with self._precision(obs):
+            # Row i (critic i of run r): run r's buffer a_j for j != i, mu_i(o_i) in slot i.
+            hidden = base + torch.bmm(change.to(base.dtype), own_weight.to(base.dtype))
+            q = critic.after_first(hidden, *obs.shape[:2]).squeeze(-1).to(obs.dtype)
         per_agent = -column_mean(q, runs)  # [R N]; d(-Q_i)/d theta_j = 0 for j != i
         self.actor_optimizer.zero_grad(set_to_none=True)
         per_agent.sum().backward(inputs=list(self.actor.parameters()))

@@ -176,6 +176,11 @@ class StackedMLP(StackedModule):
         Returns:
             ``[batch, agents, out_features]``.
         """
+        return self.after_first(self.first_affine(x), *x.shape[:2])
+
+    def first_affine(self, x: Tensor) -> Tensor:
+        """The first layer's affine map of :meth:`forward` (before its activation), agent-major:
+        ``[batch, agents, in_features] -> [rows, agents / rows * batch, hidden_0]``."""
         batch, agents, features = x.shape
         rows = cast(StackedLinear, self.layers[0]).weight.shape[0]
         if features != self.in_features or agents % rows:
@@ -183,8 +188,11 @@ class StackedMLP(StackedModule):
                 f"x.shape={tuple(x.shape)}: expected [batch, k * {rows}, {self.in_features}]"
                 " (a multiple of the rows of weights in agents)"
             )
-        h = x.transpose(0, 1).reshape(rows, -1, features)
-        for layer in self.layers[:-1]:
-            h = self.activation(layer(h))
-        h = self.layers[-1](h)
+        return self.layers[0](x.transpose(0, 1).reshape(rows, -1, features))
+
+    def after_first(self, h: Tensor, batch: int, agents: int) -> Tensor:
+        """The rest of :meth:`forward` from the first layer's affine map ``h``
+        (:meth:`first_affine`): ``[batch, agents, out_features]``."""
+        for layer in self.layers[1:]:
+            h = layer(self.activation(h))
         return h.reshape(agents, batch, self.out_features).transpose(0, 1)
