@@ -49,6 +49,7 @@ def main() -> None:
     torch.set_num_threads(1)
     scenario = Scenario(num_uavs=args.uavs)
     starts = UVAAEnv(scenario, num_envs=args.tasks, seed=0).sample_positions(args.tasks)
+    low, high = torch.tensor(scenario.box_low), torch.tensor(scenario.box_high)
     one_pass = _median_s(lambda: pairwise_distances(starts) < scenario.d_min_m, args.repeats)
     print(f"B = {args.tasks}, N = {args.uavs}, float32, one thread")
     print(f"one pairwise pass over every task: {one_pass * 1e3:.2f} ms")
@@ -58,6 +59,7 @@ def main() -> None:
         moved = torch.arange(round(share * args.tasks))
         spread = torch.rand(len(moved), args.uavs, 3, generator=torch.Generator().manual_seed(1))
         decided[moved] = decided[moved, :1] + spread / 3**0.5
+        decided = torch.maximum(torch.minimum(decided, high), low)  # decisions lie in the box
         seconds = _median_s(lambda d=decided: separate(d, scenario), args.repeats)
         left = int(violated_pairs(separate(decided, scenario), scenario.d_min_m).sum())
         print(
