@@ -619,8 +619,8 @@ class RewardWeights(NamedTuple):
 
 
 def reward_weights(config: RewardConfig) -> RewardWeights:
-    """``config``'s weights and penalty."""
-    return RewardWeights(*config.weights, config.violation_penalty)
+    """``config``'s weights and penalty (:attr:`RewardConfig.vector_weights`)."""
+    return RewardWeights(*config.vector_weights)
 
 
 CoefficientsT = TypeVar("CoefficientsT", RewardNorms, RewardWeights)
